@@ -1,0 +1,96 @@
+//! Named coordinate frames and rigid transforms, as they travel on the wire.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// The frames of DESIGN.md: `camera` (left optical centre, z forward), `torso` (x forward, z up).
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameId {
+    Camera = 0,
+    Torso = 1,
+    ArmBaseRight = 2,
+    ArmBaseLeft = 3,
+    HandRight = 4,
+    HandLeft = 5,
+}
+
+impl FrameId {
+    pub fn from_u32(v: u32) -> Option<FrameId> {
+        use FrameId::*;
+        [Camera, Torso, ArmBaseRight, ArmBaseLeft, HandRight, HandLeft].into_iter().find(|f| *f as u32 == v)
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            FrameId::Camera => "camera",
+            FrameId::Torso => "torso",
+            FrameId::ArmBaseRight => "arm_base_right",
+            FrameId::ArmBaseLeft => "arm_base_left",
+            FrameId::HandRight => "hand_right",
+            FrameId::HandLeft => "hand_left",
+        }
+    }
+}
+
+/// A rigid transform `parent <- child`: `p_parent = rotation * p_child + translation`.
+/// `rotation` is row-major 3x3; metres.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("regrasp::Pose")]
+pub struct Pose {
+    pub rotation: [f64; 9],
+    pub translation: [f64; 3],
+}
+
+impl Default for Pose {
+    fn default() -> Self {
+        Pose::IDENTITY
+    }
+}
+
+impl Pose {
+    pub const IDENTITY: Pose = Pose {
+        rotation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        translation: [0.0; 3],
+    };
+
+    /// Applies the transform to a point.
+    pub fn apply(&self, p: [f64; 3]) -> [f64; 3] {
+        let r = &self.rotation;
+        let t = &self.translation;
+        [
+            r[0] * p[0] + r[1] * p[1] + r[2] * p[2] + t[0],
+            r[3] * p[0] + r[4] * p[1] + r[5] * p[2] + t[1],
+            r[6] * p[0] + r[7] * p[1] + r[8] * p[2] + t[2],
+        ]
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.rotation.iter().chain(self.translation.iter()).all(|v| v.is_finite())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn identity_and_translation() {
+        let mut p = Pose::IDENTITY;
+        assert_eq!(p.apply([1.0, 2.0, 3.0]), [1.0, 2.0, 3.0]);
+        p.translation = [0.5, 0.0, -1.0];
+        // 90 degrees about z
+        p.rotation = [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        assert_eq!(p.apply([1.0, 0.0, 0.0]), [0.5, 1.0, -1.0]);
+        assert!(p.is_finite());
+        p.translation[1] = f64::NAN;
+        assert!(!p.is_finite());
+    }
+
+    #[test]
+    fn frame_ids_round_trip() {
+        for v in 0..6 {
+            assert_eq!(FrameId::from_u32(v).unwrap() as u32, v);
+        }
+        assert!(FrameId::from_u32(6).is_none());
+    }
+}

@@ -1,0 +1,24 @@
+//! regrasp wire types.
+//!
+//! Everything that crosses a process boundary lives here, because iceoryx2 identifies a payload
+//! type by its name, size and alignment: both sides must use the very same definition.
+//!
+//! Every topic has the same shape: a fixed-size *meta* block (the iceoryx2 user header, which
+//! starts with the common [`Header`]) followed by a slice of plain-old-data elements (image bytes,
+//! cloud points, grasp pairs, ...). Big payloads are loaned in shared memory and never copied.
+//!
+//! All types are `repr(C)`, hold no pointers, and use SI units: metres, radians, seconds,
+//! nanoseconds of `CLOCK_MONOTONIC`.
+
+pub mod clock;
+pub mod geometry;
+pub mod header;
+pub mod messages;
+pub mod names;
+pub mod topic;
+
+pub use geometry::{FrameId, Pose};
+pub use header::{Component, Header, Stamp, COMPONENT_COUNT};
+pub use messages::*;
+pub use names::ServiceNames;
+pub use topic::{Pod, Topic, TopicKind};

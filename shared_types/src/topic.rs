@@ -1,0 +1,74 @@
+//! The shape every topic shares: a meta block (iceoryx2 user header) and a slice of elements.
+
+use crate::header::Header;
+use core::fmt::Debug;
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Element types for which every bit pattern is a valid value (integers, floats and `repr(C)`
+/// structs of them, without padding that matters).
+///
+/// The runtime relies on this to hand a stage a freshly loaned shared-memory slice as `&mut [T]`
+/// without first writing 1.8 MB of zeros into it: the stage overwrites what it publishes.
+///
+/// # Safety
+/// Implement only for `Copy` types with no invalid bit patterns (no `bool`, `char`, enums,
+/// references or pointers).
+pub unsafe trait Pod: Copy + Debug + ZeroCopySend + 'static {}
+
+unsafe impl Pod for u8 {}
+unsafe impl Pod for u16 {}
+unsafe impl Pod for u32 {}
+unsafe impl Pod for u64 {}
+unsafe impl Pod for f32 {}
+unsafe impl Pod for f64 {}
+
+/// A meta block: starts with the common [`Header`].
+pub trait Meta: Copy + Debug + Default + ZeroCopySend + 'static {
+    fn header(&self) -> &Header;
+    fn header_mut(&mut self) -> &mut Header;
+}
+
+/// The topics of the pipeline (DESIGN.md's arrows), as named in config files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum TopicKind {
+    StereoFrame,
+    PointCloud,
+    GraspHypothesis,
+    HandoverPlan,
+    ArmCommand,
+    JointState,
+}
+
+impl TopicKind {
+    pub const ALL: [TopicKind; 6] = [
+        TopicKind::StereoFrame,
+        TopicKind::PointCloud,
+        TopicKind::GraspHypothesis,
+        TopicKind::HandoverPlan,
+        TopicKind::ArmCommand,
+        TopicKind::JointState,
+    ];
+
+    /// The type name used in `pipeline.toml` (`type = "StereoFrame"`).
+    pub fn type_name(self) -> &'static str {
+        match self {
+            TopicKind::StereoFrame => "StereoFrame",
+            TopicKind::PointCloud => "PointCloud",
+            TopicKind::GraspHypothesis => "GraspHypothesis",
+            TopicKind::HandoverPlan => "HandoverPlan",
+            TopicKind::ArmCommand => "ArmCommand",
+            TopicKind::JointState => "JointState",
+        }
+    }
+
+    pub fn from_type_name(name: &str) -> Option<TopicKind> {
+        TopicKind::ALL.into_iter().find(|t| t.type_name() == name)
+    }
+}
+
+/// A pipeline topic: which meta block and which element type travel on it.
+pub trait Topic: 'static {
+    type Meta: Meta;
+    type Elem: Pod;
+    const KIND: TopicKind;
+}
