@@ -1,0 +1,27 @@
+//! The stage runtime every regrasp process shares.
+//!
+//! A stage is a pure function from one message (or two joined by sequence number) to one message.
+//! The runtime moves the data: it opens the node and the services named in `pipeline.toml`, blocks
+//! on an iceoryx2 WaitSet (no polling, no sleeps), hands the stage the received shared-memory
+//! slice and a loaned output slice, stamps the paper components, publishes, and reports readiness
+//! to the launcher. SIGINT/SIGTERM end the loop and every port is dropped, so no shared memory is
+//! left behind.
+
+pub mod args;
+pub mod config;
+pub mod context;
+pub mod hygiene;
+pub mod join;
+pub mod logging;
+pub mod ports;
+pub mod readiness;
+pub mod stage;
+
+pub use args::ProcessArgs;
+pub use config::{ConfigError, PipelineConfig, ProcessConfig, QueuePolicy, RestartPolicy, ServiceConfig};
+pub use context::Context;
+pub use ports::{Receiver, Sample, Sender};
+pub use stage::{run_join_stage, run_stage, JoinStage, Msg, MsgMut, Stage, StageError};
+
+/// The iceoryx2 service flavour of every regrasp port: inter-process, shared memory.
+pub type Ipc = iceoryx2::prelude::ipc::Service;

@@ -1,0 +1,229 @@
+//! Typed publish/subscribe ports of a [`Topic`]: a data service plus an event service that wakes
+//! the subscribers' WaitSets, plus a "consumed" event service for flow control.
+
+use crate::config::{PipelineConfig, QueuePolicy, ServiceConfig};
+use crate::Ipc;
+use anyhow::{Context as _, Result};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use shared_types::clock::monotonic_ns;
+use shared_types::topic::Meta as _;
+use shared_types::{ServiceNames, Topic};
+use std::marker::PhantomData;
+
+/// A received message: meta block and element slice, still in shared memory.
+pub type Sample<T> = iceoryx2::sample::Sample<Ipc, [<T as Topic>::Elem], <T as Topic>::Meta>;
+
+type Factory<T> = PubSubFactory<Ipc, [<T as Topic>::Elem], <T as Topic>::Meta>;
+
+fn service_name(s: &str) -> Result<ServiceName> {
+    ServiceName::new(s).map_err(|e| anyhow::anyhow!("invalid service name `{s}`: {e:?}"))
+}
+
+/// Opens (or creates) the data service with the attributes from config. Every process derives
+/// them from the same file, so openers always agree.
+fn open_data<T: Topic>(node: &Node<Ipc>, full: &str, svc: &ServiceConfig) -> Result<Factory<T>> {
+    node.service_builder(&service_name(full)?)
+        .publish_subscribe::<[T::Elem]>()
+        .user_header::<T::Meta>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(svc.depth)
+        .subscriber_max_borrowed_samples(svc.max_borrowed)
+        .history_size(0)
+        .max_subscribers(svc.max_subscribers)
+        .max_publishers(svc.max_publishers)
+        .max_nodes(svc.max_subscribers + svc.max_publishers + 2)
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("cannot open service `{full}` ({}): {e:?}", T::KIND.type_name()))
+}
+
+fn open_event(
+    node: &Node<Ipc>,
+    full: &str,
+    svc: &ServiceConfig,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
+    let ports = svc.max_subscribers + svc.max_publishers + 2;
+    node.service_builder(&service_name(full)?)
+        .event()
+        .max_listeners(ports)
+        .max_notifiers(ports)
+        .max_nodes(ports + 2)
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("cannot open event service `{full}`: {e:?}"))
+}
+
+/// Publishes messages of `T` on one service.
+pub struct Sender<T: Topic> {
+    name: String,
+    factory: Factory<T>,
+    publisher: Publisher<Ipc, [T::Elem], T::Meta>,
+    sent: Notifier<Ipc>,
+    consumed: Listener<Ipc>,
+    max_elements: usize,
+}
+
+impl<T: Topic> Sender<T> {
+    /// Opens a publisher on service `service` of `cfg`.
+    pub fn open(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, service: &str) -> Result<Self> {
+        let svc = cfg.service(service, T::KIND)?;
+        let full = names.data(service);
+        let factory = open_data::<T>(node, &full, svc)?;
+        let publisher = factory
+            .publisher_builder()
+            .initial_max_slice_len(cfg.initial_elements(svc))
+            // Grow the pool when a larger frame comes (up to the configured maximum).
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot create publisher on `{full}`: {e:?}"))?;
+        let sent = open_event(node, &names.sent_event(service), svc)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot create notifier on `{full}`: {e:?}"))?;
+        let consumed = open_event(node, &names.consumed_event(service), svc)?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot create listener on `{full}`: {e:?}"))?;
+        Ok(Sender { name: service.to_string(), factory, publisher, sent, consumed, max_elements: cfg.max_elements(svc) })
+    }
+
+    pub fn service(&self) -> &str {
+        &self.name
+    }
+
+    /// Largest element count this service accepts.
+    pub fn max_elements(&self) -> usize {
+        self.max_elements
+    }
+
+    /// Number of subscribers currently connected.
+    pub fn subscriber_count(&self) -> usize {
+        self.factory.dynamic_config().number_of_subscribers()
+    }
+
+    /// The listener of consumer acknowledgements (see [`Receiver::ack`]).
+    pub fn consumed_listener(&self) -> &Listener<Ipc> {
+        &self.consumed
+    }
+
+    /// Loans `len` elements in shared memory, lets `fill` write the meta block and the elements,
+    /// stamps the publish time, sends and wakes the subscribers. `fill` returning an error drops
+    /// the loan unsent.
+    pub fn publish<R, E>(
+        &self,
+        len: usize,
+        fill: impl FnOnce(&mut T::Meta, &mut [T::Elem]) -> Result<R, E>,
+    ) -> Result<Result<R, E>> {
+        anyhow::ensure!(
+            len <= self.max_elements,
+            "message of {len} elements exceeds the maximum of {} on `{}` (raise [frame] max_width/max_height or services.{}.max_elements)",
+            self.max_elements,
+            self.name,
+            self.name
+        );
+        let sample = self
+            .publisher
+            .loan_slice_uninit(len)
+            .map_err(|e| anyhow::anyhow!("cannot loan {len} elements on `{}`: {e:?}", self.name))?;
+        // SAFETY: `T::Elem: Pod`, so any bytes in the shared-memory chunk are a valid value; the
+        // stage overwrites what it publishes. This avoids zeroing megabytes per frame.
+        let mut sample = unsafe { sample.assume_init() };
+        *sample.user_header_mut() = T::Meta::default();
+        let (meta, data) = {
+            let meta: *mut T::Meta = sample.user_header_mut();
+            // SAFETY: user header and payload are disjoint regions of the same chunk.
+            (unsafe { &mut *meta }, sample.payload_mut())
+        };
+        match fill(meta, data) {
+            Ok(r) => {
+                sample.user_header_mut().header_mut().publish_ns = monotonic_ns();
+                sample.send().map_err(|e| anyhow::anyhow!("send on `{}` failed: {e:?}", self.name))?;
+                self.sent.notify().map_err(|e| anyhow::anyhow!("notify on `{}` failed: {e:?}", self.name))?;
+                Ok(Ok(r))
+            }
+            Err(e) => Ok(Err(e)),
+        }
+    }
+}
+
+/// Receives messages of `T` from one service.
+pub struct Receiver<T: Topic> {
+    name: String,
+    subscriber: Subscriber<Ipc, [T::Elem], T::Meta>,
+    listener: Listener<Ipc>,
+    consumed: Notifier<Ipc>,
+    policy: QueuePolicy,
+    _t: PhantomData<T>,
+}
+
+impl<T: Topic> Receiver<T> {
+    /// Opens a subscriber on service `service` of `cfg`, with the service's queue policy.
+    pub fn open(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, service: &str) -> Result<Self> {
+        let svc = cfg.service(service, T::KIND)?;
+        let full = names.data(service);
+        let factory = open_data::<T>(node, &full, svc)?;
+        let subscriber = factory
+            .subscriber_builder()
+            .buffer_size(svc.depth)
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot create subscriber on `{full}`: {e:?}"))?;
+        let listener = open_event(node, &names.sent_event(service), svc)?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot create listener on `{full}`: {e:?}"))?;
+        let consumed = open_event(node, &names.consumed_event(service), svc)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot create notifier on `{full}`: {e:?}"))?;
+        Ok(Receiver { name: service.to_string(), subscriber, listener, consumed, policy: svc.queue, _t: PhantomData })
+    }
+
+    pub fn service(&self) -> &str {
+        &self.name
+    }
+
+    pub fn policy(&self) -> QueuePolicy {
+        self.policy
+    }
+
+    /// The listener to attach to a WaitSet: it fires when a sample was sent.
+    pub fn listener(&self) -> &Listener<Ipc> {
+        &self.listener
+    }
+
+    /// Clears pending wake-ups (call when the WaitSet fired, before receiving).
+    pub fn clear_events(&self) {
+        let _ = self.listener.try_wait(|_| {});
+    }
+
+    /// The oldest unread sample.
+    pub fn receive(&self) -> Result<Option<Sample<T>>> {
+        self.subscriber.receive().with_context(|| format!("receive on `{}`", self.name))
+    }
+
+    /// The next sample by the queue policy: the newest one (`latest`, dropping older ones) or the
+    /// oldest one (`fifo`).
+    pub fn next(&self) -> Result<Option<Sample<T>>> {
+        match self.policy {
+            QueuePolicy::Fifo => self.receive(),
+            QueuePolicy::Latest => {
+                let mut newest = None;
+                while let Some(s) = self.receive()? {
+                    newest = Some(s);
+                }
+                Ok(newest)
+            }
+        }
+    }
+
+    /// Tells the publisher side that a sample was taken (flow control for `replay --rate 0`).
+    pub fn ack(&self) {
+        if let Err(e) = self.consumed.notify() {
+            tracing::debug!("ack on `{}` failed: {e:?}", self.name);
+        }
+    }
+}

@@ -1,0 +1,281 @@
+//! The stage loop: wait on the WaitSet, take the input by its queue policy, call the stage's pure
+//! function on shared memory, stamp, publish.
+
+use crate::context::Context;
+use crate::join::SeqJoiner;
+use crate::ports::{Receiver, Sample, Sender};
+use crate::Ipc;
+use anyhow::Result;
+use iceoryx2::prelude::*;
+use shared_types::clock::monotonic_ns;
+use shared_types::topic::Meta as _;
+use shared_types::{Component, Header, Topic};
+
+/// A received message as a stage sees it.
+pub struct Msg<'a, T: Topic> {
+    pub meta: &'a T::Meta,
+    pub data: &'a [T::Elem],
+}
+
+/// The message a stage writes: meta block (header pre-filled from the input) and the loaned slice.
+pub struct MsgMut<'a, T: Topic> {
+    pub meta: &'a mut T::Meta,
+    pub data: &'a mut [T::Elem],
+}
+
+/// What can go wrong in a stage call.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    /// This input cannot be processed (NaN, wrong size, ...): log it, publish nothing, go on.
+    #[error("input rejected: {0}")]
+    Rejected(String),
+    /// The stage cannot continue.
+    #[error(transparent)]
+    Fatal(#[from] anyhow::Error),
+}
+
+/// A one-input stage: a pure function of its input message and its own state.
+pub trait Stage {
+    type In: Topic;
+    type Out: Topic;
+    /// Elements of the output for this input (the loan size).
+    fn output_len(&self, input: &Msg<'_, Self::In>) -> Result<usize, StageError>;
+    /// Computes the output in place.
+    fn process(&mut self, input: &Msg<'_, Self::In>, out: &mut MsgMut<'_, Self::Out>) -> Result<(), StageError>;
+}
+
+/// A stage that needs two inputs of the same sequence number.
+pub trait JoinStage {
+    type A: Topic;
+    type B: Topic;
+    type Out: Topic;
+    fn output_len(&self, a: &Msg<'_, Self::A>, b: &Msg<'_, Self::B>) -> Result<usize, StageError>;
+    fn process(
+        &mut self,
+        a: &Msg<'_, Self::A>,
+        b: &Msg<'_, Self::B>,
+        out: &mut MsgMut<'_, Self::Out>,
+    ) -> Result<(), StageError>;
+}
+
+/// Stamps the configured components the stage left unstamped with the whole call's span.
+fn stamp(header: &mut Header, components: &[Component], start: u64, end: u64) {
+    for &c in components {
+        if !header.stamp(c).is_set() {
+            header.set_stamp(c, start, end);
+        }
+    }
+}
+
+/// Keeps the stamps of `other` that `header` lacks (the second input of a join).
+fn merge_stamps(header: &mut Header, other: &Header) {
+    for c in Component::ALL {
+        let s = other.stamp(c);
+        if s.is_set() {
+            header.set_stamp(c, s.start_ns, s.end_ns);
+        }
+    }
+}
+
+/// Counters a stage loop keeps, logged at exit.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct LoopStats {
+    pub processed: u64,
+    pub rejected: u64,
+}
+
+fn call_one<S: Stage>(
+    stage: &mut S,
+    sample: &Sample<S::In>,
+    out: &Sender<S::Out>,
+    components: &[Component],
+    stats: &mut LoopStats,
+) -> Result<()> {
+    let start = monotonic_ns();
+    let input = Msg::<S::In> { meta: sample.user_header(), data: sample.payload() };
+    let len = match stage.output_len(&input) {
+        Ok(n) => n,
+        Err(StageError::Rejected(why)) => {
+            stats.rejected += 1;
+            tracing::warn!(seq = input.meta.header().seq, "rejected: {why}");
+            return Ok(());
+        }
+        Err(StageError::Fatal(e)) => return Err(e),
+    };
+    let result = out.publish(len, |meta, data| {
+        *meta.header_mut() = *input.meta.header();
+        let r = stage.process(&input, &mut MsgMut { meta: &mut *meta, data });
+        stamp(meta.header_mut(), components, start, monotonic_ns());
+        r
+    })?;
+    match result {
+        Ok(()) => stats.processed += 1,
+        Err(StageError::Rejected(why)) => {
+            stats.rejected += 1;
+            tracing::warn!(seq = input.meta.header().seq, "rejected: {why}");
+        }
+        Err(StageError::Fatal(e)) => return Err(e),
+    }
+    Ok(())
+}
+
+/// Runs a one-input stage until SIGINT/SIGTERM: input `inputs[0]`, output `outputs[0]`.
+pub fn run_stage<S: Stage>(ctx: &Context, mut stage: S) -> Result<LoopStats> {
+    let rx: Receiver<S::In> = ctx.receiver(ctx.input_name(0)?)?;
+    let tx: Sender<S::Out> = ctx.sender(ctx.output_name(0)?)?;
+    let components = ctx.components();
+    let waitset = WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| anyhow::anyhow!("cannot create WaitSet: {e:?}"))?;
+    let guard = waitset
+        .attach_notification(rx.listener())
+        .map_err(|e| anyhow::anyhow!("cannot attach to WaitSet: {e:?}"))?;
+    ctx.notify_ready()?;
+
+    let mut stats = LoopStats::default();
+    let mut failure: Option<anyhow::Error> = None;
+    let on_event = |id: WaitSetAttachmentId<Ipc>| {
+        if !id.has_event_from(&guard) {
+            return CallbackProgression::Continue;
+        }
+        rx.clear_events();
+        loop {
+            let sample = match rx.next() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(e) => {
+                    failure = Some(e);
+                    return CallbackProgression::Stop;
+                }
+            };
+            let r = call_one(&mut stage, &sample, &tx, &components, &mut stats);
+            drop(sample);
+            rx.ack();
+            if let Err(e) = r {
+                failure = Some(e);
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    };
+    let outcome = waitset.wait_and_process(on_event);
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let outcome = outcome.map_err(|e| anyhow::anyhow!("WaitSet failed: {e:?}"))?;
+    tracing::info!(?outcome, processed = stats.processed, rejected = stats.rejected, "stage loop ended");
+    Ok(stats)
+}
+
+/// Runs a two-input stage until SIGINT/SIGTERM: inputs `inputs[0]` and `inputs[1]` joined by
+/// sequence number (holding up to the services' `max_borrowed - 1` unmatched samples each).
+pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopStats> {
+    let rx_a: Receiver<S::A> = ctx.receiver(ctx.input_name(0)?)?;
+    let rx_b: Receiver<S::B> = ctx.receiver(ctx.input_name(1)?)?;
+    let tx: Sender<S::Out> = ctx.sender(ctx.output_name(0)?)?;
+    let window = {
+        let a = ctx.config.services[rx_a.service()].max_borrowed;
+        let b = ctx.config.services[rx_b.service()].max_borrowed;
+        a.min(b).saturating_sub(1).max(1)
+    };
+    let components = ctx.components();
+    let waitset = WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| anyhow::anyhow!("cannot create WaitSet: {e:?}"))?;
+    let guard_a = waitset
+        .attach_notification(rx_a.listener())
+        .map_err(|e| anyhow::anyhow!("cannot attach to WaitSet: {e:?}"))?;
+    let guard_b = waitset
+        .attach_notification(rx_b.listener())
+        .map_err(|e| anyhow::anyhow!("cannot attach to WaitSet: {e:?}"))?;
+    ctx.notify_ready()?;
+
+    let mut joiner: SeqJoiner<Sample<S::A>, Sample<S::B>> = SeqJoiner::new(window);
+    let mut stats = LoopStats::default();
+    let mut failure: Option<anyhow::Error> = None;
+    let mut handle = |pair: Option<(u64, Sample<S::A>, Sample<S::B>)>, stats: &mut LoopStats| -> Result<()> {
+        let Some((_, a, b)) = pair else { return Ok(()) };
+        let start = monotonic_ns();
+        let ma = Msg::<S::A> { meta: a.user_header(), data: a.payload() };
+        let mb = Msg::<S::B> { meta: b.user_header(), data: b.payload() };
+        let len = match stage.output_len(&ma, &mb) {
+            Ok(n) => n,
+            Err(StageError::Rejected(why)) => {
+                stats.rejected += 1;
+                tracing::warn!(seq = ma.meta.header().seq, "rejected: {why}");
+                return Ok(());
+            }
+            Err(StageError::Fatal(e)) => return Err(e),
+        };
+        let r = tx.publish(len, |meta, data| {
+            let mut h = *ma.meta.header();
+            merge_stamps(&mut h, mb.meta.header());
+            *meta.header_mut() = h;
+            let r = stage.process(&ma, &mb, &mut MsgMut { meta: &mut *meta, data });
+            stamp(meta.header_mut(), &components, start, monotonic_ns());
+            r
+        })?;
+        match r {
+            Ok(()) => stats.processed += 1,
+            Err(StageError::Rejected(why)) => {
+                stats.rejected += 1;
+                tracing::warn!(seq = ma.meta.header().seq, "rejected: {why}");
+            }
+            Err(StageError::Fatal(e)) => return Err(e),
+        }
+        Ok(())
+    };
+    let on_event = |id: WaitSetAttachmentId<Ipc>| {
+        let mut step = || -> Result<()> {
+            if id.has_event_from(&guard_a) {
+                rx_a.clear_events();
+                while let Some(s) = rx_a.next()? {
+                    let seq = s.user_header().header().seq;
+                    rx_a.ack();
+                    handle(joiner.push_a(seq, s), &mut stats)?;
+                }
+            }
+            if id.has_event_from(&guard_b) {
+                rx_b.clear_events();
+                while let Some(s) = rx_b.next()? {
+                    let seq = s.user_header().header().seq;
+                    rx_b.ack();
+                    handle(joiner.push_b(seq, s), &mut stats)?;
+                }
+            }
+            Ok(())
+        };
+        match step() {
+            Ok(()) => CallbackProgression::Continue,
+            Err(e) => {
+                failure = Some(e);
+                CallbackProgression::Stop
+            }
+        }
+    };
+    let outcome = waitset.wait_and_process(on_event);
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let outcome = outcome.map_err(|e| anyhow::anyhow!("WaitSet failed: {e:?}"))?;
+    tracing::info!(?outcome, processed = stats.processed, rejected = stats.rejected, "join stage loop ended");
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stamping_keeps_what_the_stage_set() {
+        let mut h = Header::new(1, 10);
+        h.set_stamp(Component::Denoising, 20, 30);
+        stamp(&mut h, &[Component::Denoising, Component::PixelSelection], 15, 50);
+        assert_eq!(h.stamp(Component::Denoising).end_ns, 30);
+        assert_eq!(h.stamp(Component::PixelSelection).start_ns, 15);
+        let mut other = Header::new(1, 10);
+        other.set_stamp(Component::Acquisition, 11, 14);
+        merge_stamps(&mut h, &other);
+        assert_eq!(h.stamp(Component::Acquisition).end_ns, 14);
+    }
+}
