@@ -1,0 +1,63 @@
+//! JSON views of the small messages, for recordings and `--json` output.
+
+use serde_json::{json, Value};
+use shared_types::*;
+
+pub fn header(h: &Header) -> Value {
+    let stamps: serde_json::Map<String, Value> = Component::ALL
+        .iter()
+        .filter(|c| h.stamp(**c).is_set())
+        .map(|c| {
+            let s = h.stamp(*c);
+            (c.name().to_string(), json!({"start_ns": s.start_ns, "end_ns": s.end_ns}))
+        })
+        .collect();
+    json!({"seq": h.seq, "capture_ns": h.capture_ns, "recorded_ns": h.recorded_unix_ns, "publish_ns": h.publish_ns, "stamps": stamps})
+}
+
+fn pose(p: &Pose) -> Value {
+    json!({"rotation": p.rotation, "translation": p.translation})
+}
+
+fn hand(g: &HandGrasp) -> Value {
+    json!({"pose": pose(&g.pose), "probability": g.probability, "pixel": g.pixel})
+}
+
+pub fn grasps(m: &GraspHypothesisMeta, pairs: &[GraspPair]) -> Value {
+    json!({
+        "header": header(&m.header),
+        "object_class": m.object_class,
+        "direction": m.direction,
+        "pairs": pairs.iter().map(|p| json!({"right": hand(&p.right), "left": hand(&p.left), "score": p.score})).collect::<Vec<_>>(),
+    })
+}
+
+pub fn plan(m: &HandoverPlanMeta, bodies: &[HandoverPlanBody]) -> Value {
+    json!({
+        "header": header(&m.header),
+        "status": m.status,
+        "direction": m.direction,
+        "evaluations": m.evaluations,
+        "plans": bodies.iter().map(|b| json!({
+            "q_right_initial": b.q_right_initial, "q_right_optimal": b.q_right_optimal,
+            "q_left_start": b.q_left_start, "q_left_optimal": b.q_left_optimal,
+            "giver_hand_pose": pose(&b.giver_hand_pose), "cost": b.cost, "move_time_s": b.move_time_s,
+        })).collect::<Vec<_>>(),
+    })
+}
+
+pub fn command(m: &ArmCommandMeta, wps: &[JointWaypoint]) -> Value {
+    json!({
+        "header": header(&m.header),
+        "arm": m.arm,
+        "step": m.step,
+        "waypoints": wps.iter().map(|w| json!({"time_s": w.time_s, "q": w.q, "qd": w.qd, "hand_close": w.hand_close})).collect::<Vec<_>>(),
+    })
+}
+
+pub fn joint_state(m: &JointStateMeta, arms: &[ArmJointState]) -> Value {
+    json!({
+        "header": header(&m.header),
+        "arms": arms.iter().map(|a| json!({"arm": a.arm, "q": a.q, "qd": a.qd, "effort": a.effort, "hand": a.hand})).collect::<Vec<_>>(),
+    })
+}
