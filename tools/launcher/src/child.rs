@@ -1,8 +1,9 @@
 //! One supervised child: spawning with a readiness pipe, and its exit status.
 
 use nix::fcntl::{fcntl, FcntlArg, FdFlag};
-use nix::sys::signal::{kill, Signal};
-use nix::unistd::Pid;
+pub use nix::sys::signal::Signal;
+pub use nix::unistd::Pid;
+use nix::sys::signal::kill;
 use runtime::readiness::{NOTIFY_FD_ENV, READY_LINE};
 use std::io::Read;
 use std::os::fd::{AsRawFd, OwnedFd};
@@ -104,5 +105,14 @@ impl Child {
 
     pub fn signal(&self, sig: Signal) {
         let _ = kill(self.pid, sig);
+    }
+}
+
+/// Blocks until `pid` exits; returns how.
+pub fn wait(pid: Pid) -> Option<Exit> {
+    match nix::sys::wait::waitpid(pid, None) {
+        Ok(nix::sys::wait::WaitStatus::Exited(_, c)) => Some(Exit::Code(c)),
+        Ok(nix::sys::wait::WaitStatus::Signaled(_, s, _)) => Some(Exit::Signal(s as i32)),
+        _ => None,
     }
 }

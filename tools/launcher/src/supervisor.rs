@@ -378,6 +378,10 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
         None => {
             let running = sup.procs.iter().filter(|p| p.child.is_some()).count();
             println!("  {running} of {} process(es) ready in {:.2} s; Ctrl-C stops them all", sup.procs.len(), t0.elapsed().as_secs_f64());
+            // A launcher started by another launcher (or by `regrasp demo`) reports ready too.
+            if let Err(e) = runtime::readiness::notify_ready() {
+                tracing::warn!("could not report readiness: {e}");
+            }
             sup.supervise()
         }
     };

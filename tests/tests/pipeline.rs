@@ -1,0 +1,285 @@
+//! The product's processes over shared memory: `regrasp launch` starts a passthrough chain and
+//! `regrasp replay`; every frame must arrive in order, intact, with its stamps; a stage killed
+//! with SIGKILL under `restart = "on-failure"` comes back and the chain resumes.
+
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use recording::sample::{self, SampleSpec};
+use recording::StereoPair;
+use regrasp_tests::{regrasp_bin, shm_files, unique_prefix};
+use runtime::config::PipelineConfig;
+use runtime::{Ipc, Receiver};
+use shared_types::topic::Meta as _;
+use shared_types::{Component, ServiceNames, StereoFrame};
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// The tests share /dev/shm bookkeeping: run them one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+const W: u32 = 160;
+const H: u32 = 120;
+
+fn write_recording(dir: &Path, frames: u32) -> (PathBuf, Vec<u64>) {
+    let spec = SampleSpec { width: W, height: H, frames, fps: 30.0 };
+    let path = dir.join("rec.mcap");
+    sample::write(&path, &spec, |_| {}).unwrap();
+    let mut p = StereoPair::default();
+    let sums = (0..frames)
+        .map(|i| {
+            sample::render(&spec, i, &mut p);
+            p.checksum()
+        })
+        .collect();
+    (path, sums)
+}
+
+fn write_config(dir: &Path, queue: &str, pass1_restart: &str, replay_args: &[&str]) -> PathBuf {
+    let (queue, depth) = if queue == "fifo" { ("fifo", 64) } else { ("latest", 1) };
+    let args: Vec<String> = replay_args.iter().map(|a| format!("{a:?}")).collect();
+    let text = format!(
+        r#"
+[pipeline]
+prefix = "unused"
+ready_timeout_s = 30.0
+[frame]
+width = {W}
+height = {H}
+[services.frames]
+type = "StereoFrame"
+queue = "{queue}"
+depth = {depth}
+[services.a]
+type = "StereoFrame"
+queue = "{queue}"
+depth = {depth}
+[services.b]
+type = "StereoFrame"
+queue = "{queue}"
+depth = {depth}
+[[process]]
+name = "pass1"
+command = "regrasp-passthrough"
+inputs = ["frames"]
+outputs = ["a"]
+components = ["denoising"]
+restart = "{pass1_restart}"
+backoff_ms = 50
+[[process]]
+name = "pass2"
+command = "regrasp-passthrough"
+inputs = ["a"]
+outputs = ["b"]
+components = ["pixel_selection"]
+[[process]]
+name = "replay"
+command = "regrasp"
+args = [{}]
+outputs = ["frames"]
+"#,
+        args.join(", ")
+    );
+    let path = dir.join("pipeline.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `regrasp launch` with its stdout lines on a channel; stopped (SIGTERM) when dropped.
+struct Launch {
+    child: Child,
+    lines: mpsc::Receiver<String>,
+    seen: Vec<String>,
+}
+
+impl Launch {
+    fn start(config: &Path, prefix: &str) -> Launch {
+        // The launcher finds `regrasp-passthrough` beside `regrasp`: both live in target/<profile>.
+        assert!(Path::new(env!("CARGO_BIN_EXE_regrasp-passthrough")).is_file());
+        let mut child = Command::new(regrasp_bin())
+            .args(["launch", &config.display().to_string(), "--prefix", prefix])
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let out = child.stdout.take().unwrap();
+        let (tx, lines) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+                println!("launch> {line}");
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        Launch { child, lines, seen: Vec::new() }
+    }
+
+    /// Waits for a stdout line containing all of `parts`.
+    fn wait_line(&mut self, parts: &[&str], timeout: Duration) -> String {
+        let end = Instant::now() + timeout;
+        if let Some(l) = self.seen.iter().find(|l| parts.iter().all(|p| l.contains(p))) {
+            return l.clone();
+        }
+        while Instant::now() < end {
+            if let Ok(l) = self.lines.recv_timeout(Duration::from_millis(200)) {
+                self.seen.push(l.clone());
+                if parts.iter().all(|p| l.contains(p)) {
+                    return l;
+                }
+            }
+        }
+        panic!("no launcher line with {parts:?} within {timeout:?}; saw:\n{}", self.seen.join("\n"));
+    }
+
+    fn pid_of(&mut self, name: &str) -> i32 {
+        let line = self.wait_line(&["[ready]", name], Duration::from_secs(60));
+        let after = line.split("pid").nth(1).unwrap();
+        after.split_whitespace().next().unwrap().parse().unwrap()
+    }
+
+    fn stop(mut self) -> std::process::ExitStatus {
+        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
+        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+        let end = Instant::now() + Duration::from_secs(30);
+        loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                return s;
+            }
+            assert!(Instant::now() < end, "the launcher did not stop within 30 s of SIGTERM");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for Launch {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(self.child.id() as i32), nix::sys::signal::Signal::SIGTERM);
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// What the test sees of one frame at the end of the chain.
+struct Seen {
+    seq: u64,
+    checksum: u64,
+    source_index: u32,
+    acquisition: shared_types::Stamp,
+    denoising: shared_types::Stamp,
+    pixel_selection: shared_types::Stamp,
+}
+
+/// Subscribes to service `b` at the end of the chain.
+struct Tail {
+    _node: Node<Ipc>,
+    rx: Receiver<StereoFrame>,
+    ws: WaitSet<Ipc>,
+}
+
+impl Tail {
+    fn open(config: &Path, prefix: &str) -> Tail {
+        let cfg = PipelineConfig::load(config).unwrap();
+        let names = ServiceNames::new(prefix).unwrap();
+        let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().unwrap();
+        let rx = Receiver::open(&node, &cfg, &names, "b").unwrap();
+        let ws = WaitSetBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().unwrap();
+        Tail { _node: node, rx, ws }
+    }
+
+    /// Collects frames until `until` says stop or the timeout passes.
+    fn collect(&self, timeout: Duration, mut until: impl FnMut(&[Seen]) -> bool) -> Vec<Seen> {
+        let guard = self.ws.attach_notification(self.rx.listener()).unwrap();
+        let end = Instant::now() + timeout;
+        let mut seen = Vec::new();
+        while Instant::now() < end && !until(&seen) {
+            let r = self.ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::from_millis(200)).unwrap();
+            assert!(!matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt));
+            self.rx.clear_events();
+            while let Some(s) = self.rx.receive().unwrap() {
+                let m = s.user_header();
+                let h = m.header();
+                seen.push(Seen {
+                    seq: h.seq,
+                    checksum: recording::pair::checksum(&[s.payload()]),
+                    source_index: m.source_index,
+                    acquisition: h.stamp(Component::Acquisition),
+                    denoising: h.stamp(Component::Denoising),
+                    pixel_selection: h.stamp(Component::PixelSelection),
+                });
+            }
+        }
+        drop(guard);
+        seen
+    }
+}
+
+#[test]
+fn every_replayed_frame_arrives_in_order_intact_and_stamped() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let shm_before = shm_files();
+    let dir = tempfile::tempdir().unwrap();
+    let frames = 25;
+    let (rec, sums) = write_recording(dir.path(), frames);
+    let config = write_config(dir.path(), "fifo", "never", &["replay", &rec.display().to_string(), "--rate", "0"]);
+    let prefix = unique_prefix("chain");
+    let tail = Tail::open(&config, &prefix);
+    let mut launch = Launch::start(&config, &prefix);
+    launch.wait_line(&["process(es) ready"], Duration::from_secs(90));
+    let seen = tail.collect(Duration::from_secs(90), |s| s.len() >= frames as usize);
+    launch.wait_line(&["[exited]", "replay", "exit code 0"], Duration::from_secs(30));
+    let status = launch.stop();
+    assert!(status.success(), "launcher exit: {status:?}");
+
+    assert_eq!(seen.len(), frames as usize, "every frame arrives exactly once");
+    for (i, f) in seen.iter().enumerate() {
+        assert_eq!(f.seq, i as u64 + 1, "in order");
+        assert_eq!(f.source_index, i as u32);
+        assert_eq!(f.checksum, sums[i], "frame {i} content intact");
+        // Stamps appended along the chain, in order: replay, pass1, pass2.
+        assert!(f.acquisition.is_set() && f.denoising.is_set() && f.pixel_selection.is_set(), "frame {i} stamps");
+        assert!(f.acquisition.start_ns <= f.acquisition.end_ns);
+        assert!(f.acquisition.end_ns <= f.denoising.start_ns, "frame {i}: pass1 starts after replay published");
+        assert!(f.denoising.end_ns <= f.pixel_selection.start_ns, "frame {i}: pass2 starts after pass1 published");
+    }
+    // Everything the pipeline created is gone (the test's own subscriber goes first).
+    drop(tail);
+    let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
+    assert!(leaked.is_empty(), "shared memory left behind: {leaked:?}");
+}
+
+#[test]
+fn a_stage_killed_with_sigkill_is_restarted_and_the_chain_resumes() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let shm_before = shm_files();
+    let dir = tempfile::tempdir().unwrap();
+    let (rec, _) = write_recording(dir.path(), 10);
+    let config = write_config(dir.path(), "latest", "on-failure", &["replay", &rec.display().to_string(), "--rate", "1", "--loop"]);
+    let prefix = unique_prefix("restart");
+    let tail = Tail::open(&config, &prefix);
+    let mut launch = Launch::start(&config, &prefix);
+    let pid = launch.pid_of("pass1");
+    launch.wait_line(&["process(es) ready"], Duration::from_secs(90));
+    let before = tail.collect(Duration::from_secs(60), |s| s.len() >= 5);
+    assert!(before.len() >= 5, "frames flow before the kill ({} seen)", before.len());
+    let last_before = before.last().unwrap().seq;
+
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), nix::sys::signal::Signal::SIGKILL).unwrap();
+    launch.wait_line(&["[exited]", "pass1", "signal 9", "restarting"], Duration::from_secs(30));
+    let restarted = launch.wait_line(&["[ready]", "pass1", "restart 1"], Duration::from_secs(60));
+    assert!(!restarted.contains(&format!("pid {pid} ")), "a new process: {restarted}");
+
+    let after = tail.collect(Duration::from_secs(60), |s| s.iter().filter(|f| f.seq > last_before + 2).count() >= 5);
+    let resumed: Vec<u64> = after.iter().map(|f| f.seq).filter(|&s| s > last_before + 2).collect();
+    assert!(resumed.len() >= 5, "the chain resumes after the restart: {resumed:?}");
+    assert!(resumed.windows(2).all(|w| w[0] < w[1]), "still in order: {resumed:?}");
+
+    let status = launch.stop();
+    assert!(status.success(), "launcher exit: {status:?}");
+    drop(tail);
+    let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
+    assert!(leaked.is_empty(), "shared memory left behind (including the killed stage's): {leaked:?}");
+}

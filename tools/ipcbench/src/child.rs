@@ -1,0 +1,71 @@
+//! The subscriber process of a hop: bare iceoryx2, or a real `run_stage` loop whose stage
+//! records the latency at the moment it is called.
+
+use crate::raw::RawSubscriber;
+use anyhow::Result;
+use iceoryx2::prelude::*;
+use runtime::{Ipc, Msg, MsgMut, ProcessArgs, Stage, StageError};
+use shared_types::clock::monotonic_ns;
+use shared_types::topic::Meta as _;
+use shared_types::StereoFrame;
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct ChildArgs {
+    /// `raw` or `runtime`.
+    #[arg(long)]
+    pub path: String,
+    #[arg(long)]
+    pub samples: usize,
+    /// Where to write the latencies (JSON array of ns).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub process: ProcessArgs,
+}
+
+/// The stage of the runtime path: notes `now - publish time` of each frame.
+struct Probe {
+    latencies: Vec<u64>,
+    out: PathBuf,
+}
+
+impl Stage for Probe {
+    type In = StereoFrame;
+    type Out = StereoFrame;
+    fn output_len(&self, _input: &Msg<'_, StereoFrame>) -> Result<usize, StageError> {
+        Ok(1)
+    }
+    fn process(&mut self, input: &Msg<'_, StereoFrame>, out: &mut MsgMut<'_, StereoFrame>) -> Result<(), StageError> {
+        // Measured here: after the wake-up, the receive and the output loan of the runtime.
+        self.latencies.push(monotonic_ns().saturating_sub(input.meta.header().publish_ns));
+        out.data[0] = input.data[0];
+        Ok(())
+    }
+}
+
+impl Drop for Probe {
+    fn drop(&mut self) {
+        let _ = std::fs::write(&self.out, serde_json::to_vec(&self.latencies).unwrap_or_default());
+    }
+}
+
+pub fn main(a: &ChildArgs) -> Result<()> {
+    match a.path.as_str() {
+        "raw" => {
+            let node = NodeBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
+            let prefix = a.process.prefix.clone().unwrap_or_else(|| "ipcbench".into());
+            let sub = RawSubscriber::new(&node, &prefix)?;
+            let v = sub.collect(a.samples)?;
+            std::fs::write(&a.out, serde_json::to_vec(&v)?)?;
+            Ok(())
+        }
+        "runtime" => {
+            let ctx = runtime::Context::new(&a.process)?;
+            // Ends at SIGTERM from the parent; the probe writes its file when dropped.
+            runtime::run_stage(&ctx, Probe { latencies: Vec::with_capacity(a.samples), out: a.out.clone() })?;
+            Ok(())
+        }
+        other => anyhow::bail!("--path must be raw or runtime, got `{other}`"),
+    }
+}

@@ -1,0 +1,12 @@
+//! One IPC hop, publisher process -> subscriber process woken by a WaitSet, measured two ways in
+//! the same run: through the stage runtime (`Sender::publish` -> `run_stage` -> the stage
+//! function) and bare iceoryx2 (publisher, event, WaitSet, nothing else). Both sides read the
+//! same CLOCK_MONOTONIC, so the one-way latency is `receive time - send time`.
+
+pub mod child;
+pub mod hop;
+pub mod raw;
+pub mod report;
+
+pub use hop::{run, Case, ChildCommand, HopOptions, Path};
+pub use report::{HopReport, SizeReport};

@@ -1,0 +1,102 @@
+//! The baseline: bare iceoryx2 publish-subscribe of a byte slice with a tiny user header, plus
+//! an event service to wake the subscriber's WaitSet. Same service settings as the runtime's.
+
+use anyhow::Result;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use runtime::Ipc;
+use shared_types::clock::monotonic_ns;
+
+#[repr(C)]
+#[derive(Debug, Default, Clone, Copy, ZeroCopySend)]
+#[type_name("regrasp::ipcbench::RawHeader")]
+pub struct RawHeader {
+    pub seq: u64,
+    pub send_ns: u64,
+}
+
+fn name(s: &str) -> Result<ServiceName> {
+    ServiceName::new(s).map_err(|e| anyhow::anyhow!("{s}: {e:?}"))
+}
+
+fn data_service(node: &Node<Ipc>, prefix: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], RawHeader>> {
+    node.service_builder(&name(&format!("{prefix}/raw"))?)
+        .publish_subscribe::<[u8]>()
+        .user_header::<RawHeader>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(1)
+        .history_size(0)
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("raw service: {e:?}"))
+}
+
+fn event_service(node: &Node<Ipc>, prefix: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
+    node.service_builder(&name(&format!("{prefix}/raw/sent"))?).event().open_or_create().map_err(|e| anyhow::anyhow!("raw event: {e:?}"))
+}
+
+pub struct RawPublisher {
+    publisher: Publisher<Ipc, [u8], RawHeader>,
+    notifier: Notifier<Ipc>,
+    bytes: usize,
+}
+
+impl RawPublisher {
+    pub fn new(node: &Node<Ipc>, prefix: &str, bytes: usize) -> Result<Self> {
+        let publisher = data_service(node, prefix)?
+            .publisher_builder()
+            .initial_max_slice_len(bytes)
+            .create()
+            .map_err(|e| anyhow::anyhow!("raw publisher: {e:?}"))?;
+        let notifier = event_service(node, prefix)?.notifier_builder().create().map_err(|e| anyhow::anyhow!("raw notifier: {e:?}"))?;
+        Ok(RawPublisher { publisher, notifier, bytes })
+    }
+
+    pub fn send(&self, seq: u64) -> Result<()> {
+        let sample = self.publisher.loan_slice_uninit(self.bytes).map_err(|e| anyhow::anyhow!("loan: {e:?}"))?;
+        // SAFETY: u8 has no invalid bit patterns.
+        let mut sample = unsafe { sample.assume_init() };
+        let p = sample.payload_mut();
+        p[0] = seq as u8;
+        let last = p.len() - 1;
+        p[last] = seq as u8;
+        *sample.user_header_mut() = RawHeader { seq, send_ns: monotonic_ns() };
+        sample.send().map_err(|e| anyhow::anyhow!("send: {e:?}"))?;
+        self.notifier.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+        Ok(())
+    }
+}
+
+pub struct RawSubscriber {
+    subscriber: Subscriber<Ipc, [u8], RawHeader>,
+    listener: Listener<Ipc>,
+}
+
+impl RawSubscriber {
+    pub fn new(node: &Node<Ipc>, prefix: &str) -> Result<Self> {
+        let subscriber = data_service(node, prefix)?.subscriber_builder().buffer_size(1).create().map_err(|e| anyhow::anyhow!("raw subscriber: {e:?}"))?;
+        let listener = event_service(node, prefix)?.listener_builder().create().map_err(|e| anyhow::anyhow!("raw listener: {e:?}"))?;
+        Ok(RawSubscriber { subscriber, listener })
+    }
+
+    /// Collects one latency per received sample until `samples` or a termination signal.
+    pub fn collect(&self, samples: usize) -> Result<Vec<u64>> {
+        let ws = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
+        let guard = ws.attach_notification(&self.listener).map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
+        let mut out = Vec::with_capacity(samples);
+        runtime::readiness::notify_ready()?;
+        ws.wait_and_process(|id| {
+            if id.has_event_from(&guard) {
+                let _ = self.listener.try_wait(|_| {});
+                while let Ok(Some(s)) = self.subscriber.receive() {
+                    out.push(monotonic_ns().saturating_sub(s.user_header().send_ns));
+                }
+            }
+            if out.len() >= samples { CallbackProgression::Stop } else { CallbackProgression::Continue }
+        })
+        .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
+        Ok(out)
+    }
+}

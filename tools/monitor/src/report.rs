@@ -1,0 +1,240 @@
+//! What the monitor tracks and how it reports it: pure bookkeeping over headers.
+
+use crate::stats::{Summary, Window};
+use runtime::config::PipelineConfig;
+use shared_types::{Component, Header};
+use std::collections::{BTreeMap, HashMap};
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ServiceRow {
+    pub service: String,
+    pub message: String,
+    /// Capture to arrival here.
+    pub latency: Summary,
+    /// Publish to arrival (the IPC hop).
+    pub hop: Summary,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct BudgetRow {
+    pub name: String,
+    pub time: Summary,
+    pub target_ms: f64,
+    pub paper_ms: f64,
+    /// p99 above the target.
+    pub over_budget: bool,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct MonitorReport {
+    pub window_s: f64,
+    pub services: Vec<ServiceRow>,
+    /// One row per process that computes paper components.
+    pub stages: Vec<BudgetRow>,
+    pub components: Vec<BudgetRow>,
+    /// Capture to the last stamped end, per frame.
+    pub total: BudgetRow,
+}
+
+/// Accumulates headers as they arrive.
+pub struct Tracker {
+    span_ns: u64,
+    services: BTreeMap<String, (String, Window, Window)>,
+    components: HashMap<Component, (Window, u64)>,
+    total: (Window, u64),
+    /// (process name, its components, budget target and paper sums).
+    stages: Vec<(String, Vec<Component>, Window, u64)>,
+}
+
+impl Tracker {
+    pub fn new(cfg: &PipelineConfig, services: &[String], window_s: f64) -> Tracker {
+        let span_ns = (window_s * 1e9) as u64;
+        let services = services
+            .iter()
+            .map(|s| (s.clone(), (cfg.services[s].kind.type_name().to_string(), Window::new(span_ns), Window::new(span_ns))))
+            .collect();
+        let stages = cfg
+            .processes
+            .iter()
+            .filter(|p| !p.components.is_empty())
+            .map(|p| (p.name.clone(), p.components.iter().filter_map(|c| Component::from_name(c)).collect(), Window::new(span_ns), 0))
+            .collect();
+        Tracker {
+            span_ns,
+            services,
+            components: Component::ALL.iter().map(|c| (*c, (Window::new(span_ns), 0))).collect(),
+            total: (Window::new(span_ns), 0),
+            stages,
+        }
+    }
+
+    /// Records a header seen on `service` at `now_ns`.
+    pub fn observe(&mut self, service: &str, h: &Header, now_ns: u64) {
+        if let Some((_, lat, hop)) = self.services.get_mut(service) {
+            lat.push(now_ns, now_ns.saturating_sub(h.capture_ns));
+            hop.push(now_ns, now_ns.saturating_sub(h.publish_ns));
+        }
+        // Each frame's component time is counted once, however many services carry it.
+        for c in Component::ALL {
+            let s = h.stamp(c);
+            let (w, last_seq) = self.components.get_mut(&c).expect("all components are tracked");
+            if s.is_set() && h.seq > *last_seq {
+                w.push(now_ns, s.duration_ns());
+                *last_seq = h.seq;
+            }
+        }
+        for (_, comps, w, last_seq) in self.stages.iter_mut() {
+            if h.seq > *last_seq && comps.iter().all(|c| h.stamp(*c).is_set()) {
+                // A stage's time: from its first component's start to its last's end.
+                let start = comps.iter().map(|c| h.stamp(*c).start_ns).min().unwrap_or(0);
+                let end = comps.iter().map(|c| h.stamp(*c).end_ns).max().unwrap_or(0);
+                w.push(now_ns, end.saturating_sub(start));
+                *last_seq = h.seq;
+            }
+        }
+        let latency = h.latency_ns();
+        if latency > 0 && h.seq > self.total.1 {
+            self.total.0.push(now_ns, latency);
+            self.total.1 = h.seq;
+        } else if latency > 0 && h.seq == self.total.1 {
+            // A later stage of the same frame: keep the longest (the most complete) latency.
+            if let Some(last) = self.total.0.items_mut_last() {
+                *last = (*last).max(latency);
+            }
+        }
+    }
+
+    pub fn prune(&mut self, now_ns: u64) {
+        for (_, a, b) in self.services.values_mut() {
+            a.prune(now_ns);
+            b.prune(now_ns);
+        }
+        for (w, _) in self.components.values_mut() {
+            w.prune(now_ns);
+        }
+        for (_, _, w, _) in self.stages.iter_mut() {
+            w.prune(now_ns);
+        }
+        self.total.0.prune(now_ns);
+    }
+
+    pub fn report(&self, cfg: &PipelineConfig) -> MonitorReport {
+        let budget = |name: &str| cfg.budget.get(name).copied().map(|b| (b.target_ms, b.paper_ms)).unwrap_or((f64::INFINITY, f64::INFINITY));
+        let row = |name: &str, w: &Window, (target_ms, paper_ms): (f64, f64)| {
+            let time = w.summary();
+            BudgetRow { name: name.to_string(), time, target_ms, paper_ms, over_budget: time.count > 0 && time.p99_ms > target_ms }
+        };
+        MonitorReport {
+            window_s: self.span_ns as f64 / 1e9,
+            services: self
+                .services
+                .iter()
+                .map(|(s, (m, lat, hop))| ServiceRow { service: s.clone(), message: m.clone(), latency: lat.summary(), hop: hop.summary() })
+                .collect(),
+            stages: self
+                .stages
+                .iter()
+                .map(|(name, comps, w, _)| {
+                    let (t, p) = comps.iter().map(|c| budget(c.name())).fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+                    row(name, w, (t, p))
+                })
+                .collect(),
+            components: Component::ALL.iter().map(|c| row(c.name(), &self.components[c].0, budget(c.name()))).collect(),
+            total: row("total", &self.total.0, budget("total")),
+        }
+    }
+}
+
+impl MonitorReport {
+    /// A fixed-width text table.
+    pub fn render(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(s, "window {:.0} s", self.window_s);
+        let _ = writeln!(s, "{:<18} {:<16} {:>8} {:>10} {:>10} {:>10} {:>10}", "service", "type", "rate Hz", "age p50", "age p99", "age max", "hop p50");
+        for r in &self.services {
+            let _ = writeln!(
+                s,
+                "{:<18} {:<16} {:>8.1} {:>8.2}ms {:>8.2}ms {:>8.2}ms {:>8.3}ms",
+                r.service, r.message, r.latency.rate_hz, r.latency.p50_ms, r.latency.p99_ms, r.latency.max_ms, r.hop.p50_ms
+            );
+        }
+        let table = |s: &mut String, title: &str, rows: &[BudgetRow]| {
+            let _ = writeln!(s, "\n{:<18} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}", title, "rate Hz", "p50", "p99", "max", "target", "paper");
+            for r in rows {
+                let flag = if r.over_budget { "  OVER BUDGET" } else { "" };
+                let t = &r.time;
+                if t.count == 0 {
+                    let _ = writeln!(s, "{:<18} {:>8} {:>10} {:>10} {:>10} {:>8.0}ms {:>8.0}ms", r.name, "-", "-", "-", "-", r.target_ms, r.paper_ms);
+                } else {
+                    let _ = writeln!(
+                        s,
+                        "{:<18} {:>8.1} {:>8.2}ms {:>8.2}ms {:>8.2}ms {:>8.0}ms {:>8.0}ms{flag}",
+                        r.name, t.rate_hz, t.p50_ms, t.p99_ms, t.max_ms, r.target_ms, r.paper_ms
+                    );
+                }
+            }
+        };
+        if !self.stages.is_empty() {
+            table(&mut s, "stage", &self.stages);
+        }
+        table(&mut s, "paper component", &self.components);
+        table(&mut s, "end to end", std::slice::from_ref(&self.total));
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn cfg() -> PipelineConfig {
+        PipelineConfig::parse(
+            r#"
+[pipeline]
+prefix = "t"
+[services.frames]
+type = "StereoFrame"
+[services.cloud]
+type = "PointCloud"
+[budget.acquisition]
+paper_ms = 40
+target_ms = 10
+[[process]]
+name = "stereo"
+command = "x"
+inputs = ["frames"]
+outputs = ["cloud"]
+components = ["acquisition"]
+"#,
+            Path::new("p.toml"),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn flags_over_budget_and_counts_each_frame_once() {
+        let c = cfg();
+        let mut t = Tracker::new(&c, &["frames".into(), "cloud".into()], 10.0);
+        for seq in 1..=20u64 {
+            let base = seq * 100_000_000;
+            let mut h = Header::new(seq, base);
+            // acquisition takes 25 ms: over the 10 ms target, under the paper's 40.
+            h.set_stamp(Component::Acquisition, base, base + 25_000_000);
+            h.publish_ns = base + 25_000_000;
+            t.observe("frames", &h, base + 26_000_000);
+            t.observe("cloud", &h, base + 27_000_000);
+        }
+        let r = t.report(&c);
+        let acq = &r.components[Component::Acquisition as usize];
+        assert_eq!(acq.time.count, 20, "one count per frame, not per service");
+        assert!((acq.time.p50_ms - 25.0).abs() < 1e-9);
+        assert!(acq.over_budget);
+        assert_eq!(r.stages[0].name, "stereo");
+        assert!(r.stages[0].over_budget);
+        assert!((r.services[0].latency.rate_hz - 10.0).abs() < 1e-6);
+        assert!(r.render().contains("OVER BUDGET"));
+        assert!(!r.components[Component::Optimization as usize].over_budget);
+    }
+}

@@ -1,0 +1,11 @@
+//! One module per verb: argument parsing and a call into the library that does the work.
+
+pub mod bench;
+pub mod common;
+pub mod demo;
+pub mod launch;
+pub mod monitor;
+pub mod record;
+pub mod replay;
+pub mod sample;
+pub mod step;

@@ -1,0 +1,57 @@
+//! `regrasp`: the one command users type. A thin dispatcher over the libraries.
+
+mod cmd;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "regrasp", version, about = "In-air bimanual regrasping: process set, replay, record, monitor, benchmarks", long_about = None)]
+#[command(after_help = "Logs: set RUST_LOG (e.g. RUST_LOG=debug). Config: config/pipeline.toml by default (REGRASP_CONFIG).")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Start the process set of a pipeline config, supervise it, stop it on Ctrl-C.
+    Launch(cmd::launch::Args),
+    /// Feed recorded stereo frames (MCAP, Middlebury or numbered-pair folder) into the pipeline.
+    Replay(cmd::replay::Args),
+    /// Record live topics to an MCAP file (opens in Foxglove).
+    Record(cmd::record::Args),
+    /// Live rate and latency per stage and paper component, against the budgets.
+    Monitor(cmd::monitor::Args),
+    /// Step a paused replay by one or more frames.
+    Step(cmd::step::Args),
+    /// Write the bundled sample recording (a procedural stereo scene).
+    Sample(cmd::sample::Args),
+    /// The main job on bundled data: sample recording, pipeline, replay and monitor.
+    Demo(cmd::demo::Args),
+    /// Benchmarks measured against a bare baseline in the same run.
+    #[command(subcommand)]
+    Bench(cmd::bench::Bench),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    runtime::logging::init("info");
+    let result = match cli.command {
+        Command::Launch(a) => cmd::launch::run(a),
+        Command::Replay(a) => cmd::replay::run(a),
+        Command::Record(a) => cmd::record::run(a),
+        Command::Monitor(a) => cmd::monitor::run(a),
+        Command::Step(a) => cmd::step::run(a),
+        Command::Sample(a) => cmd::sample::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
+        Command::Bench(b) => cmd::bench::run(b),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
