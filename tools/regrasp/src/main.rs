@@ -36,7 +36,9 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    runtime::logging::init("info");
+    // The benchmark's child process stays quiet so its logs do not mix into the report.
+    let quiet = matches!(cli.command, Command::Bench(cmd::bench::Bench::IpcChild(_)));
+    runtime::logging::init(if quiet { "warn" } else { "info" });
     let result = match cli.command {
         Command::Launch(a) => cmd::launch::run(a),
         Command::Replay(a) => cmd::replay::run(a),
