@@ -12,7 +12,7 @@ use std::path::PathBuf;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct ChildArgs {
-    /// `raw` or `runtime`.
+    /// `raw`, `raw-echo` or `runtime` (which also answers each frame on `sink`).
     #[arg(long)]
     pub path: String,
     #[arg(long)]
@@ -51,11 +51,12 @@ impl Drop for Probe {
 }
 
 pub fn main(a: &ChildArgs) -> Result<()> {
+    runtime::logging::init("warn");
     match a.path.as_str() {
         "raw" => {
             let node = NodeBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
             let prefix = a.process.prefix.clone().unwrap_or_else(|| "ipcbench".into());
-            let sub = RawSubscriber::new(&node, &prefix)?;
+            let sub = RawSubscriber::new(&node, &format!("{prefix}/raw"))?;
             let v = sub.collect(a.samples)?;
             std::fs::write(&a.out, serde_json::to_vec(&v)?)?;
             Ok(())
@@ -66,6 +67,13 @@ pub fn main(a: &ChildArgs) -> Result<()> {
             runtime::run_stage(&ctx, Probe { latencies: Vec::with_capacity(a.samples), out: a.out.clone() })?;
             Ok(())
         }
-        other => anyhow::bail!("--path must be raw or runtime, got `{other}`"),
+        "raw-echo" => {
+            let node = NodeBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
+            let prefix = a.process.prefix.clone().unwrap_or_else(|| "ipcbench".into());
+            let sub = RawSubscriber::new(&node, &format!("{prefix}/raw"))?;
+            let echo = crate::raw::RawPublisher::new(&node, &format!("{prefix}/raw_echo"), 1)?;
+            sub.echo(&echo)
+        }
+        other => anyhow::bail!("--path must be raw, raw-echo or runtime, got `{other}`"),
     }
 }

@@ -57,7 +57,7 @@ impl Default for HopOptions {
     }
 }
 
-const BENCH_CONFIG: &str = r#"
+pub(crate) const BENCH_CONFIG: &str = r#"
 [pipeline]
 prefix = "ipcbench"
 [frame]
@@ -74,12 +74,12 @@ inputs = ["hop"]
 outputs = ["sink"]
 "#;
 
-fn unique_prefix() -> String {
+pub(crate) fn unique_prefix() -> String {
     static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
     format!("ipcbench_{}_{}", std::process::id(), N.fetch_add(1, std::sync::atomic::Ordering::SeqCst))
 }
 
-fn wait_ready(child: &mut launcher::child::Child) -> Result<()> {
+pub(crate) fn wait_ready(child: &mut launcher::child::Child) -> Result<()> {
     use launcher::child::ReadyState;
     loop {
         match child.read_ready() {
@@ -118,7 +118,7 @@ fn run_once(cmd: &ChildCommand, dir: &std::path::Path, path: Path, case: &Case, 
         let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
         match path {
             Path::Raw => {
-                let p = RawPublisher::new(&node, &prefix, case.bytes)?;
+                let p = RawPublisher::new(&node, &format!("{prefix}/raw"), case.bytes)?;
                 for seq in 1..=total as u64 {
                     p.send(seq)?;
                     std::thread::sleep(opts.interval);

@@ -5,6 +5,7 @@
 
 pub mod child;
 pub mod hop;
+pub mod pingpong;
 pub mod raw;
 pub mod report;
 

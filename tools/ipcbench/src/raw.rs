@@ -22,8 +22,8 @@ fn name(s: &str) -> Result<ServiceName> {
     ServiceName::new(s).map_err(|e| anyhow::anyhow!("{s}: {e:?}"))
 }
 
-fn data_service(node: &Node<Ipc>, prefix: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], RawHeader>> {
-    node.service_builder(&name(&format!("{prefix}/raw"))?)
+fn data_service(node: &Node<Ipc>, topic: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], RawHeader>> {
+    node.service_builder(&name(topic)?)
         .publish_subscribe::<[u8]>()
         .user_header::<RawHeader>()
         .enable_safe_overflow(true)
@@ -33,8 +33,8 @@ fn data_service(node: &Node<Ipc>, prefix: &str) -> Result<iceoryx2::service::por
         .map_err(|e| anyhow::anyhow!("raw service: {e:?}"))
 }
 
-fn event_service(node: &Node<Ipc>, prefix: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
-    node.service_builder(&name(&format!("{prefix}/raw/sent"))?).event().open_or_create().map_err(|e| anyhow::anyhow!("raw event: {e:?}"))
+fn event_service(node: &Node<Ipc>, topic: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
+    node.service_builder(&name(&format!("{topic}/sent"))?).event().open_or_create().map_err(|e| anyhow::anyhow!("raw event: {e:?}"))
 }
 
 pub struct RawPublisher {
@@ -44,13 +44,14 @@ pub struct RawPublisher {
 }
 
 impl RawPublisher {
-    pub fn new(node: &Node<Ipc>, prefix: &str, bytes: usize) -> Result<Self> {
-        let publisher = data_service(node, prefix)?
+    /// Publisher of `bytes`-long slices on service `topic`.
+    pub fn new(node: &Node<Ipc>, topic: &str, bytes: usize) -> Result<Self> {
+        let publisher = data_service(node, topic)?
             .publisher_builder()
             .initial_max_slice_len(bytes)
             .create()
             .map_err(|e| anyhow::anyhow!("raw publisher: {e:?}"))?;
-        let notifier = event_service(node, prefix)?.notifier_builder().create().map_err(|e| anyhow::anyhow!("raw notifier: {e:?}"))?;
+        let notifier = event_service(node, topic)?.notifier_builder().create().map_err(|e| anyhow::anyhow!("raw notifier: {e:?}"))?;
         Ok(RawPublisher { publisher, notifier, bytes })
     }
 
@@ -75,10 +76,46 @@ pub struct RawSubscriber {
 }
 
 impl RawSubscriber {
-    pub fn new(node: &Node<Ipc>, prefix: &str) -> Result<Self> {
-        let subscriber = data_service(node, prefix)?.subscriber_builder().buffer_size(1).create().map_err(|e| anyhow::anyhow!("raw subscriber: {e:?}"))?;
-        let listener = event_service(node, prefix)?.listener_builder().create().map_err(|e| anyhow::anyhow!("raw listener: {e:?}"))?;
+    pub fn new(node: &Node<Ipc>, topic: &str) -> Result<Self> {
+        let subscriber = data_service(node, topic)?.subscriber_builder().buffer_size(1).create().map_err(|e| anyhow::anyhow!("raw subscriber: {e:?}"))?;
+        let listener = event_service(node, topic)?.listener_builder().create().map_err(|e| anyhow::anyhow!("raw listener: {e:?}"))?;
         Ok(RawSubscriber { subscriber, listener })
+    }
+
+    pub fn listener(&self) -> &Listener<Ipc> {
+        &self.listener
+    }
+
+    /// Takes every buffered sample; returns how many.
+    pub fn drain(&self) -> usize {
+        let _ = self.listener.try_wait(|_| {});
+        let mut n = 0;
+        while let Ok(Some(_)) = self.subscriber.receive() {
+            n += 1;
+        }
+        n
+    }
+
+    /// Answers each sample with a 1-byte message on `echo` until a termination signal.
+    pub fn echo(&self, echo: &RawPublisher) -> Result<()> {
+        let ws = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
+        let guard = ws.attach_notification(&self.listener).map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
+        runtime::readiness::notify_ready()?;
+        let mut failure = None;
+        ws.wait_and_process(|id| {
+            if id.has_event_from(&guard) {
+                let _ = self.listener.try_wait(|_| {});
+                while let Ok(Some(s)) = self.subscriber.receive() {
+                    if let Err(e) = echo.send(s.user_header().seq) {
+                        failure = Some(e);
+                        return CallbackProgression::Stop;
+                    }
+                }
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
+        failure.map_or(Ok(()), Err)
     }
 
     /// Collects one latency per received sample until `samples` or a termination signal.
