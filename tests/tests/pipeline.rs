@@ -283,3 +283,138 @@ fn a_stage_killed_with_sigkill_is_restarted_and_the_chain_resumes() {
     let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
     assert!(leaked.is_empty(), "shared memory left behind (including the killed stage's): {leaked:?}");
 }
+
+#[test]
+fn a_join_stage_pairs_two_streams_by_sequence_number() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    assert!(Path::new(env!("CARGO_BIN_EXE_regrasp-test-join")).is_file());
+    let dir = tempfile::tempdir().unwrap();
+    let frames = 15;
+    let (rec, sums) = write_recording(dir.path(), frames);
+    let rec = rec.display().to_string();
+    // frames -> pass1 -> a; (frames, a) -> join -> b
+    let text = format!(
+        r#"
+[pipeline]
+prefix = "unused"
+ready_timeout_s = 30.0
+[frame]
+width = {W}
+height = {H}
+[services.frames]
+type = "StereoFrame"
+queue = "fifo"
+depth = 64
+max_borrowed = 8
+[services.a]
+type = "StereoFrame"
+queue = "fifo"
+depth = 64
+max_borrowed = 8
+[services.b]
+type = "StereoFrame"
+queue = "fifo"
+depth = 64
+[[process]]
+name = "pass1"
+command = "regrasp-passthrough"
+inputs = ["frames"]
+outputs = ["a"]
+components = ["denoising"]
+[[process]]
+name = "join"
+command = "regrasp-test-join"
+inputs = ["frames", "a"]
+outputs = ["b"]
+components = ["pixel_selection"]
+[[process]]
+name = "replay"
+command = "regrasp"
+args = ["replay", "{rec}", "--rate", "0"]
+outputs = ["frames"]
+"#
+    );
+    let config = dir.path().join("pipeline.toml");
+    std::fs::write(&config, text).unwrap();
+    let prefix = unique_prefix("join");
+    let tail = Tail::open(&config, &prefix);
+    let mut launch = Launch::start(&config, &prefix);
+    launch.wait_line(&["process(es) ready"], Duration::from_secs(90));
+    let seen = tail.collect(Duration::from_secs(90), |s| s.len() >= frames as usize);
+    let status = launch.stop();
+    assert!(status.success(), "launcher exit: {status:?}");
+    assert_eq!(seen.iter().map(|f| f.seq).collect::<Vec<_>>(), (1..=frames as u64).collect::<Vec<_>>());
+    for (i, f) in seen.iter().enumerate() {
+        assert_eq!(f.checksum, sums[i]);
+        // The join carries the stamps of both inputs: acquisition (frames) and denoising (a).
+        assert!(f.acquisition.is_set() && f.denoising.is_set() && f.pixel_selection.is_set(), "frame {i}");
+        assert!(f.denoising.end_ns <= f.pixel_selection.start_ns);
+    }
+}
+
+#[test]
+fn record_and_monitor_see_the_replayed_frames() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let shm_before = shm_files();
+    let dir = tempfile::tempdir().unwrap();
+    let frames = 12;
+    let (rec, sums) = write_recording(dir.path(), frames);
+    let out = dir.path().join("recorded.mcap");
+    let text = format!(
+        r#"
+[pipeline]
+prefix = "unused"
+ready_timeout_s = 30.0
+[frame]
+width = {W}
+height = {H}
+[services.frames]
+type = "StereoFrame"
+queue = "fifo"
+depth = 64
+[[process]]
+name = "record"
+command = "regrasp"
+args = ["record", "-o", "{}", "--topics", "frames"]
+[[process]]
+name = "replay"
+command = "regrasp"
+args = ["replay", "{}", "--rate", "1", "--wait-subscribers", "2"]
+outputs = ["frames"]
+"#,
+        out.display(),
+        rec.display()
+    );
+    let config = dir.path().join("pipeline.toml");
+    std::fs::write(&config, text).unwrap();
+    let prefix = unique_prefix("record");
+    // The monitor is the second subscriber the replay waits for.
+    let monitor = Command::new(regrasp_bin())
+        .args(["monitor", "--config", &config.display().to_string(), "--prefix", &prefix, "--duration", "6", "--refresh", "0.5", "--json"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut launch = Launch::start(&config, &prefix);
+    launch.wait_line(&["[exited]", "replay", "exit code 0"], Duration::from_secs(90));
+    let status = launch.stop();
+    assert!(status.success(), "launcher exit: {status:?}");
+    let report = monitor.wait_with_output().unwrap();
+    assert!(report.status.success());
+    let json: serde_json::Value = serde_json::from_slice(&report.stdout).expect("monitor --json prints JSON");
+    let svc = json["services"].as_array().unwrap().iter().find(|s| s["service"] == "frames").unwrap().clone();
+    assert_eq!(svc["latency"]["count"].as_u64().unwrap(), frames as u64, "the monitor saw every frame: {svc}");
+    assert!(svc["latency"]["rate_hz"].as_f64().unwrap() > 10.0, "about 30 Hz: {svc}");
+    assert_eq!(json["components"][0]["name"], "acquisition");
+
+    // The recording holds every frame, intact, and replays as a recording of its own.
+    let mut src = recording::FrameSource::open(&out, 10.0).unwrap();
+    let mut p = StereoPair::default();
+    let mut got = Vec::new();
+    while src.next_into(&mut p).unwrap() {
+        assert_eq!(p.calibration, sample::calibration(W, H));
+        got.push(p.checksum());
+    }
+    assert_eq!(got, sums);
+    let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
+    assert!(leaked.is_empty(), "shared memory left behind: {leaked:?}");
+}
