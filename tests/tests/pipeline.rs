@@ -418,3 +418,54 @@ outputs = ["frames"]
     let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
     assert!(leaked.is_empty(), "shared memory left behind: {leaked:?}");
 }
+
+#[test]
+fn a_paused_replay_sends_one_frame_per_step() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let (rec, sums) = write_recording(dir.path(), 10);
+    let config = write_config(dir.path(), "fifo", "never", &["unused"]);
+    let prefix = unique_prefix("paused");
+    // The test subscribes to `frames` itself; a Tail on `b` is not needed here.
+    let cfg = PipelineConfig::load(&config).unwrap();
+    let names = ServiceNames::new(&prefix).unwrap();
+    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().unwrap();
+    let rx: Receiver<StereoFrame> = Receiver::open(&node, &cfg, &names, "frames").unwrap();
+    let cfg_s = config.display().to_string();
+    let mut replay = Command::new(regrasp_bin())
+        .args(["replay", &rec.display().to_string(), "--paused", "--config", &cfg_s, "--prefix", &prefix, "--service", "frames"])
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap();
+    let count = |rx: &Receiver<StereoFrame>, want: usize| {
+        let end = Instant::now() + Duration::from_secs(30);
+        let mut got = Vec::new();
+        while Instant::now() < end && got.len() < want {
+            while let Some(s) = rx.receive().unwrap() {
+                got.push(recording::pair::checksum(&[s.payload()]));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        // Nothing beyond what was stepped.
+        std::thread::sleep(Duration::from_millis(300));
+        while let Some(s) = rx.receive().unwrap() {
+            got.push(recording::pair::checksum(&[s.payload()]));
+        }
+        got
+    };
+    // The step service exists once the replay is up.
+    let end = Instant::now() + Duration::from_secs(30);
+    loop {
+        let st = Command::new(regrasp_bin()).args(["step", "--count", "3", "--config", &cfg_s, "--prefix", &prefix]).output().unwrap();
+        if st.status.success() {
+            break;
+        }
+        assert!(Instant::now() < end, "replay never offered its step service: {}", String::from_utf8_lossy(&st.stderr));
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let got = count(&rx, 3);
+    assert_eq!(got, sums[..3].to_vec(), "three steps, three frames, in order");
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(replay.id() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
+    let status = replay.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+}
