@@ -84,6 +84,19 @@ pub struct LoopStats {
     pub rejected: u64,
 }
 
+/// Rejections are counted and logged, fatal errors end the loop.
+fn settle<T>(r: Result<T, StageError>, seq: u64, stats: &mut LoopStats) -> Result<Option<T>> {
+    match r {
+        Ok(v) => Ok(Some(v)),
+        Err(StageError::Rejected(why)) => {
+            stats.rejected += 1;
+            tracing::warn!(seq, "rejected: {why}");
+            Ok(None)
+        }
+        Err(StageError::Fatal(e)) => Err(e),
+    }
+}
+
 fn call_one<S: Stage>(
     stage: &mut S,
     sample: &Sample<S::In>,
@@ -93,28 +106,16 @@ fn call_one<S: Stage>(
 ) -> Result<()> {
     let start = monotonic_ns();
     let input = Msg::<S::In> { meta: sample.user_header(), data: sample.payload() };
-    let len = match stage.output_len(&input) {
-        Ok(n) => n,
-        Err(StageError::Rejected(why)) => {
-            stats.rejected += 1;
-            tracing::warn!(seq = input.meta.header().seq, "rejected: {why}");
-            return Ok(());
-        }
-        Err(StageError::Fatal(e)) => return Err(e),
-    };
+    let seq = input.meta.header().seq;
+    let Some(len) = settle(stage.output_len(&input), seq, stats)? else { return Ok(()) };
     let result = out.publish(len, |meta, data| {
         *meta.header_mut() = *input.meta.header();
         let r = stage.process(&input, &mut MsgMut { meta: &mut *meta, data });
         stamp(meta.header_mut(), components, start, monotonic_ns());
         r
     })?;
-    match result {
-        Ok(()) => stats.processed += 1,
-        Err(StageError::Rejected(why)) => {
-            stats.rejected += 1;
-            tracing::warn!(seq = input.meta.header().seq, "rejected: {why}");
-        }
-        Err(StageError::Fatal(e)) => return Err(e),
+    if settle(result, seq, stats)?.is_some() {
+        stats.processed += 1;
     }
     Ok(())
 }
@@ -198,15 +199,8 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
         let start = monotonic_ns();
         let ma = Msg::<S::A> { meta: a.user_header(), data: a.payload() };
         let mb = Msg::<S::B> { meta: b.user_header(), data: b.payload() };
-        let len = match stage.output_len(&ma, &mb) {
-            Ok(n) => n,
-            Err(StageError::Rejected(why)) => {
-                stats.rejected += 1;
-                tracing::warn!(seq = ma.meta.header().seq, "rejected: {why}");
-                return Ok(());
-            }
-            Err(StageError::Fatal(e)) => return Err(e),
-        };
+        let seq = ma.meta.header().seq;
+        let Some(len) = settle(stage.output_len(&ma, &mb), seq, stats)? else { return Ok(()) };
         let r = tx.publish(len, |meta, data| {
             let mut h = *ma.meta.header();
             merge_stamps(&mut h, mb.meta.header());
@@ -215,13 +209,8 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
             stamp(meta.header_mut(), &components, start, monotonic_ns());
             r
         })?;
-        match r {
-            Ok(()) => stats.processed += 1,
-            Err(StageError::Rejected(why)) => {
-                stats.rejected += 1;
-                tracing::warn!(seq = ma.meta.header().seq, "rejected: {why}");
-            }
-            Err(StageError::Fatal(e)) => return Err(e),
+        if settle(r, seq, stats)?.is_some() {
+            stats.processed += 1;
         }
         Ok(())
     };
