@@ -58,10 +58,12 @@ pub trait JoinStage {
     ) -> Result<(), StageError>;
 }
 
-/// Stamps the configured components the stage left unstamped with the whole call's span.
-fn stamp(header: &mut Header, components: &[Component], start: u64, end: u64) {
+/// Stamps each configured component the stage did not stamp itself during this call with the
+/// call's span, merged with what earlier stages recorded for it (acquisition: capture in the
+/// source, then stereo matching here, spans from the first start to the last end).
+fn stamp(header: &mut Header, before: &Header, components: &[Component], start: u64, end: u64) {
     for &c in components {
-        if !header.stamp(c).is_set() {
+        if header.stamp(c) == before.stamp(c) {
             header.set_stamp(c, start, end);
         }
     }
@@ -109,9 +111,10 @@ fn call_one<S: Stage>(
     let seq = input.meta.header().seq;
     let Some(len) = settle(stage.output_len(&input), seq, stats)? else { return Ok(()) };
     let result = out.publish(len, |meta, data| {
-        *meta.header_mut() = *input.meta.header();
+        let before = *input.meta.header();
+        *meta.header_mut() = before;
         let r = stage.process(&input, &mut MsgMut { meta: &mut *meta, data });
-        stamp(meta.header_mut(), components, start, monotonic_ns());
+        stamp(meta.header_mut(), &before, components, start, monotonic_ns());
         r
     })?;
     if settle(result, seq, stats)?.is_some() {
@@ -206,7 +209,7 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
             merge_stamps(&mut h, mb.meta.header());
             *meta.header_mut() = h;
             let r = stage.process(&ma, &mb, &mut MsgMut { meta: &mut *meta, data });
-            stamp(meta.header_mut(), &components, start, monotonic_ns());
+            stamp(meta.header_mut(), &h, &components, start, monotonic_ns());
             r
         })?;
         if settle(r, seq, stats)?.is_some() {
@@ -256,15 +259,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn stamping_keeps_what_the_stage_set() {
-        let mut h = Header::new(1, 10);
+    fn stamping_keeps_what_the_stage_set_and_extends_the_rest() {
+        let mut before = Header::new(1, 10);
+        before.set_stamp(Component::Acquisition, 10, 12);
+        let mut h = before;
+        // The stage stamped denoising itself during the call.
         h.set_stamp(Component::Denoising, 20, 30);
-        stamp(&mut h, &[Component::Denoising, Component::PixelSelection], 15, 50);
-        assert_eq!(h.stamp(Component::Denoising).end_ns, 30);
-        assert_eq!(h.stamp(Component::PixelSelection).start_ns, 15);
+        stamp(&mut h, &before, &[Component::Acquisition, Component::Denoising, Component::PixelSelection], 15, 50);
+        assert_eq!(h.stamp(Component::Denoising), shared_types::Stamp { start_ns: 20, end_ns: 30 });
+        assert_eq!(h.stamp(Component::PixelSelection), shared_types::Stamp { start_ns: 15, end_ns: 50 });
+        // Acquisition began in the source: capture to the end of this call.
+        assert_eq!(h.stamp(Component::Acquisition), shared_types::Stamp { start_ns: 10, end_ns: 50 });
+        // A join keeps the stamps only its second input carries.
         let mut other = Header::new(1, 10);
-        other.set_stamp(Component::Acquisition, 11, 14);
+        other.set_stamp(Component::Classification, 11, 14);
         merge_stamps(&mut h, &other);
-        assert_eq!(h.stamp(Component::Acquisition).end_ns, 14);
+        assert_eq!(h.stamp(Component::Classification), shared_types::Stamp { start_ns: 11, end_ns: 14 });
     }
 }

@@ -1,0 +1,919 @@
+//! Collision envelopes and distances: capsules (spheres are capsules with equal end points)
+//! for the links, hands, torso and a held object, an oriented box for the table.
+//!
+//! Distances are signed: positive clearance, negative when envelopes overlap (for capsules the
+//! overlap depth along the closest points).
+
+use std::fmt;
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Vector3};
+use serde::Serialize;
+
+use crate::arm::{ArmModel, JointVector, Side};
+use crate::config::RobotConfig;
+use crate::error::{JointError, ModelError};
+
+/// A capsule: the set of points within `radius` of the segment `a`–`b`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Capsule {
+    /// Segment start (m).
+    pub a: Vector3<f64>,
+    /// Segment end (m).
+    pub b: Vector3<f64>,
+    /// Radius (m).
+    pub radius: f64,
+}
+
+impl Capsule {
+    /// A sphere.
+    pub fn sphere(center: Vector3<f64>, radius: f64) -> Self {
+        Self {
+            a: center,
+            b: center,
+            radius,
+        }
+    }
+
+    /// Transformed by a rigid motion.
+    pub fn transformed(&self, t: &Isometry3<f64>) -> Self {
+        Self {
+            a: t.transform_point(&Point3::from(self.a)).coords,
+            b: t.transform_point(&Point3::from(self.b)).coords,
+            radius: self.radius,
+        }
+    }
+}
+
+/// An oriented box.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OrientedBox {
+    /// Centre (m).
+    pub center: Vector3<f64>,
+    /// Box axes as columns.
+    pub rotation: Matrix3<f64>,
+    /// Half extents along the box axes (m).
+    pub half_extents: Vector3<f64>,
+}
+
+/// Closest points of segments `p1 q1` and `p2 q2`: parameters `(s, t)` in [0, 1].
+/// After Ericson, *Real-Time Collision Detection*, §5.1.9.
+pub fn segment_segment_params(
+    p1: &Vector3<f64>,
+    q1: &Vector3<f64>,
+    p2: &Vector3<f64>,
+    q2: &Vector3<f64>,
+) -> (f64, f64) {
+    const EPS: f64 = 1e-14;
+    let d1 = q1 - p1;
+    let d2 = q2 - p2;
+    let r = p1 - p2;
+    let a = d1.dot(&d1);
+    let e = d2.dot(&d2);
+    let f = d2.dot(&r);
+    if a <= EPS && e <= EPS {
+        return (0.0, 0.0);
+    }
+    if a <= EPS {
+        return (0.0, (f / e).clamp(0.0, 1.0));
+    }
+    let c = d1.dot(&r);
+    if e <= EPS {
+        return ((-c / a).clamp(0.0, 1.0), 0.0);
+    }
+    let b = d1.dot(&d2);
+    let denom = a * e - b * b;
+    let mut s = if denom > EPS * a * e {
+        ((b * f - c * e) / denom).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let mut t = (b * s + f) / e;
+    if t < 0.0 {
+        t = 0.0;
+        s = (-c / a).clamp(0.0, 1.0);
+    } else if t > 1.0 {
+        t = 1.0;
+        s = ((b - c) / a).clamp(0.0, 1.0);
+    }
+    (s, t)
+}
+
+/// Signed distance between two capsules (m).
+pub fn capsule_capsule_distance(x: &Capsule, y: &Capsule) -> f64 {
+    let (s, t) = segment_segment_params(&x.a, &x.b, &y.a, &y.b);
+    let cx = x.a + (x.b - x.a) * s;
+    let cy = y.a + (y.b - y.a) * t;
+    (cx - cy).norm() - x.radius - y.radius
+}
+
+/// Signed distance from a point to a box (negative inside).
+pub fn point_box_signed_distance(p: &Vector3<f64>, b: &OrientedBox) -> f64 {
+    let local = b.rotation.transpose() * (p - b.center);
+    let q = local.abs() - b.half_extents;
+    let outside = q.map(|v| v.max(0.0)).norm();
+    let inside = q.x.max(q.y).max(q.z).min(0.0);
+    outside + inside
+}
+
+/// Signed distance between a capsule and a box (m). The signed distance of a convex set is
+/// convex, so its minimum along the segment is found by golden-section search.
+pub fn capsule_box_distance(c: &Capsule, b: &OrientedBox) -> f64 {
+    let f = |t: f64| point_box_signed_distance(&(c.a + (c.b - c.a) * t), b);
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    let mut x1 = hi - g * (hi - lo);
+    let mut x2 = lo + g * (hi - lo);
+    let mut f1 = f(x1);
+    let mut f2 = f(x2);
+    for _ in 0..48 {
+        if f1 <= f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - g * (hi - lo);
+            f1 = f(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + g * (hi - lo);
+            f2 = f(x2);
+        }
+    }
+    f1.min(f2).min(f(0.0)).min(f(1.0)) - c.radius
+}
+
+/// A body of the scene, for reports.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub enum Body {
+    /// An arm or hand capsule (name from the config, e.g. `forearm`, `fingers`).
+    Arm {
+        /// Arm.
+        side: Side,
+        /// Capsule name.
+        name: String,
+    },
+    /// A torso capsule.
+    Torso {
+        /// Capsule name.
+        name: String,
+    },
+    /// The table.
+    Table,
+    /// The held object.
+    Object,
+}
+
+impl fmt::Display for Body {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Body::Arm { side, name } => write!(f, "{side} {name}"),
+            Body::Torso { name } => write!(f, "torso {name}"),
+            Body::Table => f.write_str("table"),
+            Body::Object => f.write_str("object"),
+        }
+    }
+}
+
+/// The closest pair of one check.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Proximity {
+    /// First body.
+    pub a: Body,
+    /// Second body.
+    pub b: Body,
+    /// Signed distance (m), negative when overlapping.
+    pub distance: f64,
+}
+
+/// One arm shape, attached to a frame (0..=7 DH frames, 8 the hand frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkShape {
+    /// Name.
+    pub name: String,
+    /// Frame index.
+    pub frame: usize,
+    /// Capsule in that frame.
+    pub capsule: Capsule,
+}
+
+const HAND_FRAME: usize = 8;
+
+/// Where the held object is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ObjectPlacement {
+    /// Rigidly held by a hand: the capsule is given in that hand frame.
+    InHand(Side),
+    /// Free in the torso frame (e.g. on the table before the grasp).
+    World,
+}
+
+/// An object, enveloped by a capsule of its bounding geometry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeldObject {
+    /// Envelope, in the frame given by `placement`.
+    pub capsule: Capsule,
+    /// Frame of the envelope.
+    pub placement: ObjectPlacement,
+    /// Hands in contact with the object whose hand shapes are not checked against it
+    /// (the holding hand is always excluded).
+    pub grasped_by: Vec<Side>,
+}
+
+impl HeldObject {
+    /// The capsule enclosing a box with `half_extents` posed at `pose` (in the placement frame):
+    /// axis along the longest box axis, radius the half-diagonal of the other two.
+    pub fn from_bounding_box(
+        half_extents: Vector3<f64>,
+        pose: Isometry3<f64>,
+        placement: ObjectPlacement,
+    ) -> Result<Self, ModelError> {
+        for i in 0..3 {
+            if !(half_extents[i].is_finite() && half_extents[i] > 0.0) {
+                return Err(ModelError::new(
+                    format!("object.half_extents[{i}]"),
+                    format!(
+                        "expected a positive finite half extent, got {}",
+                        half_extents[i]
+                    ),
+                ));
+            }
+        }
+        crate::math::pose_is_valid(&pose).map_err(|m| ModelError::new("object.pose", m))?;
+        let k = half_extents.imax();
+        let mut axis = Vector3::zeros();
+        axis[k] = half_extents[k];
+        let others: Vec<f64> = (0..3)
+            .filter(|&i| i != k)
+            .map(|i| half_extents[i])
+            .collect();
+        // every box corner (±h_k, ±h_i, ±h_j) lies hypot(h_i, h_j) from the axis segment
+        let radius = others[0].hypot(others[1]);
+        let seg = Capsule {
+            a: -axis,
+            b: axis,
+            radius,
+        };
+        let grasped_by = match placement {
+            ObjectPlacement::InHand(s) => vec![s],
+            ObjectPlacement::World => Vec::new(),
+        };
+        Ok(Self {
+            capsule: seg.transformed(&pose),
+            placement,
+            grasped_by,
+        })
+    }
+
+    /// The envelope in the torso frame, given the holding arm's hand pose.
+    fn world_capsule(&self, hand_of: impl Fn(Side) -> Option<Isometry3<f64>>) -> Option<Capsule> {
+        match self.placement {
+            ObjectPlacement::World => Some(self.capsule),
+            ObjectPlacement::InHand(s) => hand_of(s).map(|t| self.capsule.transformed(&t)),
+        }
+    }
+}
+
+/// Collision envelopes of the robot and its surroundings.
+#[derive(Debug, Clone)]
+pub struct CollisionModel {
+    arm_shapes: Vec<LinkShape>,
+    self_pairs: Vec<(usize, usize)>,
+    torso: Vec<(String, Capsule)>,
+    table: Option<OrientedBox>,
+}
+
+/// The arm capsules of one arm in the torso frame.
+#[derive(Debug, Clone)]
+pub struct PosedArm {
+    /// Arm.
+    pub side: Side,
+    /// Capsules in the torso frame, in the order of the model's arm shapes.
+    pub capsules: Vec<Capsule>,
+    /// Hand pose in the torso frame.
+    pub hand: Isometry3<f64>,
+}
+
+/// The state to check: configurations of the arms that take part, and the object.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SceneState<'a> {
+    /// Right arm configuration (absent: the arm is not checked).
+    pub right: Option<&'a JointVector>,
+    /// Left arm configuration.
+    pub left: Option<&'a JointVector>,
+    /// The object, if any.
+    pub object: Option<&'a HeldObject>,
+}
+
+/// Result of all checks: the closest pair of each category (None when the category has no
+/// pair in this state).
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct DistanceReport {
+    /// Right arm vs. left arm.
+    pub arm_arm: Option<Proximity>,
+    /// Arms vs. torso.
+    pub arm_torso: Option<Proximity>,
+    /// Arms vs. table.
+    pub arm_table: Option<Proximity>,
+    /// Arms vs. object.
+    pub arm_object: Option<Proximity>,
+    /// Object vs. torso, and vs. table when held (an object placed in the world is taken to
+    /// rest on the table).
+    pub object_environment: Option<Proximity>,
+    /// Within one arm (non-adjacent links).
+    pub self_collision: Option<Proximity>,
+}
+
+impl DistanceReport {
+    /// The closest pair over all categories.
+    pub fn min(&self) -> Option<&Proximity> {
+        [
+            &self.arm_arm,
+            &self.arm_torso,
+            &self.arm_table,
+            &self.arm_object,
+            &self.object_environment,
+            &self.self_collision,
+        ]
+        .into_iter()
+        .flatten()
+        .min_by(|a, b| a.distance.total_cmp(&b.distance))
+    }
+
+    /// Whether any pair is closer than `margin` (m).
+    pub fn in_collision(&self, margin: f64) -> bool {
+        self.min().is_some_and(|p| p.distance < margin)
+    }
+}
+
+fn keep_min(
+    slot: &mut Option<Proximity>,
+    a: impl FnOnce() -> Body,
+    b: impl FnOnce() -> Body,
+    d: f64,
+) {
+    if slot.as_ref().is_none_or(|p| d < p.distance) {
+        *slot = Some(Proximity {
+            a: a(),
+            b: b(),
+            distance: d,
+        });
+    }
+}
+
+fn frame_index(name: &str) -> Option<usize> {
+    if name == "hand" {
+        return Some(HAND_FRAME);
+    }
+    name.strip_prefix("link")?
+        .parse::<usize>()
+        .ok()
+        .filter(|i| *i <= 7)
+}
+
+impl CollisionModel {
+    /// Build from the (validated) config.
+    pub fn from_config(cfg: &RobotConfig) -> Result<Self, ModelError> {
+        let mut arm_shapes = Vec::new();
+        for (i, c) in cfg.arm_collision.capsules.iter().enumerate() {
+            let frame = frame_index(&c.frame).ok_or_else(|| {
+                ModelError::new(
+                    format!("arm_collision.capsules[{i}].frame"),
+                    format!("expected link0..link7 or hand, got `{}`", c.frame),
+                )
+            })?;
+            arm_shapes.push(LinkShape {
+                name: c.name.clone(),
+                frame,
+                capsule: Capsule {
+                    a: Vector3::from(c.a),
+                    b: Vector3::from(c.b),
+                    radius: c.radius,
+                },
+            });
+        }
+        let allowed = &cfg.arm_collision.allowed_self_contacts;
+        let mut self_pairs = Vec::new();
+        for i in 0..arm_shapes.len() {
+            for j in i + 1..arm_shapes.len() {
+                let (a, b) = (&arm_shapes[i], &arm_shapes[j]);
+                // the hand frame sits on link 7 for adjacency
+                let (fa, fb) = (a.frame.min(7), b.frame.min(7));
+                if fa.abs_diff(fb) < 3 {
+                    continue;
+                }
+                let listed = allowed.iter().any(|p| {
+                    (p[0] == a.name && p[1] == b.name) || (p[1] == a.name && p[0] == b.name)
+                });
+                if !listed {
+                    self_pairs.push((i, j));
+                }
+            }
+        }
+        let torso = cfg
+            .torso
+            .capsules
+            .iter()
+            .map(|c| {
+                (
+                    c.name.clone(),
+                    Capsule {
+                        a: Vector3::from(c.a),
+                        b: Vector3::from(c.b),
+                        radius: c.radius,
+                    },
+                )
+            })
+            .collect();
+        let table = cfg.table.enabled.then(|| OrientedBox {
+            center: Vector3::from(cfg.table.center),
+            rotation: *Rotation3::from_axis_angle(&Vector3::z_axis(), cfg.table.yaw).matrix(),
+            half_extents: Vector3::from(cfg.table.half_extents),
+        });
+        Ok(Self {
+            arm_shapes,
+            self_pairs,
+            torso,
+            table,
+        })
+    }
+
+    /// The arm shapes (same for both arms).
+    pub fn arm_shapes(&self) -> &[LinkShape] {
+        &self.arm_shapes
+    }
+
+    /// The table box, if enabled.
+    pub fn table(&self) -> Option<&OrientedBox> {
+        self.table.as_ref()
+    }
+
+    /// Pose the arm capsules for configuration `q` (checked against the limits).
+    pub fn pose_arm(&self, arm: &ArmModel, q: &JointVector) -> Result<PosedArm, JointError> {
+        let frames = arm.link_frames(q)?;
+        let capsules = self
+            .arm_shapes
+            .iter()
+            .map(|s| {
+                let f = &frames[s.frame];
+                Capsule {
+                    a: f.transform_point(&s.capsule.a),
+                    b: f.transform_point(&s.capsule.b),
+                    radius: s.capsule.radius,
+                }
+            })
+            .collect();
+        Ok(PosedArm {
+            side: arm.side,
+            capsules,
+            hand: frames[HAND_FRAME].to_isometry(),
+        })
+    }
+
+    fn arm_body(&self, side: Side, i: usize) -> Body {
+        Body::Arm {
+            side,
+            name: self.arm_shapes[i].name.clone(),
+        }
+    }
+
+    /// Closest pair between the two arms.
+    pub fn arm_arm(&self, r: &PosedArm, l: &PosedArm) -> Option<Proximity> {
+        let mut best = None;
+        for (i, a) in r.capsules.iter().enumerate() {
+            for (j, b) in l.capsules.iter().enumerate() {
+                let d = capsule_capsule_distance(a, b);
+                keep_min(
+                    &mut best,
+                    || self.arm_body(r.side, i),
+                    || self.arm_body(l.side, j),
+                    d,
+                );
+            }
+        }
+        best
+    }
+
+    /// Closest pair between an arm (links from frame 2 on; the base and shoulder housings are
+    /// mounted on the torso) and the torso.
+    pub fn arm_torso(&self, p: &PosedArm) -> Option<Proximity> {
+        let mut best = None;
+        for (i, a) in p.capsules.iter().enumerate() {
+            if self.arm_shapes[i].frame < 2 {
+                continue;
+            }
+            for (name, t) in &self.torso {
+                let d = capsule_capsule_distance(a, t);
+                keep_min(
+                    &mut best,
+                    || self.arm_body(p.side, i),
+                    || Body::Torso { name: name.clone() },
+                    d,
+                );
+            }
+        }
+        best
+    }
+
+    /// Closest pair between an arm and the table.
+    pub fn arm_table(&self, p: &PosedArm) -> Option<Proximity> {
+        let table = self.table.as_ref()?;
+        let mut best = None;
+        for (i, a) in p.capsules.iter().enumerate() {
+            let d = capsule_box_distance(a, table);
+            keep_min(&mut best, || self.arm_body(p.side, i), || Body::Table, d);
+        }
+        best
+    }
+
+    /// Closest pair between an arm and the object envelope (`object` in the torso frame);
+    /// hand shapes of `skip_hand` arms are not checked.
+    pub fn arm_object(&self, p: &PosedArm, object: &Capsule, skip_hand: bool) -> Option<Proximity> {
+        let mut best = None;
+        for (i, a) in p.capsules.iter().enumerate() {
+            if skip_hand && self.arm_shapes[i].frame == HAND_FRAME {
+                continue;
+            }
+            let d = capsule_capsule_distance(a, object);
+            keep_min(&mut best, || self.arm_body(p.side, i), || Body::Object, d);
+        }
+        best
+    }
+
+    /// Closest pair of non-adjacent shapes within one arm.
+    pub fn self_collision(&self, p: &PosedArm) -> Option<Proximity> {
+        let mut best = None;
+        for &(i, j) in &self.self_pairs {
+            let d = capsule_capsule_distance(&p.capsules[i], &p.capsules[j]);
+            keep_min(
+                &mut best,
+                || self.arm_body(p.side, i),
+                || self.arm_body(p.side, j),
+                d,
+            );
+        }
+        best
+    }
+
+    /// Run every check that applies to `state`.
+    pub fn distances(
+        &self,
+        model: &crate::model::RobotModel,
+        state: &SceneState<'_>,
+    ) -> Result<DistanceReport, CollisionError> {
+        let mut posed: Vec<PosedArm> = Vec::with_capacity(2);
+        for (side, q) in [(Side::Right, state.right), (Side::Left, state.left)] {
+            if let Some(q) = q {
+                posed.push(self.pose_arm(model.arm(side), q)?);
+            }
+        }
+        let mut rep = DistanceReport::default();
+        if posed.len() == 2 {
+            rep.arm_arm = self.arm_arm(&posed[0], &posed[1]);
+        }
+        let min_of = |slot: &mut Option<Proximity>, p: Option<Proximity>| {
+            if let Some(p) = p
+                && slot.as_ref().is_none_or(|s| p.distance < s.distance)
+            {
+                *slot = Some(p);
+            }
+        };
+        for p in &posed {
+            min_of(&mut rep.arm_torso, self.arm_torso(p));
+            min_of(&mut rep.arm_table, self.arm_table(p));
+            min_of(&mut rep.self_collision, self.self_collision(p));
+        }
+        if let Some(obj) = state.object {
+            let hand_of = |s: Side| posed.iter().find(|p| p.side == s).map(|p| p.hand);
+            let world = obj
+                .world_capsule(hand_of)
+                .ok_or(CollisionError::HolderMissing)?;
+            for p in &posed {
+                let skip = obj.grasped_by.contains(&p.side);
+                min_of(&mut rep.arm_object, self.arm_object(p, &world, skip));
+            }
+            for (name, t) in &self.torso {
+                let d = capsule_capsule_distance(&world, t);
+                keep_min(
+                    &mut rep.object_environment,
+                    || Body::Object,
+                    || Body::Torso { name: name.clone() },
+                    d,
+                );
+            }
+            if let Some(table) = &self.table
+                && obj.placement != ObjectPlacement::World
+            {
+                let d = capsule_box_distance(&world, table);
+                keep_min(
+                    &mut rep.object_environment,
+                    || Body::Object,
+                    || Body::Table,
+                    d,
+                );
+            }
+        }
+        Ok(rep)
+    }
+}
+
+/// Errors of the collision checks.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CollisionError {
+    /// A configuration is invalid.
+    #[error(transparent)]
+    Joint(#[from] JointError),
+    /// The object is held by an arm whose configuration was not given.
+    #[error("the object is held by an arm whose configuration is not in the state")]
+    HolderMissing,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::RobotModel;
+
+    fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
+        Vector3::new(x, y, z)
+    }
+
+    #[test]
+    fn segment_distances_match_hand_cases() {
+        // parallel offset segments
+        let a = Capsule {
+            a: v(0.0, 0.0, 0.0),
+            b: v(1.0, 0.0, 0.0),
+            radius: 0.1,
+        };
+        let b = Capsule {
+            a: v(0.5, 1.0, 0.0),
+            b: v(2.0, 1.0, 0.0),
+            radius: 0.2,
+        };
+        assert!((capsule_capsule_distance(&a, &b) - 0.7).abs() < 1e-12);
+        // crossing segments, axes 0.5 apart, radii 0.1 + 0
+        let c = Capsule {
+            a: v(0.5, -1.0, 0.5),
+            b: v(0.5, 1.0, 0.5),
+            radius: 0.0,
+        };
+        assert!((capsule_capsule_distance(&a, &c) - 0.4).abs() < 1e-12);
+        // end point to end point
+        let d = Capsule {
+            a: v(2.0, 0.0, 0.0),
+            b: v(3.0, 0.0, 0.0),
+            radius: 0.0,
+        };
+        assert!((capsule_capsule_distance(&a, &d) - 0.9).abs() < 1e-12);
+        // spheres
+        let s1 = Capsule::sphere(v(0.0, 0.0, 0.0), 0.5);
+        let s2 = Capsule::sphere(v(0.0, 0.0, 2.0), 0.5);
+        assert!((capsule_capsule_distance(&s1, &s2) - 1.0).abs() < 1e-12);
+        // overlap is negative
+        let s3 = Capsule::sphere(v(0.0, 0.0, 0.8), 0.5);
+        assert!((capsule_capsule_distance(&s1, &s3) + 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn segment_distance_agrees_with_brute_force() {
+        use rand::{RngExt, SeedableRng, rngs::StdRng};
+        let mut rng = StdRng::seed_from_u64(5);
+        let mut r = || {
+            v(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+        };
+        for _ in 0..200 {
+            let (p1, q1, p2, q2) = (r(), r(), r(), r());
+            let c1 = Capsule {
+                a: p1,
+                b: q1,
+                radius: 0.0,
+            };
+            let c2 = Capsule {
+                a: p2,
+                b: q2,
+                radius: 0.0,
+            };
+            let d = capsule_capsule_distance(&c1, &c2);
+            let mut brute = f64::INFINITY;
+            for i in 0..=200 {
+                let x = p1 + (q1 - p1) * (i as f64 / 200.0);
+                for j in 0..=200 {
+                    let y = p2 + (q2 - p2) * (j as f64 / 200.0);
+                    brute = brute.min((x - y).norm());
+                }
+            }
+            assert!(d <= brute + 1e-12 && d > brute - 0.02, "{d} vs {brute}");
+        }
+    }
+
+    #[test]
+    fn capsule_box_distance_cases() {
+        let b = OrientedBox {
+            center: v(0.0, 0.0, 0.0),
+            rotation: Matrix3::identity(),
+            half_extents: v(1.0, 1.0, 0.5),
+        };
+        // above the top face
+        let c = Capsule {
+            a: v(-0.5, 0.0, 1.0),
+            b: v(0.5, 0.0, 1.2),
+            radius: 0.1,
+        };
+        assert!((capsule_box_distance(&c, &b) - 0.4).abs() < 1e-9);
+        // beside a vertical edge, diagonal
+        let c = Capsule {
+            a: v(2.0, 2.0, -0.2),
+            b: v(2.0, 2.0, 0.2),
+            radius: 0.0,
+        };
+        assert!((capsule_box_distance(&c, &b) - 2f64.sqrt()).abs() < 1e-9);
+        // penetrating: centre inside, 0.3 below the top face
+        let c = Capsule::sphere(v(0.0, 0.0, 0.2), 0.1);
+        assert!((capsule_box_distance(&c, &b) + 0.4).abs() < 1e-9);
+        // rotated box (45° yaw): corner along x at √2
+        let rb = OrientedBox {
+            rotation: *Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_4)
+                .matrix(),
+            ..b
+        };
+        let c = Capsule::sphere(v(2.0, 0.0, 0.0), 0.0);
+        assert!((capsule_box_distance(&c, &rb) - (2.0 - 2f64.sqrt())).abs() < 1e-9);
+    }
+
+    #[test]
+    fn home_is_collision_free() {
+        let m = RobotModel::default_herb();
+        let (r, l) = (m.arm(Side::Right).home, m.arm(Side::Left).home);
+        let rep = m
+            .collision()
+            .distances(
+                &m,
+                &SceneState {
+                    right: Some(&r),
+                    left: Some(&l),
+                    object: None,
+                },
+            )
+            .unwrap();
+        assert!(!rep.in_collision(0.0), "{:?}", rep.min());
+        assert!(rep.arm_arm.is_some() && rep.arm_torso.is_some() && rep.arm_table.is_some());
+    }
+
+    #[test]
+    fn arms_reaching_into_each_other_and_into_the_table_collide() {
+        let m = RobotModel::default_herb();
+        let cm = m.collision();
+        // both arms straight forward and swung towards the middle (J1 axis forward, J2 about
+        // the base y axis: q2 < 0 lifts, rotations of J1 by ±π/2 swing sideways)
+        let r = [std::f64::consts::FRAC_PI_2, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let l = [-std::f64::consts::FRAC_PI_2, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let pr = cm.pose_arm(m.arm(Side::Right), &r).unwrap();
+        let pl = cm.pose_arm(m.arm(Side::Left), &l).unwrap();
+        let yr = pr.hand.translation.y;
+        let yl = pl.hand.translation.y;
+        // the two hands cross the mid plane
+        assert!(yr > 0.0 && yl < 0.0, "{yr} {yl}");
+        assert!(cm.arm_arm(&pr, &pl).unwrap().distance < 0.0);
+        // arm pointing down (q2 = π/2 → along x0 = down) with the hand in the table
+        let down = [0.0, 1.2, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let pd = cm.pose_arm(m.arm(Side::Right), &down).unwrap();
+        let table = cm.arm_table(&pd).unwrap();
+        assert!(table.distance < 0.0, "{table:?}");
+    }
+
+    #[test]
+    fn held_object_moves_with_the_hand_and_is_not_checked_against_its_holder() {
+        let m = RobotModel::default_herb();
+        let r = m.arm(Side::Right).home;
+        let l = m.arm(Side::Left).home;
+        let obj = HeldObject::from_bounding_box(
+            v(0.05, 0.05, 0.1),
+            Isometry3::identity(),
+            ObjectPlacement::InHand(Side::Right),
+        )
+        .unwrap();
+        let rep = m
+            .collision()
+            .distances(
+                &m,
+                &SceneState {
+                    right: Some(&r),
+                    left: Some(&l),
+                    object: Some(&obj),
+                },
+            )
+            .unwrap();
+        let p = rep.arm_object.unwrap();
+        // the object sits in the right hand; the closest arm body is not a right-hand shape
+        if let Body::Arm {
+            side: Side::Right,
+            name,
+        } = &p.a
+        {
+            assert!(name != "palm" && name != "fingers", "{p:?}");
+        }
+        // object held by an arm whose configuration is missing
+        let err = m
+            .collision()
+            .distances(
+                &m,
+                &SceneState {
+                    right: None,
+                    left: Some(&l),
+                    object: Some(&obj),
+                },
+            )
+            .unwrap_err();
+        assert_eq!(err, CollisionError::HolderMissing);
+        assert!(
+            HeldObject::from_bounding_box(
+                v(0.0, 0.1, 0.1),
+                Isometry3::identity(),
+                ObjectPlacement::World
+            )
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn handover_object_touches_the_receiving_hand_unless_it_grasps_it() {
+        use crate::ik::IkOptions;
+        use nalgebra::{Translation3, UnitQuaternion};
+        let m = RobotModel::default_herb();
+        // hands facing each other across the mid plane, 0.7 m ahead, 0.95 m high; the right
+        // hand approaches along +y, the left along −y, grasp centres 8 cm apart
+        let mid = Vector3::new(0.7, 0.0125, 0.95);
+        let right_pose = Isometry3::from_parts(
+            Translation3::from(mid - Vector3::new(0.0, 0.04, 0.0)),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -std::f64::consts::FRAC_PI_2),
+        );
+        let left_pose = Isometry3::from_parts(
+            Translation3::from(mid + Vector3::new(0.0, 0.04, 0.0)),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+        );
+        assert!((right_pose.rotation * Vector3::z()).y > 0.99);
+        let o = IkOptions::default();
+        let qr = m
+            .solve_ik(Side::Right, &right_pose, &m.arm(Side::Right).home, &o)
+            .unwrap()
+            .q;
+        let ql = m
+            .solve_ik(Side::Left, &left_pose, &m.arm(Side::Left).home, &o)
+            .unwrap()
+            .q;
+        // a 12 cm long object held by the right hand, its axis along the approach, from 3 cm
+        // before to 9 cm beyond the grasp centre
+        let mut obj = HeldObject::from_bounding_box(
+            v(0.03, 0.03, 0.06),
+            Isometry3::translation(0.0, 0.0, 0.03),
+            ObjectPlacement::InHand(Side::Right),
+        )
+        .unwrap();
+        let state = SceneState {
+            right: Some(&qr),
+            left: Some(&ql),
+            object: Some(&obj),
+        };
+        let rep = m.collision().distances(&m, &state).unwrap();
+        let p = rep.arm_object.clone().unwrap();
+        assert!(p.distance < 0.0, "{p:?}");
+        assert!(
+            matches!(&p.a, Body::Arm { side: Side::Left, name } if name == "fingers" || name == "palm"),
+            "{p:?}"
+        );
+        // the hands themselves are within reach of each other: fingers overlap
+        assert!(rep.arm_arm.as_ref().unwrap().distance < 0.0);
+        // once the left hand grasps it too, only the rest of the left arm is checked
+        obj.grasped_by.push(Side::Left);
+        let state = SceneState {
+            right: Some(&qr),
+            left: Some(&ql),
+            object: Some(&obj),
+        };
+        let rep = m.collision().distances(&m, &state).unwrap();
+        let p = rep.arm_object.unwrap();
+        assert!(p.distance > 0.0, "{p:?}");
+    }
+
+    #[test]
+    fn out_of_limit_configuration_is_an_error() {
+        let m = RobotModel::default_herb();
+        let mut q = m.arm(Side::Right).home;
+        q[0] = 2.7;
+        let err = m
+            .collision()
+            .distances(
+                &m,
+                &SceneState {
+                    right: Some(&q),
+                    ..Default::default()
+                },
+            )
+            .unwrap_err();
+        assert!(err.to_string().contains("joint 1"), "{err}");
+    }
+}

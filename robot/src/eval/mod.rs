@@ -1,0 +1,4 @@
+//! Evaluations of the robot model.
+
+pub mod ik;
+pub mod k_solver;

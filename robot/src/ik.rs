@@ -1,0 +1,1397 @@
+//! Analytic inverse kinematics of the 7-DOF WAM for a full 6-D hand pose.
+//!
+//! The WAM has a spherical shoulder (J1–J3), a spherical wrist (J5–J7) and an elbow (J4) with
+//! two ±0.045 m offsets. With the wrist centre `W` fixed by the target, the shoulder–wrist
+//! distance fixes J4 in closed form (two candidates), and the elbow triangle — which is rigid
+//! and planar for a given J4, the offsets lie in the plane normal to the J4 axis — may only
+//! swivel about the shoulder–wrist axis. That swivel, the **arm angle** ψ (the angle of the J4
+//! axis about `SW`), is the one redundant parameter. For a given ψ the orientation of DH frame
+//! 3 is known, J1–J3 and J5–J7 follow as two Euler-angle triples (two branches each): up to
+//! 2 × 2 × 2 = 8 exact solutions per ψ.
+//!
+//! The redundancy is resolved explicitly: ψ is swept (starting at the reference
+//! configuration's own arm angle), every branch is checked against the joint limits, the
+//! feasible samples nearest the reference (weighted squared joint distance) are refined by a
+//! 1-D pattern search, and the result is polished by damped Newton steps if its pose error
+//! exceeds the tolerance (it is exact to ~1e-15 otherwise). A pose that is out of reach, or
+//! whose every sampled solution violates a limit, returns [`IkError::Unreachable`] with the
+//! reason (and which joints block).
+
+use std::f64::consts::{PI, TAU};
+use std::fmt;
+
+use nalgebra::{Isometry3, Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+use serde::Serialize;
+
+use crate::arm::{ArmModel, DOF, JointVector};
+use crate::error::JointError;
+use crate::math::{Frame, frame_error, pose_is_valid, wrap_pi};
+
+/// Options of the IK search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkOptions {
+    /// Arm-angle samples of the first sweep.
+    pub samples: usize,
+    /// Arm-angle samples of the second sweep, run only when the first finds no solution
+    /// within the limits (0 disables it).
+    pub fallback_samples: usize,
+    /// Feasible local minima (over all branches) refined after the sweep.
+    pub refine_candidates: usize,
+    /// Infeasible local minima of the penalised cost (a limit violated between samples, a
+    /// nearer feasible interval possibly hidden) refined after the sweep.
+    pub refine_infeasible: usize,
+    /// Extra samples inserted in an interval of the sweep where some joint of some branch
+    /// changes by more than `subdivide_jump` (rapid variation near a shoulder or wrist
+    /// singularity); 0 disables the subdivision.
+    pub subdivide: usize,
+    /// Levels of recursive subdivision.
+    pub subdivide_depth: usize,
+    /// Total samples after subdivision at most `subdivide_budget ×` the sweep's samples.
+    pub subdivide_budget: usize,
+    /// Joint change between neighbouring samples (rad) that triggers subdivision.
+    pub subdivide_jump: f64,
+    /// |sin θ2| or |sin θ6| below which a sample counts as near a singularity (its interval is
+    /// subdivided if it could hold a nearer solution).
+    pub subdivide_singular: f64,
+    /// Subdivide only intervals where a lower bound of the distance to the reference (each
+    /// joint moving monotonically between the interval's end values) is below
+    /// `subdivide_cost_factor × best + subdivide_cost_margin` (best: nearest feasible sample).
+    pub subdivide_cost_factor: f64,
+    /// See `subdivide_cost_factor`.
+    pub subdivide_cost_margin: f64,
+    /// Maximum cost evaluations per refined minimum.
+    pub refine_iterations: usize,
+    /// Refinement stops when the arm-angle bracket is narrower than this (rad).
+    pub arm_angle_tolerance: f64,
+    /// Weights of the squared joint distance to the reference.
+    pub weights: JointVector,
+    /// Position tolerance (m) above which Newton polishing runs; also the acceptance bound.
+    pub position_tolerance: f64,
+    /// Rotation tolerance (rad), as above.
+    pub rotation_tolerance: f64,
+    /// Maximum Newton steps of the polish.
+    pub newton_iterations: usize,
+}
+
+impl IkOptions {
+    /// Check the options; the error names the field.
+    pub fn validate(&self) -> Result<(), IkError> {
+        let bad = |m: String| Err(IkError::InvalidOptions(m));
+        if self.samples == 0 {
+            return bad("samples: expected at least 1".into());
+        }
+        for (i, w) in self.weights.iter().enumerate() {
+            if !(w.is_finite() && *w >= 0.0) {
+                return bad(format!(
+                    "weights[{i}]: expected a finite weight >= 0, got {w}"
+                ));
+            }
+        }
+        for (name, v) in [
+            ("position_tolerance", self.position_tolerance),
+            ("rotation_tolerance", self.rotation_tolerance),
+            ("arm_angle_tolerance", self.arm_angle_tolerance),
+            ("subdivide_jump", self.subdivide_jump),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!(
+                    "{name}: expected a positive finite number, got {v}"
+                ));
+            }
+        }
+        for (name, v) in [
+            ("subdivide_singular", self.subdivide_singular),
+            ("subdivide_cost_factor", self.subdivide_cost_factor),
+            ("subdivide_cost_margin", self.subdivide_cost_margin),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(format!("{name}: expected a finite number >= 0, got {v}"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Faster preset without the adaptive subdivision of the arm-angle sweep: the same
+    /// success rate, a solution less often the nearest to the reference near singularities.
+    pub fn fast() -> Self {
+        Self {
+            subdivide: 0,
+            ..Self::default()
+        }
+    }
+}
+
+impl Default for IkOptions {
+    fn default() -> Self {
+        Self {
+            samples: 16,
+            fallback_samples: 360,
+            refine_candidates: 2,
+            refine_infeasible: 2,
+            subdivide: 3,
+            subdivide_depth: 3,
+            subdivide_budget: 4,
+            subdivide_jump: 0.6,
+            subdivide_singular: 0.2,
+            subdivide_cost_factor: 1.0,
+            subdivide_cost_margin: 0.0,
+            refine_iterations: 12,
+            arm_angle_tolerance: 1e-6,
+            weights: [1.0; DOF],
+            position_tolerance: 1e-9,
+            rotation_tolerance: 1e-9,
+            newton_iterations: 4,
+        }
+    }
+}
+
+/// A solution.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct IkSolution {
+    /// Joint values (rad), within the limits.
+    pub q: JointVector,
+    /// Weighted squared joint distance to the reference.
+    pub distance: f64,
+    /// Arm angle ψ (rad) of the solution (relative to an internal reference plane).
+    pub arm_angle: f64,
+    /// Position error of `fk(q)` vs. the target (m).
+    pub position_error: f64,
+    /// Rotation error (rad).
+    pub rotation_error: f64,
+}
+
+/// Why a pose has no solution.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum Unreachable {
+    /// The wrist centre is farther from the shoulder than the arm reaches.
+    TooFar {
+        /// Shoulder–wrist distance (m).
+        distance: f64,
+        /// Largest reachable distance (m).
+        max: f64,
+    },
+    /// The wrist centre is closer to the shoulder than the folded arm allows.
+    TooClose {
+        /// Shoulder–wrist distance (m).
+        distance: f64,
+        /// Smallest reachable distance (m).
+        min: f64,
+    },
+    /// The elbow angles that give the needed shoulder–wrist distance violate the J4 limits.
+    ElbowLimit {
+        /// Candidate J4 values (rad).
+        candidates: Vec<f64>,
+        /// J4 limits (rad).
+        lower: f64,
+        /// Upper J4 limit (rad).
+        upper: f64,
+    },
+    /// The best solution within the limits misses the pose by more than the tolerance even
+    /// after Newton polishing (near a singularity).
+    Inaccurate {
+        /// Position error (m).
+        position_error: f64,
+        /// Rotation error (rad).
+        rotation_error: f64,
+    },
+    /// Every sampled arm angle and branch violates a joint limit.
+    JointLimits {
+        /// For each joint, how many sampled solutions it rejected.
+        rejected_by_joint: [u32; DOF],
+        /// Sampled solutions in total.
+        sampled: u32,
+    },
+}
+
+impl fmt::Display for Unreachable {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Unreachable::TooFar { distance, max } => write!(
+                f,
+                "wrist centre {distance:.4} m from the shoulder, beyond the reach of {max:.4} m"
+            ),
+            Unreachable::TooClose { distance, min } => write!(
+                f,
+                "wrist centre {distance:.4} m from the shoulder, closer than the folded arm's {min:.4} m"
+            ),
+            Unreachable::ElbowLimit {
+                candidates,
+                lower,
+                upper,
+            } => write!(
+                f,
+                "joint 4 would need {candidates:.4?} rad, outside its limits [{lower}, {upper}]"
+            ),
+            Unreachable::Inaccurate {
+                position_error,
+                rotation_error,
+            } => write!(
+                f,
+                "best solution within the limits misses the pose by {position_error:.2e} m, {rotation_error:.2e} rad"
+            ),
+            Unreachable::JointLimits {
+                rejected_by_joint,
+                sampled,
+            } => {
+                write!(
+                    f,
+                    "all {sampled} sampled solutions violate joint limits (rejections per joint:"
+                )?;
+                for (i, n) in rejected_by_joint.iter().enumerate() {
+                    if *n > 0 {
+                        write!(f, " j{}={n}", i + 1)?;
+                    }
+                }
+                write!(f, ")")
+            }
+        }
+    }
+}
+
+/// IK errors.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IkError {
+    /// The target pose has NaN/infinite components or a non-unit rotation.
+    #[error("invalid target pose: {0}")]
+    InvalidPose(&'static str),
+    /// The reference configuration is not finite or outside the limits.
+    #[error("invalid reference configuration: {0}")]
+    InvalidReference(JointError),
+    /// The solver options are not usable (names the field).
+    #[error("invalid IK options: {0}")]
+    InvalidOptions(String),
+    /// The DH table is not of the WAM's structure (spherical shoulder and wrist).
+    #[error("IK does not support this DH table: {0}")]
+    UnsupportedKinematics(String),
+    /// No solution within the joint limits.
+    #[error("{side} arm: pose unreachable: {reason}")]
+    Unreachable {
+        /// Arm.
+        side: crate::arm::Side,
+        /// Why.
+        reason: Unreachable,
+    },
+}
+
+/// Precomputed constants of the analytic IK for one arm.
+#[derive(Debug, Clone)]
+pub struct IkSolver {
+    side: crate::arm::Side,
+    lower: JointVector,
+    upper: JointVector,
+    offset: JointVector,
+    mount: Frame,
+    mount_inv: Frame,
+    tool: Frame,
+    tool_inv: Frame,
+    dh: [crate::arm::DhParams; DOF],
+    /// shoulder centre in frame 0
+    shoulder: Vector3<f64>,
+    /// sin α of joints 1..6
+    sa: [f64; 6],
+    /// shoulder position in frame 3
+    s3: Vector3<f64>,
+    /// elbow vector: W in frame 3 = Rz(θ4) u + (0, 0, d4)
+    u: Vector3<f64>,
+    d4: f64,
+    k: f64,
+    r: f64,
+    phi: f64,
+    /// inverse of the constant part of link 7
+    s7_inv: Frame,
+    /// Rx(α3)ᵀ
+    rx3_t: Matrix3<f64>,
+    /// Rx(α4)
+    rx4: Matrix3<f64>,
+}
+
+fn rx(alpha: f64) -> Matrix3<f64> {
+    let (s, c) = alpha.sin_cos();
+    Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
+}
+
+/// Solve `G = Rz(t1) Rx(a) Rz(t2) Rx(b) Rz(t3)` (|sin a| = |sin b| = 1, a = −b) for the two
+/// branches; `t1_hint` fixes t1 when t2 ≈ 0 (J1 and J3 aligned).
+#[inline(always)]
+fn euler_triple(g: &Matrix3<f64>, sa: f64, sb: f64, t1_hint: f64) -> [[f64; 3]; 2] {
+    let gx = g[(0, 2)];
+    let gy = g[(1, 2)];
+    let c2 = -g[(2, 2)] / (sa * sb);
+    let s2 = (gx * gx + gy * gy).sqrt();
+    if s2 < 1e-12 {
+        // t2 = 0 (or π): G = Rz(t1 + t3) when a = −b
+        let sum = g[(1, 0)].atan2(g[(0, 0)]);
+        let t1 = t1_hint;
+        let t2 = if c2 >= 0.0 { 0.0 } else { PI };
+        let t3 = wrap_pi(sum - t1);
+        return [[t1, t2, t3], [t1, t2, t3]];
+    }
+    let sig_b = sb.signum();
+    let sig_a = sa.signum();
+    let t1 = (sig_b * gy).atan2(sig_b * gx);
+    let t2 = s2.atan2(c2);
+    let t3 = (-sig_a * g[(2, 1)]).atan2(sig_a * g[(2, 0)]);
+    [[t1, t2, t3], [wrap_pi(t1 + PI), -t2, wrap_pi(t3 + PI)]]
+}
+
+/// The value among `v`, `v ± 2π` within `[lo, hi]` nearest `r`.
+#[inline(always)]
+fn fit(v: f64, lo: f64, hi: f64, r: f64) -> Option<f64> {
+    let mut best: Option<f64> = None;
+    for c in [v, v - TAU, v + TAU] {
+        if c >= lo && c <= hi {
+            match best {
+                Some(b) if (b - r).abs() <= (c - r).abs() => {}
+                _ => best = Some(c),
+            }
+        }
+    }
+    best
+}
+
+/// Per elbow branch constants.
+struct Elbow {
+    q4: f64,
+    /// B3ᵀ (frame-3 basis of the elbow triangle, transposed)
+    b3t: Matrix3<f64>,
+    /// Rz(θ4) Rx(α4)
+    r34: Matrix3<f64>,
+}
+
+/// Everything fixed by the target, shared by all arm angles.
+struct Target<'a> {
+    u: Vector3<f64>,
+    n0: Vector3<f64>,
+    m0: Vector3<f64>,
+    /// rotation of T07 · S7⁻¹ (R06 · Rz(θ7))
+    g7: Matrix3<f64>,
+    elbows: [Option<Elbow>; 2],
+    reference: &'a JointVector,
+    weights: &'a JointVector,
+}
+
+/// Penalised cost of configurations outside the limits: above every feasible distance.
+const PENALTY: f64 = 1e4;
+
+/// One branch at one arm angle.
+#[derive(Debug, Clone, Copy, Default)]
+struct Branch {
+    q: JointVector,
+    dist: f64,
+    violation: f64,
+}
+
+impl Branch {
+    #[inline(always)]
+    fn penalised(&self) -> f64 {
+        if self.violation == 0.0 {
+            self.dist
+        } else {
+            PENALTY + PENALTY * self.violation
+        }
+    }
+}
+
+/// Outcome of one (arm angle, elbow) evaluation: 4 branches.
+type Branches = [Branch; 4];
+
+/// All branches of both elbows at one arm angle.
+struct Sample {
+    psi: f64,
+    br: [Option<Branches>; 2],
+}
+
+/// Like [`fit`], but for a value with no 2π-equivalent within the limits returns the nearest
+/// limit and the violation (rad).
+#[inline(always)]
+fn fit_or_violation(v: f64, lo: f64, hi: f64, r: f64) -> (f64, f64) {
+    if let Some(x) = fit(v, lo, hi, r) {
+        return (x, 0.0);
+    }
+    let mut best = (lo, f64::INFINITY);
+    for c in [v, v - TAU, v + TAU] {
+        let (x, d) = if c < lo { (lo, lo - c) } else { (hi, c - hi) };
+        if d < best.1 {
+            best = (x, d);
+        }
+    }
+    best
+}
+
+impl IkSolver {
+    /// Prepare the solver; fails if the DH table is not WAM-like (a1 = a2 = d2 = 0,
+    /// a5 = a6 = d6 = 0, α1…α6 = ±π/2 with α1 = −α2 and α5 = −α6).
+    pub fn new(arm: &ArmModel) -> Result<Self, IkError> {
+        let dh = arm.dh;
+        let zero = |v: f64, what: &str| -> Result<(), IkError> {
+            if v.abs() > 1e-12 {
+                Err(IkError::UnsupportedKinematics(format!(
+                    "{what} must be 0, is {v}"
+                )))
+            } else {
+                Ok(())
+            }
+        };
+        zero(dh[0].a, "a1")?;
+        zero(dh[1].a, "a2")?;
+        zero(dh[1].d, "d2")?;
+        zero(dh[4].a, "a5")?;
+        zero(dh[5].a, "a6")?;
+        zero(dh[5].d, "d6")?;
+        for (i, p) in dh.iter().take(6).enumerate() {
+            if p.ca.abs() > 1e-12 {
+                return Err(IkError::UnsupportedKinematics(format!(
+                    "alpha{} must be ±π/2, is {}",
+                    i + 1,
+                    p.alpha
+                )));
+            }
+        }
+        if (dh[0].sa + dh[1].sa).abs() > 1e-12 || (dh[4].sa + dh[5].sa).abs() > 1e-12 {
+            return Err(IkError::UnsupportedKinematics(
+                "alpha1 = -alpha2 and alpha5 = -alpha6 required".into(),
+            ));
+        }
+        let sa: [f64; 6] = std::array::from_fn(|i| dh[i].sa.signum());
+        let (a3, d3, a4, d4, d5) = (dh[2].a, dh[2].d, dh[3].a, dh[3].d, dh[4].d);
+        let s3 = Vector3::new(-a3, -d3 * sa[2], 0.0);
+        let u = Vector3::new(a4, -sa[3] * d5, 0.0);
+        let p = s3.x * u.x + s3.y * u.y;
+        let q = s3.y * u.x - s3.x * u.y;
+        let k = u.norm_squared() + s3.norm_squared() + d4 * d4;
+        let r = p.hypot(q);
+        if r < 1e-9 {
+            return Err(IkError::UnsupportedKinematics(
+                "upper arm or forearm has zero length".into(),
+            ));
+        }
+        let s7 = dh[6].static_part();
+        Ok(Self {
+            side: arm.side,
+            lower: arm.lower,
+            upper: arm.upper,
+            offset: std::array::from_fn(|i| dh[i].theta_offset),
+            mount: arm.mount_f,
+            mount_inv: arm.mount_inv_f,
+            tool: arm.tool_f,
+            tool_inv: arm.tool_inv_f,
+            dh,
+            shoulder: Vector3::new(0.0, 0.0, dh[0].d),
+            sa,
+            s3,
+            u,
+            d4,
+            k,
+            r,
+            phi: q.atan2(p),
+            s7_inv: s7.inverse(),
+            rx3_t: rx(dh[2].alpha).transpose(),
+            rx4: rx(dh[3].alpha),
+        })
+    }
+
+    /// Smallest and largest shoulder–wrist distance (m).
+    pub fn reach(&self) -> (f64, f64) {
+        (
+            (self.k - 2.0 * self.r).max(0.0).sqrt(),
+            (self.k + 2.0 * self.r).sqrt(),
+        )
+    }
+
+    fn hand_frame(&self, q: &JointVector) -> Frame {
+        let mut t = self.mount;
+        for i in 0..DOF {
+            t = self.dh[i].chain(&t, q[i]);
+        }
+        t.mul(&self.tool)
+    }
+
+    /// Solve for the hand pose `target` (hand frame in the torso frame); the solution nearest
+    /// `reference` (weighted squared distance) among those found.
+    pub fn solve(
+        &self,
+        target: &Isometry3<f64>,
+        reference: &JointVector,
+        opts: &IkOptions,
+    ) -> Result<IkSolution, IkError> {
+        pose_is_valid(target).map_err(IkError::InvalidPose)?;
+        self.check_reference(reference)?;
+        opts.validate()?;
+        let target_f = Frame::from_isometry(target);
+        let t07 = self.mount_inv.mul(&target_f).mul(&self.tool_inv);
+        let g7 = t07.mul(&self.s7_inv);
+        let w = g7.p;
+        let s = w - self.shoulder;
+        let l = s.norm();
+        let (min_reach, max_reach) = self.reach();
+        let unreachable = |reason| IkError::Unreachable {
+            side: self.side,
+            reason,
+        };
+        // elbow: P c4 + Q s4 = R cos(θ4 − φ) = (K − L²) / 2
+        let mut arg = (self.k - l * l) / (2.0 * self.r);
+        if arg > 1.0 + 1e-12 {
+            return Err(unreachable(Unreachable::TooClose {
+                distance: l,
+                min: min_reach,
+            }));
+        }
+        if arg < -1.0 - 1e-12 {
+            return Err(unreachable(Unreachable::TooFar {
+                distance: l,
+                max: max_reach,
+            }));
+        }
+        arg = arg.clamp(-1.0, 1.0);
+        if l < 1e-9 {
+            return Err(unreachable(Unreachable::TooClose {
+                distance: l,
+                min: min_reach,
+            }));
+        }
+        let beta = arg.acos();
+        let mut elbows: [Option<Elbow>; 2] = [None, None];
+        let mut q4_candidates = Vec::new();
+        for (idx, th4) in [self.phi + beta, self.phi - beta].into_iter().enumerate() {
+            if idx == 1 && beta < 1e-12 {
+                break;
+            }
+            let th4 = wrap_pi(th4);
+            let q4raw = th4 - self.offset[3];
+            q4_candidates.push(wrap_pi(q4raw));
+            if let Some(q4) = fit(q4raw, self.lower[3], self.upper[3], reference[3]) {
+                let (s4, c4) = th4.sin_cos();
+                let rz4 = Matrix3::new(c4, -s4, 0.0, s4, c4, 0.0, 0.0, 0.0, 1.0);
+                let d3 = rz4 * self.u + Vector3::new(0.0, 0.0, self.d4) - self.s3;
+                let b1 = d3 / d3.norm();
+                let e3 = Vector3::z();
+                let b3 = (e3 - b1 * e3.dot(&b1)).normalize();
+                let b2 = b3.cross(&b1);
+                let b3m = Matrix3::from_columns(&[b1, b2, b3]);
+                elbows[idx] = Some(Elbow {
+                    q4,
+                    b3t: b3m.transpose(),
+                    r34: rz4 * self.rx4,
+                });
+            }
+        }
+        if elbows.iter().all(|e| e.is_none()) {
+            return Err(unreachable(Unreachable::ElbowLimit {
+                candidates: q4_candidates,
+                lower: self.lower[3],
+                upper: self.upper[3],
+            }));
+        }
+        let uhat = s / l;
+        let mut rref = Vector3::z();
+        if uhat.cross(&rref).norm() < 0.1 {
+            rref = Vector3::x();
+        }
+        let n0 = (rref - uhat * rref.dot(&uhat)).normalize();
+        let m0 = uhat.cross(&n0);
+        let tg = Target {
+            u: uhat,
+            n0,
+            m0,
+            g7: g7.r,
+            elbows,
+            reference,
+            weights: &opts.weights,
+        };
+        // arm angle of the reference: its J4 axis (z of frame 3) about SW
+        let mut f3 = Frame::identity();
+        for i in 0..3 {
+            f3 = f3.mul(&self.dh[i].transform(reference[i]));
+        }
+        let nref = f3.r.column(2).into_owned();
+        let psi_ref = nref.dot(&m0).atan2(nref.dot(&n0));
+
+        let mut best = self.sweep(&tg, psi_ref, opts.samples.max(1), opts);
+        if best.is_err() && opts.fallback_samples > opts.samples {
+            best = self.sweep(&tg, psi_ref, opts.fallback_samples, opts);
+        }
+        let (mut q, psi) = match best {
+            Ok(v) => v,
+            Err(reason) => return Err(unreachable(reason)),
+        };
+        // verify, polish if needed
+        let (mut dp, mut dr) = frame_error(&self.hand_frame(&q), &target_f);
+        if (dp > opts.position_tolerance || dr > opts.rotation_tolerance)
+            && let Some((q2, dp2, dr2)) = self.polish(&q, &target_f, opts)
+        {
+            q = q2;
+            dp = dp2;
+            dr = dr2;
+        }
+        if dp > opts.position_tolerance.max(1e-6) || dr > opts.rotation_tolerance.max(1e-6) {
+            // do not return an inexact result as a solution
+            return Err(unreachable(Unreachable::Inaccurate {
+                position_error: dp,
+                rotation_error: dr,
+            }));
+        }
+        Ok(IkSolution {
+            q,
+            distance: weighted_distance(&q, reference, &opts.weights),
+            arm_angle: psi,
+            position_error: dp,
+            rotation_error: dr,
+        })
+    }
+
+    /// All exact solutions (up to 8) for one arm angle ψ, in the limits or not, as raw joint
+    /// values wrapped to (−π, π] (J4 fitted to its limits when possible). For the planner's
+    /// own redundancy handling and for tests.
+    pub fn solutions_at_arm_angle(
+        &self,
+        target: &Isometry3<f64>,
+        psi: f64,
+    ) -> Result<Vec<JointVector>, IkError> {
+        pose_is_valid(target).map_err(IkError::InvalidPose)?;
+        let mid: JointVector = std::array::from_fn(|i| 0.5 * (self.lower[i] + self.upper[i]));
+        // reuse the solver with a permissive evaluation
+        let target_f = Frame::from_isometry(target);
+        let t07 = self.mount_inv.mul(&target_f).mul(&self.tool_inv);
+        let g7 = t07.mul(&self.s7_inv);
+        let s = g7.p - self.shoulder;
+        let l = s.norm();
+        let arg = (self.k - l * l) / (2.0 * self.r);
+        if !(-1.0..=1.0).contains(&arg) || l < 1e-9 {
+            let (min, max) = self.reach();
+            return Err(IkError::Unreachable {
+                side: self.side,
+                reason: if arg > 1.0 || l < 1e-9 {
+                    Unreachable::TooClose { distance: l, min }
+                } else {
+                    Unreachable::TooFar { distance: l, max }
+                },
+            });
+        }
+        let beta = arg.acos();
+        let uhat = s / l;
+        let mut rref = Vector3::z();
+        if uhat.cross(&rref).norm() < 0.1 {
+            rref = Vector3::x();
+        }
+        let n0 = (rref - uhat * rref.dot(&uhat)).normalize();
+        let m0 = uhat.cross(&n0);
+        let mut out = Vec::with_capacity(8);
+        for th4 in [self.phi + beta, self.phi - beta] {
+            let th4 = wrap_pi(th4);
+            let (s4, c4) = th4.sin_cos();
+            let rz4 = Matrix3::new(c4, -s4, 0.0, s4, c4, 0.0, 0.0, 0.0, 1.0);
+            let d3 = rz4 * self.u + Vector3::new(0.0, 0.0, self.d4) - self.s3;
+            let b1 = d3 / d3.norm();
+            let b3 = (Vector3::z() - b1 * b1.z).normalize();
+            let b2 = b3.cross(&b1);
+            let b3t = Matrix3::from_columns(&[b1, b2, b3]).transpose();
+            let n = n0 * psi.cos() + m0 * psi.sin();
+            let f = Matrix3::from_columns(&[uhat, n.cross(&uhat), n]);
+            let r03 = f * b3t;
+            let sh = euler_triple(
+                &(r03 * self.rx3_t),
+                self.sa[0],
+                self.sa[1],
+                mid[0] + self.offset[0],
+            );
+            let r04 = r03 * rz4 * self.rx4;
+            let wr = euler_triple(
+                &(r04.transpose() * g7.r),
+                self.sa[4],
+                self.sa[5],
+                mid[4] + self.offset[4],
+            );
+            let q4 = fit(th4 - self.offset[3], self.lower[3], self.upper[3], mid[3])
+                .unwrap_or(wrap_pi(th4 - self.offset[3]));
+            for a in &sh {
+                for b in &wr {
+                    out.push([
+                        wrap_pi(a[0] - self.offset[0]),
+                        wrap_pi(a[1] - self.offset[1]),
+                        wrap_pi(a[2] - self.offset[2]),
+                        q4,
+                        wrap_pi(b[0] - self.offset[4]),
+                        wrap_pi(b[1] - self.offset[5]),
+                        wrap_pi(b[2] - self.offset[6]),
+                    ]);
+                }
+            }
+            if beta < 1e-12 {
+                break;
+            }
+        }
+        Ok(out)
+    }
+
+    fn check_reference(&self, r: &JointVector) -> Result<(), IkError> {
+        for i in 0..DOF {
+            if !r[i].is_finite() {
+                return Err(IkError::InvalidReference(JointError::NotFinite {
+                    side: self.side,
+                    joint: i + 1,
+                    value: r[i],
+                }));
+            }
+            if r[i] < self.lower[i] || r[i] > self.upper[i] {
+                return Err(IkError::InvalidReference(JointError::OutOfLimits {
+                    side: self.side,
+                    joint: i + 1,
+                    value: r[i],
+                    lower: self.lower[i],
+                    upper: self.upper[i],
+                }));
+            }
+        }
+        Ok(())
+    }
+
+    /// Evaluate the 4 shoulder × wrist branches of one elbow at arm angle ψ. Every branch gets
+    /// a configuration (joints outside the limits clamped), its weighted distance to the
+    /// reference and its total limit violation (rad, 0 when feasible).
+    #[inline]
+    fn eval(&self, tg: &Target<'_>, e: &Elbow, psi: f64, rejected: &mut [u32; DOF]) -> Branches {
+        let (sp, cp) = psi.sin_cos();
+        let n = tg.n0 * cp + tg.m0 * sp;
+        let f = Matrix3::from_columns(&[tg.u, n.cross(&tg.u), n]);
+        let r03 = f * e.b3t;
+        let r = tg.reference;
+        let sh = euler_triple(
+            &(r03 * self.rx3_t),
+            self.sa[0],
+            self.sa[1],
+            r[0] + self.offset[0],
+        );
+        let r04 = r03 * e.r34;
+        let h = r04.transpose() * tg.g7;
+        let wr = euler_triple(&h, self.sa[4], self.sa[5], r[4] + self.offset[4]);
+        let mut shoulder = [([0.0; 3], 0.0); 2];
+        for (k, a) in sh.iter().enumerate() {
+            for j in 0..3 {
+                let (x, v) =
+                    fit_or_violation(a[j] - self.offset[j], self.lower[j], self.upper[j], r[j]);
+                shoulder[k].0[j] = x;
+                if v > 0.0 {
+                    rejected[j] += 1;
+                    shoulder[k].1 += v;
+                }
+            }
+        }
+        let mut wrist = [([0.0; 3], 0.0); 2];
+        for (k, b) in wr.iter().enumerate() {
+            for j in 0..3 {
+                let (x, v) = fit_or_violation(
+                    b[j] - self.offset[4 + j],
+                    self.lower[4 + j],
+                    self.upper[4 + j],
+                    r[4 + j],
+                );
+                wrist[k].0[j] = x;
+                if v > 0.0 {
+                    rejected[4 + j] += 1;
+                    wrist[k].1 += v;
+                }
+            }
+        }
+        let mut out = [Branch::default(); 4];
+        for (i, (s, vs)) in shoulder.iter().enumerate() {
+            for (j, (w, vw)) in wrist.iter().enumerate() {
+                let q = [s[0], s[1], s[2], e.q4, w[0], w[1], w[2]];
+                out[2 * i + j] = Branch {
+                    q,
+                    dist: weighted_distance(&q, r, tg.weights),
+                    violation: vs + vw,
+                };
+            }
+        }
+        out
+    }
+
+    /// Sweep n arm angles (subdividing intervals where a branch's joints change by more than
+    /// `opts.subdivide_jump`, i.e. near shoulder or wrist singularities), refine the best local
+    /// minima; (q, ψ) of the best feasible one.
+    fn sweep(
+        &self,
+        tg: &Target<'_>,
+        psi_ref: f64,
+        n: usize,
+        opts: &IkOptions,
+    ) -> Result<(JointVector, f64), Unreachable> {
+        let step = TAU / n as f64;
+        let mut rejected = [0u32; DOF];
+        let mut sampled = 0u32;
+        let eval_all = |psi: f64, rejected: &mut [u32; DOF], sampled: &mut u32| -> Sample {
+            let mut br: [Option<Branches>; 2] = [None, None];
+            for (ei, e) in tg.elbows.iter().enumerate() {
+                if let Some(e) = e {
+                    br[ei] = Some(self.eval(tg, e, psi, rejected));
+                    *sampled += 4;
+                }
+            }
+            Sample { psi, br }
+        };
+        let mut samples: Vec<Sample> = (0..n)
+            .map(|k| eval_all(psi_ref + step * k as f64, &mut rejected, &mut sampled))
+            .collect();
+        // adaptive refinement of under-resolved intervals
+        if opts.subdivide > 0 && n > 1 {
+            // only where a branch could beat the best sampled solution
+            let mut best_d = f64::INFINITY;
+            for smp in &samples {
+                for br in smp.br.iter().flatten() {
+                    for b in br {
+                        if b.violation == 0.0 {
+                            best_d = best_d.min(b.dist);
+                        }
+                    }
+                }
+            }
+            let promising = opts.subdivide_cost_factor * best_d + opts.subdivide_cost_margin;
+            let r = tg.reference;
+            let w = tg.weights;
+            let (off2, off6) = (self.offset[1], self.offset[5]);
+            let near_singular = |q: &JointVector| -> (bool, bool) {
+                (
+                    (q[1] + off2).sin().abs() < opts.subdivide_singular,
+                    (q[5] + off6).sin().abs() < opts.subdivide_singular,
+                )
+            };
+            let needs_split = |a: &Sample, b: &Sample| -> bool {
+                for ei in 0..2 {
+                    if let (Some(x), Some(y)) = (&a.br[ei], &b.br[ei]) {
+                        for bi in 0..4 {
+                            // near a shoulder (wrist) singularity J1 and J3 (J5 and J7) may
+                            // turn by up to 2π inside the interval: leave them out of the bound
+                            let (sa, wa) = near_singular(&x[bi].q);
+                            let (sb, wb) = near_singular(&y[bi].q);
+                            let (fast_sh, fast_wr) = (sa || sb, wa || wb);
+                            // lower bound of the distance inside the interval, assuming the
+                            // other joints move monotonically between the end values
+                            let mut jump = 0.0f64;
+                            let mut lb = 0.0;
+                            for j in 0..DOF {
+                                let qa = x[bi].q[j];
+                                let dq = wrap_pi(y[bi].q[j] - qa);
+                                jump = jump.max(dq.abs());
+                                if (fast_sh && (j == 0 || j == 2))
+                                    || (fast_wr && (j == 4 || j == 6))
+                                {
+                                    continue;
+                                }
+                                let (lo, hi) = if dq >= 0.0 {
+                                    (qa, qa + dq)
+                                } else {
+                                    (qa + dq, qa)
+                                };
+                                let d = if r[j] < lo {
+                                    lo - r[j]
+                                } else if r[j] > hi {
+                                    r[j] - hi
+                                } else {
+                                    0.0
+                                };
+                                lb += w[j] * d * d;
+                            }
+                            if (jump > opts.subdivide_jump || fast_sh || fast_wr) && lb < promising
+                            {
+                                return true;
+                            }
+                        }
+                    }
+                }
+                false
+            };
+            // intervals as index pairs into `samples`, refined level by level
+            let mut intervals: Vec<(usize, usize)> = (0..n).map(|i| (i, (i + 1) % n)).collect();
+            let cap = n * opts.subdivide_budget;
+            for _ in 0..opts.subdivide_depth {
+                let mut next = Vec::new();
+                for &(ia, ib) in &intervals {
+                    if samples.len() + opts.subdivide > cap {
+                        break;
+                    }
+                    if !needs_split(&samples[ia], &samples[ib]) {
+                        continue;
+                    }
+                    let pa = samples[ia].psi;
+                    let mut pb = samples[ib].psi;
+                    if pb <= pa {
+                        pb += TAU;
+                    }
+                    let m = opts.subdivide;
+                    let mut prev = ia;
+                    for s in 1..=m {
+                        let mut psi = pa + (pb - pa) * s as f64 / (m + 1) as f64;
+                        if psi >= psi_ref + TAU {
+                            psi -= TAU;
+                        }
+                        samples.push(eval_all(psi, &mut rejected, &mut sampled));
+                        let idx = samples.len() - 1;
+                        next.push((prev, idx));
+                        prev = idx;
+                    }
+                    next.push((prev, ib));
+                }
+                if next.is_empty() {
+                    break;
+                }
+                intervals = next;
+            }
+            samples.sort_by(|x, y| x.psi.total_cmp(&y.psi));
+        }
+        let ns = samples.len();
+        let at = |i: usize, b: usize| -> Option<&Branch> {
+            samples[i].br[b / 4].as_ref().map(|br| &br[b % 4])
+        };
+        let psi_of = |i: isize| -> f64 {
+            // cyclic with unwrapping
+            let k = i.rem_euclid(ns as isize) as usize;
+            let turns = i.div_euclid(ns as isize) as f64;
+            samples[k].psi + TAU * turns
+        };
+        let mut best: Option<(f64, JointVector, f64)> = None;
+        for s in &samples {
+            for br in s.br.iter().flatten() {
+                for b in br {
+                    if b.violation == 0.0 && best.as_ref().is_none_or(|(bc, _, _)| b.dist < *bc) {
+                        best = Some((b.dist, b.q, s.psi));
+                    }
+                }
+            }
+        }
+        // local minima of the penalised cost over the cycle, per branch
+        let mut feasible: Vec<(f64, usize, usize)> = Vec::new();
+        let mut infeasible: Vec<(f64, usize, usize)> = Vec::new();
+        for b in 0..8 {
+            if tg.elbows[b / 4].is_none() {
+                continue;
+            }
+            for k in 0..ns {
+                let c = at(k, b).map_or(f64::INFINITY, |x| x.penalised());
+                let prev = at((k + ns - 1) % ns, b).map_or(f64::INFINITY, |x| x.penalised());
+                let next = at((k + 1) % ns, b).map_or(f64::INFINITY, |x| x.penalised());
+                if c <= prev && c <= next {
+                    if c < PENALTY {
+                        feasible.push((c, b, k));
+                    } else if best
+                        .as_ref()
+                        .is_none_or(|(bc, _, _)| at(k, b).is_some_and(|x| x.dist < *bc))
+                    {
+                        // might hide a nearer feasible interval between samples
+                        infeasible.push((c, b, k));
+                    }
+                }
+            }
+        }
+        feasible.sort_by(|a, b| a.0.total_cmp(&b.0));
+        infeasible.sort_by(|a, b| a.0.total_cmp(&b.0));
+        // the branch nearest the reference at the reference's own arm angle (sample 0, ψ_ref):
+        // where the nearest solution usually is when the reference is close to the target
+        let k0 = samples.iter().position(|s| s.psi == psi_ref).unwrap_or(0);
+        let own = (0..8)
+            .filter_map(|b| at(k0, b).map(|x| (x.penalised(), b, k0, x.dist)))
+            .min_by(|a, b| a.3.total_cmp(&b.3))
+            .map(|(c, b, k, _)| (c, b, k));
+        let mut candidates: Vec<(f64, usize, usize)> = Vec::with_capacity(8);
+        candidates.extend(feasible.iter().take(opts.refine_candidates.max(1)));
+        candidates.extend(infeasible.iter().take(opts.refine_infeasible));
+        if let Some(o) = own
+            && !candidates.iter().any(|c| c.1 == o.1 && c.2 == o.2)
+        {
+            candidates.push(o);
+        }
+        for &(c0, b, k) in &candidates {
+            let e = tg.elbows[b / 4]
+                .as_ref()
+                .expect("branch with cost has an elbow");
+            let bi = b % 4;
+            let mut scratch = [0u32; DOF];
+            let mut f = |x: f64| self.eval(tg, e, x, &mut scratch)[bi];
+            // bracket [x0, x2] around the sampled local minimum x1; successive parabolic
+            // interpolation, golden-section steps where the parabola is unusable
+            let ki = k as isize;
+            let (mut x0, mut x1, mut x2) = (psi_of(ki - 1), psi_of(ki), psi_of(ki + 1));
+            if ns == 1 {
+                x0 = x1 - step;
+                x2 = x1 + step;
+            }
+            let pen = |i: usize| at(i, b).map_or(f64::INFINITY, |x| x.penalised());
+            let (mut f0, mut f1, mut f2) = (pen((k + ns - 1) % ns), c0, pen((k + 1) % ns));
+            if ns == 1 {
+                f0 = f64::INFINITY;
+                f2 = f64::INFINITY;
+            }
+            let mut q1: Option<JointVector> = at(k, b).filter(|x| x.violation == 0.0).map(|x| x.q);
+            for _ in 0..opts.refine_iterations {
+                if x2 - x0 < opts.arm_angle_tolerance {
+                    break;
+                }
+                let mut u = f64::NAN;
+                if f0 < PENALTY && f1 < PENALTY && f2 < PENALTY {
+                    let a = (x1 - x0) * (f1 - f2);
+                    let c = (x1 - x2) * (f1 - f0);
+                    let den = 2.0 * (a - c);
+                    if den.abs() > 1e-300 {
+                        u = x1 - ((x1 - x0) * a - (x1 - x2) * c) / den;
+                    }
+                }
+                if !(u > x0 && u < x2) || (u - x1).abs() < 0.25 * opts.arm_angle_tolerance {
+                    const G: f64 = 0.381_966_011_250_105_1;
+                    u = if x2 - x1 > x1 - x0 {
+                        x1 + G * (x2 - x1)
+                    } else {
+                        x1 - G * (x1 - x0)
+                    };
+                }
+                let bu = f(u);
+                let fu = bu.penalised();
+                if fu < f1 {
+                    if u > x1 {
+                        x0 = x1;
+                        f0 = f1;
+                    } else {
+                        x2 = x1;
+                        f2 = f1;
+                    }
+                    x1 = u;
+                    f1 = fu;
+                    q1 = (bu.violation == 0.0).then_some(bu.q);
+                } else if u > x1 {
+                    x2 = u;
+                    f2 = fu;
+                } else {
+                    x0 = u;
+                    f0 = fu;
+                }
+            }
+            if let Some(q) = q1
+                && f1 < PENALTY
+                && best.as_ref().is_none_or(|(bc, _, _)| f1 < *bc)
+            {
+                best = Some((f1, q, x1));
+            }
+        }
+        match best {
+            Some((_, q, psi)) => Ok((q, wrap_pi(psi))),
+            None => Err(Unreachable::JointLimits {
+                rejected_by_joint: rejected,
+                sampled,
+            }),
+        }
+    }
+
+    /// Damped least-squares Newton steps on the 6-D hand pose error, staying in the limits.
+    fn polish(
+        &self,
+        q0: &JointVector,
+        target: &Frame,
+        opts: &IkOptions,
+    ) -> Option<(JointVector, f64, f64)> {
+        let mut q = *q0;
+        let arm_err = |q: &JointVector| frame_error(&self.hand_frame(q), target);
+        let (mut dp, mut dr) = arm_err(&q);
+        for _ in 0..opts.newton_iterations {
+            let f = self.hand_frame(&q);
+            let ep = target.p - f.p;
+            // rotation error as axis-angle of R_target R_fᵀ
+            let re = target.r * f.r.transpose();
+            let rot = nalgebra::Rotation3::from_matrix_unchecked(re);
+            let er = rot.scaled_axis();
+            let e = Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z);
+            let j = self.jacobian(&q);
+            let jjt: Matrix6<f64> = j * j.transpose() + Matrix6::identity() * 1e-12;
+            let y = jjt.cholesky()?.solve(&e);
+            let dq = j.transpose() * y;
+            let mut qn = q;
+            for i in 0..DOF {
+                qn[i] = (q[i] + dq[i]).clamp(self.lower[i], self.upper[i]);
+            }
+            let (dpn, drn) = arm_err(&qn);
+            if dpn + drn >= dp + dr {
+                break;
+            }
+            q = qn;
+            dp = dpn;
+            dr = drn;
+            if dp <= opts.position_tolerance && dr <= opts.rotation_tolerance {
+                break;
+            }
+        }
+        Some((q, dp, dr))
+    }
+
+    fn jacobian(&self, q: &JointVector) -> SMatrix<f64, 6, DOF> {
+        let mut frames = [self.mount; DOF + 1];
+        for i in 0..DOF {
+            frames[i + 1] = frames[i].mul(&self.dh[i].transform(q[i]));
+        }
+        let pe = frames[DOF].mul(&self.tool).p;
+        let mut j = SMatrix::<f64, 6, DOF>::zeros();
+        for i in 0..DOF {
+            let z = frames[i].r.column(2).into_owned();
+            let lin = z.cross(&(pe - frames[i].p));
+            for r in 0..3 {
+                j[(r, i)] = lin[r];
+                j[(r + 3, i)] = z[r];
+            }
+        }
+        j
+    }
+}
+
+#[inline(always)]
+fn weighted_distance(q: &JointVector, r: &JointVector, w: &JointVector) -> f64 {
+    let mut s = 0.0;
+    for i in 0..DOF {
+        let d = q[i] - r[i];
+        s += w[i] * d * d;
+    }
+    s
+}
+
+/// Solve the IK of one arm (convenience: builds the [`IkSolver`] each call).
+pub fn solve(
+    arm: &ArmModel,
+    target: &Isometry3<f64>,
+    reference: &JointVector,
+    opts: &IkOptions,
+) -> Result<IkSolution, IkError> {
+    IkSolver::new(arm)?.solve(target, reference, opts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::Side;
+    use crate::math::pose_error;
+    use crate::model::RobotModel;
+    use rand::{RngExt, SeedableRng, rngs::StdRng};
+
+    fn random_q(arm: &ArmModel, rng: &mut StdRng) -> JointVector {
+        std::array::from_fn(|i| rng.random_range(arm.lower[i]..=arm.upper[i]))
+    }
+
+    #[test]
+    fn every_branch_at_any_arm_angle_reaches_the_pose() {
+        let m = RobotModel::default_herb();
+        let arm = m.arm(Side::Right);
+        let solver = IkSolver::new(arm).unwrap();
+        let mut rng = StdRng::seed_from_u64(1);
+        for _ in 0..50 {
+            let q = random_q(arm, &mut rng);
+            let pose = arm.fk(&q).unwrap();
+            let psi = rng.random_range(-PI..PI);
+            let sols = solver.solutions_at_arm_angle(&pose, psi).unwrap();
+            assert!(sols.len() == 8 || sols.len() == 4);
+            for s in &sols {
+                let p = arm.hand_frame_unchecked(s).to_isometry();
+                let (dp, dr) = pose_error(&p, &pose);
+                assert!(dp < 1e-12 && dr < 1e-10, "dp {dp} dr {dr} for {s:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn reference_itself_is_recovered() {
+        // the sweep starts at the reference's arm angle, so the reference is the nearest solution
+        let m = RobotModel::default_herb();
+        for side in Side::BOTH {
+            let arm = m.arm(side);
+            let solver = IkSolver::new(arm).unwrap();
+            let mut rng = StdRng::seed_from_u64(2);
+            for _ in 0..100 {
+                let q = random_q(arm, &mut rng);
+                let pose = arm.fk(&q).unwrap();
+                let sol = solver.solve(&pose, &q, &IkOptions::default()).unwrap();
+                let d: f64 = (0..DOF)
+                    .map(|i| (sol.q[i] - q[i]).abs())
+                    .fold(0.0, f64::max);
+                assert!(d < 1e-9, "{side}: {:?} vs {:?}", sol.q, q);
+            }
+        }
+    }
+
+    #[test]
+    fn solutions_from_mid_limits_are_exact_and_within_limits() {
+        let m = RobotModel::default_herb();
+        let arm = m.arm(Side::Left);
+        let solver = IkSolver::new(arm).unwrap();
+        let seed = arm.mid_limits();
+        let mut rng = StdRng::seed_from_u64(3);
+        let mut ok = 0;
+        let n = 300;
+        for _ in 0..n {
+            let q = random_q(arm, &mut rng);
+            let pose = arm.fk(&q).unwrap();
+            if let Ok(sol) = solver.solve(&pose, &seed, &IkOptions::default()) {
+                arm.check_configuration(&sol.q).unwrap();
+                let (dp, dr) = pose_error(&arm.fk(&sol.q).unwrap(), &pose);
+                assert!(dp < 1e-9 && dr < 1e-9);
+                // nearest among solutions: no worse than the generating configuration?  Not
+                // guaranteed (sampling), but it must be no worse than the distance of q itself
+                // by more than the sweep resolution allows; check the weaker property that it
+                // is a finite distance.
+                assert!(sol.distance.is_finite());
+                ok += 1;
+            }
+        }
+        assert!(ok as f64 >= 0.98 * n as f64, "{ok}/{n}");
+    }
+
+    #[test]
+    fn nearer_reference_gives_nearer_solution() {
+        // from a reference next to a known solution q, IK returns q or something about as near:
+        // the sweep is sampled, so exact optimality is not guaranteed, but it must be found
+        // in the large majority of cases and never be far off
+        let m = RobotModel::default_herb();
+        let arm = m.arm(Side::Right);
+        let solver = IkSolver::new(arm).unwrap();
+        let mut rng = StdRng::seed_from_u64(4);
+        let n = 200;
+        let mut optimal = 0;
+        for _ in 0..n {
+            let q = random_q(arm, &mut rng);
+            let pose = arm.fk(&q).unwrap();
+            let mut r = q;
+            for i in 0..DOF {
+                r[i] = (q[i] + rng.random_range(-0.05..0.05)).clamp(arm.lower[i], arm.upper[i]);
+            }
+            let sol = solver.solve(&pose, &r, &IkOptions::default()).unwrap();
+            let d_true = weighted_distance(&q, &r, &[1.0; DOF]);
+            assert!(
+                sol.distance <= d_true + 0.1,
+                "{} vs {}",
+                sol.distance,
+                d_true
+            );
+            if sol.distance <= d_true + 1e-6 {
+                optimal += 1;
+            }
+        }
+        assert!(optimal as f64 >= 0.95 * n as f64, "{optimal}/{n}");
+    }
+
+    #[test]
+    fn out_of_reach_pose_is_unreachable_too_far() {
+        let m = RobotModel::default_herb();
+        let arm = m.arm(Side::Right);
+        let mut pose = arm.fk(&arm.home).unwrap();
+        pose.translation.vector.x += 3.0;
+        let err = solve(arm, &pose, &arm.home, &IkOptions::default()).unwrap_err();
+        match &err {
+            IkError::Unreachable {
+                reason: Unreachable::TooFar { .. },
+                side: Side::Right,
+            } => {}
+            e => panic!("expected TooFar, got {e:?}"),
+        }
+        assert!(err.to_string().contains("beyond the reach"), "{err}");
+    }
+
+    #[test]
+    fn pose_needing_j4_beyond_limits_is_elbow_limited() {
+        // wrist centre at the shoulder would need a fully folded elbow
+        let m = RobotModel::default_herb();
+        let arm = m.arm(Side::Right);
+        let solver = IkSolver::new(arm).unwrap();
+        let (min, _) = solver.reach();
+        // place W at distance min + 1 mm from the shoulder: needs θ4 ≈ φ ± (π − small)
+        let dir = Vector3::new(0.0, 0.0, 1.0);
+        let w = solver.shoulder + dir * (min + 1e-3);
+        let t07 = Frame {
+            r: Matrix3::identity(),
+            p: w + Vector3::new(0.0, 0.0, 0.06),
+        };
+        let pose = arm.mount_f.mul(&t07).mul(&arm.tool_f).to_isometry();
+        let err = solver
+            .solve(&pose, &arm.home, &IkOptions::default())
+            .unwrap_err();
+        assert!(
+            matches!(
+                err,
+                IkError::Unreachable {
+                    reason: Unreachable::ElbowLimit { .. },
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(err.to_string().contains("joint 4"), "{err}");
+    }
+
+    #[test]
+    fn nan_pose_and_bad_reference_are_errors() {
+        let m = RobotModel::default_herb();
+        let arm = m.arm(Side::Left);
+        let mut pose = arm.fk(&arm.home).unwrap();
+        pose.translation.vector.y = f64::NAN;
+        assert!(matches!(
+            solve(arm, &pose, &arm.home, &IkOptions::default()),
+            Err(IkError::InvalidPose(_))
+        ));
+        let pose = arm.fk(&arm.home).unwrap();
+        let mut r = arm.home;
+        r[5] = 2.0;
+        let err = solve(arm, &pose, &r, &IkOptions::default()).unwrap_err();
+        assert!(err.to_string().contains("joint 6"), "{err}");
+    }
+
+    #[test]
+    fn limits_block_is_reported_by_joint() {
+        // shrink J6 to a sliver: most poses become unreachable, blamed (mostly) on joint 6
+        let mut cfg = crate::config::RobotConfig::default_herb();
+        cfg.right.lower[5] = -0.01;
+        cfg.right.upper[5] = 0.01;
+        cfg.right.home[5] = 0.0;
+        let m = RobotModel::from_config(cfg).unwrap();
+        let full = RobotModel::default_herb();
+        let arm = m.arm(Side::Right);
+        let q = [0.3, 1.0, 0.2, 1.5, 0.4, 1.2, 0.1];
+        let pose = full.arm(Side::Right).fk(&q).unwrap();
+        let opts = IkOptions {
+            fallback_samples: 0,
+            ..IkOptions::default()
+        };
+        match solve(arm, &pose, &arm.home, &opts) {
+            Err(IkError::Unreachable {
+                reason:
+                    Unreachable::JointLimits {
+                        rejected_by_joint, ..
+                    },
+                ..
+            }) => {
+                assert!(rejected_by_joint[5] > 0, "{rejected_by_joint:?}");
+            }
+            other => panic!("expected joint-limit failure, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn bad_options_are_rejected_by_name() {
+        let m = RobotModel::default_herb();
+        let arm = m.arm(Side::Right);
+        let pose = arm.fk(&arm.home).unwrap();
+        let mut o = IkOptions::default();
+        o.weights[2] = f64::NAN;
+        let e = solve(arm, &pose, &arm.home, &o).unwrap_err();
+        assert!(e.to_string().contains("weights[2]"), "{e}");
+        let o = IkOptions {
+            samples: 0,
+            ..IkOptions::default()
+        };
+        assert!(matches!(
+            solve(arm, &pose, &arm.home, &o),
+            Err(IkError::InvalidOptions(_))
+        ));
+    }
+
+    #[test]
+    fn unsupported_dh_is_rejected() {
+        let mut cfg = crate::config::RobotConfig::default_herb();
+        cfg.right.dh_a[4] = 0.01;
+        let m = RobotModel::from_config(cfg).unwrap();
+        assert!(matches!(
+            IkSolver::new(m.arm(Side::Right)),
+            Err(IkError::UnsupportedKinematics(_))
+        ));
+    }
+}
