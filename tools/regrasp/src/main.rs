@@ -32,6 +32,9 @@ enum Command {
     /// Benchmarks measured against a bare baseline in the same run.
     #[command(subcommand)]
     Bench(cmd::bench::Bench),
+    /// Evaluations against ground truth and peers, side by side in the same run.
+    #[command(subcommand)]
+    Eval(cmd::eval::Eval),
 }
 
 fn main() -> ExitCode {
@@ -48,6 +51,7 @@ fn main() -> ExitCode {
         Command::Sample(a) => cmd::sample::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Bench(b) => cmd::bench::run(b),
+        Command::Eval(e) => cmd::eval::run(e),
     };
     match result {
         Ok(code) => code,

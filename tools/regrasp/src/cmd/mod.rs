@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod common;
 pub mod demo;
+pub mod eval;
 pub mod launch;
 pub mod monitor;
 pub mod record;
