@@ -15,6 +15,15 @@ use shared_types::topic::Meta as _;
 use shared_types::{ServiceNames, Topic};
 use std::marker::PhantomData;
 
+/// Acknowledgements carry `seq % ACK_IDS` as their event id, so a waiting source can tell the
+/// acknowledgement of its last frame from late ones of earlier frames.
+pub const ACK_IDS: u64 = 256;
+
+/// The event id acknowledging frame `seq`.
+pub fn ack_id(seq: u64) -> usize {
+    (seq % ACK_IDS) as usize
+}
+
 /// A received message: meta block and element slice, still in shared memory.
 pub type Sample<T> = iceoryx2::sample::Sample<Ipc, [<T as Topic>::Elem], <T as Topic>::Meta>;
 
@@ -220,9 +229,10 @@ impl<T: Topic> Receiver<T> {
         }
     }
 
-    /// Tells the publisher side that a sample was taken (flow control for `replay --rate 0`).
-    pub fn ack(&self) {
-        if let Err(e) = self.consumed.notify() {
+    /// Tells the publisher side that the sample `seq` was processed (flow control for
+    /// `replay --rate 0`).
+    pub fn ack(&self, seq: u64) {
+        if let Err(e) = self.consumed.notify_with_custom_event_id(EventId::new(ack_id(seq))) {
             tracing::debug!("ack on `{}` failed: {e:?}", self.name);
         }
     }

@@ -79,6 +79,31 @@ fn merge_stamps(header: &mut Header, other: &Header) {
     }
 }
 
+/// Something that can acknowledge a processed sample.
+trait Ack {
+    fn ack(&self, seq: u64);
+}
+
+impl<T: Topic> Ack for Receiver<T> {
+    fn ack(&self, seq: u64) {
+        Receiver::ack(self, seq)
+    }
+}
+
+/// Acknowledges on every exit path of a join call.
+struct AckOnDrop<'a> {
+    seq: u64,
+    acks: [&'a dyn Ack; 2],
+}
+
+impl Drop for AckOnDrop<'_> {
+    fn drop(&mut self) {
+        for a in self.acks {
+            a.ack(self.seq);
+        }
+    }
+}
+
 /// Counters a stage loop keeps, logged at exit.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct LoopStats {
@@ -152,9 +177,10 @@ pub fn run_stage<S: Stage>(ctx: &Context, mut stage: S) -> Result<LoopStats> {
                     return CallbackProgression::Stop;
                 }
             };
+            let seq = sample.user_header().header().seq;
             let r = call_one(&mut stage, &sample, &tx, &components, &mut stats);
             drop(sample);
-            rx.ack();
+            rx.ack(seq);
             if let Err(e) = r {
                 failure = Some(e);
                 return CallbackProgression::Stop;
@@ -198,7 +224,9 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
     let mut stats = LoopStats::default();
     let mut failure: Option<anyhow::Error> = None;
     let mut handle = |pair: Option<(u64, Sample<S::A>, Sample<S::B>)>, stats: &mut LoopStats| -> Result<()> {
-        let Some((_, a, b)) = pair else { return Ok(()) };
+        let Some((seq, a, b)) = pair else { return Ok(()) };
+        // Held samples are not consumed yet: acknowledge both once the pair is processed.
+        let _ack = AckOnDrop { seq, acks: [&rx_a as &dyn Ack, &rx_b as &dyn Ack] };
         let start = monotonic_ns();
         let ma = Msg::<S::A> { meta: a.user_header(), data: a.payload() };
         let mb = Msg::<S::B> { meta: b.user_header(), data: b.payload() };
@@ -223,7 +251,6 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
                 rx_a.clear_events();
                 while let Some(s) = rx_a.next()? {
                     let seq = s.user_header().header().seq;
-                    rx_a.ack();
                     handle(joiner.push_a(seq, s), &mut stats)?;
                 }
             }
@@ -231,7 +258,6 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
                 rx_b.clear_events();
                 while let Some(s) = rx_b.next()? {
                     let seq = s.user_header().header().seq;
-                    rx_b.ack();
                     handle(joiner.push_b(seq, s), &mut stats)?;
                 }
             }

@@ -44,23 +44,16 @@ enum Wait {
     Stop,
 }
 
-/// Waits for an event on `listener` (or a signal); `timeout` bounds one wait.
-fn wait_event(listener: &iceoryx2::port::listener::Listener<Ipc>, timeout: Duration) -> Result<(Wait, bool)> {
+/// Waits for an event on `listener` (or a signal); `timeout` bounds one wait. With `want`,
+/// only an event of that id counts. Returns whether a counting event came.
+fn wait_event(listener: &iceoryx2::port::listener::Listener<Ipc>, timeout: Duration, want: Option<usize>) -> Result<(Wait, bool)> {
     let ws = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
-    let guard = ws.attach_notification(listener).map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}"))?;
-    let mut got = false;
+    let _guard = ws.attach_notification(listener).map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}"))?;
     let r = ws
-        .wait_and_process_once_with_timeout(
-            |id| {
-                if id.has_event_from(&guard) {
-                    got = true;
-                }
-                CallbackProgression::Stop
-            },
-            timeout,
-        )
+        .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
         .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
-    let _ = listener.try_wait(|_| {});
+    let mut got = false;
+    let _ = listener.try_wait(|e| got |= want.is_none_or(|w| e.id.as_value() == w));
     Ok(match r {
         WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => (Wait::Stop, false),
         _ => (Wait::Go, got),
@@ -243,7 +236,7 @@ pub fn replay(
             last_rec = rec;
             if opts.paused {
                 loop {
-                    match wait_event(&step_listener, Duration::from_millis(500))? {
+                    match wait_event(&step_listener, Duration::from_millis(500), None)? {
                         (Wait::Stop, _) => {
                             stopped = true;
                             break 'outer;
@@ -271,7 +264,7 @@ pub fn replay(
             if opts.rate == 0.0 && !opts.paused {
                 let mut waited = 0;
                 loop {
-                    match wait_event(tx.consumed_listener(), Duration::from_secs(1))? {
+                    match wait_event(tx.consumed_listener(), Duration::from_secs(1), Some(runtime::ports::ack_id(seq)))? {
                         (Wait::Stop, _) => {
                             stopped = true;
                             break 'outer;
