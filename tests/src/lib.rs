@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 
 /// The `regrasp` binary of this build profile, built on first use (integration tests cannot
-/// depend on another package's binary directly).
+/// depend on another package's binary directly), with the product's stage binaries beside it.
 pub fn regrasp_bin() -> PathBuf {
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
     BUILT
@@ -15,12 +15,12 @@ pub fn regrasp_bin() -> PathBuf {
             let profile_release = dir.file_name().is_some_and(|n| n == "release");
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let mut cmd = std::process::Command::new(cargo);
-            cmd.args(["build", "-q", "-p", "regrasp", "--bin", "regrasp"]);
+            cmd.args(["build", "-q", "-p", "regrasp", "--bin", "regrasp", "-p", "stereo", "--bin", "regrasp-stereo"]);
             if profile_release {
                 cmd.arg("--release");
             }
             let status = cmd.status().expect("running cargo build for the regrasp binary");
-            assert!(status.success(), "cargo build -p regrasp failed");
+            assert!(status.success(), "cargo build of the regrasp binaries failed");
             let bin = dir.join("regrasp");
             assert!(bin.is_file(), "{} not found after the build", bin.display());
             bin

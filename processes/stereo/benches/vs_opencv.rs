@@ -11,6 +11,9 @@
 //! `benches/opencv_sgbm.py` as a subprocess, writes its disparity as PFM, and both maps are
 //! scored by `stereo::eval::score` (bad-2 on non-occluded pixels, invalid = bad).
 //!
+//! Timing: for each thread count, 3 interleaved rounds (ours, then OpenCV) of `repeat/3` runs
+//! each; medians (and minima) over all rounds; time ratios are ours / OpenCV medians.
+//!
 //! `cargo bench -p stereo --bench vs_opencv`. Environment: `STEREO_BENCH_REPEAT` (timed runs per
 //! configuration, default 21), `STEREO_BENCH_ONLY` (substring filter on scene names),
 //! `PYTHON` (default `python3`), `STEREO_BENCH_JSON` (path: also write all rows as JSON).
@@ -38,8 +41,16 @@ struct Row {
     bad1_opencv: f64,
     density_ours: f64,
     density_opencv: f64,
-    /// (threads, ours median ms, opencv median ms)
-    times: Vec<(usize, f64, f64)>,
+    times: Vec<Timing>,
+}
+
+#[derive(Debug, Serialize)]
+struct Timing {
+    threads: usize,
+    ours_median_ms: f64,
+    opencv_median_ms: f64,
+    ours_min_ms: f64,
+    opencv_min_ms: f64,
 }
 
 fn python() -> String {
@@ -58,8 +69,16 @@ fn check_python() -> Result<String, String> {
 }
 
 struct CvRun {
-    median_ms: f64,
+    times_ms: Vec<f64>,
     disp: Vec<f32>,
+}
+
+/// Interleaved timing rounds: each round times ours then OpenCV, so a change of load on the
+/// shared machine hits both.
+const ROUNDS: usize = 3;
+
+fn min_of(v: &[f64]) -> f64 {
+    v.iter().copied().fold(f64::INFINITY, f64::min)
 }
 
 const CV_FILTERED: [&str; 8] = [
@@ -129,11 +148,14 @@ fn run_opencv(
     }
     let v: serde_json::Value = serde_json::from_slice(&o.stdout)
         .map_err(|e| format!("bad JSON from opencv_sgbm.py: {e}"))?;
-    let median_ms = v["median_ms"]
-        .as_f64()
-        .ok_or("no median_ms in opencv_sgbm.py output")?;
+    let times_ms: Vec<f64> = v["times_ms"]
+        .as_array()
+        .ok_or("no times_ms in opencv_sgbm.py output")?
+        .iter()
+        .filter_map(|t| t.as_f64())
+        .collect();
     let disp = pfm::read(out).map_err(|e| e.to_string())?.data;
-    Ok(CvRun { median_ms, disp })
+    Ok(CvRun { times_ms, disp })
 }
 
 fn ours(
@@ -144,7 +166,7 @@ fn ours(
     threads: usize,
     repeat: usize,
     params: SgmParams,
-) -> (f64, Vec<f32>) {
+) -> (Vec<f64>, Vec<f32>) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -161,7 +183,7 @@ fn ours(
                 .expect("compute");
             t.push(s.elapsed().as_secs_f64() * 1e3);
         }
-        (median(&mut t), disp)
+        (t, disp)
     })
 }
 
@@ -277,26 +299,38 @@ fn main() {
         let mut times = Vec::new();
         let (mut d_ours, mut d_cv) = (Vec::new(), Vec::new());
         for threads in [1usize, 2] {
-            let (t_ours, d) = ours(
-                scene,
-                &left,
-                &right,
-                ndisp,
+            let (mut t_ours, mut t_cv) = (Vec::new(), Vec::new());
+            for _ in 0..ROUNDS {
+                let per = repeat.div_ceil(ROUNDS);
+                let (t, d) = ours(
+                    scene,
+                    &left,
+                    &right,
+                    ndisp,
+                    threads,
+                    per,
+                    SgmParams::default(),
+                );
+                t_ours.extend(t);
+                d_ours = d;
+                let cv = match run_opencv(&script, &lp, &rp, ndisp, threads, per, &op, &CV_FILTERED)
+                {
+                    Ok(c) => c,
+                    Err(e) => {
+                        eprintln!("vs_opencv: {label}: {e}");
+                        std::process::exit(1);
+                    }
+                };
+                t_cv.extend(cv.times_ms);
+                d_cv = cv.disp;
+            }
+            times.push(Timing {
                 threads,
-                repeat,
-                SgmParams::default(),
-            );
-            let cv = match run_opencv(&script, &lp, &rp, ndisp, threads, repeat, &op, &CV_FILTERED)
-            {
-                Ok(c) => c,
-                Err(e) => {
-                    eprintln!("vs_opencv: {label}: {e}");
-                    std::process::exit(1);
-                }
-            };
-            times.push((threads, t_ours, cv.median_ms));
-            d_ours = d;
-            d_cv = cv.disp;
+                ours_median_ms: median(&mut t_ours.clone()),
+                opencv_median_ms: median(&mut t_cv.clone()),
+                ours_min_ms: min_of(&t_ours),
+                opencv_min_ms: min_of(&t_cv),
+            });
         }
         let so = score(&d_ours, &scene.gt, &scene.mask).expect("score");
         let sc = score(&d_cv, &scene.gt, &scene.mask).expect("score");
@@ -346,13 +380,16 @@ fn main() {
             sc.density,
             so.density / sc.density
         );
-        for (t, a, b) in &times {
+        for t in &times {
             println!(
-                "  {:<10} {:>10.2} {:>10.2} {:>8.2}",
-                format!("ms {t} thr"),
-                a,
-                b,
-                a / b
+                "  {:<10} {:>10.2} {:>10.2} {:>8.2}   (min {:.2} / {:.2} = {:.2})",
+                format!("ms {} thr", t.threads),
+                t.ours_median_ms,
+                t.opencv_median_ms,
+                t.ours_median_ms / t.opencv_median_ms,
+                t.ours_min_ms,
+                t.opencv_min_ms,
+                t.ours_min_ms / t.opencv_min_ms
             );
         }
         rows.push(Row {
@@ -384,8 +421,8 @@ fn main() {
             r.bad2_opencv,
             r.bad2_ours_raw,
             r.bad2_opencv_raw,
-            r.times[0].1 / r.times[0].2,
-            r.times[1].1 / r.times[1].2
+            r.times[0].ours_median_ms / r.times[0].opencv_median_ms,
+            r.times[1].ours_median_ms / r.times[1].opencv_median_ms
         );
     }
     if let Ok(p) = std::env::var("STEREO_BENCH_JSON") {

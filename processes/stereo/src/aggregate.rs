@@ -326,6 +326,109 @@ pub fn step_down<const H: bool, const TR: bool>(
     ]
 }
 
+/// [`step_down`] with explicit AVX-512 (BW) instructions, 32 disparities per step; `cost.len()`
+/// must be a multiple of 32. Bit-identical to [`step_down`].
+///
+/// # Safety
+/// The CPU must support AVX-512 F and BW.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn step_down_avx512<const H: bool, const TR: bool>(
+    cost: &[u8],
+    prev: [Pred; 3],
+    prev_h: Pred,
+    out: [&mut [u16]; 3],
+    out_h: &mut [u16],
+    sum: &mut [u16],
+    p1: u16,
+    p2: [u16; 4],
+) -> [u16; 4] {
+    use std::arch::x86_64::*;
+    const W: usize = 32;
+    let n = cost.len() / W;
+    let [a, b, c] = prev;
+    let [oa, ob, oc] = out;
+    let need = n * W;
+    assert!(cost.len() == need);
+    assert!(a.l.len() >= need + 2 && b.l.len() >= need + 2 && (!TR || c.l.len() >= need + 2));
+    assert!(
+        oa.len() >= need + 2
+            && ob.len() >= need + 2
+            && (!TR || oc.len() >= need + 2)
+            && sum.len() >= need
+    );
+    assert!(!H || (prev_h.l.len() >= need + 2 && out_h.len() >= need + 2));
+    // SAFETY: AVX-512 F/BW by contract; all accesses are within the lengths asserted above.
+    unsafe {
+        let s1 = |x: u16| _mm512_set1_epi16(x as i16);
+        let vp1 = s1(p1);
+        let pm = [s1(a.min), s1(b.min), s1(c.min), s1(prev_h.min)];
+        let th = [
+            s1(a.min.saturating_add(p2[0])),
+            s1(b.min.saturating_add(p2[1])),
+            s1(c.min.saturating_add(p2[2])),
+            s1(prev_h.min.saturating_add(p2[3])),
+        ];
+        #[inline(always)]
+        unsafe fn step(
+            p: *const u16,
+            c: __m512i,
+            pm: __m512i,
+            th: __m512i,
+            p1: __m512i,
+        ) -> __m512i {
+            // SAFETY: 34 readable lanes at p by the caller's assertions.
+            unsafe {
+                let lo = _mm512_loadu_si512(p as *const _);
+                let same = _mm512_loadu_si512(p.add(1) as *const _);
+                let hi = _mm512_loadu_si512(p.add(2) as *const _);
+                let m = _mm512_min_epu16(
+                    _mm512_min_epu16(same, _mm512_adds_epu16(lo, p1)),
+                    _mm512_min_epu16(_mm512_adds_epu16(hi, p1), th),
+                );
+                _mm512_add_epi16(c, _mm512_sub_epi16(m, pm))
+            }
+        }
+        let mut mn = [_mm512_set1_epi16(-1); 4];
+        for ch in 0..n {
+            let o = ch * W;
+            let cv = _mm512_cvtepu8_epi16(_mm256_loadu_si256(cost.as_ptr().add(o) as *const _));
+            let va = step(a.l.as_ptr().add(o), cv, pm[0], th[0], vp1);
+            let vb = step(b.l.as_ptr().add(o), cv, pm[1], th[1], vp1);
+            _mm512_storeu_si512(oa.as_mut_ptr().add(o + 1) as *mut _, va);
+            _mm512_storeu_si512(ob.as_mut_ptr().add(o + 1) as *mut _, vb);
+            mn[0] = _mm512_min_epu16(mn[0], va);
+            mn[1] = _mm512_min_epu16(mn[1], vb);
+            let mut acc = _mm512_adds_epu16(va, vb);
+            if TR {
+                let vc = step(c.l.as_ptr().add(o), cv, pm[2], th[2], vp1);
+                _mm512_storeu_si512(oc.as_mut_ptr().add(o + 1) as *mut _, vc);
+                mn[2] = _mm512_min_epu16(mn[2], vc);
+                acc = _mm512_adds_epu16(acc, vc);
+            }
+            if H {
+                let vh = step(prev_h.l.as_ptr().add(o), cv, pm[3], th[3], vp1);
+                _mm512_storeu_si512(out_h.as_mut_ptr().add(o + 1) as *mut _, vh);
+                mn[3] = _mm512_min_epu16(mn[3], vh);
+                acc = _mm512_adds_epu16(acc, vh);
+            }
+            _mm512_storeu_si512(sum.as_mut_ptr().add(o) as *mut _, acc);
+        }
+        let hmin = |v: __m512i| -> u16 {
+            let y = _mm256_min_epu16(_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64::<1>(v));
+            let x = _mm_min_epu16(_mm256_castsi256_si128(y), _mm256_extracti128_si256::<1>(y));
+            _mm_extract_epi16::<0>(_mm_minpos_epu16(x)) as u16
+        };
+        [
+            hmin(mn[0]),
+            hmin(mn[1]),
+            if TR { hmin(mn[2]) } else { 0 },
+            if H { hmin(mn[3]) } else { 0 },
+        ]
+    }
+}
+
 /// From per-lane minima `bv` (at disparities `bi`) and per-lane second minima `b2`: the best
 /// cost, its lowest disparity, and the best cost further than one disparity from it.
 ///
@@ -395,6 +498,110 @@ pub struct LastStep {
     /// Lowest cost among disparities further than 1 from `best_d` (`u16::MAX` if none).
     pub second: u16,
 }
+
+/// [`step_last`] with explicit AVX-512 (BW) instructions, 32 disparities per step;
+/// `cost.len()` must be a multiple of 32. Bit-identical to [`step_last`].
+///
+/// # Safety
+/// The CPU must support AVX-512 F and BW.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn step_last_avx512<const TRACK: bool>(
+    cost: &[u8],
+    prev: &[u16],
+    pmin: u16,
+    out: &mut [u16],
+    sum: &mut [u16],
+    p1: u16,
+    p2: u16,
+    lim: u16,
+    rmin: &mut [u16],
+    ridx: &mut [u16],
+) -> LastStep {
+    use std::arch::x86_64::*;
+    const W: usize = 32;
+    let n = cost.len() / W;
+    let need = n * W;
+    assert!(cost.len() == need);
+    assert!(prev.len() >= need + 2 && out.len() >= need + 2 && sum.len() >= need);
+    assert!(!TRACK || (rmin.len() >= need && ridx.len() >= need));
+    // SAFETY: AVX-512 F/BW by contract; all accesses are within the lengths asserted above.
+    unsafe {
+        let s1 = |x: u16| _mm512_set1_epi16(x as i16);
+        let (vp1, vpm, thr) = (s1(p1), s1(pmin), s1(pmin.saturating_add(p2)));
+        let vlim = s1(lim);
+        let ones = _mm512_set1_epi16(-1);
+        let iota = _mm512_loadu_si512(IOTA32.as_ptr() as *const _);
+        let mut mn = ones;
+        let mut bv = ones;
+        let mut b2 = ones;
+        let mut bi = _mm512_setzero_si512();
+        for ch in 0..n {
+            let o = ch * W;
+            let p = prev.as_ptr().add(o);
+            let cv = _mm512_cvtepu8_epi16(_mm256_loadu_si256(cost.as_ptr().add(o) as *const _));
+            let lo = _mm512_loadu_si512(p as *const _);
+            let same = _mm512_loadu_si512(p.add(1) as *const _);
+            let hi = _mm512_loadu_si512(p.add(2) as *const _);
+            let m = _mm512_min_epu16(
+                _mm512_min_epu16(same, _mm512_adds_epu16(lo, vp1)),
+                _mm512_min_epu16(_mm512_adds_epu16(hi, vp1), thr),
+            );
+            let v = _mm512_add_epi16(cv, _mm512_sub_epi16(m, vpm));
+            _mm512_storeu_si512(out.as_mut_ptr().add(o + 1) as *mut _, v);
+            mn = _mm512_min_epu16(mn, v);
+            let sp = sum.as_mut_ptr().add(o);
+            let sv = _mm512_adds_epu16(_mm512_loadu_si512(sp as *const _), v);
+            _mm512_storeu_si512(sp as *mut _, sv);
+            let d = _mm512_add_epi16(iota, s1(o as u16));
+            // lanes beyond `lim` count as MAX
+            let sm = _mm512_mask_mov_epi16(ones, _mm512_cmple_epu16_mask(d, vlim), sv);
+            b2 = _mm512_min_epu16(b2, _mm512_max_epu16(sm, bv));
+            let lt = _mm512_cmplt_epu16_mask(sm, bv);
+            bi = _mm512_mask_mov_epi16(bi, lt, d);
+            bv = _mm512_min_epu16(bv, sm);
+            if TRACK {
+                let rp = rmin.as_mut_ptr().add(o);
+                let ip = ridx.as_mut_ptr().add(o);
+                let r = _mm512_loadu_si512(rp as *const _);
+                let rlt = _mm512_cmplt_epu16_mask(sm, r);
+                _mm512_mask_storeu_epi16(ip as *mut _, rlt, d);
+                _mm512_storeu_si512(rp as *mut _, _mm512_min_epu16(sm, r));
+            }
+        }
+        let hmin = |v: __m512i| -> u16 {
+            let y = _mm256_min_epu16(_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64::<1>(v));
+            let x = _mm_min_epu16(_mm256_castsi256_si128(y), _mm256_extracti128_si256::<1>(y));
+            _mm_extract_epi16::<0>(_mm_minpos_epu16(x)) as u16
+        };
+        let path_min = hmin(mn);
+        let best_cost = hmin(bv);
+        let eq = _mm512_cmpeq_epi16_mask(bv, s1(best_cost));
+        let best_d = hmin(_mm512_mask_mov_epi16(ones, eq, bi));
+        // 32 lane classes: as in `winner_portable`, only one disparity per class is within 1
+        let dist = _mm512_sub_epi16(bi, s1(best_d.wrapping_sub(1)));
+        let near = _mm512_cmple_epu16_mask(dist, s1(2));
+        let second = hmin(_mm512_mask_mov_epi16(bv, near, b2));
+        LastStep {
+            path_min,
+            best_cost,
+            best_d,
+            second,
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+const IOTA32: [u16; 32] = {
+    let mut a = [0u16; 32];
+    let mut i = 0;
+    while i < 32 {
+        a[i] = i as u16;
+        i += 1;
+    }
+    a
+};
 
 /// The last path of a pixel fused with winner-take-all and (when `TRACK`) the right-image
 /// minima of [`crate::lrcheck`]: steps `prev` into `out`, adds it into `sum` (which then holds

@@ -4,6 +4,22 @@
 //!
 //! Algorithms are pure functions in small modules; [`SgmMatcher`] owns every buffer so
 //! [`SgmMatcher::compute`] allocates nothing per frame. Disparities are `f32` pixels, NaN = invalid.
+//!
+//! The matcher ([`matcher`]): 9x7 census ([`census`]) plus a truncated Sobel-x difference as the
+//! matching cost ([`cost`]); SGM aggregation along 4 paths (left→right, right→left, top→bottom,
+//! top-left; 5 with top-right) in one top-down sweep per horizontal stripe, saturating `u16`
+//! lanes, 16 disparities per vector ([`aggregate`]); adaptive P2 at intensity edges;
+//! winner-take-all with a uniqueness margin and parabolic sub-pixel refinement ([`wta`]);
+//! left–right consistency from the same cost volume ([`lrcheck`]); NaN-aware 3x3 median and
+//! saturated-plateau masking ([`refine`]); speckle filter ([`speckle`]). Kernels are plain Rust
+//! compiled three times (AVX-512, AVX2, baseline) behind runtime feature detection; stripes run
+//! on the current rayon pool and their number is fixed by the parameters, so the result does
+//! not depend on the thread count.
+//!
+//! Around it: [`cloud`] (disparity → organised point cloud in the camera or any rigid frame),
+//! [`calib`] (Middlebury `calib.txt`), [`pfm`] (Middlebury PFM), [`eval`] (scene layouts and
+//! bad-1 / bad-2 / mean error / density), [`cli`] (the `regrasp stereo` and `regrasp eval stereo`
+//! implementations and their clap arguments), [`synth`] (random-dot pairs).
 
 // Fixed-length lane loops (`for i in 0..LANES`) are written for the auto-vectoriser on purpose,
 // and the kernels take their buffers explicitly.
@@ -23,6 +39,7 @@ pub mod matcher;
 pub mod pfm;
 pub mod refine;
 pub mod speckle;
+pub mod stage;
 pub mod synth;
 pub mod wta;
 

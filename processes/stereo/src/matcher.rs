@@ -11,6 +11,8 @@
 //! the matcher: `compute` allocates nothing.
 
 use crate::aggregate::{LANES, Pred, path_stride, reset_path, step_down, step_last};
+#[cfg(target_arch = "x86_64")]
+use crate::aggregate::{step_down_avx512, step_last_avx512};
 use crate::census;
 use crate::cost;
 use crate::error::StereoError;
@@ -183,6 +185,9 @@ struct Stripe {
     ridx: Vec<u16>,
     best: Vec<i32>,
     sub: Vec<f32>,
+    sa: Vec<u16>,
+    sb: Vec<u16>,
+    sc: Vec<u16>,
     planes: Vec<u8>,
 }
 
@@ -218,6 +223,9 @@ impl Stripe {
             ridx: vec![u16::MAX; w + dint],
             best: vec![-1; w],
             sub: vec![0.0; w],
+            sa: vec![0; w],
+            sb: vec![0; w],
+            sc: vec![0; w],
             planes: vec![0; 8 * w],
         }
     }
@@ -567,7 +575,7 @@ fn stripe_dispatch(isa: Isa, st: &mut Stripe, ctx: &Ctx, out: &mut [f32], ok: &m
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only selected when the CPU reports AVX2 and POPCNT.
         Isa::Avx2 => unsafe { stripe_avx2(st, ctx, out, ok) },
-        _ => sweep_stripe::<false>(st, ctx, out, ok),
+        _ => sweep_stripe::<false, false>(st, ctx, out, ok),
     }
 }
 
@@ -664,19 +672,24 @@ unsafe fn census_avx2(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vpopcntdq,avx2,popcnt,bmi1,bmi2")]
 unsafe fn stripe_avx512(st: &mut Stripe, ctx: &Ctx, out: &mut [f32], ok: &mut [u8]) {
-    sweep_stripe::<true>(st, ctx, out, ok)
+    sweep_stripe::<true, true>(st, ctx, out, ok)
 }
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,popcnt,bmi1,bmi2")]
 unsafe fn stripe_avx2(st: &mut Stripe, ctx: &Ctx, out: &mut [f32], ok: &mut [u8]) {
-    sweep_stripe::<true>(st, ctx, out, ok)
+    sweep_stripe::<true, false>(st, ctx, out, ok)
 }
 
 /// Sweep one stripe top to bottom (`X86V`: only from the AVX2 / AVX-512 wrappers, enables the
 /// explicit-intrinsics reductions); `out` receives the stripe's output rows (winner-take-all
 /// disparities, NaN where not unique), `ok` whether each passed the left–right check.
 #[inline(always)]
-fn sweep_stripe<const X86V: bool>(st: &mut Stripe, ctx: &Ctx, out: &mut [f32], ok: &mut [u8]) {
+fn sweep_stripe<const X86V: bool, const W512: bool>(
+    st: &mut Stripe,
+    ctx: &Ctx,
+    out: &mut [f32],
+    ok: &mut [u8],
+) {
     let Ctx {
         w,
         ndisp,
@@ -697,6 +710,7 @@ fn sweep_stripe<const X86V: bool>(st: &mut Stripe, ctx: &Ctx, out: &mut [f32], o
     } = *ctx;
     let adaptive = p2_lut[255] != p2;
     let five = paths >= 5;
+    let w512 = W512 && cfg!(target_arch = "x86_64") && dint % 32 == 0;
     let pw = census::padded_width(w);
     let ds = path_stride(dint);
     let Stripe {
@@ -719,6 +733,9 @@ fn sweep_stripe<const X86V: bool>(st: &mut Stripe, ctx: &Ctx, out: &mut [f32], o
         ridx,
         best,
         sub,
+        sa,
+        sb,
+        sc,
         ..
     } = st;
     let (y0, y1, ys) = (*y0, *y1, *ys);
@@ -796,18 +813,35 @@ fn sweep_stripe<const X86V: bool>(st: &mut Stripe, ctx: &Ctx, out: &mut [f32], o
             } else {
                 [p2; 4]
             };
-            let m = match (output, five) {
-                (true, true) => {
-                    step_down::<true, true>(c, [pt, ptl, ptr], ph, [ot, otl, otr], oh, s, p1, p2s)
+            let (pr, or) = ([pt, ptl, ptr], [ot, otl, otr]);
+            let m = if w512 {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `W512` is only instantiated from the AVX-512 wrapper, which runs only
+                // after the CPU reported AVX-512 F/BW; `w512` also requires dint % 32 == 0.
+                unsafe {
+                    match (output, five) {
+                        (true, true) => {
+                            step_down_avx512::<true, true>(c, pr, ph, or, oh, s, p1, p2s)
+                        }
+                        (false, true) => {
+                            step_down_avx512::<false, true>(c, pr, ph, or, oh, s, p1, p2s)
+                        }
+                        (true, false) => {
+                            step_down_avx512::<true, false>(c, pr, ph, or, oh, s, p1, p2s)
+                        }
+                        (false, false) => {
+                            step_down_avx512::<false, false>(c, pr, ph, or, oh, s, p1, p2s)
+                        }
+                    }
                 }
-                (false, true) => {
-                    step_down::<false, true>(c, [pt, ptl, ptr], ph, [ot, otl, otr], oh, s, p1, p2s)
-                }
-                (true, false) => {
-                    step_down::<true, false>(c, [pt, ptl, ptr], ph, [ot, otl, otr], oh, s, p1, p2s)
-                }
-                (false, false) => {
-                    step_down::<false, false>(c, [pt, ptl, ptr], ph, [ot, otl, otr], oh, s, p1, p2s)
+                #[cfg(not(target_arch = "x86_64"))]
+                unreachable!("W512 kernels exist only on x86_64")
+            } else {
+                match (output, five) {
+                    (true, true) => step_down::<true, true>(c, pr, ph, or, oh, s, p1, p2s),
+                    (false, true) => step_down::<false, true>(c, pr, ph, or, oh, s, p1, p2s),
+                    (true, false) => step_down::<true, false>(c, pr, ph, or, oh, s, p1, p2s),
+                    (false, false) => step_down::<false, false>(c, pr, ph, or, oh, s, p1, p2s),
                 }
             };
             lh_min = m[3];
@@ -845,7 +879,19 @@ fn sweep_stripe<const X86V: bool>(st: &mut Stripe, ctx: &Ctx, out: &mut [f32], o
             let base = w - 1 - x;
             let rm = &mut rmin[base..base + dint];
             let ri = &mut ridx[base..base + dint];
-            let last = if lr.is_some() {
+            let last = if w512 {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: as for `step_down_avx512` above.
+                unsafe {
+                    if lr.is_some() {
+                        step_last_avx512::<true>(c, pv, pm, ov, s, p1, p2, lim as u16, rm, ri)
+                    } else {
+                        step_last_avx512::<false>(c, pv, pm, ov, s, p1, p2, lim as u16, rm, ri)
+                    }
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                unreachable!("W512 kernels exist only on x86_64")
+            } else if lr.is_some() {
                 step_last::<true, X86V>(c, pv, pm, ov, s, p1, p2, lim as u16, rm, ri)
             } else {
                 step_last::<false, X86V>(c, pv, pm, ov, s, p1, p2, lim as u16, rm, ri)
@@ -855,11 +901,16 @@ fn sweep_stripe<const X86V: bool>(st: &mut Stripe, ctx: &Ctx, out: &mut [f32], o
                 || (last.second as u32) * (100 - uniq.min(99)) > (last.best_cost as u32) * 100;
             let d = last.best_d as usize;
             best[x] = if unique { d as i32 } else { -1 };
-            sub[x] = if subpixel && unique {
-                wta::subpixel_offset(s, d, lim)
+            // the parabola is fitted after the row, vectorised over x, out of this serial loop
+            let [a, b, c] = if subpixel && unique && d > 0 && d < lim {
+                [s[d - 1], s[d], s[d + 1]]
             } else {
-                0.0
+                [0; 3]
             };
+            (sa[x], sb[x], sc[x]) = (a, b, c);
+        }
+        for (((o, &a), &b), &c) in sub.iter_mut().zip(sa.iter()).zip(sb.iter()).zip(sc.iter()) {
+            *o = wta::parabola(a, b, c);
         }
         let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
         let okrow = &mut ok[(y - y0) * w..(y - y0 + 1) * w];
@@ -909,6 +960,56 @@ mod tests {
     }
 
     #[test]
+    fn options_keep_the_random_dot_result() {
+        let p = random_dot_pair(128, 96, 5, 14, (40, 100, 25, 75), 13);
+        let variants = [
+            SgmParams {
+                smooth: true,
+                ..SgmParams::default()
+            },
+            SgmParams {
+                paths: 5,
+                ..SgmParams::default()
+            },
+            SgmParams {
+                grad_cap: 0,
+                p2_alpha: 0,
+                ..SgmParams::default()
+            },
+            SgmParams {
+                subpixel: false,
+                median: false,
+                mask_saturated: false,
+                ..SgmParams::default()
+            },
+            SgmParams {
+                stripes: 3,
+                stripe_overlap: 4,
+                ..SgmParams::default()
+            },
+        ];
+        for params in variants {
+            let mut m = SgmMatcher::new(p.width, p.height, 32, params.clone()).unwrap();
+            let mut d = vec![0f32; p.width * p.height];
+            m.compute(&p.left, &p.right, &mut d).unwrap();
+            let frac = within_1px(&d, &p.gt, &p.nonocc);
+            assert!(frac >= 0.9, "{params:?}: {:.1}%", frac * 100.0);
+        }
+        assert!(
+            SgmMatcher::new(
+                64,
+                32,
+                16,
+                SgmParams {
+                    paths: 8,
+                    ..SgmParams::default()
+                }
+            )
+            .is_err()
+        );
+    }
+
+    #[test]
     fn rgb_input_equals_gray_input_of_same_content() {
         let p = random_dot_pair(96, 64, 4, 9, (30, 70, 20, 50), 3);
         let rgb = |g: &[u8]| g.iter().flat_map(|&v| [v, v, v]).collect::<Vec<u8>>();
@@ -939,8 +1040,10 @@ mod tests {
         let a = run(1, None);
         let b = run(2, None);
         let c = run(2, Some(Isa::Baseline));
+        let e = run(1, Some(Isa::Avx2)); // ignored (= detected ISA) on CPUs without AVX2
         assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
         assert!(a.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(a.iter().zip(&e).all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 
     #[test]

@@ -111,6 +111,18 @@ pub fn subpixel_offset(sum: &[u16], d: usize, lim: usize) -> f32 {
     off.clamp(-0.5, 0.5)
 }
 
+/// [`subpixel_offset`] from the three costs `a = S(d-1)`, `b = S(d)`, `c = S(d+1)`; 0 for a flat
+/// or inverted parabola (so `[0, 0, 0]` means "no refinement").
+#[inline(always)]
+pub fn parabola(a: u16, b: u16, c: u16) -> f32 {
+    let (a, b, c) = (a as i32, b as i32, c as i32);
+    let denom = a + c - 2 * b;
+    if denom <= 0 {
+        return 0.0;
+    }
+    ((a - c) as f32 / (2 * denom) as f32).clamp(-0.5, 0.5)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,5 +145,7 @@ mod tests {
         let off = subpixel_offset(&s, 10, 31);
         assert!(off > 0.0 && off < 0.5, "{off}");
         assert_eq!(subpixel_offset(&s, 10, 10), 0.0);
+        assert_eq!(parabola(s[9], s[10], s[11]), off);
+        assert_eq!(parabola(0, 0, 0), 0.0);
     }
 }

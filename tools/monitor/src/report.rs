@@ -46,6 +46,18 @@ pub struct Tracker {
     stages: Vec<(String, Vec<Component>, Window, u64)>,
 }
 
+/// Adds `value` for frame `seq`, or raises the frame's value when `seq` was the last one added.
+fn once_per_frame(w: &mut Window, last_seq: &mut u64, seq: u64, now_ns: u64, value: u64) {
+    if seq > *last_seq {
+        w.push(now_ns, value);
+        *last_seq = seq;
+    } else if seq == *last_seq {
+        if let Some(last) = w.items_mut_last() {
+            *last = (*last).max(value);
+        }
+    }
+}
+
 impl Tracker {
     pub fn new(cfg: &PipelineConfig, services: &[String], window_s: f64) -> Tracker {
         let span_ns = (window_s * 1e9) as u64;
@@ -74,33 +86,27 @@ impl Tracker {
             lat.push(now_ns, now_ns.saturating_sub(h.capture_ns));
             hop.push(now_ns, now_ns.saturating_sub(h.publish_ns));
         }
-        // Each frame's component time is counted once, however many services carry it.
+        // Each frame counts once per component, however many services carry it; a later
+        // service may carry a longer span of the same frame (acquisition: replay, then stereo),
+        // so the frame's value is the longest seen.
         for c in Component::ALL {
             let s = h.stamp(c);
-            let (w, last_seq) = self.components.get_mut(&c).expect("all components are tracked");
-            if s.is_set() && h.seq > *last_seq {
-                w.push(now_ns, s.duration_ns());
-                *last_seq = h.seq;
+            if s.is_set() {
+                let (w, last_seq) = self.components.get_mut(&c).expect("all components are tracked");
+                once_per_frame(w, last_seq, h.seq, now_ns, s.duration_ns());
             }
         }
         for (_, comps, w, last_seq) in self.stages.iter_mut() {
-            if h.seq > *last_seq && comps.iter().all(|c| h.stamp(*c).is_set()) {
+            if comps.iter().all(|c| h.stamp(*c).is_set()) {
                 // A stage's time: from its first component's start to its last's end.
                 let start = comps.iter().map(|c| h.stamp(*c).start_ns).min().unwrap_or(0);
                 let end = comps.iter().map(|c| h.stamp(*c).end_ns).max().unwrap_or(0);
-                w.push(now_ns, end.saturating_sub(start));
-                *last_seq = h.seq;
+                once_per_frame(w, last_seq, h.seq, now_ns, end.saturating_sub(start));
             }
         }
         let latency = h.latency_ns();
-        if latency > 0 && h.seq > self.total.1 {
-            self.total.0.push(now_ns, latency);
-            self.total.1 = h.seq;
-        } else if latency > 0 && h.seq == self.total.1 {
-            // A later stage of the same frame: keep the longest (the most complete) latency.
-            if let Some(last) = self.total.0.items_mut_last() {
-                *last = (*last).max(latency);
-            }
+        if latency > 0 {
+            once_per_frame(&mut self.total.0, &mut self.total.1, h.seq, now_ns, latency);
         }
     }
 
@@ -224,12 +230,14 @@ components = ["acquisition"]
             h.set_stamp(Component::Acquisition, base, base + 25_000_000);
             h.publish_ns = base + 25_000_000;
             t.observe("frames", &h, base + 26_000_000);
-            t.observe("cloud", &h, base + 27_000_000);
+            // The cloud of the same frame carries acquisition extended by the stereo stage.
+            h.set_stamp(Component::Acquisition, base, base + 30_000_000);
+            t.observe("cloud", &h, base + 31_000_000);
         }
         let r = t.report(&c);
         let acq = &r.components[Component::Acquisition as usize];
         assert_eq!(acq.time.count, 20, "one count per frame, not per service");
-        assert!((acq.time.p50_ms - 25.0).abs() < 1e-9);
+        assert!((acq.time.p50_ms - 30.0).abs() < 1e-9, "the longest span of each frame: {}", acq.time.p50_ms);
         assert!(acq.over_budget);
         assert_eq!(r.stages[0].name, "stereo");
         assert!(r.stages[0].over_budget);
