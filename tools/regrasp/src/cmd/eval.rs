@@ -7,6 +7,8 @@ use std::time::Duration;
 pub enum Eval {
     /// IK: TRAC-IK's protocol (random configurations -> FK -> IK from mid-limits), ours vs the k crate.
     Ik(IkArgs),
+    /// Stereo: bad-1, bad-2, mean error on non-occluded pixels, density and time on Middlebury scenes.
+    Stereo(stereo::cli::EvalArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -37,6 +39,10 @@ pub struct IkArgs {
 pub fn run(e: Eval) -> Result<ExitCode> {
     match e {
         Eval::Ik(a) => ik(a),
+        Eval::Stereo(a) => {
+            stereo::cli::run_eval(&a)?;
+            Ok(ExitCode::SUCCESS)
+        }
     }
 }
 
