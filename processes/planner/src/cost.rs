@@ -1,0 +1,467 @@
+//! The cost of a candidate giver hand pose (paper eqs. 1–5) and the penalties of infeasible
+//! vertices.
+//!
+//! A feasible vertex costs eq. 5 (rad) or the move time (s), both below
+//! [`COLLISION_PENALTY`]. Infeasible vertices stay finite and ordered so that the simplex is
+//! steered back: a colliding vertex costs `COLLISION_PENALTY + PENETRATION_WEIGHT · depth +
+//! motion` (less penetration is better, and among equal penetrations less motion); a vertex
+//! some arm cannot reach costs `UNREACHABLE_PENALTY` per arm plus `REACH_WEIGHT ·` the wrist
+//! centre's distance outside the arm's reach shell (or, when the wrist is within the shell but
+//! the joint limits block, `LIMIT_WEIGHT ·` its distance from the middle of the shell).
+
+use robot::collision::{
+    Body, CollisionError, CollisionModel, PosedArm, SceneState, capsule_capsule_distance,
+};
+use robot::math::Frame;
+use robot::timing::max_displacement;
+use robot::{IkError, JointVector, Side};
+
+use crate::pose::{PoseVector, isometry_of, position_of, rotation_of};
+use crate::problem::{CostMetric, Problem, ReachShell};
+
+/// Cost of a vertex with NaN or infinite components.
+pub const INVALID_VERTEX_COST: f64 = 1e9;
+/// Base cost of each arm that cannot reach its pose.
+pub const UNREACHABLE_PENALTY: f64 = 1e3;
+/// Cost per metre the wrist centre lies outside the reach shell.
+pub const REACH_WEIGHT: f64 = 1e2;
+/// Cost per metre from the middle of the shell when the joint limits block.
+pub const LIMIT_WEIGHT: f64 = 10.0;
+/// Cap of the reach term.
+pub const MAX_REACH_TERM: f64 = 1e6;
+/// Base cost of a colliding vertex (above any feasible cost: eq. 5 is at most 2 × 6 rad, a
+/// WAM move at most ~10 s).
+pub const COLLISION_PENALTY: f64 = 1e2;
+/// Cost per metre of penetration below the clearance.
+pub const PENETRATION_WEIGHT: f64 = 1e3;
+
+/// Why a vertex is infeasible.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Infeasibility {
+    /// The vertex has NaN or infinite components.
+    InvalidVertex,
+    /// IK failed for one or both arms.
+    Unreachable {
+        /// The giver's IK error, if it failed.
+        giver: Option<IkError>,
+        /// The taker's.
+        taker: Option<IkError>,
+    },
+    /// The collision model rejected a configuration (not expected: IK solutions are within
+    /// the limits).
+    Configuration(CollisionError),
+    /// Two envelopes are closer than the clearance.
+    Collision {
+        /// First body.
+        a: Body,
+        /// Second body.
+        b: Body,
+        /// Signed distance (m), negative when overlapping.
+        distance: f64,
+    },
+}
+
+/// Result of one evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// Cost (finite, see the module docs).
+    pub cost: f64,
+    /// Giver's configuration at the handover (`q_Ropt`), when its IK succeeded.
+    pub q_giver: Option<JointVector>,
+    /// Taker's configuration (`q_Lopt`).
+    pub q_taker: Option<JointVector>,
+    /// Whether both arms reach without collision.
+    pub feasible: bool,
+    /// Why not, when infeasible.
+    pub reason: Option<Infeasibility>,
+}
+
+/// The taker's hand pose for the giver's hand pose `giver` (eqs. 2–4).
+pub fn taker_pose(problem: &Problem<'_>, giver: &Frame) -> Frame {
+    let rel = problem.taker_in_giver();
+    let v = giver.r * rel.p; // eq. 2 (rel.p is eq. 1)
+    Frame {
+        p: giver.p + v,     // eq. 3
+        r: giver.r * rel.r, // eq. 4
+    }
+}
+
+/// Evaluate the cost of the giver hand pose `x` (never panics, never NaN).
+pub fn evaluate(problem: &Problem<'_>, x: &PoseVector) -> Evaluation {
+    if !x.iter().all(|v| v.is_finite()) {
+        return Evaluation {
+            cost: INVALID_VERTEX_COST,
+            q_giver: None,
+            q_taker: None,
+            feasible: false,
+            reason: Some(Infeasibility::InvalidVertex),
+        };
+    }
+    let spec = problem.spec();
+    let opts = problem.options();
+    let giver = Frame {
+        r: rotation_of(x),
+        p: position_of(x),
+    };
+    let taker = taker_pose(problem, &giver);
+    let giver_sol = problem
+        .giver_ik()
+        .solve(&isometry_of(x), &spec.q_giver, &opts.ik);
+    let taker_sol = problem
+        .taker_ik()
+        .solve(&taker.to_isometry(), &spec.q_taker, &opts.ik);
+    let (qg, qt) = match (giver_sol, taker_sol) {
+        (Ok(g), Ok(t)) => (g.q, t.q),
+        (g, t) => {
+            let mut cost = 0.0;
+            if g.is_err() {
+                cost += unreachable_cost(problem.giver_shell(), &giver);
+            }
+            if t.is_err() {
+                cost += unreachable_cost(problem.taker_shell(), &taker);
+            }
+            return Evaluation {
+                cost,
+                q_giver: g.as_ref().ok().map(|s| s.q),
+                q_taker: t.as_ref().ok().map(|s| s.q),
+                feasible: false,
+                reason: Some(Infeasibility::Unreachable {
+                    giver: g.err(),
+                    taker: t.err(),
+                }),
+            };
+        }
+    };
+    let motion = motion_cost(problem, &qg, &qt);
+    match closest_contact(problem, &qg, &qt) {
+        Err(e) => Evaluation {
+            cost: UNREACHABLE_PENALTY,
+            q_giver: Some(qg),
+            q_taker: Some(qt),
+            feasible: false,
+            reason: Some(Infeasibility::Configuration(e)),
+        },
+        Ok(Some((a, b, distance))) if distance < opts.clearance => Evaluation {
+            cost: COLLISION_PENALTY + PENETRATION_WEIGHT * (opts.clearance - distance) + motion,
+            q_giver: Some(qg),
+            q_taker: Some(qt),
+            feasible: false,
+            reason: Some(Infeasibility::Collision { a, b, distance }),
+        },
+        _ => Evaluation {
+            cost: motion,
+            q_giver: Some(qg),
+            q_taker: Some(qt),
+            feasible: true,
+            reason: None,
+        },
+    }
+}
+
+/// Just the cost, for the optimisers.
+pub fn cost(problem: &Problem<'_>, x: &PoseVector) -> f64 {
+    evaluate(problem, x).cost
+}
+
+fn unreachable_cost(shell: &ReachShell, hand: &Frame) -> f64 {
+    let outside = shell.violation(hand);
+    let term = if outside > 0.0 {
+        REACH_WEIGHT * outside
+    } else {
+        LIMIT_WEIGHT * (shell.wrist_distance(hand) - 0.5 * (shell.min + shell.max)).abs()
+    };
+    // capped: a vertex at 1e300 m must stay finite and below an invalid one
+    UNREACHABLE_PENALTY + term.min(MAX_REACH_TERM)
+}
+
+/// Eq. 5, or the dual move time, from the configurations before to those at the handover.
+fn motion_cost(problem: &Problem<'_>, qg: &JointVector, qt: &JointVector) -> f64 {
+    let spec = problem.spec();
+    match problem.options().metric {
+        CostMetric::MaxDisplacement => {
+            max_displacement(&spec.q_giver, qg) + max_displacement(&spec.q_taker, qt)
+        }
+        CostMetric::MoveTime => {
+            let (g, t) = (spec.direction.giver(), spec.direction.taker());
+            let m = problem.model();
+            let tg = robot::timing::move_time(m.arm(g), &spec.q_giver, qg);
+            let tt = robot::timing::move_time(m.arm(t), &spec.q_taker, qt);
+            match (tg, tt) {
+                (Ok(a), Ok(b)) => a.max(b),
+                // IK solutions are within the limits; keep the cost finite regardless
+                _ => COLLISION_PENALTY,
+            }
+        }
+    }
+}
+
+/// The closest pair of envelopes at the handover: arms vs. each other, torso, table, object,
+/// themselves; object vs. torso and table. The two hands are not checked against each other
+/// nor against the object: both hold it, and their relative pose is fixed by the grasps (the
+/// same for every vertex).
+pub fn closest_contact(
+    problem: &Problem<'_>,
+    qg: &JointVector,
+    qt: &JointVector,
+) -> Result<Option<(Body, Body, f64)>, CollisionError> {
+    let m = problem.model();
+    let col = m.collision();
+    let (g, t) = (
+        problem.spec().direction.giver(),
+        problem.spec().direction.taker(),
+    );
+    let giver_only = match g {
+        Side::Right => SceneState {
+            right: Some(qg),
+            left: None,
+            object: Some(problem.object()),
+        },
+        Side::Left => SceneState {
+            right: None,
+            left: Some(qg),
+            object: Some(problem.object()),
+        },
+    };
+    // the giver with the object it holds: arm–torso, –table, –object (hand excluded), self,
+    // object–torso and –table
+    let report = col.distances(m, &giver_only)?;
+    let mut best = report.min().map(|p| (p.a.clone(), p.b.clone(), p.distance));
+    let posed_g = col.pose_arm(m.arm(g), qg)?;
+    let posed_t = col.pose_arm(m.arm(t), qt)?;
+    let object = problem.object().capsule.transformed(&posed_g.hand);
+    for p in [
+        col.arm_torso(&posed_t),
+        col.arm_table(&posed_t),
+        col.self_collision(&posed_t),
+        col.arm_object(&posed_t, &object, true),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        if best.as_ref().is_none_or(|b| p.distance < b.2) {
+            best = Some((p.a, p.b, p.distance));
+        }
+    }
+    if let Some(p) = arm_arm_without_hands(col, &posed_g, &posed_t)
+        && best.as_ref().is_none_or(|b| p.2 < b.2)
+    {
+        best = Some(p);
+    }
+    Ok(best)
+}
+
+/// Index of the hand frame among the frames capsules attach to (DH frames 0..=7, then hand).
+const HAND_FRAME: usize = robot::DOF + 1;
+
+fn arm_arm_without_hands(
+    col: &CollisionModel,
+    a: &PosedArm,
+    b: &PosedArm,
+) -> Option<(Body, Body, f64)> {
+    let shapes = col.arm_shapes();
+    let mut best: Option<(usize, usize, f64)> = None;
+    for (i, ca) in a.capsules.iter().enumerate() {
+        for (j, cb) in b.capsules.iter().enumerate() {
+            if shapes[i].frame == HAND_FRAME && shapes[j].frame == HAND_FRAME {
+                continue;
+            }
+            let d = capsule_capsule_distance(ca, cb);
+            if best.is_none_or(|(_, _, bd)| d < bd) {
+                best = Some((i, j, d));
+            }
+        }
+    }
+    best.map(|(i, j, d)| {
+        let body = |side, k: usize| Body::Arm {
+            side,
+            name: shapes[k].name.clone(),
+        };
+        (body(a.side, i), body(b.side, j), d)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::problem::{CostOptions, Direction, ProblemSpec};
+    use robot::RobotModel;
+
+    #[test]
+    fn taker_pose_follows_eqs_1_to_4() {
+        let m = RobotModel::default_herb();
+        let p = Problem::example(&m).unwrap();
+        let s = p.spec();
+        // at the initial grasp the taker's pose is its initial grasp
+        let t = taker_pose(&p, &s.giver_grasp.frame());
+        assert!((t.p - s.taker_grasp.position).norm() < 1e-12);
+        assert!((t.r - s.taker_grasp.rotation).norm() < 1e-12);
+        // a rigid motion of the giver moves the taker with it: the relative pose is kept
+        let x = [0.4, -0.3, 1.2, 0.6, 0.0, 0.8];
+        let g = Frame {
+            r: rotation_of(&x),
+            p: position_of(&x),
+        };
+        let t = taker_pose(&p, &g);
+        let rel = g.inverse().mul(&t);
+        assert!((rel.p - p.taker_in_giver().p).norm() < 1e-12);
+        // distances between the grasp points are preserved
+        let d0 = (s.taker_grasp.position - s.giver_grasp.position).norm();
+        assert!(((t.p - g.p).norm() - d0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn feasible_vertex_costs_eq_5_with_the_ik_configurations() {
+        let m = RobotModel::default_herb();
+        let p = Problem::example(&m).unwrap();
+        let x = p.default_guess();
+        let e = evaluate(&p, &x);
+        assert!(e.feasible, "{:?}", e.reason);
+        let (qg, qt) = (e.q_giver.unwrap(), e.q_taker.unwrap());
+        let s = p.spec();
+        let f = max_displacement(&s.q_giver, &qg) + max_displacement(&s.q_taker, &qt);
+        assert_eq!(e.cost, f);
+        // the configurations reach the poses of eqs. 2-4
+        let hg = m.arm(Side::Right).hand_frame_unchecked(&qg);
+        let ht = m.arm(Side::Left).hand_frame_unchecked(&qt);
+        assert!((hg.p - position_of(&x)).norm() < 1e-6);
+        let t = taker_pose(&p, &hg);
+        assert!((ht.p - t.p).norm() < 1e-6 && (ht.r - t.r).norm() < 1e-6);
+        // at the giver's own grasp the giver does not move
+        let e0 = evaluate(&p, &p.initial_pose());
+        assert!(e0.q_giver.is_some());
+        assert!(max_displacement(&s.q_giver, &e0.q_giver.unwrap()) < 1e-6);
+    }
+
+    #[test]
+    fn move_time_metric_is_the_dual_move_time() {
+        let m = RobotModel::default_herb();
+        let p = Problem::example(&m).unwrap();
+        let opts = CostOptions {
+            metric: CostMetric::MoveTime,
+            ..CostOptions::default()
+        };
+        let p = p.with_cost_options(opts).unwrap();
+        let e = evaluate(&p, &p.default_guess());
+        assert!(e.feasible);
+        let s = p.spec();
+        let t = m
+            .dual_move_time(
+                (&s.q_giver, &e.q_giver.unwrap()),
+                (&s.q_taker, &e.q_taker.unwrap()),
+            )
+            .unwrap();
+        assert_eq!(e.cost, t);
+        assert!(t > 0.0);
+    }
+
+    #[test]
+    fn unreachable_vertices_are_penalised_toward_the_reach() {
+        let m = RobotModel::default_herb();
+        let p = Problem::example(&m).unwrap();
+        let mut x = p.default_guess();
+        x[3] += 3.0; // both hands 3 m in front of the robot
+        let far = evaluate(&p, &x);
+        assert!(!far.feasible);
+        assert!(matches!(
+            far.reason,
+            Some(Infeasibility::Unreachable {
+                giver: Some(_),
+                taker: Some(_)
+            })
+        ));
+        assert!(far.cost >= 2.0 * UNREACHABLE_PENALTY && far.cost.is_finite());
+        x[3] -= 1.0;
+        let nearer = evaluate(&p, &x);
+        assert!(!nearer.feasible && nearer.cost < far.cost);
+        let mut huge = p.default_guess();
+        huge[4] = 1e300;
+        let e = evaluate(&p, &huge);
+        assert!(e.cost.is_finite() && e.cost < INVALID_VERTEX_COST && !e.feasible);
+        for bad in [f64::NAN, f64::INFINITY] {
+            let mut x = p.default_guess();
+            x[1] = bad;
+            let e = evaluate(&p, &x);
+            assert_eq!(e.reason, Some(Infeasibility::InvalidVertex));
+            assert_eq!(e.cost, INVALID_VERTEX_COST);
+        }
+    }
+
+    #[test]
+    fn colliding_vertices_are_penalised_by_penetration() {
+        let m = RobotModel::default_herb();
+        let p = Problem::example(&m).unwrap();
+        // pull the hands back toward the torso until something collides (the taker's elbow
+        // folds onto its wrist first, then the torso)
+        let mut x = p.default_guess();
+        let mut found = None;
+        for k in 0..40 {
+            x[3] = 0.6 - 0.02 * k as f64;
+            let e = evaluate(&p, &x);
+            if let Some(Infeasibility::Collision { distance, .. }) = e.reason {
+                found = Some((e, distance));
+                break;
+            }
+        }
+        let (e, distance) = found.expect("moving the hands back into the torso collides");
+        assert!(e.cost >= COLLISION_PENALTY && e.cost < UNREACHABLE_PENALTY);
+        assert!(distance < p.options().clearance);
+        let motion = {
+            let s = p.spec();
+            max_displacement(&s.q_giver, &e.q_giver.unwrap())
+                + max_displacement(&s.q_taker, &e.q_taker.unwrap())
+        };
+        let expect = COLLISION_PENALTY + PENETRATION_WEIGHT * (p.options().clearance - distance);
+        assert!((e.cost - expect - motion).abs() < 1e-9);
+    }
+
+    #[test]
+    fn left_to_right_swaps_the_roles() {
+        let m = RobotModel::default_herb();
+        let p = Problem::example(&m).unwrap();
+        let s = p.spec().clone();
+        // the mirrored problem: the left hand holds the mirrored can
+        let d = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, -1.0, 1.0));
+        let y_mid =
+            0.5 * (m.arm(Side::Right).mount.translation.y + m.arm(Side::Left).mount.translation.y);
+        let mirror = |g: &crate::problem::Grasp| {
+            let mut pos = g.position;
+            pos.y = 2.0 * y_mid - pos.y;
+            // reflect, then flip the hand's y axis to stay right-handed
+            let flip = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, -1.0, 1.0));
+            crate::problem::Grasp {
+                position: pos,
+                rotation: d * g.rotation * flip,
+            }
+        };
+        let giver = mirror(&s.giver_grasp);
+        let hand = robot::math::Frame {
+            r: giver.rotation,
+            p: giver.position,
+        };
+        let q_giver = m
+            .solve_ik(
+                Side::Left,
+                &hand.to_isometry(),
+                &m.arm(Side::Left).home,
+                &robot::IkOptions::default(),
+            )
+            .unwrap();
+        let spec = ProblemSpec {
+            direction: Direction::LeftToRight,
+            giver_grasp: giver,
+            taker_grasp: mirror(&s.taker_grasp),
+            q_giver: q_giver.q,
+            q_taker: m.arm(Side::Right).home,
+            object: s.object,
+        };
+        let lp = Problem::new(&m, spec).unwrap();
+        let e = evaluate(&lp, &lp.default_guess());
+        assert!(e.feasible, "{:?}", e.reason);
+        let (qg, qt) = (e.q_giver.unwrap(), e.q_taker.unwrap());
+        // the giver's configuration is a left-arm one that reaches the guess
+        let h = m.arm(Side::Left).hand_frame_unchecked(&qg);
+        assert!((h.p - position_of(&lp.default_guess())).norm() < 1e-6);
+        let t = m.arm(Side::Right).hand_frame_unchecked(&qt);
+        assert!((t.p - taker_pose(&lp, &h).p).norm() < 1e-6);
+    }
+}
