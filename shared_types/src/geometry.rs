@@ -17,7 +17,16 @@ pub enum FrameId {
 impl FrameId {
     pub fn from_u32(v: u32) -> Option<FrameId> {
         use FrameId::*;
-        [Camera, Torso, ArmBaseRight, ArmBaseLeft, HandRight, HandLeft].into_iter().find(|f| *f as u32 == v)
+        [
+            Camera,
+            Torso,
+            ArmBaseRight,
+            ArmBaseLeft,
+            HandRight,
+            HandLeft,
+        ]
+        .into_iter()
+        .find(|f| *f as u32 == v)
     }
     pub fn name(self) -> &'static str {
         match self {
@@ -65,7 +74,10 @@ impl Pose {
     }
 
     pub fn is_finite(&self) -> bool {
-        self.rotation.iter().chain(self.translation.iter()).all(|v| v.is_finite())
+        self.rotation
+            .iter()
+            .chain(self.translation.iter())
+            .all(|v| v.is_finite())
     }
 }
 

@@ -108,7 +108,11 @@ pub struct Header {
 
 impl Header {
     pub fn new(seq: u64, capture_ns: u64) -> Self {
-        Header { seq, capture_ns, ..Default::default() }
+        Header {
+            seq,
+            capture_ns,
+            ..Default::default()
+        }
     }
 
     pub fn stamp(&self, component: Component) -> Stamp {
@@ -158,7 +162,13 @@ mod tests {
         let mut h = Header::new(3, 1_000);
         h.set_stamp(Component::NearestNeighbour, 5_000, 6_000);
         h.set_stamp(Component::NearestNeighbour, 2_000, 9_000);
-        assert_eq!(h.stamp(Component::NearestNeighbour), Stamp { start_ns: 2_000, end_ns: 9_000 });
+        assert_eq!(
+            h.stamp(Component::NearestNeighbour),
+            Stamp {
+                start_ns: 2_000,
+                end_ns: 9_000
+            }
+        );
         assert!(!h.stamp(Component::Denoising).is_set());
         assert_eq!(h.latency_ns(), 8_000);
     }

@@ -18,7 +18,7 @@ pub mod names;
 pub mod topic;
 
 pub use geometry::{FrameId, Pose};
-pub use header::{Component, Header, Stamp, COMPONENT_COUNT};
+pub use header::{COMPONENT_COUNT, Component, Header, Stamp};
 pub use messages::*;
 pub use names::ServiceNames;
 pub use topic::{Pod, Topic, TopicKind};

@@ -85,10 +85,16 @@ impl StereoCalibration {
             }
         }
         if self.fx <= 0.0 || self.fy <= 0.0 {
-            return Err(format!("calibration focal length must be > 0 (fx {}, fy {})", self.fx, self.fy));
+            return Err(format!(
+                "calibration focal length must be > 0 (fx {}, fy {})",
+                self.fx, self.fy
+            ));
         }
         if self.baseline_m <= 0.0 {
-            return Err(format!("calibration baseline must be > 0 m (got {})", self.baseline_m));
+            return Err(format!(
+                "calibration baseline must be > 0 m (got {})",
+                self.baseline_m
+            ));
         }
         Ok(())
     }
@@ -149,7 +155,11 @@ pub struct Point3f {
 unsafe impl Pod for Point3f {}
 
 impl Point3f {
-    pub const INVALID: Point3f = Point3f { x: f32::NAN, y: f32::NAN, z: f32::NAN };
+    pub const INVALID: Point3f = Point3f {
+        x: f32::NAN,
+        y: f32::NAN,
+        z: f32::NAN,
+    };
     pub fn is_valid(&self) -> bool {
         self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
     }
@@ -425,7 +435,12 @@ mod tests {
 
     #[test]
     fn frame_sizes() {
-        let m = StereoFrameMeta { width: 640, height: 480, encoding: ImageEncoding::Rgb8 as u32, ..Default::default() };
+        let m = StereoFrameMeta {
+            width: 640,
+            height: 480,
+            encoding: ImageEncoding::Rgb8 as u32,
+            ..Default::default()
+        };
         assert_eq!(m.image_len(), 921_600);
         assert_eq!(m.payload_len(), 1_843_200);
         let bad = StereoFrameMeta { encoding: 9, ..m };
@@ -434,7 +449,14 @@ mod tests {
 
     #[test]
     fn calibration_validation_names_the_field() {
-        let mut c = StereoCalibration { fx: 500.0, fy: 500.0, cx_left: 320.0, cx_right: 330.0, cy: 240.0, baseline_m: 0.12 };
+        let mut c = StereoCalibration {
+            fx: 500.0,
+            fy: 500.0,
+            cx_left: 320.0,
+            cx_right: 330.0,
+            cy: 240.0,
+            baseline_m: 0.12,
+        };
         assert!(c.validate().is_ok());
         assert_eq!(c.doffs(), 10.0);
         c.cy = f64::NAN;

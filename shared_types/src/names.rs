@@ -9,13 +9,22 @@ pub fn validate_name(name: &str) -> Result<(), String> {
         return Err("name is empty".into());
     }
     if name.len() > MAX_PREFIX_LEN {
-        return Err(format!("name `{name}` is longer than {MAX_PREFIX_LEN} characters"));
+        return Err(format!(
+            "name `{name}` is longer than {MAX_PREFIX_LEN} characters"
+        ));
     }
     if name.starts_with('/') || name.ends_with('/') || name.contains("//") {
-        return Err(format!("name `{name}` must not start or end with `/` or contain `//`"));
+        return Err(format!(
+            "name `{name}` must not start or end with `/` or contain `//`"
+        ));
     }
-    if let Some(c) = name.chars().find(|c| !(c.is_ascii_alphanumeric() || "_-./".contains(*c))) {
-        return Err(format!("name `{name}` contains `{c}`; use letters, digits, `_`, `-`, `.`, `/`"));
+    if let Some(c) = name
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || "_-./".contains(*c)))
+    {
+        return Err(format!(
+            "name `{name}` contains `{c}`; use letters, digits, `_`, `-`, `.`, `/`"
+        ));
     }
     Ok(())
 }
@@ -29,7 +38,9 @@ pub struct ServiceNames {
 impl ServiceNames {
     pub fn new(prefix: &str) -> Result<Self, String> {
         validate_name(prefix)?;
-        Ok(ServiceNames { prefix: prefix.to_string() })
+        Ok(ServiceNames {
+            prefix: prefix.to_string(),
+        })
     }
 
     pub fn prefix(&self) -> &str {

@@ -11,16 +11,36 @@ pub fn regrasp_bin() -> PathBuf {
         .get_or_init(|| {
             let exe = std::env::current_exe().expect("test executable path");
             // target/<profile>/deps/<test> -> target/<profile>
-            let dir = exe.parent().and_then(|d| d.parent()).expect("target dir").to_path_buf();
+            let dir = exe
+                .parent()
+                .and_then(|d| d.parent())
+                .expect("target dir")
+                .to_path_buf();
             let profile_release = dir.file_name().is_some_and(|n| n == "release");
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let mut cmd = std::process::Command::new(cargo);
-            cmd.args(["build", "-q", "-p", "regrasp", "--bin", "regrasp", "-p", "stereo", "--bin", "regrasp-stereo"]);
+            cmd.args([
+                "build",
+                "-q",
+                "-p",
+                "regrasp",
+                "--bin",
+                "regrasp",
+                "-p",
+                "stereo",
+                "--bin",
+                "regrasp-stereo",
+            ]);
             if profile_release {
                 cmd.arg("--release");
             }
-            let status = cmd.status().expect("running cargo build for the regrasp binary");
-            assert!(status.success(), "cargo build of the regrasp binaries failed");
+            let status = cmd
+                .status()
+                .expect("running cargo build for the regrasp binary");
+            assert!(
+                status.success(),
+                "cargo build of the regrasp binaries failed"
+            );
             let bin = dir.join("regrasp");
             assert!(bin.is_file(), "{} not found after the build", bin.display());
             bin
@@ -30,12 +50,25 @@ pub fn regrasp_bin() -> PathBuf {
 
 /// A service prefix no other test (or pipeline) uses.
 pub fn unique_prefix(test: &str) -> String {
-    format!("t_{}_{}_{}", test, std::process::id(), std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.subsec_nanos()).unwrap_or(0))
+    format!(
+        "t_{}_{}_{}",
+        test,
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.subsec_nanos())
+            .unwrap_or(0)
+    )
 }
 
 /// Shared-memory files, except iceoryx2's one global management file.
 pub fn shm_files() -> std::collections::BTreeSet<String> {
     std::fs::read_dir("/dev/shm")
-        .map(|d| d.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().to_string()).filter(|n| n.starts_with("iox2_") && !n.ends_with(".global_mgmt")).collect())
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .filter(|n| n.starts_with("iox2_") && !n.ends_with(".global_mgmt"))
+                .collect()
+        })
         .unwrap_or_default()
 }

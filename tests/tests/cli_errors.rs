@@ -16,17 +16,34 @@ struct Run {
 
 fn regrasp(args: &[&str]) -> Run {
     let out = Command::new(regrasp_bin()).args(args).output().unwrap();
-    let r = Run { code: out.status.code(), stderr: String::from_utf8_lossy(&out.stderr).into(), stdout: String::from_utf8_lossy(&out.stdout).into() };
-    assert!(!r.stderr.contains("panicked"), "regrasp {args:?} panicked:\n{}", r.stderr);
+    let r = Run {
+        code: out.status.code(),
+        stderr: String::from_utf8_lossy(&out.stderr).into(),
+        stdout: String::from_utf8_lossy(&out.stdout).into(),
+    };
+    assert!(
+        !r.stderr.contains("panicked"),
+        "regrasp {args:?} panicked:\n{}",
+        r.stderr
+    );
     r
 }
 
 fn fails_with(args: &[&str], needles: &[&str]) {
     let r = regrasp(args);
-    assert_ne!(r.code, Some(0), "regrasp {args:?} should fail; stdout:\n{}\nstderr:\n{}", r.stdout, r.stderr);
+    assert_ne!(
+        r.code,
+        Some(0),
+        "regrasp {args:?} should fail; stdout:\n{}\nstderr:\n{}",
+        r.stdout,
+        r.stderr
+    );
     let all = format!("{}{}", r.stdout, r.stderr);
     for n in needles {
-        assert!(all.contains(n), "regrasp {args:?}: expected `{n}` in the message:\n{all}");
+        assert!(
+            all.contains(n),
+            "regrasp {args:?}: expected `{n}` in the message:\n{all}"
+        );
     }
 }
 
@@ -56,12 +73,24 @@ fn config_errors_name_the_key() {
     let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), "[services.bad]\ntype = \"Cloud\"\n");
-    fails_with(&["launch", &cfg], &["pipeline.toml", "services.bad.type", "Cloud"]);
-    let cfg = config(dir.path(), "[services.x]\ntype = \"PointCloud\"\nqueue_depth = 3\n");
+    fails_with(
+        &["launch", &cfg],
+        &["pipeline.toml", "services.bad.type", "Cloud"],
+    );
+    let cfg = config(
+        dir.path(),
+        "[services.x]\ntype = \"PointCloud\"\nqueue_depth = 3\n",
+    );
     fails_with(&["launch", &cfg], &["queue_depth"]);
-    let cfg = config(dir.path(), "[[process]]\nname = \"p\"\ncommand = \"regrasp-passthrough\"\ninputs = [\"framez\"]\n");
+    let cfg = config(
+        dir.path(),
+        "[[process]]\nname = \"p\"\ncommand = \"regrasp-passthrough\"\ninputs = [\"framez\"]\n",
+    );
     fails_with(&["launch", &cfg], &["process[0].inputs", "framez"]);
-    fails_with(&["launch", "/nonexistent/pipeline.toml"], &["/nonexistent/pipeline.toml", "cannot read"]);
+    fails_with(
+        &["launch", "/nonexistent/pipeline.toml"],
+        &["/nonexistent/pipeline.toml", "cannot read"],
+    );
 }
 
 #[test]
@@ -71,8 +100,14 @@ fn launch_fails_when_a_required_process_cannot_start() {
     let before = shm_files();
     let dir = tempfile::tempdir().unwrap();
     // A binary that does not exist.
-    let cfg = config(dir.path(), "[[process]]\nname = \"ghost\"\ncommand = \"regrasp-no-such-stage\"\n");
-    fails_with(&["launch", &cfg], &["ghost", "regrasp-no-such-stage", "not found"]);
+    let cfg = config(
+        dir.path(),
+        "[[process]]\nname = \"ghost\"\ncommand = \"regrasp-no-such-stage\"\n",
+    );
+    fails_with(
+        &["launch", &cfg],
+        &["ghost", "regrasp-no-such-stage", "not found"],
+    );
     // A stage that exits before it is ready (its settings have an unknown key), after one that started.
     let cfg = config(
         dir.path(),
@@ -80,7 +115,10 @@ fn launch_fails_when_a_required_process_cannot_start() {
          [[process]]\nname = \"broken\"\ncommand = \"regrasp-passthrough\"\ninputs = [\"frames\"]\noutputs = [\"out\"]\n[process.settings]\ncrash_aftr = 3\n",
     );
     let prefix = unique_prefix("cli");
-    fails_with(&["launch", &cfg, "--prefix", &prefix], &["broken", "could not start", "[stopped]"]);
+    fails_with(
+        &["launch", &cfg, "--prefix", &prefix],
+        &["broken", "could not start", "[stopped]"],
+    );
     let leaked: Vec<_> = shm_files().difference(&before).cloned().collect();
     assert!(leaked.is_empty(), "shared memory left behind: {leaked:?}");
 }
@@ -94,21 +132,92 @@ fn replay_rejects_bad_recordings_and_oversized_frames() {
     let prefix = unique_prefix("replay");
     let junk = dir.path().join("junk.mcap");
     std::fs::write(&junk, b"not an mcap file").unwrap();
-    fails_with(&["replay", &junk.display().to_string(), "--config", &cfg, "--prefix", &prefix, "--service", "frames"], &["junk.mcap", "corrupt"]);
-    fails_with(&["replay", "/nonexistent.mcap", "--config", &cfg, "--prefix", &prefix, "--service", "frames"], &["/nonexistent.mcap"]);
+    fails_with(
+        &[
+            "replay",
+            &junk.display().to_string(),
+            "--config",
+            &cfg,
+            "--prefix",
+            &prefix,
+            "--service",
+            "frames",
+        ],
+        &["junk.mcap", "corrupt"],
+    );
+    fails_with(
+        &[
+            "replay",
+            "/nonexistent.mcap",
+            "--config",
+            &cfg,
+            "--prefix",
+            &prefix,
+            "--service",
+            "frames",
+        ],
+        &["/nonexistent.mcap"],
+    );
     // 160x120 frames against a 128x96 maximum.
     let rec = dir.path().join("big.mcap");
-    let r = regrasp(&["sample", "-o", &rec.display().to_string(), "--frames", "2", "--width", "160", "--height", "120"]);
+    let r = regrasp(&[
+        "sample",
+        "-o",
+        &rec.display().to_string(),
+        "--frames",
+        "2",
+        "--width",
+        "160",
+        "--height",
+        "120",
+    ]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    fails_with(&["replay", &rec.display().to_string(), "--config", &cfg, "--prefix", &prefix, "--service", "frames"], &["160x120", "128x96", "max_width"]);
-    fails_with(&["replay", &rec.display().to_string(), "--config", &cfg, "--prefix", &prefix, "--service", "frames", "--rate=-1"], &["--rate"]);
+    fails_with(
+        &[
+            "replay",
+            &rec.display().to_string(),
+            "--config",
+            &cfg,
+            "--prefix",
+            &prefix,
+            "--service",
+            "frames",
+        ],
+        &["160x120", "128x96", "max_width"],
+    );
+    fails_with(
+        &[
+            "replay",
+            &rec.display().to_string(),
+            "--config",
+            &cfg,
+            "--prefix",
+            &prefix,
+            "--service",
+            "frames",
+            "--rate=-1",
+        ],
+        &["--rate"],
+    );
     // A folder without calibration.
     let folder = dir.path().join("pairs");
     std::fs::create_dir(&folder).unwrap();
     for side in ["left", "right"] {
         image_png(&folder.join(format!("{side}_000.png")));
     }
-    fails_with(&["replay", &folder.display().to_string(), "--config", &cfg, "--prefix", &prefix, "--service", "frames"], &["missing calibration"]);
+    fails_with(
+        &[
+            "replay",
+            &folder.display().to_string(),
+            "--config",
+            &cfg,
+            "--prefix",
+            &prefix,
+            "--service",
+            "frames",
+        ],
+        &["missing calibration"],
+    );
     let leaked: Vec<_> = shm_files().difference(&before).cloned().collect();
     assert!(leaked.is_empty(), "shared memory left behind: {leaked:?}");
 }
@@ -117,9 +226,11 @@ fn replay_rejects_bad_recordings_and_oversized_frames() {
 fn image_png(path: &Path) {
     // Decode-able 1x1 PNG is enough: the folder scan fails on calibration first.
     const PNG_1X1: [u8; 67] = [
-        0x89, 0x50, 0x4E, 0x47, 0x0D, 0x0A, 0x1A, 0x0A, 0x00, 0x00, 0x00, 0x0D, 0x49, 0x48, 0x44, 0x52, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x08,
-        0x06, 0x00, 0x00, 0x00, 0x1F, 0x15, 0xC4, 0x89, 0x00, 0x00, 0x00, 0x0A, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9C, 0x63, 0x00, 0x01, 0x00, 0x00, 0x05, 0x00,
-        0x01, 0x0D, 0x0A, 0x2D, 0xB4, 0x00, 0x00, 0x00, 0x00, 0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82,
+        0x89, 0x50, 0x4E, 0x47, 0x0D, 0x0A, 0x1A, 0x0A, 0x00, 0x00, 0x00, 0x0D, 0x49, 0x48, 0x44,
+        0x52, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x08, 0x06, 0x00, 0x00, 0x00, 0x1F,
+        0x15, 0xC4, 0x89, 0x00, 0x00, 0x00, 0x0A, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9C, 0x63, 0x00,
+        0x01, 0x00, 0x00, 0x05, 0x00, 0x01, 0x0D, 0x0A, 0x2D, 0xB4, 0x00, 0x00, 0x00, 0x00, 0x49,
+        0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82,
     ];
     std::fs::write(path, PNG_1X1).unwrap();
 }

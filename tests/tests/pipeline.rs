@@ -4,8 +4,8 @@
 
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use recording::sample::{self, SampleSpec};
 use recording::StereoPair;
+use recording::sample::{self, SampleSpec};
 use regrasp_tests::{regrasp_bin, shm_files, unique_prefix};
 use runtime::config::PipelineConfig;
 use runtime::{Ipc, Receiver};
@@ -14,8 +14,8 @@ use shared_types::{Component, ServiceNames, StereoFrame};
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
 use std::sync::Mutex;
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// The tests share /dev/shm bookkeeping: run them one at a time.
@@ -25,7 +25,12 @@ const W: u32 = 160;
 const H: u32 = 120;
 
 fn write_recording(dir: &Path, frames: u32) -> (PathBuf, Vec<u64>) {
-    let spec = SampleSpec { width: W, height: H, frames, fps: 30.0 };
+    let spec = SampleSpec {
+        width: W,
+        height: H,
+        frames,
+        fps: 30.0,
+    };
     let path = dir.join("rec.mcap");
     sample::write(&path, &spec, |_| {}).unwrap();
     let mut p = StereoPair::default();
@@ -39,7 +44,11 @@ fn write_recording(dir: &Path, frames: u32) -> (PathBuf, Vec<u64>) {
 }
 
 fn write_config(dir: &Path, queue: &str, pass1_restart: &str, replay_args: &[&str]) -> PathBuf {
-    let (queue, depth) = if queue == "fifo" { ("fifo", 64) } else { ("latest", 1) };
+    let (queue, depth) = if queue == "fifo" {
+        ("fifo", 64)
+    } else {
+        ("latest", 1)
+    };
     let args: Vec<String> = replay_args.iter().map(|a| format!("{a:?}")).collect();
     let text = format!(
         r#"
@@ -114,13 +123,21 @@ impl Launch {
                 }
             }
         });
-        Launch { child, lines, seen: Vec::new() }
+        Launch {
+            child,
+            lines,
+            seen: Vec::new(),
+        }
     }
 
     /// Waits for a stdout line containing all of `parts`.
     fn wait_line(&mut self, parts: &[&str], timeout: Duration) -> String {
         let end = Instant::now() + timeout;
-        if let Some(l) = self.seen.iter().find(|l| parts.iter().all(|p| l.contains(p))) {
+        if let Some(l) = self
+            .seen
+            .iter()
+            .find(|l| parts.iter().all(|p| l.contains(p)))
+        {
             return l.clone();
         }
         while Instant::now() < end {
@@ -131,7 +148,10 @@ impl Launch {
                 }
             }
         }
-        panic!("no launcher line with {parts:?} within {timeout:?}; saw:\n{}", self.seen.join("\n"));
+        panic!(
+            "no launcher line with {parts:?} within {timeout:?}; saw:\n{}",
+            self.seen.join("\n")
+        );
     }
 
     fn pid_of(&mut self, name: &str) -> i32 {
@@ -148,7 +168,10 @@ impl Launch {
             if let Some(s) = self.child.try_wait().unwrap() {
                 return s;
             }
-            assert!(Instant::now() < end, "the launcher did not stop within 30 s of SIGTERM");
+            assert!(
+                Instant::now() < end,
+                "the launcher did not stop within 30 s of SIGTERM"
+            );
             std::thread::sleep(Duration::from_millis(50));
         }
     }
@@ -157,7 +180,10 @@ impl Launch {
 impl Drop for Launch {
     fn drop(&mut self) {
         if let Ok(None) = self.child.try_wait() {
-            let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(self.child.id() as i32), nix::sys::signal::Signal::SIGTERM);
+            let _ = nix::sys::signal::kill(
+                nix::unistd::Pid::from_raw(self.child.id() as i32),
+                nix::sys::signal::Signal::SIGTERM,
+            );
             let _ = self.child.wait();
         }
     }
@@ -184,10 +210,20 @@ impl Tail {
     fn open(config: &Path, prefix: &str) -> Tail {
         let cfg = PipelineConfig::load(config).unwrap();
         let names = ServiceNames::new(prefix).unwrap();
-        let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().unwrap();
+        let node = NodeBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .unwrap();
         let rx = Receiver::open(&node, &cfg, &names, "b").unwrap();
-        let ws = WaitSetBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().unwrap();
-        Tail { _node: node, rx, ws }
+        let ws = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .unwrap();
+        Tail {
+            _node: node,
+            rx,
+            ws,
+        }
     }
 
     /// Collects frames until `until` says stop or the timeout passes.
@@ -196,8 +232,17 @@ impl Tail {
         let end = Instant::now() + timeout;
         let mut seen = Vec::new();
         while Instant::now() < end && !until(&seen) {
-            let r = self.ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::from_millis(200)).unwrap();
-            assert!(!matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt));
+            let r = self
+                .ws
+                .wait_and_process_once_with_timeout(
+                    |_| CallbackProgression::Continue,
+                    Duration::from_millis(200),
+                )
+                .unwrap();
+            assert!(!matches!(
+                r,
+                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+            ));
             self.rx.clear_events();
             while let Some(s) = self.rx.receive().unwrap() {
                 let m = s.user_header();
@@ -224,26 +269,47 @@ fn every_replayed_frame_arrives_in_order_intact_and_stamped() {
     let dir = tempfile::tempdir().unwrap();
     let frames = 25;
     let (rec, sums) = write_recording(dir.path(), frames);
-    let config = write_config(dir.path(), "fifo", "never", &["replay", &rec.display().to_string(), "--rate", "0"]);
+    let config = write_config(
+        dir.path(),
+        "fifo",
+        "never",
+        &["replay", &rec.display().to_string(), "--rate", "0"],
+    );
     let prefix = unique_prefix("chain");
     let tail = Tail::open(&config, &prefix);
     let mut launch = Launch::start(&config, &prefix);
     launch.wait_line(&["process(es) ready"], Duration::from_secs(90));
     let seen = tail.collect(Duration::from_secs(90), |s| s.len() >= frames as usize);
-    launch.wait_line(&["[exited]", "replay", "exit code 0"], Duration::from_secs(30));
+    launch.wait_line(
+        &["[exited]", "replay", "exit code 0"],
+        Duration::from_secs(30),
+    );
     let status = launch.stop();
     assert!(status.success(), "launcher exit: {status:?}");
 
-    assert_eq!(seen.len(), frames as usize, "every frame arrives exactly once");
+    assert_eq!(
+        seen.len(),
+        frames as usize,
+        "every frame arrives exactly once"
+    );
     for (i, f) in seen.iter().enumerate() {
         assert_eq!(f.seq, i as u64 + 1, "in order");
         assert_eq!(f.source_index, i as u32);
         assert_eq!(f.checksum, sums[i], "frame {i} content intact");
         // Stamps appended along the chain, in order: replay, pass1, pass2.
-        assert!(f.acquisition.is_set() && f.denoising.is_set() && f.pixel_selection.is_set(), "frame {i} stamps");
+        assert!(
+            f.acquisition.is_set() && f.denoising.is_set() && f.pixel_selection.is_set(),
+            "frame {i} stamps"
+        );
         assert!(f.acquisition.start_ns <= f.acquisition.end_ns);
-        assert!(f.acquisition.end_ns <= f.denoising.start_ns, "frame {i}: pass1 starts after replay published");
-        assert!(f.denoising.end_ns <= f.pixel_selection.start_ns, "frame {i}: pass2 starts after pass1 published");
+        assert!(
+            f.acquisition.end_ns <= f.denoising.start_ns,
+            "frame {i}: pass1 starts after replay published"
+        );
+        assert!(
+            f.denoising.end_ns <= f.pixel_selection.start_ns,
+            "frame {i}: pass2 starts after pass1 published"
+        );
     }
     // Everything the pipeline created is gone (the test's own subscriber goes first).
     drop(tail);
@@ -257,31 +323,71 @@ fn a_stage_killed_with_sigkill_is_restarted_and_the_chain_resumes() {
     let shm_before = shm_files();
     let dir = tempfile::tempdir().unwrap();
     let (rec, _) = write_recording(dir.path(), 10);
-    let config = write_config(dir.path(), "latest", "on-failure", &["replay", &rec.display().to_string(), "--rate", "1", "--loop"]);
+    let config = write_config(
+        dir.path(),
+        "latest",
+        "on-failure",
+        &[
+            "replay",
+            &rec.display().to_string(),
+            "--rate",
+            "1",
+            "--loop",
+        ],
+    );
     let prefix = unique_prefix("restart");
     let tail = Tail::open(&config, &prefix);
     let mut launch = Launch::start(&config, &prefix);
     let pid = launch.pid_of("pass1");
     launch.wait_line(&["process(es) ready"], Duration::from_secs(90));
     let before = tail.collect(Duration::from_secs(60), |s| s.len() >= 5);
-    assert!(before.len() >= 5, "frames flow before the kill ({} seen)", before.len());
+    assert!(
+        before.len() >= 5,
+        "frames flow before the kill ({} seen)",
+        before.len()
+    );
     let last_before = before.last().unwrap().seq;
 
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), nix::sys::signal::Signal::SIGKILL).unwrap();
-    launch.wait_line(&["[exited]", "pass1", "signal 9", "restarting"], Duration::from_secs(30));
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(pid),
+        nix::sys::signal::Signal::SIGKILL,
+    )
+    .unwrap();
+    launch.wait_line(
+        &["[exited]", "pass1", "signal 9", "restarting"],
+        Duration::from_secs(30),
+    );
     let restarted = launch.wait_line(&["[ready]", "pass1", "restart 1"], Duration::from_secs(60));
-    assert!(!restarted.contains(&format!("pid {pid} ")), "a new process: {restarted}");
+    assert!(
+        !restarted.contains(&format!("pid {pid} ")),
+        "a new process: {restarted}"
+    );
 
-    let after = tail.collect(Duration::from_secs(60), |s| s.iter().filter(|f| f.seq > last_before + 2).count() >= 5);
-    let resumed: Vec<u64> = after.iter().map(|f| f.seq).filter(|&s| s > last_before + 2).collect();
-    assert!(resumed.len() >= 5, "the chain resumes after the restart: {resumed:?}");
-    assert!(resumed.windows(2).all(|w| w[0] < w[1]), "still in order: {resumed:?}");
+    let after = tail.collect(Duration::from_secs(60), |s| {
+        s.iter().filter(|f| f.seq > last_before + 2).count() >= 5
+    });
+    let resumed: Vec<u64> = after
+        .iter()
+        .map(|f| f.seq)
+        .filter(|&s| s > last_before + 2)
+        .collect();
+    assert!(
+        resumed.len() >= 5,
+        "the chain resumes after the restart: {resumed:?}"
+    );
+    assert!(
+        resumed.windows(2).all(|w| w[0] < w[1]),
+        "still in order: {resumed:?}"
+    );
 
     let status = launch.stop();
     assert!(status.success(), "launcher exit: {status:?}");
     drop(tail);
     let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
-    assert!(leaked.is_empty(), "shared memory left behind (including the killed stage's): {leaked:?}");
+    assert!(
+        leaked.is_empty(),
+        "shared memory left behind (including the killed stage's): {leaked:?}"
+    );
 }
 
 #[test]
@@ -343,11 +449,17 @@ outputs = ["frames"]
     let seen = tail.collect(Duration::from_secs(90), |s| s.len() >= frames as usize);
     let status = launch.stop();
     assert!(status.success(), "launcher exit: {status:?}");
-    assert_eq!(seen.iter().map(|f| f.seq).collect::<Vec<_>>(), (1..=frames as u64).collect::<Vec<_>>());
+    assert_eq!(
+        seen.iter().map(|f| f.seq).collect::<Vec<_>>(),
+        (1..=frames as u64).collect::<Vec<_>>()
+    );
     for (i, f) in seen.iter().enumerate() {
         assert_eq!(f.checksum, sums[i]);
         // The join carries the stamps of both inputs: acquisition (frames) and denoising (a).
-        assert!(f.acquisition.is_set() && f.denoising.is_set() && f.pixel_selection.is_set(), "frame {i}");
+        assert!(
+            f.acquisition.is_set() && f.denoising.is_set() && f.pixel_selection.is_set(),
+            "frame {i}"
+        );
         assert!(f.denoising.end_ns <= f.pixel_selection.start_ns);
     }
 }
@@ -390,20 +502,48 @@ outputs = ["frames"]
     let prefix = unique_prefix("record");
     // The monitor is the second subscriber the replay waits for.
     let monitor = Command::new(regrasp_bin())
-        .args(["monitor", "--config", &config.display().to_string(), "--prefix", &prefix, "--duration", "6", "--refresh", "0.5", "--json"])
+        .args([
+            "monitor",
+            "--config",
+            &config.display().to_string(),
+            "--prefix",
+            &prefix,
+            "--duration",
+            "6",
+            "--refresh",
+            "0.5",
+            "--json",
+        ])
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
     let mut launch = Launch::start(&config, &prefix);
-    launch.wait_line(&["[exited]", "replay", "exit code 0"], Duration::from_secs(90));
+    launch.wait_line(
+        &["[exited]", "replay", "exit code 0"],
+        Duration::from_secs(90),
+    );
     let status = launch.stop();
     assert!(status.success(), "launcher exit: {status:?}");
     let report = monitor.wait_with_output().unwrap();
     assert!(report.status.success());
-    let json: serde_json::Value = serde_json::from_slice(&report.stdout).expect("monitor --json prints JSON");
-    let svc = json["services"].as_array().unwrap().iter().find(|s| s["service"] == "frames").unwrap().clone();
-    assert_eq!(svc["latency"]["count"].as_u64().unwrap(), frames as u64, "the monitor saw every frame: {svc}");
-    assert!(svc["latency"]["rate_hz"].as_f64().unwrap() > 10.0, "about 30 Hz: {svc}");
+    let json: serde_json::Value =
+        serde_json::from_slice(&report.stdout).expect("monitor --json prints JSON");
+    let svc = json["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["service"] == "frames")
+        .unwrap()
+        .clone();
+    assert_eq!(
+        svc["latency"]["count"].as_u64().unwrap(),
+        frames as u64,
+        "the monitor saw every frame: {svc}"
+    );
+    assert!(
+        svc["latency"]["rate_hz"].as_f64().unwrap() > 10.0,
+        "about 30 Hz: {svc}"
+    );
     assert_eq!(json["components"][0]["name"], "acquisition");
 
     // The recording holds every frame, intact, and replays as a recording of its own.
@@ -429,11 +569,24 @@ fn a_paused_replay_sends_one_frame_per_step() {
     // The test subscribes to `frames` itself; a Tail on `b` is not needed here.
     let cfg = PipelineConfig::load(&config).unwrap();
     let names = ServiceNames::new(&prefix).unwrap();
-    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().unwrap();
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .unwrap();
     let rx: Receiver<StereoFrame> = Receiver::open(&node, &cfg, &names, "frames").unwrap();
     let cfg_s = config.display().to_string();
     let mut replay = Command::new(regrasp_bin())
-        .args(["replay", &rec.display().to_string(), "--paused", "--config", &cfg_s, "--prefix", &prefix, "--service", "frames"])
+        .args([
+            "replay",
+            &rec.display().to_string(),
+            "--paused",
+            "--config",
+            &cfg_s,
+            "--prefix",
+            &prefix,
+            "--service",
+            "frames",
+        ])
         .stdin(Stdio::null())
         .spawn()
         .unwrap();
@@ -456,16 +609,33 @@ fn a_paused_replay_sends_one_frame_per_step() {
     // The step service exists once the replay is up.
     let end = Instant::now() + Duration::from_secs(30);
     loop {
-        let st = Command::new(regrasp_bin()).args(["step", "--count", "3", "--config", &cfg_s, "--prefix", &prefix]).output().unwrap();
+        let st = Command::new(regrasp_bin())
+            .args([
+                "step", "--count", "3", "--config", &cfg_s, "--prefix", &prefix,
+            ])
+            .output()
+            .unwrap();
         if st.status.success() {
             break;
         }
-        assert!(Instant::now() < end, "replay never offered its step service: {}", String::from_utf8_lossy(&st.stderr));
+        assert!(
+            Instant::now() < end,
+            "replay never offered its step service: {}",
+            String::from_utf8_lossy(&st.stderr)
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
     let got = count(&rx, 3);
-    assert_eq!(got, sums[..3].to_vec(), "three steps, three frames, in order");
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(replay.id() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
+    assert_eq!(
+        got,
+        sums[..3].to_vec(),
+        "three steps, three frames, in order"
+    );
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(replay.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
     let status = replay.wait().unwrap();
     assert!(status.success(), "{status:?}");
 }

@@ -20,7 +20,17 @@ fn stereo_stage_turns_replayed_frames_into_torso_clouds() {
     let dir = tempfile::tempdir().unwrap();
     let frames = 6u32;
     let rec = dir.path().join("rec.mcap");
-    sample::write(&rec, &SampleSpec { width: W, height: H, frames, fps: 30.0 }, |_| {}).unwrap();
+    sample::write(
+        &rec,
+        &SampleSpec {
+            width: W,
+            height: H,
+            frames,
+            fps: 30.0,
+        },
+        |_| {},
+    )
+    .unwrap();
     let config = dir.path().join("pipeline.toml");
     std::fs::write(
         &config,
@@ -63,7 +73,10 @@ outputs = ["stereo_frame"]
     let prefix = unique_prefix("stereo");
     let cfg = PipelineConfig::load(&config).unwrap();
     let names = ServiceNames::new(&prefix).unwrap();
-    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().unwrap();
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .unwrap();
     let rx: Receiver<PointCloud> = Receiver::open(&node, &cfg, &names, "point_cloud").unwrap();
     let mut launch = Command::new(regrasp_bin())
         .args(["launch", &config.display().to_string(), "--prefix", &prefix])
@@ -88,7 +101,11 @@ outputs = ["stereo_frame"]
         assert_eq!(pts.len(), (W * H) as usize);
         let valid = pts.iter().filter(|p| p.is_valid()).count();
         assert_eq!(valid, m.valid_points as usize);
-        assert!(valid > pts.len() / 2, "dense cloud: {valid} of {} points", pts.len());
+        assert!(
+            valid > pts.len() / 2,
+            "dense cloud: {valid} of {} points",
+            pts.len()
+        );
         // Acquisition spans capture (replay) to the end of matching (stereo).
         let acq = h.stamp(Component::Acquisition);
         assert!(acq.is_set() && acq.start_ns == h.capture_ns && acq.end_ns > acq.start_ns);
@@ -103,12 +120,19 @@ outputs = ["stereo_frame"]
         assert!(z.len() > 200, "table points: {}", z.len());
         z.sort_by(f32::total_cmp);
         let median = z[z.len() / 2];
-        assert!((median - 0.75).abs() < 0.02, "table height {median} m, expected 0.75 m");
+        assert!(
+            (median - 0.75).abs() < 0.02,
+            "table height {median} m, expected 0.75 m"
+        );
     }
     assert_eq!(clouds, frames, "every frame became a cloud");
     drop(rx);
     drop(node);
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(launch.id() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(launch.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
     let status = launch.wait().unwrap();
     assert!(status.success(), "{status:?}");
     let leaked: Vec<_> = shm_files().difference(&before).cloned().collect();

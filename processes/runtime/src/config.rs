@@ -3,7 +3,7 @@
 //! expected.
 
 use serde::Deserialize;
-use shared_types::{names, Component, TopicKind};
+use shared_types::{Component, TopicKind, names};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -18,7 +18,11 @@ pub struct ConfigError {
 }
 
 fn err(file: &Path, key: impl Into<String>, message: impl Into<String>) -> ConfigError {
-    ConfigError { file: file.to_path_buf(), key: key.into(), message: message.into() }
+    ConfigError {
+        file: file.to_path_buf(),
+        key: key.into(),
+        message: message.into(),
+    }
 }
 
 /// How a subscriber treats samples it has not taken yet.
@@ -93,7 +97,12 @@ fn default_max_height() -> u32 {
 
 impl Default for FrameLimits {
     fn default() -> Self {
-        FrameLimits { width: 640, height: 480, max_width: 1280, max_height: 960 }
+        FrameLimits {
+            width: 640,
+            height: 480,
+            max_width: 1280,
+            max_height: 960,
+        }
     }
 }
 
@@ -262,10 +271,18 @@ impl PipelineConfig {
         let f = f.as_path();
         names::validate_name(&self.pipeline.prefix).map_err(|m| err(f, "pipeline.prefix", m))?;
         if !(self.pipeline.ready_timeout_s > 0.0) {
-            return Err(err(f, "pipeline.ready_timeout_s", "expected a number of seconds > 0"));
+            return Err(err(
+                f,
+                "pipeline.ready_timeout_s",
+                "expected a number of seconds > 0",
+            ));
         }
         if !(self.pipeline.shutdown_timeout_s > 0.0) {
-            return Err(err(f, "pipeline.shutdown_timeout_s", "expected a number of seconds > 0"));
+            return Err(err(
+                f,
+                "pipeline.shutdown_timeout_s",
+                "expected a number of seconds > 0",
+            ));
         }
         let fr = self.frame;
         if fr.width == 0 || fr.height == 0 || fr.width > fr.max_width || fr.height > fr.max_height {
@@ -285,17 +302,28 @@ impl PipelineConfig {
                 err(
                     f,
                     format!("services.{name}.type"),
-                    format!("unknown message type `{}`; expected one of {}", svc.kind_name, known.join(", ")),
+                    format!(
+                        "unknown message type `{}`; expected one of {}",
+                        svc.kind_name,
+                        known.join(", ")
+                    ),
                 )
             })?;
             if svc.depth == 0 {
-                return Err(err(f, format!("services.{name}.depth"), "expected at least 1"));
+                return Err(err(
+                    f,
+                    format!("services.{name}.depth"),
+                    "expected at least 1",
+                ));
             }
             if svc.queue == QueuePolicy::Latest && svc.depth != 1 {
                 return Err(err(
                     f,
                     format!("services.{name}.depth"),
-                    format!("queue = \"latest\" keeps one sample; depth must be 1 (got {}), or use queue = \"fifo\"", svc.depth),
+                    format!(
+                        "queue = \"latest\" keeps one sample; depth must be 1 (got {}), or use queue = \"fifo\"",
+                        svc.depth
+                    ),
                 ));
             }
             for (key, v) in [
@@ -305,7 +333,11 @@ impl PipelineConfig {
                 ("max_elements", svc.max_elements),
             ] {
                 if v == 0 {
-                    return Err(err(f, format!("services.{name}.{key}"), "expected at least 1"));
+                    return Err(err(
+                        f,
+                        format!("services.{name}.{key}"),
+                        "expected at least 1",
+                    ));
                 }
             }
         }
@@ -315,32 +347,51 @@ impl PipelineConfig {
                 return Err(err(
                     f,
                     format!("budget.{key}"),
-                    format!("unknown component; expected `total` or one of {}", known.join(", ")),
+                    format!(
+                        "unknown component; expected `total` or one of {}",
+                        known.join(", ")
+                    ),
                 ));
             }
         }
         for (key, b) in &self.budget {
             if !(b.paper_ms > 0.0) || !(b.target_ms > 0.0) {
-                return Err(err(f, format!("budget.{key}"), "expected paper_ms > 0 and target_ms > 0"));
+                return Err(err(
+                    f,
+                    format!("budget.{key}"),
+                    "expected paper_ms > 0 and target_ms > 0",
+                ));
             }
         }
         // Components the file leaves out get the paper's value as both ceiling and target.
         for c in Component::ALL {
-            self.budget
-                .entry(c.name().to_string())
-                .or_insert(Budget { paper_ms: c.paper_budget_ms(), target_ms: c.paper_budget_ms() });
+            self.budget.entry(c.name().to_string()).or_insert(Budget {
+                paper_ms: c.paper_budget_ms(),
+                target_ms: c.paper_budget_ms(),
+            });
         }
-        self.budget.entry("total".into()).or_insert(Budget { paper_ms: 695.0, target_ms: 695.0 });
+        self.budget.entry("total".into()).or_insert(Budget {
+            paper_ms: 695.0,
+            target_ms: 695.0,
+        });
 
         let mut seen = std::collections::BTreeSet::new();
         for (i, p) in self.processes.iter().enumerate() {
             let at = format!("process[{i}]");
             names::validate_name(&p.name).map_err(|m| err(f, format!("{at}.name"), m))?;
             if !seen.insert(p.name.clone()) {
-                return Err(err(f, format!("{at}.name"), format!("process name `{}` is used twice", p.name)));
+                return Err(err(
+                    f,
+                    format!("{at}.name"),
+                    format!("process name `{}` is used twice", p.name),
+                ));
             }
             if p.command.trim().is_empty() {
-                return Err(err(f, format!("{at}.command"), "expected a binary name or path"));
+                return Err(err(
+                    f,
+                    format!("{at}.command"),
+                    "expected a binary name or path",
+                ));
             }
             for (kind, list) in [("inputs", &p.inputs), ("outputs", &p.outputs)] {
                 for s in list.iter() {
@@ -349,18 +400,30 @@ impl PipelineConfig {
                         return Err(err(
                             f,
                             format!("{at}.{kind}"),
-                            format!("process `{}` names service `{s}`, which is not under [services] (known: {})", p.name, known.join(", ")),
+                            format!(
+                                "process `{}` names service `{s}`, which is not under [services] (known: {})",
+                                p.name,
+                                known.join(", ")
+                            ),
                         ));
                     }
                 }
             }
             for c in &p.components {
                 if Component::from_name(c).is_none() {
-                    return Err(err(f, format!("{at}.components"), format!("unknown paper component `{c}`")));
+                    return Err(err(
+                        f,
+                        format!("{at}.components"),
+                        format!("unknown paper component `{c}`"),
+                    ));
                 }
             }
             if p.backoff_ms > p.backoff_max_ms {
-                return Err(err(f, format!("{at}.backoff_ms"), "expected backoff_ms <= backoff_max_ms"));
+                return Err(err(
+                    f,
+                    format!("{at}.backoff_ms"),
+                    "expected backoff_ms <= backoff_max_ms",
+                ));
             }
         }
         Ok(())
@@ -368,22 +431,37 @@ impl PipelineConfig {
 
     /// The `[[process]]` entry called `name`.
     pub fn process(&self, name: &str) -> Result<&ProcessConfig, ConfigError> {
-        self.processes.iter().find(|p| p.name == name).ok_or_else(|| {
-            let known: Vec<_> = self.processes.iter().map(|p| p.name.as_str()).collect();
-            err(&self.file, "process", format!("no process named `{name}` (known: {})", known.join(", ")))
-        })
+        self.processes
+            .iter()
+            .find(|p| p.name == name)
+            .ok_or_else(|| {
+                let known: Vec<_> = self.processes.iter().map(|p| p.name.as_str()).collect();
+                err(
+                    &self.file,
+                    "process",
+                    format!("no process named `{name}` (known: {})", known.join(", ")),
+                )
+            })
     }
 
     /// The service called `name`, checked to carry `kind`.
     pub fn service(&self, name: &str, kind: TopicKind) -> Result<&ServiceConfig, ConfigError> {
         let svc = self.services.get(name).ok_or_else(|| {
-            err(&self.file, format!("services.{name}"), "no such service under [services]")
+            err(
+                &self.file,
+                format!("services.{name}"),
+                "no such service under [services]",
+            )
         })?;
         if svc.kind != kind {
             return Err(err(
                 &self.file,
                 format!("services.{name}.type"),
-                format!("expected {} here, the config says {}", kind.type_name(), svc.kind_name),
+                format!(
+                    "expected {} here, the config says {}",
+                    kind.type_name(),
+                    svc.kind_name
+                ),
             ));
         }
         Ok(svc)
@@ -391,7 +469,11 @@ impl PipelineConfig {
 
     /// The services of a given message type, in name order.
     pub fn services_of(&self, kind: TopicKind) -> Vec<&str> {
-        self.services.iter().filter(|(_, s)| s.kind == kind).map(|(n, _)| n.as_str()).collect()
+        self.services
+            .iter()
+            .filter(|(_, s)| s.kind == kind)
+            .map(|(n, _)| n.as_str())
+            .collect()
     }
 
     /// Largest number of elements a message on `service` may carry.
@@ -444,17 +526,26 @@ restart = "on-failure"
         let c = parse(MINIMAL).unwrap();
         assert_eq!(c.pipeline.ready_timeout_s, 5.0);
         assert_eq!(c.services["stereo_frame"].kind, TopicKind::StereoFrame);
-        assert_eq!(c.process("stereo").unwrap().restart, RestartPolicy::OnFailure);
+        assert_eq!(
+            c.process("stereo").unwrap().restart,
+            RestartPolicy::OnFailure
+        );
         assert_eq!(c.budget["optimization"].paper_ms, 366.0);
         assert_eq!(c.budget["total"].paper_ms, 695.0);
-        assert_eq!(c.max_elements(&c.services["stereo_frame"]), 2 * 3 * 1280 * 960);
+        assert_eq!(
+            c.max_elements(&c.services["stereo_frame"]),
+            2 * 3 * 1280 * 960
+        );
     }
 
     #[test]
     fn unknown_key_names_the_key() {
-        let e = parse(&MINIMAL.replace("queue_x", "").replace("[services.point_cloud]", "[services.point_cloud]\nqueu = \"latest\""))
-            .unwrap_err()
-            .to_string();
+        let e = parse(&MINIMAL.replace("queue_x", "").replace(
+            "[services.point_cloud]",
+            "[services.point_cloud]\nqueu = \"latest\"",
+        ))
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("pipeline.toml") && e.contains("queu"), "{e}");
     }
 
@@ -463,24 +554,38 @@ restart = "on-failure"
         let e = parse(&MINIMAL.replace("\"PointCloud\"", "\"Cloud\"")).unwrap_err();
         assert_eq!(e.key, "services.point_cloud.type");
         assert!(e.message.contains("Cloud") && e.message.contains("PointCloud"));
-        let e = parse(&MINIMAL.replace("outputs = [\"point_cloud\"]", "outputs = [\"pointcloud\"]")).unwrap_err();
+        let e =
+            parse(&MINIMAL.replace("outputs = [\"point_cloud\"]", "outputs = [\"pointcloud\"]"))
+                .unwrap_err();
         assert_eq!(e.key, "process[0].outputs");
         assert!(e.message.contains("pointcloud"));
     }
 
     #[test]
     fn bad_values_are_rejected() {
-        let e = parse(&MINIMAL.replace("restart = \"on-failure\"", "restart = \"sometimes\"")).unwrap_err();
+        let e = parse(&MINIMAL.replace("restart = \"on-failure\"", "restart = \"sometimes\""))
+            .unwrap_err();
         assert!(e.message.contains("sometimes"), "{e}");
-        let e = parse(&MINIMAL.replace("[services.point_cloud]", "[services.point_cloud]\ndepth = 3")).unwrap_err();
+        let e = parse(&MINIMAL.replace(
+            "[services.point_cloud]",
+            "[services.point_cloud]\ndepth = 3",
+        ))
+        .unwrap_err();
         assert_eq!(e.key, "services.point_cloud.depth");
         let e = parse(&MINIMAL.replace("prefix = \"t\"", "prefix = \"has space\"")).unwrap_err();
         assert_eq!(e.key, "pipeline.prefix");
-        let e = parse(&format!("{MINIMAL}\n[budget.optimisation]\npaper_ms = 1\ntarget_ms = 1\n")).unwrap_err();
+        let e = parse(&format!(
+            "{MINIMAL}\n[budget.optimisation]\npaper_ms = 1\ntarget_ms = 1\n"
+        ))
+        .unwrap_err();
         assert_eq!(e.key, "budget.optimisation");
         let e = parse(&format!("{MINIMAL}\n[frame]\nwidth = 2000\n")).unwrap_err();
         assert_eq!(e.key, "frame");
-        let e = parse(&MINIMAL.replace("components = [\"acquisition\"]", "components = [\"stereo\"]")).unwrap_err();
+        let e = parse(&MINIMAL.replace(
+            "components = [\"acquisition\"]",
+            "components = [\"stereo\"]",
+        ))
+        .unwrap_err();
         assert_eq!(e.key, "process[0].components");
     }
 

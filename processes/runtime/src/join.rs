@@ -15,7 +15,12 @@ pub struct SeqJoiner<A, B> {
 
 impl<A, B> SeqJoiner<A, B> {
     pub fn new(window: usize) -> Self {
-        SeqJoiner { a: VecDeque::new(), b: VecDeque::new(), window: window.max(1), dropped: 0 }
+        SeqJoiner {
+            a: VecDeque::new(),
+            b: VecDeque::new(),
+            window: window.max(1),
+            dropped: 0,
+        }
     }
 
     /// Adds an item of the first stream; returns a matched pair if its partner is held.

@@ -18,10 +18,12 @@ pub mod readiness;
 pub mod stage;
 
 pub use args::ProcessArgs;
-pub use config::{ConfigError, PipelineConfig, ProcessConfig, QueuePolicy, RestartPolicy, ServiceConfig};
+pub use config::{
+    ConfigError, PipelineConfig, ProcessConfig, QueuePolicy, RestartPolicy, ServiceConfig,
+};
 pub use context::Context;
 pub use ports::{Receiver, Sample, Sender};
-pub use stage::{run_join_stage, run_stage, JoinStage, Msg, MsgMut, Stage, StageError};
+pub use stage::{JoinStage, Msg, MsgMut, Stage, StageError, run_join_stage, run_stage};
 
 /// The iceoryx2 service flavour of every regrasp port: inter-process, shared memory.
 pub type Ipc = iceoryx2::prelude::ipc::Service;

@@ -1,8 +1,8 @@
 //! Typed publish/subscribe ports of a [`Topic`]: a data service plus an event service that wakes
 //! the subscribers' WaitSets, plus a "consumed" event service for flow control.
 
-use crate::config::{PipelineConfig, QueuePolicy, ServiceConfig};
 use crate::Ipc;
+use crate::config::{PipelineConfig, QueuePolicy, ServiceConfig};
 use anyhow::{Context as _, Result};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -47,7 +47,12 @@ fn open_data<T: Topic>(node: &Node<Ipc>, full: &str, svc: &ServiceConfig) -> Res
         .max_publishers(svc.max_publishers)
         .max_nodes(svc.max_subscribers + svc.max_publishers + 2)
         .open_or_create()
-        .map_err(|e| anyhow::anyhow!("cannot open service `{full}` ({}): {e:?}", T::KIND.type_name()))
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "cannot open service `{full}` ({}): {e:?}",
+                T::KIND.type_name()
+            )
+        })
 }
 
 fn open_event(
@@ -77,7 +82,12 @@ pub struct Sender<T: Topic> {
 
 impl<T: Topic> Sender<T> {
     /// Opens a publisher on service `service` of `cfg`.
-    pub fn open(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, service: &str) -> Result<Self> {
+    pub fn open(
+        node: &Node<Ipc>,
+        cfg: &PipelineConfig,
+        names: &ServiceNames,
+        service: &str,
+    ) -> Result<Self> {
         let svc = cfg.service(service, T::KIND)?;
         let full = names.data(service);
         let factory = open_data::<T>(node, &full, svc)?;
@@ -97,7 +107,14 @@ impl<T: Topic> Sender<T> {
             .listener_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("cannot create listener on `{full}`: {e:?}"))?;
-        Ok(Sender { name: service.to_string(), factory, publisher, sent, consumed, max_elements: cfg.max_elements(svc) })
+        Ok(Sender {
+            name: service.to_string(),
+            factory,
+            publisher,
+            sent,
+            consumed,
+            max_elements: cfg.max_elements(svc),
+        })
     }
 
     pub fn service(&self) -> &str {
@@ -150,8 +167,12 @@ impl<T: Topic> Sender<T> {
         match fill(meta, data) {
             Ok(r) => {
                 sample.user_header_mut().header_mut().publish_ns = monotonic_ns();
-                sample.send().map_err(|e| anyhow::anyhow!("send on `{}` failed: {e:?}", self.name))?;
-                self.sent.notify().map_err(|e| anyhow::anyhow!("notify on `{}` failed: {e:?}", self.name))?;
+                sample
+                    .send()
+                    .map_err(|e| anyhow::anyhow!("send on `{}` failed: {e:?}", self.name))?;
+                self.sent
+                    .notify()
+                    .map_err(|e| anyhow::anyhow!("notify on `{}` failed: {e:?}", self.name))?;
                 Ok(Ok(r))
             }
             Err(e) => Ok(Err(e)),
@@ -171,7 +192,12 @@ pub struct Receiver<T: Topic> {
 
 impl<T: Topic> Receiver<T> {
     /// Opens a subscriber on service `service` of `cfg`, with the service's queue policy.
-    pub fn open(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, service: &str) -> Result<Self> {
+    pub fn open(
+        node: &Node<Ipc>,
+        cfg: &PipelineConfig,
+        names: &ServiceNames,
+        service: &str,
+    ) -> Result<Self> {
         let svc = cfg.service(service, T::KIND)?;
         let full = names.data(service);
         let factory = open_data::<T>(node, &full, svc)?;
@@ -188,7 +214,14 @@ impl<T: Topic> Receiver<T> {
             .notifier_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("cannot create notifier on `{full}`: {e:?}"))?;
-        Ok(Receiver { name: service.to_string(), subscriber, listener, consumed, policy: svc.queue, _t: PhantomData })
+        Ok(Receiver {
+            name: service.to_string(),
+            subscriber,
+            listener,
+            consumed,
+            policy: svc.queue,
+            _t: PhantomData,
+        })
     }
 
     pub fn service(&self) -> &str {
@@ -211,7 +244,9 @@ impl<T: Topic> Receiver<T> {
 
     /// The oldest unread sample.
     pub fn receive(&self) -> Result<Option<Sample<T>>> {
-        self.subscriber.receive().with_context(|| format!("receive on `{}`", self.name))
+        self.subscriber
+            .receive()
+            .with_context(|| format!("receive on `{}`", self.name))
     }
 
     /// The next sample by the queue policy: the newest one (`latest`, dropping older ones) or the
@@ -232,7 +267,10 @@ impl<T: Topic> Receiver<T> {
     /// Tells the publisher side that the sample `seq` was processed (flow control for
     /// `replay --rate 0`).
     pub fn ack(&self, seq: u64) {
-        if let Err(e) = self.consumed.notify_with_custom_event_id(EventId::new(ack_id(seq))) {
+        if let Err(e) = self
+            .consumed
+            .notify_with_custom_event_id(EventId::new(ack_id(seq)))
+        {
             tracing::debug!("ack on `{}` failed: {e:?}", self.name);
         }
     }

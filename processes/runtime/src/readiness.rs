@@ -14,7 +14,10 @@ pub const READY_LINE: &str = "READY\n";
 
 /// Tells the launcher (if any) that this process is ready. Without a launcher, does nothing.
 pub fn notify_ready() -> std::io::Result<()> {
-    let Some(fd) = std::env::var(NOTIFY_FD_ENV).ok().and_then(|v| v.parse::<i32>().ok()) else {
+    let Some(fd) = std::env::var(NOTIFY_FD_ENV)
+        .ok()
+        .and_then(|v| v.parse::<i32>().ok())
+    else {
         return Ok(());
     };
     // Only once: after the first call the descriptor is closed and its number may be reused.

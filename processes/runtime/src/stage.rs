@@ -1,10 +1,10 @@
 //! The stage loop: wait on the WaitSet, take the input by its queue policy, call the stage's pure
 //! function on shared memory, stamp, publish.
 
+use crate::Ipc;
 use crate::context::Context;
 use crate::join::SeqJoiner;
 use crate::ports::{Receiver, Sample, Sender};
-use crate::Ipc;
 use anyhow::Result;
 use iceoryx2::prelude::*;
 use shared_types::clock::monotonic_ns;
@@ -41,7 +41,11 @@ pub trait Stage {
     /// Elements of the output for this input (the loan size).
     fn output_len(&self, input: &Msg<'_, Self::In>) -> Result<usize, StageError>;
     /// Computes the output in place.
-    fn process(&mut self, input: &Msg<'_, Self::In>, out: &mut MsgMut<'_, Self::Out>) -> Result<(), StageError>;
+    fn process(
+        &mut self,
+        input: &Msg<'_, Self::In>,
+        out: &mut MsgMut<'_, Self::Out>,
+    ) -> Result<(), StageError>;
 }
 
 /// A stage that needs two inputs of the same sequence number.
@@ -132,14 +136,31 @@ fn call_one<S: Stage>(
     stats: &mut LoopStats,
 ) -> Result<()> {
     let start = monotonic_ns();
-    let input = Msg::<S::In> { meta: sample.user_header(), data: sample.payload() };
+    let input = Msg::<S::In> {
+        meta: sample.user_header(),
+        data: sample.payload(),
+    };
     let seq = input.meta.header().seq;
-    let Some(len) = settle(stage.output_len(&input), seq, stats)? else { return Ok(()) };
+    let Some(len) = settle(stage.output_len(&input), seq, stats)? else {
+        return Ok(());
+    };
     let result = out.publish(len, |meta, data| {
         let before = *input.meta.header();
         *meta.header_mut() = before;
-        let r = stage.process(&input, &mut MsgMut { meta: &mut *meta, data });
-        stamp(meta.header_mut(), &before, components, start, monotonic_ns());
+        let r = stage.process(
+            &input,
+            &mut MsgMut {
+                meta: &mut *meta,
+                data,
+            },
+        );
+        stamp(
+            meta.header_mut(),
+            &before,
+            components,
+            start,
+            monotonic_ns(),
+        );
         r
     })?;
     if settle(result, seq, stats)?.is_some() {
@@ -193,7 +214,12 @@ pub fn run_stage<S: Stage>(ctx: &Context, mut stage: S) -> Result<LoopStats> {
         return Err(e);
     }
     let outcome = outcome.map_err(|e| anyhow::anyhow!("WaitSet failed: {e:?}"))?;
-    tracing::info!(?outcome, processed = stats.processed, rejected = stats.rejected, "stage loop ended");
+    tracing::info!(
+        ?outcome,
+        processed = stats.processed,
+        rejected = stats.rejected,
+        "stage loop ended"
+    );
     Ok(stats)
 }
 
@@ -223,28 +249,49 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
     let mut joiner: SeqJoiner<Sample<S::A>, Sample<S::B>> = SeqJoiner::new(window);
     let mut stats = LoopStats::default();
     let mut failure: Option<anyhow::Error> = None;
-    let mut handle = |pair: Option<(u64, Sample<S::A>, Sample<S::B>)>, stats: &mut LoopStats| -> Result<()> {
-        let Some((seq, a, b)) = pair else { return Ok(()) };
-        // Held samples are not consumed yet: acknowledge both once the pair is processed.
-        let _ack = AckOnDrop { seq, acks: [&rx_a as &dyn Ack, &rx_b as &dyn Ack] };
-        let start = monotonic_ns();
-        let ma = Msg::<S::A> { meta: a.user_header(), data: a.payload() };
-        let mb = Msg::<S::B> { meta: b.user_header(), data: b.payload() };
-        let seq = ma.meta.header().seq;
-        let Some(len) = settle(stage.output_len(&ma, &mb), seq, stats)? else { return Ok(()) };
-        let r = tx.publish(len, |meta, data| {
-            let mut h = *ma.meta.header();
-            merge_stamps(&mut h, mb.meta.header());
-            *meta.header_mut() = h;
-            let r = stage.process(&ma, &mb, &mut MsgMut { meta: &mut *meta, data });
-            stamp(meta.header_mut(), &h, &components, start, monotonic_ns());
-            r
-        })?;
-        if settle(r, seq, stats)?.is_some() {
-            stats.processed += 1;
-        }
-        Ok(())
-    };
+    let mut handle =
+        |pair: Option<(u64, Sample<S::A>, Sample<S::B>)>, stats: &mut LoopStats| -> Result<()> {
+            let Some((seq, a, b)) = pair else {
+                return Ok(());
+            };
+            // Held samples are not consumed yet: acknowledge both once the pair is processed.
+            let _ack = AckOnDrop {
+                seq,
+                acks: [&rx_a as &dyn Ack, &rx_b as &dyn Ack],
+            };
+            let start = monotonic_ns();
+            let ma = Msg::<S::A> {
+                meta: a.user_header(),
+                data: a.payload(),
+            };
+            let mb = Msg::<S::B> {
+                meta: b.user_header(),
+                data: b.payload(),
+            };
+            let seq = ma.meta.header().seq;
+            let Some(len) = settle(stage.output_len(&ma, &mb), seq, stats)? else {
+                return Ok(());
+            };
+            let r = tx.publish(len, |meta, data| {
+                let mut h = *ma.meta.header();
+                merge_stamps(&mut h, mb.meta.header());
+                *meta.header_mut() = h;
+                let r = stage.process(
+                    &ma,
+                    &mb,
+                    &mut MsgMut {
+                        meta: &mut *meta,
+                        data,
+                    },
+                );
+                stamp(meta.header_mut(), &h, &components, start, monotonic_ns());
+                r
+            })?;
+            if settle(r, seq, stats)?.is_some() {
+                stats.processed += 1;
+            }
+            Ok(())
+        };
     let on_event = |id: WaitSetAttachmentId<Ipc>| {
         let mut step = || -> Result<()> {
             if id.has_event_from(&guard_a) {
@@ -276,7 +323,12 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
         return Err(e);
     }
     let outcome = outcome.map_err(|e| anyhow::anyhow!("WaitSet failed: {e:?}"))?;
-    tracing::info!(?outcome, processed = stats.processed, rejected = stats.rejected, "join stage loop ended");
+    tracing::info!(
+        ?outcome,
+        processed = stats.processed,
+        rejected = stats.rejected,
+        "join stage loop ended"
+    );
     Ok(stats)
 }
 
@@ -291,15 +343,49 @@ mod tests {
         let mut h = before;
         // The stage stamped denoising itself during the call.
         h.set_stamp(Component::Denoising, 20, 30);
-        stamp(&mut h, &before, &[Component::Acquisition, Component::Denoising, Component::PixelSelection], 15, 50);
-        assert_eq!(h.stamp(Component::Denoising), shared_types::Stamp { start_ns: 20, end_ns: 30 });
-        assert_eq!(h.stamp(Component::PixelSelection), shared_types::Stamp { start_ns: 15, end_ns: 50 });
+        stamp(
+            &mut h,
+            &before,
+            &[
+                Component::Acquisition,
+                Component::Denoising,
+                Component::PixelSelection,
+            ],
+            15,
+            50,
+        );
+        assert_eq!(
+            h.stamp(Component::Denoising),
+            shared_types::Stamp {
+                start_ns: 20,
+                end_ns: 30
+            }
+        );
+        assert_eq!(
+            h.stamp(Component::PixelSelection),
+            shared_types::Stamp {
+                start_ns: 15,
+                end_ns: 50
+            }
+        );
         // Acquisition began in the source: capture to the end of this call.
-        assert_eq!(h.stamp(Component::Acquisition), shared_types::Stamp { start_ns: 10, end_ns: 50 });
+        assert_eq!(
+            h.stamp(Component::Acquisition),
+            shared_types::Stamp {
+                start_ns: 10,
+                end_ns: 50
+            }
+        );
         // A join keeps the stamps only its second input carries.
         let mut other = Header::new(1, 10);
         other.set_stamp(Component::Classification, 11, 14);
         merge_stamps(&mut h, &other);
-        assert_eq!(h.stamp(Component::Classification), shared_types::Stamp { start_ns: 11, end_ns: 14 });
+        assert_eq!(
+            h.stamp(Component::Classification),
+            shared_types::Stamp {
+                start_ns: 11,
+                end_ns: 14
+            }
+        );
     }
 }

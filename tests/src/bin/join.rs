@@ -3,8 +3,8 @@
 
 use clap::Parser;
 use runtime::{JoinStage, Msg, MsgMut, ProcessArgs, StageError};
-use shared_types::topic::Meta as _;
 use shared_types::StereoFrame;
+use shared_types::topic::Meta as _;
 
 #[derive(Parser)]
 struct Cli {
@@ -18,10 +18,19 @@ impl JoinStage for Join {
     type A = StereoFrame;
     type B = StereoFrame;
     type Out = StereoFrame;
-    fn output_len(&self, a: &Msg<'_, StereoFrame>, _b: &Msg<'_, StereoFrame>) -> Result<usize, StageError> {
+    fn output_len(
+        &self,
+        a: &Msg<'_, StereoFrame>,
+        _b: &Msg<'_, StereoFrame>,
+    ) -> Result<usize, StageError> {
         Ok(a.data.len())
     }
-    fn process(&mut self, a: &Msg<'_, StereoFrame>, b: &Msg<'_, StereoFrame>, out: &mut MsgMut<'_, StereoFrame>) -> Result<(), StageError> {
+    fn process(
+        &mut self,
+        a: &Msg<'_, StereoFrame>,
+        b: &Msg<'_, StereoFrame>,
+        out: &mut MsgMut<'_, StereoFrame>,
+    ) -> Result<(), StageError> {
         if a.meta.header().seq != b.meta.header().seq || a.data != b.data {
             return Err(StageError::Rejected("joined frames differ".into()));
         }

@@ -4,8 +4,8 @@
 
 use clap::Parser;
 use runtime::{Msg, MsgMut, ProcessArgs, Stage, StageError};
-use shared_types::topic::Meta as _;
 use shared_types::StereoFrame;
+use shared_types::topic::Meta as _;
 
 #[derive(Parser)]
 struct Cli {
@@ -30,7 +30,11 @@ impl Stage for Passthrough {
     fn output_len(&self, input: &Msg<'_, StereoFrame>) -> Result<usize, StageError> {
         Ok(input.data.len())
     }
-    fn process(&mut self, input: &Msg<'_, StereoFrame>, out: &mut MsgMut<'_, StereoFrame>) -> Result<(), StageError> {
+    fn process(
+        &mut self,
+        input: &Msg<'_, StereoFrame>,
+        out: &mut MsgMut<'_, StereoFrame>,
+    ) -> Result<(), StageError> {
         let header = *out.meta.header();
         *out.meta = *input.meta;
         *out.meta.header_mut() = header;
@@ -48,6 +52,12 @@ fn main() -> anyhow::Result<()> {
     runtime::logging::init("warn");
     let ctx = runtime::Context::new(&cli.process)?;
     let settings: Settings = ctx.settings()?;
-    runtime::run_stage(&ctx, Passthrough { settings, frames: 0 })?;
+    runtime::run_stage(
+        &ctx,
+        Passthrough {
+            settings,
+            frames: 0,
+        },
+    )?;
     Ok(())
 }

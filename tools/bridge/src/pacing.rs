@@ -10,7 +10,11 @@ pub struct Pacer {
 
 impl Pacer {
     pub fn new(start_rec_ns: u64, start_mono_ns: u64, rate: f64) -> Self {
-        Pacer { start_rec_ns, start_mono_ns, rate }
+        Pacer {
+            start_rec_ns,
+            start_mono_ns,
+            rate,
+        }
     }
 
     /// Monotonic ns at which a frame recorded at `rec_ns` is due; `None` when the rate is 0

@@ -64,78 +64,197 @@ impl<T: Topic> Tap for TapOf<T> {
 }
 
 fn write_header(service: &str, h: &Header, w: &mut RecordingWriter) -> recording::Result<()> {
-    w.write_json(&format!("/{service}/header"), unix_ns(), &to_json::header(h))
+    w.write_json(
+        &format!("/{service}/header"),
+        unix_ns(),
+        &to_json::header(h),
+    )
 }
 
-fn write_frame(service: &str, s: &Sample<StereoFrame>, w: &mut RecordingWriter) -> recording::Result<()> {
+fn write_frame(
+    service: &str,
+    s: &Sample<StereoFrame>,
+    w: &mut RecordingWriter,
+) -> recording::Result<()> {
     let m = s.user_header();
     let n = m.image_len();
     let data = s.payload();
     let (Some(enc), true) = (m.encoding(), data.len() == 2 * n) else {
-        tracing::warn!(seq = m.header.seq, "skipping a malformed stereo frame on `{service}`");
+        tracing::warn!(
+            seq = m.header.seq,
+            "skipping a malformed stereo frame on `{service}`"
+        );
         return Ok(());
     };
     let t = unix_ns();
-    w.write_stereo(service, m.header.seq as u32, t, m.width, m.height, enc, &data[..n], &data[n..], &m.calibration, &m.camera_to_torso)?;
+    w.write_stereo(
+        service,
+        m.header.seq as u32,
+        t,
+        m.width,
+        m.height,
+        enc,
+        &data[..n],
+        &data[n..],
+        &m.calibration,
+        &m.camera_to_torso,
+    )?;
     write_header(service, &m.header, w)
 }
 
-fn write_cloud(service: &str, s: &Sample<PointCloud>, w: &mut RecordingWriter) -> recording::Result<()> {
+fn write_cloud(
+    service: &str,
+    s: &Sample<PointCloud>,
+    w: &mut RecordingWriter,
+) -> recording::Result<()> {
     let m = s.user_header();
     let pts = s.payload();
     // SAFETY: Point3f is repr(C) of three f32: 12 bytes, no padding.
-    let bytes = unsafe { std::slice::from_raw_parts(pts.as_ptr() as *const u8, std::mem::size_of_val(pts)) };
+    let bytes = unsafe {
+        std::slice::from_raw_parts(pts.as_ptr() as *const u8, std::mem::size_of_val(pts))
+    };
     let frame = m.frame().map_or("camera", |f| f.name());
-    w.write_point_cloud(&format!("/{service}"), unix_ns(), frame, m.width, m.height, bytes)?;
+    w.write_point_cloud(
+        &format!("/{service}"),
+        unix_ns(),
+        frame,
+        m.width,
+        m.height,
+        bytes,
+    )?;
     write_header(service, &m.header, w)
 }
 
-fn write_grasps(service: &str, s: &Sample<GraspHypothesis>, w: &mut RecordingWriter) -> recording::Result<()> {
-    w.write_json(&format!("/{service}"), unix_ns(), &to_json::grasps(s.user_header(), s.payload()))
+fn write_grasps(
+    service: &str,
+    s: &Sample<GraspHypothesis>,
+    w: &mut RecordingWriter,
+) -> recording::Result<()> {
+    w.write_json(
+        &format!("/{service}"),
+        unix_ns(),
+        &to_json::grasps(s.user_header(), s.payload()),
+    )
 }
 
-fn write_plan(service: &str, s: &Sample<HandoverPlan>, w: &mut RecordingWriter) -> recording::Result<()> {
-    w.write_json(&format!("/{service}"), unix_ns(), &to_json::plan(s.user_header(), s.payload()))
+fn write_plan(
+    service: &str,
+    s: &Sample<HandoverPlan>,
+    w: &mut RecordingWriter,
+) -> recording::Result<()> {
+    w.write_json(
+        &format!("/{service}"),
+        unix_ns(),
+        &to_json::plan(s.user_header(), s.payload()),
+    )
 }
 
-fn write_command(service: &str, s: &Sample<ArmCommand>, w: &mut RecordingWriter) -> recording::Result<()> {
-    w.write_json(&format!("/{service}"), unix_ns(), &to_json::command(s.user_header(), s.payload()))
+fn write_command(
+    service: &str,
+    s: &Sample<ArmCommand>,
+    w: &mut RecordingWriter,
+) -> recording::Result<()> {
+    w.write_json(
+        &format!("/{service}"),
+        unix_ns(),
+        &to_json::command(s.user_header(), s.payload()),
+    )
 }
 
-fn write_joints(service: &str, s: &Sample<JointState>, w: &mut RecordingWriter) -> recording::Result<()> {
-    w.write_json(&format!("/{service}"), unix_ns(), &to_json::joint_state(s.user_header(), s.payload()))
+fn write_joints(
+    service: &str,
+    s: &Sample<JointState>,
+    w: &mut RecordingWriter,
+) -> recording::Result<()> {
+    w.write_json(
+        &format!("/{service}"),
+        unix_ns(),
+        &to_json::joint_state(s.user_header(), s.payload()),
+    )
 }
 
-fn tap(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, service: &str) -> Result<Box<dyn Tap>> {
+fn tap(
+    node: &Node<Ipc>,
+    cfg: &PipelineConfig,
+    names: &ServiceNames,
+    service: &str,
+) -> Result<Box<dyn Tap>> {
     let kind = cfg.services.get(service).map(|s| s.kind).ok_or_else(|| {
         let known: Vec<_> = cfg.services.keys().cloned().collect();
-        anyhow::anyhow!("--topics: no service `{service}` in {} (known: {})", cfg.file.display(), known.join(", "))
+        anyhow::anyhow!(
+            "--topics: no service `{service}` in {} (known: {})",
+            cfg.file.display(),
+            known.join(", ")
+        )
     })?;
     Ok(match kind {
-        TopicKind::StereoFrame => Box::new(TapOf::<StereoFrame> { rx: Receiver::open(node, cfg, names, service)?, write: write_frame }),
-        TopicKind::PointCloud => Box::new(TapOf::<PointCloud> { rx: Receiver::open(node, cfg, names, service)?, write: write_cloud }),
-        TopicKind::GraspHypothesis => Box::new(TapOf::<GraspHypothesis> { rx: Receiver::open(node, cfg, names, service)?, write: write_grasps }),
-        TopicKind::HandoverPlan => Box::new(TapOf::<HandoverPlan> { rx: Receiver::open(node, cfg, names, service)?, write: write_plan }),
-        TopicKind::ArmCommand => Box::new(TapOf::<ArmCommand> { rx: Receiver::open(node, cfg, names, service)?, write: write_command }),
-        TopicKind::JointState => Box::new(TapOf::<JointState> { rx: Receiver::open(node, cfg, names, service)?, write: write_joints }),
+        TopicKind::StereoFrame => Box::new(TapOf::<StereoFrame> {
+            rx: Receiver::open(node, cfg, names, service)?,
+            write: write_frame,
+        }),
+        TopicKind::PointCloud => Box::new(TapOf::<PointCloud> {
+            rx: Receiver::open(node, cfg, names, service)?,
+            write: write_cloud,
+        }),
+        TopicKind::GraspHypothesis => Box::new(TapOf::<GraspHypothesis> {
+            rx: Receiver::open(node, cfg, names, service)?,
+            write: write_grasps,
+        }),
+        TopicKind::HandoverPlan => Box::new(TapOf::<HandoverPlan> {
+            rx: Receiver::open(node, cfg, names, service)?,
+            write: write_plan,
+        }),
+        TopicKind::ArmCommand => Box::new(TapOf::<ArmCommand> {
+            rx: Receiver::open(node, cfg, names, service)?,
+            write: write_command,
+        }),
+        TopicKind::JointState => Box::new(TapOf::<JointState> {
+            rx: Receiver::open(node, cfg, names, service)?,
+            write: write_joints,
+        }),
     })
 }
 
 /// Records until the duration passes or SIGINT/SIGTERM; always finishes the file.
-pub fn record(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, opts: &RecordOptions, on_ready: impl FnOnce() -> Result<()>) -> Result<RecordReport> {
+pub fn record(
+    node: &Node<Ipc>,
+    cfg: &PipelineConfig,
+    names: &ServiceNames,
+    opts: &RecordOptions,
+    on_ready: impl FnOnce() -> Result<()>,
+) -> Result<RecordReport> {
     if let Some(d) = opts.duration_s {
-        anyhow::ensure!(d > 0.0 && d.is_finite(), "--duration must be > 0 s, got {d}");
+        anyhow::ensure!(
+            d > 0.0 && d.is_finite(),
+            "--duration must be > 0 s, got {d}"
+        );
     }
-    let services: Vec<String> = if opts.topics.is_empty() { cfg.services.keys().cloned().collect() } else { opts.topics.clone() };
-    let taps: Vec<Box<dyn Tap>> = services.iter().map(|s| tap(node, cfg, names, s)).collect::<Result<_>>()?;
+    let services: Vec<String> = if opts.topics.is_empty() {
+        cfg.services.keys().cloned().collect()
+    } else {
+        opts.topics.clone()
+    };
+    let taps: Vec<Box<dyn Tap>> = services
+        .iter()
+        .map(|s| tap(node, cfg, names, s))
+        .collect::<Result<_>>()?;
     let mut writer = RecordingWriter::create(&opts.output, opts.compression)?;
-    let ws = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
+    let ws = WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
     let guards = taps
         .iter()
-        .map(|t| ws.attach_notification(t.listener()).map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}")))
+        .map(|t| {
+            ws.attach_notification(t.listener())
+                .map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}"))
+        })
         .collect::<Result<Vec<_>>>()?;
     on_ready()?;
-    eprintln!("recording {} to {} (Ctrl-C to stop)", services.join(", "), opts.output.display());
+    eprintln!(
+        "recording {} to {} (Ctrl-C to stop)",
+        services.join(", "),
+        opts.output.display()
+    );
     let t0 = monotonic_ns();
     let deadline = opts.duration_s.map(|d| t0 + (d * 1e9) as u64);
     let mut counts = vec![0u64; taps.len()];
@@ -173,7 +292,12 @@ pub fn record(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, opts
                 }
             }
         }
-        if failure.is_some() || matches!(r, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+        if failure.is_some()
+            || matches!(
+                r,
+                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+            )
+        {
             break;
         }
     }
@@ -181,11 +305,18 @@ pub fn record(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, opts
     let messages = writer.messages();
     writer.finish()?;
     if let Some(e) = failure {
-        return Err(e.context(format!("recording stopped early; {} holds what was written", opts.output.display())));
+        return Err(e.context(format!(
+            "recording stopped early; {} holds what was written",
+            opts.output.display()
+        )));
     }
     Ok(RecordReport {
         messages,
-        per_service: taps.iter().map(|t| t.service().to_string()).zip(counts).collect(),
+        per_service: taps
+            .iter()
+            .map(|t| t.service().to_string())
+            .zip(counts)
+            .collect(),
         elapsed_s: (monotonic_ns() - t0) as f64 / 1e9,
     })
 }

@@ -46,9 +46,17 @@ enum Wait {
 
 /// Waits for an event on `listener` (or a signal); `timeout` bounds one wait. With `want`,
 /// only an event of that id counts. Returns whether a counting event came.
-fn wait_event(listener: &iceoryx2::port::listener::Listener<Ipc>, timeout: Duration, want: Option<usize>) -> Result<(Wait, bool)> {
-    let ws = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
-    let _guard = ws.attach_notification(listener).map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}"))?;
+fn wait_event(
+    listener: &iceoryx2::port::listener::Listener<Ipc>,
+    timeout: Duration,
+    want: Option<usize>,
+) -> Result<(Wait, bool)> {
+    let ws = WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
+    let _guard = ws
+        .attach_notification(listener)
+        .map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}"))?;
     let r = ws
         .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
         .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
@@ -77,13 +85,24 @@ fn spawn_keyboard(step_service: String) {
         return;
     }
     std::thread::spawn(move || {
-        let Ok(node) = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>() else { return };
-        let Ok(name) = ServiceName::new(&step_service) else { return };
-        let Ok(svc) = node.service_builder(&name).event().open_or_create() else { return };
-        let Ok(notifier) = svc.notifier_builder().create() else { return };
+        let Ok(node) = NodeBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+        else {
+            return;
+        };
+        let Ok(name) = ServiceName::new(&step_service) else {
+            return;
+        };
+        let Ok(svc) = node.service_builder(&name).event().open_or_create() else {
+            return;
+        };
+        let Ok(notifier) = svc.notifier_builder().create() else {
+            return;
+        };
         let _ = crossterm::terminal::enable_raw_mode();
         loop {
-            use crossterm::event::{read, Event, KeyCode, KeyModifiers};
+            use crossterm::event::{Event, KeyCode, KeyModifiers, read};
             match read() {
                 Ok(Event::Key(k)) => match k.code {
                     KeyCode::Char(' ') | KeyCode::Char('n') | KeyCode::Enter => {
@@ -131,7 +150,9 @@ fn check_size(pair: &StereoPair, cfg: &PipelineConfig, source: &str) -> Result<(
             cfg.file.display()
         );
     }
-    pair.calibration.validate().map_err(|m| anyhow::anyhow!("{source}: frame {}: {m}", pair.index))?;
+    pair.calibration
+        .validate()
+        .map_err(|m| anyhow::anyhow!("{source}: frame {}: {m}", pair.index))?;
     Ok(())
 }
 
@@ -169,8 +190,16 @@ pub fn replay(
     opts: &ReplayOptions,
     on_ready: impl FnOnce() -> Result<()>,
 ) -> Result<ReplayReport> {
-    anyhow::ensure!(opts.rate >= 0.0 && opts.rate.is_finite(), "--rate must be >= 0 (0 = as fast as the pipeline takes frames), got {}", opts.rate);
-    anyhow::ensure!(opts.start_offset_s >= 0.0, "--start-offset must be >= 0 s, got {}", opts.start_offset_s);
+    anyhow::ensure!(
+        opts.rate >= 0.0 && opts.rate.is_finite(),
+        "--rate must be >= 0 (0 = as fast as the pipeline takes frames), got {}",
+        opts.rate
+    );
+    anyhow::ensure!(
+        opts.start_offset_s >= 0.0,
+        "--start-offset must be >= 0 s, got {}",
+        opts.start_offset_s
+    );
     let source_name = opts.source.display().to_string();
     let mut source = FrameSource::open(&opts.source, opts.folder_fps)?;
     let tx: Sender<StereoFrame> = Sender::open(node, cfg, names, service)?;
@@ -186,20 +215,36 @@ pub fn replay(
     let _terminal = TerminalGuard;
     if opts.paused {
         spawn_keyboard(names.replay_step());
-        eprintln!("replay paused: space/n/enter sends one frame, q quits (or `regrasp step --prefix {}`)", names.prefix());
+        eprintln!(
+            "replay paused: space/n/enter sends one frame, q quits (or `regrasp step --prefix {}`)",
+            names.prefix()
+        );
     }
     on_ready()?;
-    tracing::info!("replaying {} on `{}`", source.describe(), names.data(service));
+    tracing::info!(
+        "replaying {} on `{}`",
+        source.describe(),
+        names.data(service)
+    );
 
-    let wait_subs = opts.wait_subscribers.unwrap_or(if opts.rate == 0.0 { 1 } else { 0 });
+    let wait_subs = opts
+        .wait_subscribers
+        .unwrap_or(if opts.rate == 0.0 { 1 } else { 0 });
     let mut announced = false;
     while tx.subscriber_count() < wait_subs {
         if !announced {
-            eprintln!("replay: waiting for {wait_subs} subscriber(s) on `{}`", names.data(service));
+            eprintln!(
+                "replay: waiting for {wait_subs} subscriber(s) on `{}`",
+                names.data(service)
+            );
             announced = true;
         }
         if let Wait::Stop = sleep_until(node, monotonic_ns() + 10_000_000) {
-            return Ok(ReplayReport { frames: 0, elapsed_s: 0.0, stopped_by_signal: true });
+            return Ok(ReplayReport {
+                frames: 0,
+                elapsed_s: 0.0,
+                stopped_by_signal: true,
+            });
         }
     }
 
@@ -208,7 +253,12 @@ pub fn replay(
             Some(n) if !opts.looped => indicatif::ProgressBar::new(n as u64),
             _ => indicatif::ProgressBar::new_spinner(),
         };
-        b.set_style(indicatif::ProgressStyle::with_template("{spinner} replay [{elapsed_precise}] {bar:30} {pos}/{len} frames {per_sec}").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} replay [{elapsed_precise}] {bar:30} {pos}/{len} frames {per_sec}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
         Some(b)
     } else {
         None
@@ -226,7 +276,10 @@ pub fn replay(
     let offset_ns = (opts.start_offset_s * 1e9) as u64;
     let mut stopped = false;
     'outer: loop {
-        while source.next_into(&mut pair).with_context(|| format!("after {seq} frame(s) were sent"))? {
+        while source
+            .next_into(&mut pair)
+            .with_context(|| format!("after {seq} frame(s) were sent"))?
+        {
             let first = *first_rec.get_or_insert(pair.time_ns);
             if loop_base == 0 && pair.time_ns.saturating_sub(first) < offset_ns {
                 continue;
@@ -264,7 +317,11 @@ pub fn replay(
             if opts.rate == 0.0 && !opts.paused {
                 let mut waited = 0;
                 loop {
-                    match wait_event(tx.consumed_listener(), Duration::from_secs(1), Some(runtime::ports::ack_id(seq)))? {
+                    match wait_event(
+                        tx.consumed_listener(),
+                        Duration::from_secs(1),
+                        Some(runtime::ports::ack_id(seq)),
+                    )? {
                         (Wait::Stop, _) => {
                             stopped = true;
                             break 'outer;
@@ -273,7 +330,10 @@ pub fn replay(
                         (Wait::Go, false) => {
                             waited += 1;
                             if waited == 5 {
-                                eprintln!("replay: frame {seq} not taken after 5 s; is the first stage running on `{}`?", names.data(service));
+                                eprintln!(
+                                    "replay: frame {seq} not taken after 5 s; is the first stage running on `{}`?",
+                                    names.data(service)
+                                );
                             }
                         }
                     }
@@ -290,7 +350,10 @@ pub fn replay(
         if !opts.looped {
             break;
         }
-        anyhow::ensure!(seq > 0, "{source_name}: nothing to loop over (no frame after the start offset)");
+        anyhow::ensure!(
+            seq > 0,
+            "{source_name}: nothing to loop over (no frame after the start offset)"
+        );
         source = FrameSource::open(&opts.source, opts.folder_fps)?;
         // Continue the timeline one mean frame period after the last frame.
         loop_base = last_rec + last_rec / seq.max(1);
@@ -300,5 +363,9 @@ pub fn replay(
         b.finish();
     }
     let elapsed_s = (monotonic_ns() - t0) as f64 / 1e9;
-    Ok(ReplayReport { frames: seq, elapsed_s, stopped_by_signal: stopped })
+    Ok(ReplayReport {
+        frames: seq,
+        elapsed_s,
+        stopped_by_signal: stopped,
+    })
 }

@@ -1,6 +1,6 @@
 //! JSON views of the small messages, for recordings and `--json` output.
 
-use serde_json::{json, Value};
+use serde_json::{Value, json};
 use shared_types::*;
 
 pub fn header(h: &Header) -> Value {
@@ -9,7 +9,10 @@ pub fn header(h: &Header) -> Value {
         .filter(|c| h.stamp(**c).is_set())
         .map(|c| {
             let s = h.stamp(*c);
-            (c.name().to_string(), json!({"start_ns": s.start_ns, "end_ns": s.end_ns}))
+            (
+                c.name().to_string(),
+                json!({"start_ns": s.start_ns, "end_ns": s.end_ns}),
+            )
         })
         .collect();
     json!({"seq": h.seq, "capture_ns": h.capture_ns, "recorded_ns": h.recorded_unix_ns, "publish_ns": h.publish_ns, "stamps": stamps})

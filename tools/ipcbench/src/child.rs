@@ -5,9 +5,9 @@ use crate::raw::RawSubscriber;
 use anyhow::Result;
 use iceoryx2::prelude::*;
 use runtime::{Ipc, Msg, MsgMut, ProcessArgs, Stage, StageError};
+use shared_types::StereoFrame;
 use shared_types::clock::monotonic_ns;
 use shared_types::topic::Meta as _;
-use shared_types::StereoFrame;
 use std::path::PathBuf;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -36,9 +36,14 @@ impl Stage for Probe {
     fn output_len(&self, _input: &Msg<'_, StereoFrame>) -> Result<usize, StageError> {
         Ok(1)
     }
-    fn process(&mut self, input: &Msg<'_, StereoFrame>, out: &mut MsgMut<'_, StereoFrame>) -> Result<(), StageError> {
+    fn process(
+        &mut self,
+        input: &Msg<'_, StereoFrame>,
+        out: &mut MsgMut<'_, StereoFrame>,
+    ) -> Result<(), StageError> {
         // Measured here: after the wake-up, the receive and the output loan of the runtime.
-        self.latencies.push(monotonic_ns().saturating_sub(input.meta.header().publish_ns));
+        self.latencies
+            .push(monotonic_ns().saturating_sub(input.meta.header().publish_ns));
         out.data[0] = input.data[0];
         Ok(())
     }
@@ -46,7 +51,10 @@ impl Stage for Probe {
 
 impl Drop for Probe {
     fn drop(&mut self) {
-        let _ = std::fs::write(&self.out, serde_json::to_vec(&self.latencies).unwrap_or_default());
+        let _ = std::fs::write(
+            &self.out,
+            serde_json::to_vec(&self.latencies).unwrap_or_default(),
+        );
     }
 }
 
@@ -54,8 +62,14 @@ pub fn main(a: &ChildArgs) -> Result<()> {
     runtime::logging::init("warn");
     match a.path.as_str() {
         "raw" => {
-            let node = NodeBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
-            let prefix = a.process.prefix.clone().unwrap_or_else(|| "ipcbench".into());
+            let node = NodeBuilder::new()
+                .create::<Ipc>()
+                .map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
+            let prefix = a
+                .process
+                .prefix
+                .clone()
+                .unwrap_or_else(|| "ipcbench".into());
             let sub = RawSubscriber::new(&node, &format!("{prefix}/raw"))?;
             let v = sub.collect(a.samples)?;
             std::fs::write(&a.out, serde_json::to_vec(&v)?)?;
@@ -64,12 +78,24 @@ pub fn main(a: &ChildArgs) -> Result<()> {
         "runtime" => {
             let ctx = runtime::Context::new(&a.process)?;
             // Ends at SIGTERM from the parent; the probe writes its file when dropped.
-            runtime::run_stage(&ctx, Probe { latencies: Vec::with_capacity(a.samples), out: a.out.clone() })?;
+            runtime::run_stage(
+                &ctx,
+                Probe {
+                    latencies: Vec::with_capacity(a.samples),
+                    out: a.out.clone(),
+                },
+            )?;
             Ok(())
         }
         "raw-echo" => {
-            let node = NodeBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
-            let prefix = a.process.prefix.clone().unwrap_or_else(|| "ipcbench".into());
+            let node = NodeBuilder::new()
+                .create::<Ipc>()
+                .map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
+            let prefix = a
+                .process
+                .prefix
+                .clone()
+                .unwrap_or_else(|| "ipcbench".into());
             let sub = RawSubscriber::new(&node, &format!("{prefix}/raw"))?;
             let echo = crate::raw::RawPublisher::new(&node, &format!("{prefix}/raw_echo"), 1)?;
             sub.echo(&echo)

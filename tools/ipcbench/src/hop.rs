@@ -46,8 +46,14 @@ impl Default for HopOptions {
     fn default() -> Self {
         HopOptions {
             cases: vec![
-                Case { label: "1 KB message".into(), bytes: 1024 },
-                Case { label: "640x480 RGB stereo".into(), bytes: 2 * 640 * 480 * 3 },
+                Case {
+                    label: "1 KB message".into(),
+                    bytes: 1024,
+                },
+                Case {
+                    label: "640x480 RGB stereo".into(),
+                    bytes: 2 * 640 * 480 * 3,
+                },
             ],
             samples: 2000,
             rounds: 2,
@@ -76,7 +82,11 @@ outputs = ["sink"]
 
 pub(crate) fn unique_prefix() -> String {
     static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
-    format!("ipcbench_{}_{}", std::process::id(), N.fetch_add(1, std::sync::atomic::Ordering::SeqCst))
+    format!(
+        "ipcbench_{}_{}",
+        std::process::id(),
+        N.fetch_add(1, std::sync::atomic::Ordering::SeqCst)
+    )
 }
 
 pub(crate) fn wait_ready(child: &mut launcher::child::Child) -> Result<()> {
@@ -84,14 +94,23 @@ pub(crate) fn wait_ready(child: &mut launcher::child::Child) -> Result<()> {
     loop {
         match child.read_ready() {
             ReadyState::Ready => return Ok(()),
-            ReadyState::Closed => anyhow::bail!("the subscriber process exited before it was ready"),
+            ReadyState::Closed => {
+                anyhow::bail!("the subscriber process exited before it was ready")
+            }
             ReadyState::Pending => {}
         }
     }
 }
 
 /// Runs one path for one case; returns latencies in ns, warm-up dropped.
-fn run_once(cmd: &ChildCommand, dir: &std::path::Path, path: Path, case: &Case, samples: usize, opts: &HopOptions) -> Result<Vec<u64>> {
+fn run_once(
+    cmd: &ChildCommand,
+    dir: &std::path::Path,
+    path: Path,
+    case: &Case,
+    samples: usize,
+    opts: &HopOptions,
+) -> Result<Vec<u64>> {
     let prefix = unique_prefix();
     let out = dir.join(format!("{prefix}.json"));
     let config = dir.join("bench.toml");
@@ -100,7 +119,11 @@ fn run_once(cmd: &ChildCommand, dir: &std::path::Path, path: Path, case: &Case, 
     let mut args = cmd.leading_args.clone();
     args.extend([
         "--path".into(),
-        if path == Path::Raw { "raw".into() } else { "runtime".into() },
+        if path == Path::Raw {
+            "raw".into()
+        } else {
+            "runtime".into()
+        },
         "--samples".into(),
         total.to_string(),
         "--out".into(),
@@ -112,10 +135,14 @@ fn run_once(cmd: &ChildCommand, dir: &std::path::Path, path: Path, case: &Case, 
         "--prefix".into(),
         prefix.clone(),
     ]);
-    let mut child = launcher::child::spawn(&cmd.exe, &args, true).context("starting the subscriber process")?;
+    let mut child =
+        launcher::child::spawn(&cmd.exe, &args, true).context("starting the subscriber process")?;
     let result = (|| -> Result<()> {
         wait_ready(&mut child)?;
-        let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
+        let node = NodeBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
         match path {
             Path::Raw => {
                 let p = RawPublisher::new(&node, &format!("{prefix}/raw"), case.bytes)?;
@@ -129,13 +156,23 @@ fn run_once(cmd: &ChildCommand, dir: &std::path::Path, path: Path, case: &Case, 
                 let names = ServiceNames::new(&prefix).map_err(anyhow::Error::msg)?;
                 let tx: Sender<StereoFrame> = Sender::open(&node, &cfg, &names, "hop")?;
                 // A 1 KB "frame" is 1024 payload bytes; the meta block travels in both sizes.
-                let (w, h) = if case.bytes == 2 * 640 * 480 * 3 { (640, 480) } else { (case.bytes as u32 / 6, 1) };
+                let (w, h) = if case.bytes == 2 * 640 * 480 * 3 {
+                    (640, 480)
+                } else {
+                    (case.bytes as u32 / 6, 1)
+                };
                 for seq in 1..=total as u64 {
                     tx.publish(case.bytes, |meta: &mut StereoFrameMeta, data: &mut [u8]| {
                         data[0] = seq as u8;
                         let last = data.len() - 1;
                         data[last] = seq as u8;
-                        *meta = StereoFrameMeta { header: Header::new(seq, monotonic_ns()), width: w, height: h, encoding: ImageEncoding::Rgb8 as u32, ..Default::default() };
+                        *meta = StereoFrameMeta {
+                            header: Header::new(seq, monotonic_ns()),
+                            width: w,
+                            height: h,
+                            encoding: ImageEncoding::Rgb8 as u32,
+                            ..Default::default()
+                        };
                         Ok::<(), std::convert::Infallible>(())
                     })?
                     .map_err(|e| match e {})?;
@@ -153,23 +190,52 @@ fn run_once(cmd: &ChildCommand, dir: &std::path::Path, path: Path, case: &Case, 
     if !matches!(status, Ok(nix::sys::wait::WaitStatus::Exited(_, 0))) {
         anyhow::bail!("the subscriber process ended with {status:?}");
     }
-    let v: Vec<u64> = serde_json::from_slice(&std::fs::read(&out).with_context(|| format!("reading {}", out.display()))?)?;
-    anyhow::ensure!(v.len() > opts.warmup, "the subscriber received only {} of {total} samples", v.len());
+    let v: Vec<u64> = serde_json::from_slice(
+        &std::fs::read(&out).with_context(|| format!("reading {}", out.display()))?,
+    )?;
+    anyhow::ensure!(
+        v.len() > opts.warmup,
+        "the subscriber received only {} of {total} samples",
+        v.len()
+    );
     Ok(v[opts.warmup..].to_vec())
 }
 
 /// Runs every case through both paths, interleaved in rounds so drift hits both alike.
-pub fn run(cmd: &ChildCommand, opts: &HopOptions, mut progress: impl FnMut(&str)) -> Result<HopReport> {
+pub fn run(
+    cmd: &ChildCommand,
+    opts: &HopOptions,
+    mut progress: impl FnMut(&str),
+) -> Result<HopReport> {
     let dir = tempfile::tempdir()?;
     let per_round = opts.samples.div_ceil(opts.rounds.max(1));
     let mut sizes = Vec::new();
     let mut all: Vec<(Vec<u64>, Vec<u64>)> = vec![(Vec::new(), Vec::new()); opts.cases.len()];
     for round in 0..opts.rounds.max(1) {
         for (i, case) in opts.cases.iter().enumerate() {
-            progress(&format!("round {}/{}: {} raw", round + 1, opts.rounds, case.label));
-            all[i].0.extend(run_once(cmd, dir.path(), Path::Raw, case, per_round, opts)?);
-            progress(&format!("round {}/{}: {} runtime", round + 1, opts.rounds, case.label));
-            all[i].1.extend(run_once(cmd, dir.path(), Path::Runtime, case, per_round, opts)?);
+            progress(&format!(
+                "round {}/{}: {} raw",
+                round + 1,
+                opts.rounds,
+                case.label
+            ));
+            all[i]
+                .0
+                .extend(run_once(cmd, dir.path(), Path::Raw, case, per_round, opts)?);
+            progress(&format!(
+                "round {}/{}: {} runtime",
+                round + 1,
+                opts.rounds,
+                case.label
+            ));
+            all[i].1.extend(run_once(
+                cmd,
+                dir.path(),
+                Path::Runtime,
+                case,
+                per_round,
+                opts,
+            )?);
         }
     }
     for (case, (raw, rt)) in opts.cases.iter().zip(all) {
@@ -185,5 +251,8 @@ pub fn run(cmd: &ChildCommand, opts: &HopOptions, mut progress: impl FnMut(&str)
         });
     }
     runtime::hygiene::cleanup_dead_nodes();
-    Ok(HopReport { sizes, interval_us: opts.interval.as_micros() as u64 })
+    Ok(HopReport {
+        sizes,
+        interval_us: opts.interval.as_micros() as u64,
+    })
 }

@@ -9,5 +9,5 @@ pub mod pingpong;
 pub mod raw;
 pub mod report;
 
-pub use hop::{run, Case, ChildCommand, HopOptions, Path};
+pub use hop::{Case, ChildCommand, HopOptions, Path, run};
 pub use report::{HopReport, SizeReport};

@@ -22,7 +22,10 @@ fn name(s: &str) -> Result<ServiceName> {
     ServiceName::new(s).map_err(|e| anyhow::anyhow!("{s}: {e:?}"))
 }
 
-fn data_service(node: &Node<Ipc>, topic: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], RawHeader>> {
+fn data_service(
+    node: &Node<Ipc>,
+    topic: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], RawHeader>> {
     node.service_builder(&name(topic)?)
         .publish_subscribe::<[u8]>()
         .user_header::<RawHeader>()
@@ -33,8 +36,14 @@ fn data_service(node: &Node<Ipc>, topic: &str) -> Result<iceoryx2::service::port
         .map_err(|e| anyhow::anyhow!("raw service: {e:?}"))
 }
 
-fn event_service(node: &Node<Ipc>, topic: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
-    node.service_builder(&name(&format!("{topic}/sent"))?).event().open_or_create().map_err(|e| anyhow::anyhow!("raw event: {e:?}"))
+fn event_service(
+    node: &Node<Ipc>,
+    topic: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
+    node.service_builder(&name(&format!("{topic}/sent"))?)
+        .event()
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("raw event: {e:?}"))
 }
 
 pub struct RawPublisher {
@@ -51,21 +60,36 @@ impl RawPublisher {
             .initial_max_slice_len(bytes)
             .create()
             .map_err(|e| anyhow::anyhow!("raw publisher: {e:?}"))?;
-        let notifier = event_service(node, topic)?.notifier_builder().create().map_err(|e| anyhow::anyhow!("raw notifier: {e:?}"))?;
-        Ok(RawPublisher { publisher, notifier, bytes })
+        let notifier = event_service(node, topic)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("raw notifier: {e:?}"))?;
+        Ok(RawPublisher {
+            publisher,
+            notifier,
+            bytes,
+        })
     }
 
     pub fn send(&self, seq: u64) -> Result<()> {
-        let sample = self.publisher.loan_slice_uninit(self.bytes).map_err(|e| anyhow::anyhow!("loan: {e:?}"))?;
+        let sample = self
+            .publisher
+            .loan_slice_uninit(self.bytes)
+            .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?;
         // SAFETY: u8 has no invalid bit patterns.
         let mut sample = unsafe { sample.assume_init() };
         let p = sample.payload_mut();
         p[0] = seq as u8;
         let last = p.len() - 1;
         p[last] = seq as u8;
-        *sample.user_header_mut() = RawHeader { seq, send_ns: monotonic_ns() };
+        *sample.user_header_mut() = RawHeader {
+            seq,
+            send_ns: monotonic_ns(),
+        };
         sample.send().map_err(|e| anyhow::anyhow!("send: {e:?}"))?;
-        self.notifier.notify().map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+        self.notifier
+            .notify()
+            .map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
         Ok(())
     }
 }
@@ -77,9 +101,19 @@ pub struct RawSubscriber {
 
 impl RawSubscriber {
     pub fn new(node: &Node<Ipc>, topic: &str) -> Result<Self> {
-        let subscriber = data_service(node, topic)?.subscriber_builder().buffer_size(1).create().map_err(|e| anyhow::anyhow!("raw subscriber: {e:?}"))?;
-        let listener = event_service(node, topic)?.listener_builder().create().map_err(|e| anyhow::anyhow!("raw listener: {e:?}"))?;
-        Ok(RawSubscriber { subscriber, listener })
+        let subscriber = data_service(node, topic)?
+            .subscriber_builder()
+            .buffer_size(1)
+            .create()
+            .map_err(|e| anyhow::anyhow!("raw subscriber: {e:?}"))?;
+        let listener = event_service(node, topic)?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("raw listener: {e:?}"))?;
+        Ok(RawSubscriber {
+            subscriber,
+            listener,
+        })
     }
 
     pub fn listener(&self) -> &Listener<Ipc> {
@@ -98,8 +132,12 @@ impl RawSubscriber {
 
     /// Answers each sample with a 1-byte message on `echo` until a termination signal.
     pub fn echo(&self, echo: &RawPublisher) -> Result<()> {
-        let ws = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
-        let guard = ws.attach_notification(&self.listener).map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
+        let ws = WaitSetBuilder::new()
+            .create::<Ipc>()
+            .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
+        let guard = ws
+            .attach_notification(&self.listener)
+            .map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
         runtime::readiness::notify_ready()?;
         let mut failure = None;
         ws.wait_and_process(|id| {
@@ -120,8 +158,12 @@ impl RawSubscriber {
 
     /// Collects one latency per received sample until `samples` or a termination signal.
     pub fn collect(&self, samples: usize) -> Result<Vec<u64>> {
-        let ws = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
-        let guard = ws.attach_notification(&self.listener).map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
+        let ws = WaitSetBuilder::new()
+            .create::<Ipc>()
+            .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
+        let guard = ws
+            .attach_notification(&self.listener)
+            .map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
         let mut out = Vec::with_capacity(samples);
         runtime::readiness::notify_ready()?;
         ws.wait_and_process(|id| {
@@ -131,7 +173,11 @@ impl RawSubscriber {
                     out.push(monotonic_ns().saturating_sub(s.user_header().send_ns));
                 }
             }
-            if out.len() >= samples { CallbackProgression::Stop } else { CallbackProgression::Continue }
+            if out.len() >= samples {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
         })
         .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
         Ok(out)

@@ -3,7 +3,9 @@
 use std::time::Duration;
 
 pub fn delay(initial_ms: u64, max_ms: u64, restarts_so_far: u32) -> Duration {
-    let factor = 1u64.checked_shl(restarts_so_far.min(20)).unwrap_or(u64::MAX);
+    let factor = 1u64
+        .checked_shl(restarts_so_far.min(20))
+        .unwrap_or(u64::MAX);
     Duration::from_millis(initial_ms.saturating_mul(factor).min(max_ms))
 }
 

@@ -1,9 +1,9 @@
 //! One supervised child: spawning with a readiness pipe, and its exit status.
 
-use nix::fcntl::{fcntl, FcntlArg, FdFlag};
+use nix::fcntl::{FcntlArg, FdFlag, fcntl};
 pub use nix::sys::signal::Signal;
-pub use nix::unistd::Pid;
 use nix::sys::signal::kill;
+pub use nix::unistd::Pid;
 use runtime::readiness::{NOTIFY_FD_ENV, READY_LINE};
 use std::io::Read;
 use std::os::fd::{AsRawFd, OwnedFd};
@@ -43,14 +43,30 @@ impl std::fmt::Display for Exit {
 }
 
 fn cloexec(fd: &OwnedFd, on: bool) -> std::io::Result<()> {
-    let flags = if on { FdFlag::FD_CLOEXEC } else { FdFlag::empty() };
-    fcntl(fd, FcntlArg::F_SETFD(flags)).map(|_| ()).map_err(std::io::Error::from)
+    let flags = if on {
+        FdFlag::FD_CLOEXEC
+    } else {
+        FdFlag::empty()
+    };
+    fcntl(fd, FcntlArg::F_SETFD(flags))
+        .map(|_| ())
+        .map_err(std::io::Error::from)
 }
 
 /// Spawns `binary args...`; with `notify`, passes a pipe in `REGRASP_NOTIFY_FD`.
 pub fn spawn(binary: &Path, args: &[String], notify: bool) -> std::io::Result<Child> {
+    spawn_with_stdout(binary, args, notify, std::process::Stdio::inherit())
+}
+
+/// [`spawn`] with the child's standard output sent to `stdout`.
+pub fn spawn_with_stdout(
+    binary: &Path,
+    args: &[String],
+    notify: bool,
+    stdout: std::process::Stdio,
+) -> std::io::Result<Child> {
     let mut cmd = Command::new(binary);
-    cmd.args(args);
+    cmd.args(args).stdout(stdout);
     let mut ready_pipe = None;
     let mut write_end = None;
     if notify {
@@ -64,7 +80,11 @@ pub fn spawn(binary: &Path, args: &[String], notify: bool) -> std::io::Result<Ch
     let child = cmd.spawn()?;
     // Our copy of the write end must close, so EOF tells us the child died before READY.
     drop(write_end);
-    Ok(Child { pid: Pid::from_raw(child.id() as i32), ready_pipe, buf: Vec::new() })
+    Ok(Child {
+        pid: Pid::from_raw(child.id() as i32),
+        ready_pipe,
+        buf: Vec::new(),
+    })
 }
 
 /// What the readiness pipe said.
@@ -79,7 +99,9 @@ pub enum ReadyState {
 impl Child {
     /// Reads what is available on the readiness pipe (call when poll says it is readable).
     pub fn read_ready(&mut self) -> ReadyState {
-        let Some(pipe) = self.ready_pipe.as_mut() else { return ReadyState::Ready };
+        let Some(pipe) = self.ready_pipe.as_mut() else {
+            return ReadyState::Ready;
+        };
         let mut chunk = [0u8; 64];
         match pipe.read(&mut chunk) {
             Ok(0) => {
@@ -88,7 +110,11 @@ impl Child {
             }
             Ok(n) => {
                 self.buf.extend_from_slice(&chunk[..n]);
-                if self.buf.windows(READY_LINE.len()).any(|w| w == READY_LINE.as_bytes()) {
+                if self
+                    .buf
+                    .windows(READY_LINE.len())
+                    .any(|w| w == READY_LINE.as_bytes())
+                {
                     self.ready_pipe = None;
                     ReadyState::Ready
                 } else {

@@ -7,4 +7,4 @@ pub mod child;
 pub mod resolve;
 pub mod supervisor;
 
-pub use supervisor::{launch, LaunchOptions, LaunchOutcome};
+pub use supervisor::{LaunchOptions, LaunchOutcome, launch};

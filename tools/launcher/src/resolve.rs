@@ -11,7 +11,11 @@ pub fn resolve(command: &str, bin_dir: &Path) -> Option<PathBuf> {
     if beside.is_file() {
         return Some(beside);
     }
-    std::env::var_os("PATH").and_then(|paths| std::env::split_paths(&paths).map(|d| d.join(command)).find(|p| p.is_file()))
+    std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|d| d.join(command))
+            .find(|p| p.is_file())
+    })
 }
 
 #[cfg(test)]

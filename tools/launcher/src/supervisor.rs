@@ -4,17 +4,17 @@ use crate::backoff;
 use crate::child::{self, Child, Exit, ReadyState};
 use crate::resolve::resolve;
 use anyhow::{Context as _, Result};
-use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
+use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use nix::sys::signal::Signal;
-use nix::sys::wait::{waitpid, WaitPidFlag, WaitStatus};
+use nix::sys::wait::{WaitPidFlag, WaitStatus, waitpid};
 use nix::unistd::Pid;
 use runtime::config::{PipelineConfig, ProcessConfig, RestartPolicy};
 use std::io::Read;
 use std::os::fd::AsFd;
 use std::os::unix::net::UnixStream;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone)]
@@ -80,7 +80,11 @@ impl Signals {
         for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
             signal_hook::flag::register(sig, stop.clone())?;
         }
-        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM, signal_hook::consts::SIGCHLD] {
+        for sig in [
+            signal_hook::consts::SIGINT,
+            signal_hook::consts::SIGTERM,
+            signal_hook::consts::SIGCHLD,
+        ] {
             signal_hook::low_level::pipe::register(sig, writer.try_clone()?)?;
         }
         Ok(Signals { stop, wake })
@@ -101,8 +105,16 @@ impl Signals {
 }
 
 fn status(tag: &str, name: &str, pid: Option<Pid>, detail: &str) {
-    let pid = pid.map(|p| format!("pid {:<7}", p.as_raw())).unwrap_or_else(|| " ".repeat(11));
-    println!("  {:<10} {:<16} {} {}", format!("[{tag}]"), name, pid, detail);
+    let pid = pid
+        .map(|p| format!("pid {:<7}", p.as_raw()))
+        .unwrap_or_else(|| " ".repeat(11));
+    println!(
+        "  {:<10} {:<16} {} {}",
+        format!("[{tag}]"),
+        name,
+        pid,
+        detail
+    );
 }
 
 struct Supervisor {
@@ -125,8 +137,12 @@ impl Supervisor {
         let mut out = Vec::new();
         loop {
             match waitpid(Pid::from_raw(-1), Some(WaitPidFlag::WNOHANG)) {
-                Ok(WaitStatus::Exited(pid, code)) => self.note_exit(pid, Exit::Code(code), &mut out),
-                Ok(WaitStatus::Signaled(pid, sig, _)) => self.note_exit(pid, Exit::Signal(sig as i32), &mut out),
+                Ok(WaitStatus::Exited(pid, code)) => {
+                    self.note_exit(pid, Exit::Code(code), &mut out)
+                }
+                Ok(WaitStatus::Signaled(pid, sig, _)) => {
+                    self.note_exit(pid, Exit::Signal(sig as i32), &mut out)
+                }
                 Ok(WaitStatus::StillAlive) | Err(_) => break,
                 Ok(_) => continue,
             }
@@ -135,7 +151,11 @@ impl Supervisor {
     }
 
     fn note_exit(&mut self, pid: Pid, exit: Exit, out: &mut Vec<(usize, Exit)>) {
-        if let Some(i) = self.procs.iter().position(|p| p.child.as_ref().is_some_and(|c| c.pid == pid)) {
+        if let Some(i) = self
+            .procs
+            .iter()
+            .position(|p| p.child.as_ref().is_some_and(|c| c.pid == pid))
+        {
             self.procs[i].child = None;
             self.procs[i].state = State::Down;
             out.push((i, exit));
@@ -148,7 +168,9 @@ impl Supervisor {
         let p = &mut self.procs[i];
         let child = match child::spawn(&p.binary, &p.args, p.cfg.notify_ready) {
             Ok(c) => c,
-            Err(e) => return StartResult::Failed(format!("cannot start {}: {e}", p.binary.display())),
+            Err(e) => {
+                return StartResult::Failed(format!("cannot start {}: {e}", p.binary.display()));
+            }
         };
         let pid = child.pid;
         p.child = Some(child);
@@ -161,17 +183,25 @@ impl Supervisor {
             let Some(child) = self.procs[i].child.as_mut() else {
                 return StartResult::Failed("exited before reporting ready".into());
             };
-            let Some(pipe) = child.ready_pipe.as_ref() else { break };
+            let Some(pipe) = child.ready_pipe.as_ref() else {
+                break;
+            };
             let now = Instant::now();
             if now >= deadline {
                 child.signal(Signal::SIGKILL);
                 let _ = waitpid(pid, None);
                 self.procs[i].child = None;
                 self.procs[i].state = State::Down;
-                return StartResult::Failed(format!("not ready within {:.1} s (pipeline.ready_timeout_s)", self.ready_timeout.as_secs_f64()));
+                return StartResult::Failed(format!(
+                    "not ready within {:.1} s (pipeline.ready_timeout_s)",
+                    self.ready_timeout.as_secs_f64()
+                ));
             }
             let timeout = PollTimeout::try_from(deadline - now).unwrap_or(PollTimeout::MAX);
-            let mut fds = [PollFd::new(pipe.as_fd(), PollFlags::POLLIN), PollFd::new(self.signals.wake.as_fd(), PollFlags::POLLIN)];
+            let mut fds = [
+                PollFd::new(pipe.as_fd(), PollFlags::POLLIN),
+                PollFd::new(self.signals.wake.as_fd(), PollFlags::POLLIN),
+            ];
             let _ = poll(&mut fds, timeout);
             let pipe_ready = fds[0].revents().is_some_and(|r| !r.is_empty());
             let woke = fds[1].revents().is_some_and(|r| !r.is_empty());
@@ -205,8 +235,17 @@ impl Supervisor {
             }
         }
         let p = &self.procs[i];
-        let restart = if p.restarts > 0 { format!(" (restart {})", p.restarts) } else { String::new() };
-        status("ready", &p.cfg.name, Some(pid), &format!("{:.2} s{restart}", started.elapsed().as_secs_f64()));
+        let restart = if p.restarts > 0 {
+            format!(" (restart {})", p.restarts)
+        } else {
+            String::new()
+        };
+        status(
+            "ready",
+            &p.cfg.name,
+            Some(pid),
+            &format!("{:.2} s{restart}", started.elapsed().as_secs_f64()),
+        );
         StartResult::Ready
     }
 
@@ -223,16 +262,35 @@ impl Supervisor {
             RestartPolicy::Always => true,
         };
         if !restart {
-            status("exited", &p.cfg.name, None, &format!("{exit}; restart = {:?}: not restarted", p.cfg.restart));
+            status(
+                "exited",
+                &p.cfg.name,
+                None,
+                &format!("{exit}; restart = {:?}: not restarted", p.cfg.restart),
+            );
             if p.cfg.required && !exit.success() {
-                return Some(LaunchOutcome::Failed(format!("required process `{}` failed ({exit})", p.cfg.name)));
+                return Some(LaunchOutcome::Failed(format!(
+                    "required process `{}` failed ({exit})",
+                    p.cfg.name
+                )));
             }
             return None;
         }
         if p.restarts >= p.cfg.max_restarts {
-            status("failed", &p.cfg.name, None, &format!("{exit}; gave up after {} restarts (max_restarts)", p.restarts));
+            status(
+                "failed",
+                &p.cfg.name,
+                None,
+                &format!(
+                    "{exit}; gave up after {} restarts (max_restarts)",
+                    p.restarts
+                ),
+            );
             if p.cfg.required {
-                return Some(LaunchOutcome::Failed(format!("required process `{}` kept failing", p.cfg.name)));
+                return Some(LaunchOutcome::Failed(format!(
+                    "required process `{}` kept failing",
+                    p.cfg.name
+                )));
             }
             return None;
         }
@@ -241,7 +299,12 @@ impl Supervisor {
             "exited",
             &p.cfg.name,
             None,
-            &format!("{exit}; restarting in {:.2} s ({}/{})", delay.as_secs_f64(), p.restarts + 1, p.cfg.max_restarts),
+            &format!(
+                "{exit}; restarting in {:.2} s ({}/{})",
+                delay.as_secs_f64(),
+                p.restarts + 1,
+                p.cfg.max_restarts
+            ),
         );
         p.state = State::Backoff(Instant::now() + delay);
         None
@@ -271,9 +334,20 @@ impl Supervisor {
                     }
                 }
             }
-            let next = self.procs.iter().filter_map(|p| if let State::Backoff(at) = p.state { Some(at) } else { None }).min();
+            let next = self
+                .procs
+                .iter()
+                .filter_map(|p| {
+                    if let State::Backoff(at) = p.state {
+                        Some(at)
+                    } else {
+                        None
+                    }
+                })
+                .min();
             let timeout = match next {
-                Some(at) => PollTimeout::try_from(at.saturating_duration_since(Instant::now())).unwrap_or(PollTimeout::MAX),
+                Some(at) => PollTimeout::try_from(at.saturating_duration_since(Instant::now()))
+                    .unwrap_or(PollTimeout::MAX),
                 None => PollTimeout::NONE,
             };
             let mut fds = [PollFd::new(self.signals.wake.as_fd(), PollFlags::POLLIN)];
@@ -289,7 +363,9 @@ impl Supervisor {
 
     /// SIGTERM to every child (last started first), SIGKILL after the timeout, reap all.
     fn shutdown(&mut self) {
-        let live: Vec<usize> = (0..self.procs.len()).filter(|&i| self.procs[i].child.is_some()).collect();
+        let live: Vec<usize> = (0..self.procs.len())
+            .filter(|&i| self.procs[i].child.is_some())
+            .collect();
         if live.is_empty() {
             return;
         }
@@ -300,7 +376,8 @@ impl Supervisor {
         }
         let deadline = Instant::now() + self.shutdown_timeout;
         while self.procs.iter().any(|p| p.child.is_some()) && Instant::now() < deadline {
-            let timeout = PollTimeout::try_from(deadline.saturating_duration_since(Instant::now())).unwrap_or(PollTimeout::MAX);
+            let timeout = PollTimeout::try_from(deadline.saturating_duration_since(Instant::now()))
+                .unwrap_or(PollTimeout::MAX);
             let mut fds = [PollFd::new(self.signals.wake.as_fd(), PollFlags::POLLIN)];
             let _ = poll(&mut fds, timeout);
             self.signals.drain();
@@ -312,7 +389,15 @@ impl Supervisor {
             if let Some(c) = p.child.take() {
                 c.signal(Signal::SIGKILL);
                 let _ = waitpid(c.pid, None);
-                status("killed", &p.cfg.name, Some(c.pid), &format!("did not stop within {:.1} s", self.shutdown_timeout.as_secs_f64()));
+                status(
+                    "killed",
+                    &p.cfg.name,
+                    Some(c.pid),
+                    &format!(
+                        "did not stop within {:.1} s",
+                        self.shutdown_timeout.as_secs_f64()
+                    ),
+                );
             }
         }
     }
@@ -321,7 +406,10 @@ impl Supervisor {
 /// Launches the process set of `cfg` and supervises it until a signal, a failure, or the
 /// `exit_with` process ends.
 pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcome> {
-    let prefix = opts.prefix.clone().unwrap_or_else(|| cfg.pipeline.prefix.clone());
+    let prefix = opts
+        .prefix
+        .clone()
+        .unwrap_or_else(|| cfg.pipeline.prefix.clone());
     shared_types::names::validate_name(&prefix).map_err(|m| anyhow::anyhow!("--prefix: {m}"))?;
     if cfg.processes.is_empty() {
         anyhow::bail!("{}: no [[process]] entries to launch", cfg.file.display());
@@ -329,7 +417,8 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
     if let Some(name) = &opts.exit_with {
         cfg.process(name)?;
     }
-    let config_abs = std::fs::canonicalize(&opts.config_path).with_context(|| format!("{}", opts.config_path.display()))?;
+    let config_abs = std::fs::canonicalize(&opts.config_path)
+        .with_context(|| format!("{}", opts.config_path.display()))?;
     let mut procs = Vec::new();
     for p in &cfg.processes {
         let binary = resolve(&p.command, &opts.bin_dir).ok_or_else(|| {
@@ -342,18 +431,38 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
             )
         })?;
         let mut args = p.args.clone();
-        args.extend(["--config".into(), config_abs.display().to_string(), "--name".into(), p.name.clone(), "--prefix".into(), prefix.clone()]);
-        procs.push(Proc { cfg: p.clone(), binary, args, child: None, state: State::Down, restarts: 0 });
+        args.extend([
+            "--config".into(),
+            config_abs.display().to_string(),
+            "--name".into(),
+            p.name.clone(),
+            "--prefix".into(),
+            prefix.clone(),
+        ]);
+        procs.push(Proc {
+            cfg: p.clone(),
+            binary,
+            args,
+            child: None,
+            state: State::Down,
+            restarts: 0,
+        });
     }
     runtime::hygiene::cleanup_dead_nodes();
     let mut sup = Supervisor {
         procs,
         signals: Signals::install()?,
-        ready_timeout: opts.ready_timeout.unwrap_or(Duration::from_secs_f64(cfg.pipeline.ready_timeout_s)),
+        ready_timeout: opts
+            .ready_timeout
+            .unwrap_or(Duration::from_secs_f64(cfg.pipeline.ready_timeout_s)),
         shutdown_timeout: Duration::from_secs_f64(cfg.pipeline.shutdown_timeout_s),
         exit_with: opts.exit_with.clone(),
     };
-    println!("regrasp launch: {} process(es) from {} with prefix `{prefix}`", sup.procs.len(), cfg.file.display());
+    println!(
+        "regrasp launch: {} process(es) from {} with prefix `{prefix}`",
+        sup.procs.len(),
+        cfg.file.display()
+    );
     let t0 = Instant::now();
     let mut outcome = None;
     for i in 0..sup.procs.len() {
@@ -367,7 +476,9 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
                 let name = sup.procs[i].cfg.name.clone();
                 status("failed", &name, None, &why);
                 if sup.procs[i].cfg.required {
-                    outcome = Some(LaunchOutcome::Failed(format!("required process `{name}` could not start: {why}")));
+                    outcome = Some(LaunchOutcome::Failed(format!(
+                        "required process `{name}` could not start: {why}"
+                    )));
                     break;
                 }
             }
@@ -377,7 +488,11 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
         Some(o) => o,
         None => {
             let running = sup.procs.iter().filter(|p| p.child.is_some()).count();
-            println!("  {running} of {} process(es) ready in {:.2} s; Ctrl-C stops them all", sup.procs.len(), t0.elapsed().as_secs_f64());
+            println!(
+                "  {running} of {} process(es) ready in {:.2} s; Ctrl-C stops them all",
+                sup.procs.len(),
+                t0.elapsed().as_secs_f64()
+            );
             // A launcher started by another launcher (or by `regrasp demo`) reports ready too.
             if let Err(e) = runtime::readiness::notify_ready() {
                 tracing::warn!("could not report readiness: {e}");
@@ -389,7 +504,9 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
     runtime::hygiene::cleanup_dead_nodes();
     match &outcome {
         LaunchOutcome::Stopped => println!("regrasp launch: stopped"),
-        LaunchOutcome::ExitedWith(n, e) => println!("regrasp launch: `{n}` ended ({e}); stopped the rest"),
+        LaunchOutcome::ExitedWith(n, e) => {
+            println!("regrasp launch: `{n}` ended ({e}); stopped the rest")
+        }
         LaunchOutcome::Failed(why) => eprintln!("regrasp launch: {why}"),
     }
     Ok(outcome)

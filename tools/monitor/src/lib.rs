@@ -6,5 +6,5 @@ pub mod live;
 pub mod report;
 pub mod stats;
 
-pub use live::{monitor, MonitorOptions};
+pub use live::{MonitorOptions, monitor};
 pub use report::{MonitorReport, Tracker};

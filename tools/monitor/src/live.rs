@@ -50,33 +50,76 @@ impl<T: Topic> Probe for ProbeOf<T> {
     }
 }
 
-fn probe(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, service: &str) -> Result<Box<dyn Probe>> {
+fn probe(
+    node: &Node<Ipc>,
+    cfg: &PipelineConfig,
+    names: &ServiceNames,
+    service: &str,
+) -> Result<Box<dyn Probe>> {
     let kind = cfg.services.get(service).map(|s| s.kind).ok_or_else(|| {
         let known: Vec<_> = cfg.services.keys().cloned().collect();
-        anyhow::anyhow!("no service `{service}` in {} (known: {})", cfg.file.display(), known.join(", "))
+        anyhow::anyhow!(
+            "no service `{service}` in {} (known: {})",
+            cfg.file.display(),
+            known.join(", ")
+        )
     })?;
     Ok(match kind {
-        TopicKind::StereoFrame => Box::new(ProbeOf::<StereoFrame>(Receiver::open(node, cfg, names, service)?)),
-        TopicKind::PointCloud => Box::new(ProbeOf::<PointCloud>(Receiver::open(node, cfg, names, service)?)),
-        TopicKind::GraspHypothesis => Box::new(ProbeOf::<GraspHypothesis>(Receiver::open(node, cfg, names, service)?)),
-        TopicKind::HandoverPlan => Box::new(ProbeOf::<HandoverPlan>(Receiver::open(node, cfg, names, service)?)),
-        TopicKind::ArmCommand => Box::new(ProbeOf::<ArmCommand>(Receiver::open(node, cfg, names, service)?)),
-        TopicKind::JointState => Box::new(ProbeOf::<JointState>(Receiver::open(node, cfg, names, service)?)),
+        TopicKind::StereoFrame => Box::new(ProbeOf::<StereoFrame>(Receiver::open(
+            node, cfg, names, service,
+        )?)),
+        TopicKind::PointCloud => Box::new(ProbeOf::<PointCloud>(Receiver::open(
+            node, cfg, names, service,
+        )?)),
+        TopicKind::GraspHypothesis => Box::new(ProbeOf::<GraspHypothesis>(Receiver::open(
+            node, cfg, names, service,
+        )?)),
+        TopicKind::HandoverPlan => Box::new(ProbeOf::<HandoverPlan>(Receiver::open(
+            node, cfg, names, service,
+        )?)),
+        TopicKind::ArmCommand => Box::new(ProbeOf::<ArmCommand>(Receiver::open(
+            node, cfg, names, service,
+        )?)),
+        TopicKind::JointState => Box::new(ProbeOf::<JointState>(Receiver::open(
+            node, cfg, names, service,
+        )?)),
     })
 }
 
 /// Watches the pipeline until the duration passes or SIGINT/SIGTERM; returns the last report.
-pub fn monitor(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, opts: &MonitorOptions) -> Result<MonitorReport> {
-    anyhow::ensure!(opts.window_s > 0.0 && opts.refresh_s > 0.0, "--window and --refresh must be > 0 s");
-    let services: Vec<String> = if opts.services.is_empty() { cfg.services.keys().cloned().collect() } else { opts.services.clone() };
-    let probes = services.iter().map(|s| probe(node, cfg, names, s)).collect::<Result<Vec<_>>>()?;
+pub fn monitor(
+    node: &Node<Ipc>,
+    cfg: &PipelineConfig,
+    names: &ServiceNames,
+    opts: &MonitorOptions,
+) -> Result<MonitorReport> {
+    anyhow::ensure!(
+        opts.window_s > 0.0 && opts.refresh_s > 0.0,
+        "--window and --refresh must be > 0 s"
+    );
+    let services: Vec<String> = if opts.services.is_empty() {
+        cfg.services.keys().cloned().collect()
+    } else {
+        opts.services.clone()
+    };
+    let probes = services
+        .iter()
+        .map(|s| probe(node, cfg, names, s))
+        .collect::<Result<Vec<_>>>()?;
     let mut tracker = Tracker::new(cfg, &services, opts.window_s);
-    let ws = WaitSetBuilder::new().create::<Ipc>().map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
+    let ws = WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
     let guards = probes
         .iter()
-        .map(|p| ws.attach_notification(p.listener()).map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}")))
+        .map(|p| {
+            ws.attach_notification(p.listener())
+                .map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}"))
+        })
         .collect::<Result<Vec<_>>>()?;
-    let tick = ws.attach_interval(Duration::from_secs_f64(opts.refresh_s)).map_err(|e| anyhow::anyhow!("WaitSet interval: {e:?}"))?;
+    let tick = ws
+        .attach_interval(Duration::from_secs_f64(opts.refresh_s))
+        .map_err(|e| anyhow::anyhow!("WaitSet interval: {e:?}"))?;
     let t0 = monotonic_ns();
     let end = opts.duration_s.map(|d| t0 + (d * 1e9) as u64);
     let mut failure = None;
@@ -89,8 +132,16 @@ pub fn monitor(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, opt
         let text = tracker.report(cfg).render();
         if opts.redraw {
             use crossterm::{cursor, execute, terminal};
-            let _ = execute!(std::io::stdout(), cursor::MoveTo(0, 0), terminal::Clear(terminal::ClearType::All));
-            println!("regrasp monitor  prefix `{}`  ({:.0} s)  Ctrl-C to quit\n{text}", names.prefix(), (now - t0) as f64 / 1e9);
+            let _ = execute!(
+                std::io::stdout(),
+                cursor::MoveTo(0, 0),
+                terminal::Clear(terminal::ClearType::All)
+            );
+            println!(
+                "regrasp monitor  prefix `{}`  ({:.0} s)  Ctrl-C to quit\n{text}",
+                names.prefix(),
+                (now - t0) as f64 / 1e9
+            );
         } else {
             println!("--- {:.1} s\n{text}", (now - t0) as f64 / 1e9);
         }
@@ -118,7 +169,12 @@ pub fn monitor(node: &Node<Ipc>, cfg: &PipelineConfig, names: &ServiceNames, opt
         return Err(e);
     }
     match result {
-        Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt | WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled) => {}
+        Ok(
+            WaitSetRunResult::TerminationRequest
+            | WaitSetRunResult::Interrupt
+            | WaitSetRunResult::StopRequest
+            | WaitSetRunResult::AllEventsHandled,
+        ) => {}
         Err(e) => anyhow::bail!("WaitSet: {e:?}"),
     }
     tracker.prune(monotonic_ns());

@@ -63,18 +63,40 @@ impl Tracker {
         let span_ns = (window_s * 1e9) as u64;
         let services = services
             .iter()
-            .map(|s| (s.clone(), (cfg.services[s].kind.type_name().to_string(), Window::new(span_ns), Window::new(span_ns))))
+            .map(|s| {
+                (
+                    s.clone(),
+                    (
+                        cfg.services[s].kind.type_name().to_string(),
+                        Window::new(span_ns),
+                        Window::new(span_ns),
+                    ),
+                )
+            })
             .collect();
         let stages = cfg
             .processes
             .iter()
             .filter(|p| !p.components.is_empty())
-            .map(|p| (p.name.clone(), p.components.iter().filter_map(|c| Component::from_name(c)).collect(), Window::new(span_ns), 0))
+            .map(|p| {
+                (
+                    p.name.clone(),
+                    p.components
+                        .iter()
+                        .filter_map(|c| Component::from_name(c))
+                        .collect(),
+                    Window::new(span_ns),
+                    0,
+                )
+            })
             .collect();
         Tracker {
             span_ns,
             services,
-            components: Component::ALL.iter().map(|c| (*c, (Window::new(span_ns), 0))).collect(),
+            components: Component::ALL
+                .iter()
+                .map(|c| (*c, (Window::new(span_ns), 0)))
+                .collect(),
             total: (Window::new(span_ns), 0),
             stages,
         }
@@ -92,14 +114,21 @@ impl Tracker {
         for c in Component::ALL {
             let s = h.stamp(c);
             if s.is_set() {
-                let (w, last_seq) = self.components.get_mut(&c).expect("all components are tracked");
+                let (w, last_seq) = self
+                    .components
+                    .get_mut(&c)
+                    .expect("all components are tracked");
                 once_per_frame(w, last_seq, h.seq, now_ns, s.duration_ns());
             }
         }
         for (_, comps, w, last_seq) in self.stages.iter_mut() {
             if comps.iter().all(|c| h.stamp(*c).is_set()) {
                 // A stage's time: from its first component's start to its last's end.
-                let start = comps.iter().map(|c| h.stamp(*c).start_ns).min().unwrap_or(0);
+                let start = comps
+                    .iter()
+                    .map(|c| h.stamp(*c).start_ns)
+                    .min()
+                    .unwrap_or(0);
                 let end = comps.iter().map(|c| h.stamp(*c).end_ns).max().unwrap_or(0);
                 once_per_frame(w, last_seq, h.seq, now_ns, end.saturating_sub(start));
             }
@@ -125,27 +154,50 @@ impl Tracker {
     }
 
     pub fn report(&self, cfg: &PipelineConfig) -> MonitorReport {
-        let budget = |name: &str| cfg.budget.get(name).copied().map(|b| (b.target_ms, b.paper_ms)).unwrap_or((f64::INFINITY, f64::INFINITY));
+        let budget = |name: &str| {
+            cfg.budget
+                .get(name)
+                .copied()
+                .map(|b| (b.target_ms, b.paper_ms))
+                .unwrap_or((f64::INFINITY, f64::INFINITY))
+        };
         let row = |name: &str, w: &Window, (target_ms, paper_ms): (f64, f64)| {
             let time = w.summary();
-            BudgetRow { name: name.to_string(), time, target_ms, paper_ms, over_budget: time.count > 0 && time.p99_ms > target_ms }
+            BudgetRow {
+                name: name.to_string(),
+                time,
+                target_ms,
+                paper_ms,
+                over_budget: time.count > 0 && time.p99_ms > target_ms,
+            }
         };
         MonitorReport {
             window_s: self.span_ns as f64 / 1e9,
             services: self
                 .services
                 .iter()
-                .map(|(s, (m, lat, hop))| ServiceRow { service: s.clone(), message: m.clone(), latency: lat.summary(), hop: hop.summary() })
+                .map(|(s, (m, lat, hop))| ServiceRow {
+                    service: s.clone(),
+                    message: m.clone(),
+                    latency: lat.summary(),
+                    hop: hop.summary(),
+                })
                 .collect(),
             stages: self
                 .stages
                 .iter()
                 .map(|(name, comps, w, _)| {
-                    let (t, p) = comps.iter().map(|c| budget(c.name())).fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+                    let (t, p) = comps
+                        .iter()
+                        .map(|c| budget(c.name()))
+                        .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
                     row(name, w, (t, p))
                 })
                 .collect(),
-            components: Component::ALL.iter().map(|c| row(c.name(), &self.components[c].0, budget(c.name()))).collect(),
+            components: Component::ALL
+                .iter()
+                .map(|c| row(c.name(), &self.components[c].0, budget(c.name())))
+                .collect(),
             total: row("total", &self.total.0, budget("total")),
         }
     }
@@ -157,21 +209,39 @@ impl MonitorReport {
         use std::fmt::Write;
         let mut s = String::new();
         let _ = writeln!(s, "window {:.0} s", self.window_s);
-        let _ = writeln!(s, "{:<18} {:<16} {:>8} {:>10} {:>10} {:>10} {:>10}", "service", "type", "rate Hz", "age p50", "age p99", "age max", "hop p50");
+        let _ = writeln!(
+            s,
+            "{:<18} {:<16} {:>8} {:>10} {:>10} {:>10} {:>10}",
+            "service", "type", "rate Hz", "age p50", "age p99", "age max", "hop p50"
+        );
         for r in &self.services {
             let _ = writeln!(
                 s,
                 "{:<18} {:<16} {:>8.1} {:>8.2}ms {:>8.2}ms {:>8.2}ms {:>8.3}ms",
-                r.service, r.message, r.latency.rate_hz, r.latency.p50_ms, r.latency.p99_ms, r.latency.max_ms, r.hop.p50_ms
+                r.service,
+                r.message,
+                r.latency.rate_hz,
+                r.latency.p50_ms,
+                r.latency.p99_ms,
+                r.latency.max_ms,
+                r.hop.p50_ms
             );
         }
         let table = |s: &mut String, title: &str, rows: &[BudgetRow]| {
-            let _ = writeln!(s, "\n{:<18} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}", title, "rate Hz", "p50", "p99", "max", "target", "paper");
+            let _ = writeln!(
+                s,
+                "\n{:<18} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}",
+                title, "rate Hz", "p50", "p99", "max", "target", "paper"
+            );
             for r in rows {
                 let flag = if r.over_budget { "  OVER BUDGET" } else { "" };
                 let t = &r.time;
                 if t.count == 0 {
-                    let _ = writeln!(s, "{:<18} {:>8} {:>10} {:>10} {:>10} {:>8.0}ms {:>8.0}ms", r.name, "-", "-", "-", "-", r.target_ms, r.paper_ms);
+                    let _ = writeln!(
+                        s,
+                        "{:<18} {:>8} {:>10} {:>10} {:>10} {:>8.0}ms {:>8.0}ms",
+                        r.name, "-", "-", "-", "-", r.target_ms, r.paper_ms
+                    );
                 } else {
                     let _ = writeln!(
                         s,
@@ -237,7 +307,11 @@ components = ["acquisition"]
         let r = t.report(&c);
         let acq = &r.components[Component::Acquisition as usize];
         assert_eq!(acq.time.count, 20, "one count per frame, not per service");
-        assert!((acq.time.p50_ms - 30.0).abs() < 1e-9, "the longest span of each frame: {}", acq.time.p50_ms);
+        assert!(
+            (acq.time.p50_ms - 30.0).abs() < 1e-9,
+            "the longest span of each frame: {}",
+            acq.time.p50_ms
+        );
         assert!(acq.over_budget);
         assert_eq!(r.stages[0].name, "stereo");
         assert!(r.stages[0].over_budget);

@@ -31,7 +31,10 @@ pub fn quantile(sorted: &[u64], q: f64) -> u64 {
 
 impl Window {
     pub fn new(span_ns: u64) -> Self {
-        Window { span_ns, items: VecDeque::new() }
+        Window {
+            span_ns,
+            items: VecDeque::new(),
+        }
     }
 
     pub fn push(&mut self, at_ns: u64, value_ns: u64) {
@@ -40,7 +43,11 @@ impl Window {
 
     /// Drops what is older than the span before `now_ns`.
     pub fn prune(&mut self, now_ns: u64) {
-        while self.items.front().is_some_and(|(t, _)| now_ns.saturating_sub(*t) > self.span_ns) {
+        while self
+            .items
+            .front()
+            .is_some_and(|(t, _)| now_ns.saturating_sub(*t) > self.span_ns)
+        {
             self.items.pop_front();
         }
     }
@@ -54,7 +61,9 @@ impl Window {
         let mut v: Vec<u64> = self.items.iter().map(|(_, x)| *x).collect();
         v.sort_unstable();
         let rate_hz = match (self.items.front(), self.items.back()) {
-            (Some(a), Some(b)) if self.items.len() > 1 && b.0 > a.0 => (self.items.len() - 1) as f64 * 1e9 / (b.0 - a.0) as f64,
+            (Some(a), Some(b)) if self.items.len() > 1 && b.0 > a.0 => {
+                (self.items.len() - 1) as f64 * 1e9 / (b.0 - a.0) as f64
+            }
             _ => 0.0,
         };
         let ms = |x: u64| x as f64 / 1e6;

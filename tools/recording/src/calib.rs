@@ -1,6 +1,6 @@
 //! Calibration files: Middlebury's `calib.txt` and regrasp's `calibration.toml`.
 
-use crate::{io_err, RecordingError, Result};
+use crate::{RecordingError, Result, io_err};
 use serde::Deserialize;
 use shared_types::{Pose, StereoCalibration};
 use std::path::Path;
@@ -27,7 +27,10 @@ fn parse_matrix(v: &str) -> Option<[f64; 9]> {
 
 /// Parses Middlebury calib text; `path` names the file in errors.
 pub fn parse_middlebury(text: &str, path: &Path) -> Result<MiddleburyCalib> {
-    let bad = |m: String| RecordingError::Calibration { path: path.display().to_string(), message: m };
+    let bad = |m: String| RecordingError::Calibration {
+        path: path.display().to_string(),
+        message: m,
+    };
     let mut cam0 = None;
     let mut cam1 = None;
     let mut baseline_mm = None;
@@ -39,13 +42,29 @@ pub fn parse_middlebury(text: &str, path: &Path) -> Result<MiddleburyCalib> {
             continue;
         }
         let Some((k, v)) = line.split_once('=') else {
-            return Err(bad(format!("line {}: expected `key=value`, got `{line}`", no + 1)));
+            return Err(bad(format!(
+                "line {}: expected `key=value`, got `{line}`",
+                no + 1
+            )));
         };
         let (k, v) = (k.trim(), v.trim());
-        let num = |v: &str| v.parse::<f64>().map_err(|_| bad(format!("line {}: `{k}` is not a number: `{v}`", no + 1)));
+        let num = |v: &str| {
+            v.parse::<f64>()
+                .map_err(|_| bad(format!("line {}: `{k}` is not a number: `{v}`", no + 1)))
+        };
         match k {
-            "cam0" => cam0 = Some(parse_matrix(v).ok_or_else(|| bad(format!("line {}: cam0 is not a 3x3 matrix", no + 1)))?),
-            "cam1" => cam1 = Some(parse_matrix(v).ok_or_else(|| bad(format!("line {}: cam1 is not a 3x3 matrix", no + 1)))?),
+            "cam0" => {
+                cam0 = Some(
+                    parse_matrix(v)
+                        .ok_or_else(|| bad(format!("line {}: cam0 is not a 3x3 matrix", no + 1)))?,
+                )
+            }
+            "cam1" => {
+                cam1 = Some(
+                    parse_matrix(v)
+                        .ok_or_else(|| bad(format!("line {}: cam1 is not a 3x3 matrix", no + 1)))?,
+                )
+            }
             "baseline" => baseline_mm = Some(num(v)?),
             "doffs" => doffs = Some(num(v)?),
             "width" => width = Some(num(v)? as u32),
@@ -58,7 +77,10 @@ pub fn parse_middlebury(text: &str, path: &Path) -> Result<MiddleburyCalib> {
     let cam1 = cam1.ok_or_else(|| bad("missing `cam1`".into()))?;
     let baseline_mm = baseline_mm.ok_or_else(|| bad("missing `baseline`".into()))?;
     if (cam0[5] - cam1[5]).abs() > 1e-6 {
-        return Err(bad(format!("not rectified: cy of cam0 ({}) differs from cam1 ({})", cam0[5], cam1[5])));
+        return Err(bad(format!(
+            "not rectified: cy of cam0 ({}) differs from cam1 ({})",
+            cam0[5], cam1[5]
+        )));
     }
     let calibration = StereoCalibration {
         fx: cam0[0],
@@ -70,11 +92,19 @@ pub fn parse_middlebury(text: &str, path: &Path) -> Result<MiddleburyCalib> {
     };
     if let Some(d) = doffs {
         if (d - calibration.doffs()).abs() > 1e-3 {
-            return Err(bad(format!("doffs {d} disagrees with cx1 - cx0 = {}", calibration.doffs())));
+            return Err(bad(format!(
+                "doffs {d} disagrees with cx1 - cx0 = {}",
+                calibration.doffs()
+            )));
         }
     }
     calibration.validate().map_err(bad)?;
-    Ok(MiddleburyCalib { calibration, width, height, ndisp })
+    Ok(MiddleburyCalib {
+        calibration,
+        width,
+        height,
+        ndisp,
+    })
 }
 
 /// Reads a Middlebury `calib.txt`.
@@ -108,7 +138,10 @@ struct PoseToml {
 /// Reads `calibration.toml`.
 pub fn read_toml(path: &Path) -> Result<(StereoCalibration, Pose)> {
     let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
-    let bad = |m: String| RecordingError::Calibration { path: path.display().to_string(), message: m };
+    let bad = |m: String| RecordingError::Calibration {
+        path: path.display().to_string(),
+        message: m,
+    };
     let c: CalibrationToml = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
     let calibration = StereoCalibration {
         fx: c.fx,
@@ -119,7 +152,10 @@ pub fn read_toml(path: &Path) -> Result<(StereoCalibration, Pose)> {
         baseline_m: c.baseline_m,
     };
     calibration.validate().map_err(bad)?;
-    let pose = c.camera_to_torso.map_or(Pose::IDENTITY, |p| Pose { rotation: p.rotation, translation: p.translation });
+    let pose = c.camera_to_torso.map_or(Pose::IDENTITY, |p| Pose {
+        rotation: p.rotation,
+        translation: p.translation,
+    });
     if !pose.is_finite() {
         return Err(bad("camera_to_torso has a non-finite value".into()));
     }
@@ -138,26 +174,45 @@ mod tests {
         assert_eq!(c.calibration.fx, 1500.0);
         assert_eq!(c.calibration.doffs(), 52.0);
         assert!((c.calibration.baseline_m - 0.08).abs() < 1e-12);
-        assert_eq!((c.width, c.height, c.ndisp), (Some(450), Some(375), Some(64)));
+        assert_eq!(
+            (c.width, c.height, c.ndisp),
+            (Some(450), Some(375), Some(64))
+        );
     }
 
     #[test]
     fn rejects_unrectified_and_missing() {
-        let e = parse_middlebury(&TEDDY.replace("1500 188", "x").replace("0 1500 187; 0 0 1]\ndoffs", "0 1500 190; 0 0 1]\ndoffs"), Path::new("c.txt"))
+        let e = parse_middlebury(
+            &TEDDY
+                .replace("1500 188", "x")
+                .replace("0 1500 187; 0 0 1]\ndoffs", "0 1500 190; 0 0 1]\ndoffs"),
+            Path::new("c.txt"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("not rectified"), "{e}");
+        let e = parse_middlebury("cam0=[1 0 0; 0 1 0; 0 0 1]\n", Path::new("c.txt"))
             .unwrap_err()
             .to_string();
-        assert!(e.contains("not rectified"), "{e}");
-        let e = parse_middlebury("cam0=[1 0 0; 0 1 0; 0 0 1]\n", Path::new("c.txt")).unwrap_err().to_string();
         assert!(e.contains("cam1"), "{e}");
-        let e = parse_middlebury(&TEDDY.replace("baseline=80", "baseline=eighty"), Path::new("c.txt")).unwrap_err().to_string();
+        let e = parse_middlebury(
+            &TEDDY.replace("baseline=80", "baseline=eighty"),
+            Path::new("c.txt"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("baseline"), "{e}");
     }
 
     #[test]
     fn reads_the_shared_middlebury_calibrations() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/stereo/middlebury2014_Q");
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../../shared/data/stereo/middlebury2014_Q");
         let Ok(entries) = std::fs::read_dir(&dir) else {
-            eprintln!("skipping: {} not found (the shared data folder is absent)", dir.display());
+            eprintln!(
+                "skipping: {} not found (the shared data folder is absent)",
+                dir.display()
+            );
             return;
         };
         let mut n = 0;

@@ -17,7 +17,9 @@ impl Default for CdrWriter {
 
 impl CdrWriter {
     pub fn new() -> Self {
-        CdrWriter { buf: ENCAPSULATION.to_vec() }
+        CdrWriter {
+            buf: ENCAPSULATION.to_vec(),
+        }
     }
     pub fn with_capacity(n: usize) -> Self {
         let mut buf = Vec::with_capacity(n + 64);
@@ -93,10 +95,16 @@ pub struct CdrError {
 impl<'a> CdrReader<'a> {
     pub fn new(buf: &'a [u8]) -> Result<Self, CdrError> {
         if buf.len() < 4 {
-            return Err(CdrError { at: 0, what: "shorter than the encapsulation header" });
+            return Err(CdrError {
+                at: 0,
+                what: "shorter than the encapsulation header",
+            });
         }
         if buf[1] != 0x01 {
-            return Err(CdrError { at: 1, what: "not little-endian CDR" });
+            return Err(CdrError {
+                at: 1,
+                what: "not little-endian CDR",
+            });
         }
         Ok(CdrReader { buf, pos: 4 })
     }
@@ -132,7 +140,10 @@ impl<'a> CdrReader<'a> {
         let n = self.u32()? as usize;
         let raw = self.take(n, "string")?;
         let raw = raw.strip_suffix(&[0]).unwrap_or(raw);
-        std::str::from_utf8(raw).map_err(|_| CdrError { at: self.pos, what: "string is not UTF-8" })
+        std::str::from_utf8(raw).map_err(|_| CdrError {
+            at: self.pos,
+            what: "string is not UTF-8",
+        })
     }
     pub fn bytes(&mut self) -> Result<&'a [u8], CdrError> {
         let n = self.u32()? as usize;
@@ -141,7 +152,10 @@ impl<'a> CdrReader<'a> {
     pub fn f64_seq(&mut self) -> Result<Vec<f64>, CdrError> {
         let n = self.u32()? as usize;
         if n > self.buf.len() {
-            return Err(CdrError { at: self.pos, what: "sequence length" });
+            return Err(CdrError {
+                at: self.pos,
+                what: "sequence length",
+            });
         }
         (0..n).map(|_| self.f64()).collect()
     }
@@ -171,7 +185,10 @@ fn read_header(r: &mut CdrReader) -> Result<RosHeader, CdrError> {
     let sec = r.i32()?;
     let nsec = r.u32()?;
     let frame_id = r.string()?.to_string();
-    Ok(RosHeader { stamp_ns: sec.max(0) as u64 * 1_000_000_000 + nsec as u64, frame_id })
+    Ok(RosHeader {
+        stamp_ns: sec.max(0) as u64 * 1_000_000_000 + nsec as u64,
+        frame_id,
+    })
 }
 
 /// `sensor_msgs/msg/Image`, with the pixels borrowed from the message.
@@ -185,7 +202,14 @@ pub struct ImageView<'a> {
     pub data: &'a [u8],
 }
 
-pub fn write_image(header: &RosHeader, width: u32, height: u32, encoding: &str, channels: u32, data: &[u8]) -> Vec<u8> {
+pub fn write_image(
+    header: &RosHeader,
+    width: u32,
+    height: u32,
+    encoding: &str,
+    channels: u32,
+    data: &[u8],
+) -> Vec<u8> {
     let mut w = CdrWriter::with_capacity(data.len() + 64);
     write_header(&mut w, header);
     w.u32(height);
@@ -206,7 +230,14 @@ pub fn read_image(buf: &[u8]) -> Result<ImageView<'_>, CdrError> {
     let _big_endian = r.u8()?;
     let step = r.u32()?;
     let data = r.bytes()?;
-    Ok(ImageView { header, height, width, encoding, step, data })
+    Ok(ImageView {
+        header,
+        height,
+        width,
+        encoding,
+        step,
+        data,
+    })
 }
 
 /// `sensor_msgs/msg/CameraInfo` of a rectified camera: K, R = I, P and the image size.
@@ -248,7 +279,13 @@ pub fn read_camera_info(buf: &[u8]) -> Result<CameraInfo, CdrError> {
     let k = r.f64_array::<9>()?;
     let _r = r.f64_array::<9>()?;
     let p = r.f64_array::<12>()?;
-    Ok(CameraInfo { header, width, height, k, p })
+    Ok(CameraInfo {
+        header,
+        width,
+        height,
+        k,
+        p,
+    })
 }
 
 /// `sensor_msgs/msg/PointCloud2` of an organised xyz cloud (f32 x, y, z; NaN = no depth).
@@ -278,7 +315,10 @@ mod tests {
 
     #[test]
     fn image_round_trip() {
-        let h = RosHeader { stamp_ns: 3_000_000_007, frame_id: "camera_left".into() };
+        let h = RosHeader {
+            stamp_ns: 3_000_000_007,
+            frame_id: "camera_left".into(),
+        };
         let data: Vec<u8> = (0..2 * 3 * 3).map(|i| i as u8).collect();
         let msg = write_image(&h, 3, 2, "rgb8", 3, &data);
         let v = read_image(&msg).unwrap();
@@ -294,11 +334,16 @@ mod tests {
     #[test]
     fn camera_info_round_trip() {
         let c = CameraInfo {
-            header: RosHeader { stamp_ns: 5, frame_id: "camera_right".into() },
+            header: RosHeader {
+                stamp_ns: 5,
+                frame_id: "camera_right".into(),
+            },
             width: 640,
             height: 480,
             k: [500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0],
-            p: [500.0, 0.0, 330.0, -60.0, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            p: [
+                500.0, 0.0, 330.0, -60.0, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+            ],
         };
         assert_eq!(read_camera_info(&write_camera_info(&c)).unwrap(), c);
     }

@@ -7,7 +7,7 @@
 
 use crate::calib;
 use crate::pair::StereoPair;
-use crate::{io_err, RecordingError, Result};
+use crate::{RecordingError, Result, io_err};
 use shared_types::{ImageEncoding, Pose, StereoCalibration};
 use std::path::{Path, PathBuf};
 
@@ -25,7 +25,10 @@ fn is_middlebury_scene(dir: &Path) -> bool {
 }
 
 fn list_dir(dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir).map_err(|e| io_err(dir, e))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| io_err(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
     v.sort();
     Ok(v)
 }
@@ -39,7 +42,12 @@ fn middlebury_scene(dir: &Path) -> Result<PairFiles> {
         });
     }
     let c = calib::read_middlebury(&calib_path)?;
-    Ok(PairFiles { left: dir.join("im0.png"), right: dir.join("im1.png"), calibration: c.calibration, camera_to_torso: Pose::IDENTITY })
+    Ok(PairFiles {
+        left: dir.join("im0.png"),
+        right: dir.join("im1.png"),
+        calibration: c.calibration,
+        camera_to_torso: Pose::IDENTITY,
+    })
 }
 
 fn folder_calibration(dir: &Path) -> Result<(StereoCalibration, Pose)> {
@@ -52,7 +60,8 @@ fn folder_calibration(dir: &Path) -> Result<(StereoCalibration, Pose)> {
     } else {
         Err(RecordingError::Calibration {
             path: dir.display().to_string(),
-            message: "missing calibration: expected calibration.toml or calib.txt in the folder".into(),
+            message: "missing calibration: expected calibration.toml or calib.txt in the folder"
+                .into(),
         })
     }
 }
@@ -81,10 +90,20 @@ fn numbered_pairs(dir: &Path) -> Result<Vec<(PathBuf, PathBuf)>> {
         return Ok(pairs);
     }
     let files = list_dir(dir)?;
-    let name = |p: &Path| p.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string();
+    let name = |p: &Path| {
+        p.file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("")
+            .to_string()
+    };
     for lp in &files {
-        let Some(key) = side_key(&name(lp), "left") else { continue };
-        if let Some(rp) = files.iter().find(|rp| side_key(&name(rp), "right").as_deref() == Some(key.as_str())) {
+        let Some(key) = side_key(&name(lp), "left") else {
+            continue;
+        };
+        if let Some(rp) = files
+            .iter()
+            .find(|rp| side_key(&name(rp), "right").as_deref() == Some(key.as_str()))
+        {
             pairs.push((lp.clone(), rp.clone()));
         }
     }
@@ -96,7 +115,10 @@ pub fn scan(dir: &Path) -> Result<Vec<PairFiles>> {
     if is_middlebury_scene(dir) {
         return Ok(vec![middlebury_scene(dir)?]);
     }
-    let scenes: Vec<PathBuf> = list_dir(dir)?.into_iter().filter(|p| p.is_dir() && is_middlebury_scene(p)).collect();
+    let scenes: Vec<PathBuf> = list_dir(dir)?
+        .into_iter()
+        .filter(|p| p.is_dir() && is_middlebury_scene(p))
+        .collect();
     if !scenes.is_empty() {
         return scenes.iter().map(|s| middlebury_scene(s)).collect();
     }
@@ -108,7 +130,15 @@ pub fn scan(dir: &Path) -> Result<Vec<PairFiles>> {
         });
     }
     let (calibration, camera_to_torso) = folder_calibration(dir)?;
-    Ok(pairs.into_iter().map(|(left, right)| PairFiles { left, right, calibration, camera_to_torso }).collect())
+    Ok(pairs
+        .into_iter()
+        .map(|(left, right)| PairFiles {
+            left,
+            right,
+            calibration,
+            camera_to_torso,
+        })
+        .collect())
 }
 
 fn decode_rgb(path: &Path) -> Result<image::RgbImage> {
@@ -117,7 +147,10 @@ fn decode_rgb(path: &Path) -> Result<image::RgbImage> {
         .with_guessed_format()
         .map_err(|e| io_err(path, e))?
         .decode()
-        .map_err(|e| RecordingError::Image { path: path.display().to_string(), message: e.to_string() })?;
+        .map_err(|e| RecordingError::Image {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
     Ok(img.into_rgb8())
 }
 
@@ -128,7 +161,13 @@ pub fn load_pair(files: &PairFiles, index: u64, time_ns: u64, pair: &mut StereoP
     if l.dimensions() != r.dimensions() {
         return Err(RecordingError::Invalid {
             path: files.right.display().to_string(),
-            message: format!("right image is {}x{} but left is {}x{}", r.width(), r.height(), l.width(), l.height()),
+            message: format!(
+                "right image is {}x{} but left is {}x{}",
+                r.width(),
+                r.height(),
+                l.width(),
+                l.height()
+            ),
         });
     }
     pair.index = index;

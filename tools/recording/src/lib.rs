@@ -25,7 +25,10 @@ pub use source::{FrameSource, SourceKind};
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
     #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("{path}: corrupt recording: {message}")]
     Corrupt { path: String, message: String },
     #[error("{path}: {message}")]
@@ -39,5 +42,8 @@ pub enum RecordingError {
 pub type Result<T> = std::result::Result<T, RecordingError>;
 
 pub(crate) fn io_err(path: &std::path::Path, source: std::io::Error) -> RecordingError {
-    RecordingError::Io { path: path.display().to_string(), source }
+    RecordingError::Io {
+        path: path.display().to_string(),
+        source,
+    }
 }

@@ -4,7 +4,7 @@
 use crate::cdr;
 use crate::mcap_write::CALIBRATION_METADATA;
 use crate::pair::StereoPair;
-use crate::{io_err, RecordingError, Result};
+use crate::{RecordingError, Result, io_err};
 use shared_types::{ImageEncoding, Pose, StereoCalibration};
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -52,9 +52,14 @@ struct ReaderState {
     bytes_read: u64,
 }
 
-fn parse_calibration(m: &BTreeMap<String, String>) -> std::result::Result<(StereoCalibration, Pose), String> {
+fn parse_calibration(
+    m: &BTreeMap<String, String>,
+) -> std::result::Result<(StereoCalibration, Pose), String> {
     let num = |k: &str| -> std::result::Result<f64, String> {
-        m.get(k).ok_or(format!("metadata `{CALIBRATION_METADATA}` lacks `{k}`"))?.parse::<f64>().map_err(|_| format!("metadata `{k}` is not a number"))
+        m.get(k)
+            .ok_or(format!("metadata `{CALIBRATION_METADATA}` lacks `{k}`"))?
+            .parse::<f64>()
+            .map_err(|_| format!("metadata `{k}` is not a number"))
     };
     let c = StereoCalibration {
         fx: num("fx")?,
@@ -67,16 +72,21 @@ fn parse_calibration(m: &BTreeMap<String, String>) -> std::result::Result<(Stere
     c.validate()?;
     let mut pose = Pose::IDENTITY;
     if let Some(r) = m.get("camera_to_torso.rotation") {
-        pose.rotation = serde_json::from_str(r).map_err(|e| format!("camera_to_torso.rotation: {e}"))?;
+        pose.rotation =
+            serde_json::from_str(r).map_err(|e| format!("camera_to_torso.rotation: {e}"))?;
     }
     if let Some(t) = m.get("camera_to_torso.translation") {
-        pose.translation = serde_json::from_str(t).map_err(|e| format!("camera_to_torso.translation: {e}"))?;
+        pose.translation =
+            serde_json::from_str(t).map_err(|e| format!("camera_to_torso.translation: {e}"))?;
     }
     Ok((c, pose))
 }
 
 /// Calibration from the two camera infos of a rectified pair.
-fn calibration_from_infos(l: &cdr::CameraInfo, r: &cdr::CameraInfo) -> std::result::Result<StereoCalibration, String> {
+fn calibration_from_infos(
+    l: &cdr::CameraInfo,
+    r: &cdr::CameraInfo,
+) -> std::result::Result<StereoCalibration, String> {
     let fx = r.p[0];
     let c = StereoCalibration {
         fx: l.k[0],
@@ -87,7 +97,10 @@ fn calibration_from_infos(l: &cdr::CameraInfo, r: &cdr::CameraInfo) -> std::resu
         baseline_m: if fx != 0.0 { -r.p[3] / fx } else { 0.0 },
     };
     if (l.k[5] - r.k[5]).abs() > 1e-6 {
-        return Err(format!("not rectified: left cy {} differs from right cy {}", l.k[5], r.k[5]));
+        return Err(format!(
+            "not rectified: left cy {} differs from right cy {}",
+            l.k[5], r.k[5]
+        ));
     }
     c.validate()?;
     Ok(c)
@@ -100,17 +113,17 @@ impl McapPairReader {
             file,
             reader: mcap::sans_io::LinearReader::new(),
             st: ReaderState {
-            path: path.to_path_buf(),
-            schemas: HashMap::new(),
-            channels: HashMap::new(),
-            stream: stream.map(str::to_string),
-            left: Pending::default(),
-            right: Pending::default(),
-            metadata_calibration: None,
-            left_info: None,
-            right_info: None,
-            pairs: 0,
-            bytes_read: 0,
+                path: path.to_path_buf(),
+                schemas: HashMap::new(),
+                channels: HashMap::new(),
+                stream: stream.map(str::to_string),
+                left: Pending::default(),
+                right: Pending::default(),
+                metadata_calibration: None,
+                left_info: None,
+                right_info: None,
+                pairs: 0,
+                bytes_read: 0,
             },
         })
     }
@@ -133,7 +146,9 @@ impl McapPairReader {
                 }
                 Some(Err(e)) => {
                     let msg = match e {
-                        mcap::McapError::UnexpectedEof => "file ends in the middle of a record (truncated?)".to_string(),
+                        mcap::McapError::UnexpectedEof => {
+                            "file ends in the middle of a record (truncated?)".to_string()
+                        }
                         e => e.to_string(),
                     };
                     return Err(st.corrupt(msg));
@@ -167,13 +182,24 @@ impl McapPairReader {
                         st.channels.insert(ch.id, role);
                     }
                 }
-                mcap::records::Record::Metadata(m) if m.name == CALIBRATION_METADATA => match parse_calibration(&m.metadata) {
-                    Ok(c) => st.metadata_calibration = Some(c),
-                    Err(message) => return Err(RecordingError::Calibration { path: st.path.display().to_string(), message }),
-                },
+                mcap::records::Record::Metadata(m) if m.name == CALIBRATION_METADATA => {
+                    match parse_calibration(&m.metadata) {
+                        Ok(c) => st.metadata_calibration = Some(c),
+                        Err(message) => {
+                            return Err(RecordingError::Calibration {
+                                path: st.path.display().to_string(),
+                                message,
+                            });
+                        }
+                    }
+                }
                 mcap::records::Record::Message { header, data } => {
-                    let Some(&role) = st.channels.get(&header.channel_id) else { continue };
-                    if st.take_message(role, header.sequence, header.log_time, &data, pair)? == Some(true) {
+                    let Some(&role) = st.channels.get(&header.channel_id) else {
+                        continue;
+                    };
+                    if st.take_message(role, header.sequence, header.log_time, &data, pair)?
+                        == Some(true)
+                    {
                         return Ok(true);
                     }
                 }
@@ -187,7 +213,10 @@ impl ReaderState {
     fn corrupt(&self, message: String) -> RecordingError {
         RecordingError::Corrupt {
             path: self.path.display().to_string(),
-            message: format!("{message} (after {} complete pair(s), {} bytes read)", self.pairs, self.bytes_read),
+            message: format!(
+                "{message} (after {} complete pair(s), {} bytes read)",
+                self.pairs, self.bytes_read
+            ),
         }
     }
 
@@ -222,10 +251,18 @@ impl ReaderState {
     }
 
     /// Handles one message of a stereo channel; `Some(true)` when `pair` was completed.
-    fn take_message(&mut self, role: Role, seq: u32, time_ns: u64, data: &[u8], pair: &mut StereoPair) -> Result<Option<bool>> {
+    fn take_message(
+        &mut self,
+        role: Role,
+        seq: u32,
+        time_ns: u64,
+        data: &[u8],
+        pair: &mut StereoPair,
+    ) -> Result<Option<bool>> {
         match role {
             Role::LeftInfo | Role::RightInfo => {
-                let info = cdr::read_camera_info(data).map_err(|e| self.corrupt(format!("camera_info: {e}")))?;
+                let info = cdr::read_camera_info(data)
+                    .map_err(|e| self.corrupt(format!("camera_info: {e}")))?;
                 if role == Role::LeftInfo {
                     self.left_info = Some(info);
                 } else {
@@ -238,16 +275,30 @@ impl ReaderState {
                 let encoding = match img.encoding {
                     "rgb8" => ImageEncoding::Rgb8,
                     "mono8" => ImageEncoding::Mono8,
-                    other => return Err(self.corrupt(format!("unsupported image encoding `{other}` (rgb8 and mono8 are)"))),
+                    other => {
+                        return Err(self.corrupt(format!(
+                            "unsupported image encoding `{other}` (rgb8 and mono8 are)"
+                        )));
+                    }
                 };
                 let expected = img.width as usize * img.height as usize * encoding.channels();
-                if img.data.len() != expected || img.step as usize != img.width as usize * encoding.channels() {
+                if img.data.len() != expected
+                    || img.step as usize != img.width as usize * encoding.channels()
+                {
                     return Err(self.corrupt(format!(
                         "image of {}x{} {} holds {} bytes with step {}, expected {expected}",
-                        img.width, img.height, img.encoding, img.data.len(), img.step
+                        img.width,
+                        img.height,
+                        img.encoding,
+                        img.data.len(),
+                        img.step
                     )));
                 }
-                let p = if role == Role::LeftImage { &mut self.left } else { &mut self.right };
+                let p = if role == Role::LeftImage {
+                    &mut self.left
+                } else {
+                    &mut self.right
+                };
                 p.seq = Some(seq);
                 p.time_ns = time_ns;
                 p.width = img.width;
@@ -264,7 +315,10 @@ impl ReaderState {
                 if (l.width, l.height, l.encoding) != (r.width, r.height, r.encoding) {
                     return Err(RecordingError::Corrupt {
                         path: self.path.display().to_string(),
-                        message: format!("pair {}: left is {}x{}, right is {}x{}", seq, l.width, l.height, r.width, r.height),
+                        message: format!(
+                            "pair {}: left is {}x{}, right is {}x{}",
+                            seq, l.width, l.height, r.width, r.height
+                        ),
                     });
                 }
                 pair.index = self.pairs;
@@ -291,7 +345,10 @@ impl ReaderState {
         match (&self.left_info, &self.right_info) {
             (Some(l), Some(r)) => calibration_from_infos(l, r)
                 .map(|c| (c, Pose::IDENTITY))
-                .map_err(|message| RecordingError::Calibration { path: self.path.display().to_string(), message }),
+                .map_err(|message| RecordingError::Calibration {
+                    path: self.path.display().to_string(),
+                    message,
+                }),
             _ => Err(RecordingError::Calibration {
                 path: self.path.display().to_string(),
                 message: format!(

@@ -28,7 +28,10 @@ impl StereoPair {
     pub fn check(&self) -> Result<(), String> {
         let n = self.image_len();
         if self.width == 0 || self.height == 0 {
-            return Err(format!("pair {} has an empty image ({}x{})", self.index, self.width, self.height));
+            return Err(format!(
+                "pair {} has an empty image ({}x{})",
+                self.index, self.width, self.height
+            ));
         }
         if self.left.len() != n || self.right.len() != n {
             return Err(format!(

@@ -2,9 +2,9 @@
 //! seen by a 640x480 stereo camera on the torso) ray-cast for both eyes, so a fresh checkout has
 //! real stereo frames to replay without any downloaded data. Deterministic.
 
+use crate::Result;
 use crate::mcap_write::{Compression, RecordingWriter};
 use crate::pair::StereoPair;
-use crate::Result;
 use shared_types::{ImageEncoding, Pose, StereoCalibration};
 use std::path::Path;
 
@@ -19,7 +19,12 @@ pub struct SampleSpec {
 
 impl Default for SampleSpec {
     fn default() -> Self {
-        SampleSpec { width: 640, height: 480, frames: 30, fps: 15.0 }
+        SampleSpec {
+            width: 640,
+            height: 480,
+            frames: 30,
+            fps: 15.0,
+        }
     }
 }
 
@@ -34,17 +39,29 @@ const CAN_HEIGHT: f64 = 0.14;
 pub fn calibration(width: u32, height: u32) -> StereoCalibration {
     let fx = width as f64 / 2.0 / (33f64.to_radians()).tan();
     let cx = (width as f64 - 1.0) / 2.0;
-    StereoCalibration { fx, fy: fx, cx_left: cx, cx_right: cx, cy: (height as f64 - 1.0) / 2.0, baseline_m: 0.12 }
+    StereoCalibration {
+        fx,
+        fy: fx,
+        cx_left: cx,
+        cx_right: cx,
+        cy: (height as f64 - 1.0) / 2.0,
+        baseline_m: 0.12,
+    }
 }
 
 /// `torso <- camera` of the sample camera (x right, y down, z forward; torso x forward, z up).
 pub fn camera_to_torso() -> Pose {
     let (s, c) = PITCH.sin_cos();
-    Pose { rotation: [0.0, -s, c, -1.0, 0.0, 0.0, 0.0, -c, -s], translation: CAMERA_POS }
+    Pose {
+        rotation: [0.0, -s, c, -1.0, 0.0, 0.0, 0.0, -c, -s],
+        translation: CAMERA_POS,
+    }
 }
 
 fn hash(x: i64, y: i64, z: i64) -> f64 {
-    let mut h = (x.wrapping_mul(0x9E37_79B9_7F4A_7C15u64 as i64)) ^ (y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F_u64 as i64)) ^ (z.wrapping_mul(0x1656_67B1_9E37_79F9));
+    let mut h = (x.wrapping_mul(0x9E37_79B9_7F4A_7C15u64 as i64))
+        ^ (y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F_u64 as i64))
+        ^ (z.wrapping_mul(0x1656_67B1_9E37_79F9));
     h ^= h >> 29;
     h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9_u64 as i64);
     h ^= h >> 32;
@@ -61,7 +78,9 @@ fn noise(p: [f64; 3], scale: f64) -> f64 {
     for dz in 0..2 {
         for dy in 0..2 {
             for dx in 0..2 {
-                let w = (if dx == 1 { f[0] } else { 1.0 - f[0] }) * (if dy == 1 { f[1] } else { 1.0 - f[1] }) * (if dz == 1 { f[2] } else { 1.0 - f[2] });
+                let w = (if dx == 1 { f[0] } else { 1.0 - f[0] })
+                    * (if dy == 1 { f[1] } else { 1.0 - f[1] })
+                    * (if dz == 1 { f[2] } else { 1.0 - f[2] });
                 acc += w * hash(x + dx, y + dy, z + dz);
             }
         }
@@ -74,7 +93,12 @@ fn trace(o: [f64; 3], d: [f64; 3], can: [f64; 2]) -> Option<(f64, [f64; 3], [f64
     let mut best: Option<(f64, [f64; 3], [f64; 3], bool)> = None;
     let mut consider = |t: f64, n: [f64; 3], is_can: bool| {
         if t > 1e-6 && best.is_none_or(|b| t < b.0) {
-            best = Some((t, [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]], n, is_can));
+            best = Some((
+                t,
+                [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]],
+                n,
+                is_can,
+            ));
         }
     };
     // Table top z = TABLE_Z, a 1.2 m x 1.6 m slab in front of the torso.
@@ -112,11 +136,21 @@ fn trace(o: [f64; 3], d: [f64; 3], can: [f64; 2]) -> Option<(f64, [f64; 3], [f64
 }
 
 /// Renders one eye. `eye_offset` is the eye's x offset in the camera frame (0 left, baseline right).
-fn render_eye(spec: &SampleSpec, calib: &StereoCalibration, eye_offset: f64, can: [f64; 2], out: &mut Vec<u8>) {
+fn render_eye(
+    spec: &SampleSpec,
+    calib: &StereoCalibration,
+    eye_offset: f64,
+    can: [f64; 2],
+    out: &mut Vec<u8>,
+) {
     let pose = camera_to_torso();
     let r = pose.rotation;
     let o = pose.apply([eye_offset, 0.0, 0.0]);
-    let cx = if eye_offset == 0.0 { calib.cx_left } else { calib.cx_right };
+    let cx = if eye_offset == 0.0 {
+        calib.cx_left
+    } else {
+        calib.cx_right
+    };
     let light = {
         let l = [0.3, 0.4, 1.0];
         let n = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2] as f64).sqrt();
@@ -126,7 +160,11 @@ fn render_eye(spec: &SampleSpec, calib: &StereoCalibration, eye_offset: f64, can
     out.reserve(spec.width as usize * spec.height as usize * 3);
     for v in 0..spec.height {
         for u in 0..spec.width {
-            let dc = [(u as f64 - cx) / calib.fx, (v as f64 - calib.cy) / calib.fy, 1.0];
+            let dc = [
+                (u as f64 - cx) / calib.fx,
+                (v as f64 - calib.cy) / calib.fy,
+                1.0,
+            ];
             let d = [
                 r[0] * dc[0] + r[1] * dc[1] + r[2] * dc[2],
                 r[3] * dc[0] + r[4] * dc[1] + r[5] * dc[2],
@@ -134,14 +172,24 @@ fn render_eye(spec: &SampleSpec, calib: &StereoCalibration, eye_offset: f64, can
             ];
             let rgb = match trace(o, d, can) {
                 Some((_, p, n, is_can)) => {
-                    let shade = 0.35 + 0.65 * (n[0] * light[0] + n[1] * light[1] + n[2] * light[2]).max(0.0);
-                    let tex = 0.55 * noise(p, 0.004) + 0.30 * noise(p, 0.012) + 0.15 * noise(p, 0.05);
-                    let base = if is_can { [0.85, 0.25, 0.15] } else { [0.55, 0.45, 0.35] };
+                    let shade = 0.35
+                        + 0.65 * (n[0] * light[0] + n[1] * light[1] + n[2] * light[2]).max(0.0);
+                    let tex =
+                        0.55 * noise(p, 0.004) + 0.30 * noise(p, 0.012) + 0.15 * noise(p, 0.05);
+                    let base = if is_can {
+                        [0.85, 0.25, 0.15]
+                    } else {
+                        [0.55, 0.45, 0.35]
+                    };
                     base.map(|b| (255.0 * (shade * (0.35 + 0.9 * tex) * b).clamp(0.0, 1.0)) as u8)
                 }
                 None => {
                     let t = 0.5 * noise([d[0] * 3.0, d[1] * 3.0, d[2] * 3.0], 0.02);
-                    [(60.0 + 80.0 * t) as u8, (70.0 + 80.0 * t) as u8, (90.0 + 80.0 * t) as u8]
+                    [
+                        (60.0 + 80.0 * t) as u8,
+                        (70.0 + 80.0 * t) as u8,
+                        (90.0 + 80.0 * t) as u8,
+                    ]
                 }
             };
             out.extend_from_slice(&rgb);
@@ -153,7 +201,10 @@ fn render_eye(spec: &SampleSpec, calib: &StereoCalibration, eye_offset: f64, can
 pub fn render(spec: &SampleSpec, i: u32, pair: &mut StereoPair) {
     let calib = calibration(spec.width, spec.height);
     let phase = i as f64 / spec.frames.max(1) as f64;
-    let can = [0.62 + 0.05 * (phase * std::f64::consts::TAU).sin(), -0.18 + 0.12 * phase];
+    let can = [
+        0.62 + 0.05 * (phase * std::f64::consts::TAU).sin(),
+        -0.18 + 0.12 * phase,
+    ];
     render_eye(spec, &calib, 0.0, can, &mut pair.left);
     render_eye(spec, &calib, calib.baseline_m, can, &mut pair.right);
     pair.index = i as u64;
@@ -195,21 +246,33 @@ mod tests {
     #[test]
     fn the_can_shifts_between_the_eyes() {
         // Both eyes see the can; the right eye sees it further left (positive disparity).
-        let spec = SampleSpec { width: 160, height: 120, frames: 1, fps: 10.0 };
+        let spec = SampleSpec {
+            width: 160,
+            height: 120,
+            frames: 1,
+            fps: 10.0,
+        };
         let mut p = StereoPair::default();
         render(&spec, 0, &mut p);
         assert!(p.check().is_ok());
         let red_cols = |img: &[u8]| -> Vec<usize> {
             (0..spec.width as usize)
-                .filter(|&u| (0..spec.height as usize).any(|v| {
-                    let i = (v * spec.width as usize + u) * 3;
-                    img[i] as u32 > 2 * img[i + 1] as u32 + 20
-                }))
+                .filter(|&u| {
+                    (0..spec.height as usize).any(|v| {
+                        let i = (v * spec.width as usize + u) * 3;
+                        img[i] as u32 > 2 * img[i + 1] as u32 + 20
+                    })
+                })
                 .collect()
         };
         let (l, r) = (red_cols(&p.left), red_cols(&p.right));
         assert!(!l.is_empty() && !r.is_empty(), "the can is in view");
-        assert!(r[0] < l[0], "right-eye image of the can is shifted left: {} vs {}", r[0], l[0]);
+        assert!(
+            r[0] < l[0],
+            "right-eye image of the can is shifted left: {} vs {}",
+            r[0],
+            l[0]
+        );
         // Deterministic.
         let mut q = StereoPair::default();
         render(&spec, 0, &mut q);

@@ -1,7 +1,8 @@
 //! Message definitions stored in MCAP schema records (`ros2msg` encoding), so Foxglove and ROS 2
 //! tools decode the CDR messages without any other file.
 
-const SEP: &str = "================================================================================\n";
+const SEP: &str =
+    "================================================================================\n";
 
 const HEADER: &str = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n";
 const TIME: &str = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n";

@@ -14,7 +14,11 @@ pub enum SourceKind {
 
 enum Inner {
     Mcap(Box<McapPairReader>),
-    Folder { pairs: Vec<PairFiles>, next: usize, period_ns: u64 },
+    Folder {
+        pairs: Vec<PairFiles>,
+        next: usize,
+        period_ns: u64,
+    },
 }
 
 /// A stream of stereo pairs.
@@ -29,15 +33,35 @@ impl FrameSource {
         if path.is_dir() {
             let pairs = folder::scan(path)?;
             if !(folder_fps > 0.0 && folder_fps.is_finite()) {
-                return Err(RecordingError::Invalid { path: path.display().to_string(), message: format!("frame rate must be > 0, got {folder_fps}") });
+                return Err(RecordingError::Invalid {
+                    path: path.display().to_string(),
+                    message: format!("frame rate must be > 0, got {folder_fps}"),
+                });
             }
-            let description = format!("{} ({} pair(s), folder at {folder_fps} fps)", path.display(), pairs.len());
-            Ok(FrameSource { inner: Inner::Folder { pairs, next: 0, period_ns: (1e9 / folder_fps) as u64 }, description })
+            let description = format!(
+                "{} ({} pair(s), folder at {folder_fps} fps)",
+                path.display(),
+                pairs.len()
+            );
+            Ok(FrameSource {
+                inner: Inner::Folder {
+                    pairs,
+                    next: 0,
+                    period_ns: (1e9 / folder_fps) as u64,
+                },
+                description,
+            })
         } else if path.is_file() {
             let reader = McapPairReader::open(path, None)?;
-            Ok(FrameSource { inner: Inner::Mcap(Box::new(reader)), description: format!("{} (MCAP)", path.display()) })
+            Ok(FrameSource {
+                inner: Inner::Mcap(Box::new(reader)),
+                description: format!("{} (MCAP)", path.display()),
+            })
         } else {
-            Err(RecordingError::Io { path: path.display().to_string(), source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or folder") })
+            Err(RecordingError::Io {
+                path: path.display().to_string(),
+                source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or folder"),
+            })
         }
     }
 
@@ -64,8 +88,14 @@ impl FrameSource {
     pub fn next_into(&mut self, pair: &mut StereoPair) -> Result<bool> {
         match &mut self.inner {
             Inner::Mcap(r) => r.next_into(pair),
-            Inner::Folder { pairs, next, period_ns } => {
-                let Some(files) = pairs.get(*next) else { return Ok(false) };
+            Inner::Folder {
+                pairs,
+                next,
+                period_ns,
+            } => {
+                let Some(files) = pairs.get(*next) else {
+                    return Ok(false);
+                };
                 folder::load_pair(files, *next as u64, *next as u64 * *period_ns, pair)?;
                 *next += 1;
                 Ok(true)

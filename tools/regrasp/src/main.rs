@@ -7,7 +7,9 @@ use std::process::ExitCode;
 
 #[derive(Parser)]
 #[command(name = "regrasp", version, about = "In-air bimanual regrasping: process set, replay, record, monitor, benchmarks", long_about = None)]
-#[command(after_help = "Logs: set RUST_LOG (e.g. RUST_LOG=debug). Config: config/pipeline.toml by default (REGRASP_CONFIG).")]
+#[command(
+    after_help = "Logs: set RUST_LOG (e.g. RUST_LOG=debug). Config: config/pipeline.toml by default (REGRASP_CONFIG)."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

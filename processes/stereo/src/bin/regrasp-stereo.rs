@@ -11,7 +11,10 @@ use shared_types::{FrameId, Point3f, PointCloud, PointCloudMeta, StereoFrame};
 use stereo::stage::{CloudFrame, StereoSettings, StereoStage};
 
 #[derive(Parser)]
-#[command(name = "regrasp-stereo", about = "regrasp stereo stage: StereoFrame -> PointCloud")]
+#[command(
+    name = "regrasp-stereo",
+    about = "regrasp stereo stage: StereoFrame -> PointCloud"
+)]
 struct Cli {
     #[command(flatten)]
     process: ProcessArgs,
@@ -48,14 +51,21 @@ impl Stage for Process {
         Ok(m.width as usize * m.height as usize)
     }
 
-    fn process(&mut self, input: &Msg<'_, StereoFrame>, out: &mut MsgMut<'_, PointCloud>) -> Result<(), StageError> {
+    fn process(
+        &mut self,
+        input: &Msg<'_, StereoFrame>,
+        out: &mut MsgMut<'_, PointCloud>,
+    ) -> Result<(), StageError> {
         let m = input.meta;
         let points: &mut [[f32; 3]] = {
             let p: &mut [Point3f] = out.data;
             // SAFETY: Point3f is repr(C) of three f32, the same layout as [f32; 3].
             unsafe { std::slice::from_raw_parts_mut(p.as_mut_ptr() as *mut [f32; 3], p.len()) }
         };
-        let valid = self.0.run(m, input.data, points).map_err(|e| StageError::Rejected(format!("{e:#}")))?;
+        let valid = self
+            .0
+            .run(m, input.data, points)
+            .map_err(|e| StageError::Rejected(format!("{e:#}")))?;
         let header = *out.meta.header();
         *out.meta = PointCloudMeta {
             header,

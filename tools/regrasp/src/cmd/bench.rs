@@ -29,12 +29,20 @@ pub struct IpcArgs {
 pub fn run(b: Bench) -> Result<ExitCode> {
     match b {
         Bench::Ipc(a) => {
-            anyhow::ensure!(a.samples > 0 && a.rounds > 0, "--samples and --rounds must be at least 1");
+            anyhow::ensure!(
+                a.samples > 0 && a.rounds > 0,
+                "--samples and --rounds must be at least 1"
+            );
             let cmd = ipcbench::ChildCommand {
                 exe: std::env::current_exe().context("locating the regrasp binary")?,
                 leading_args: vec!["bench".into(), "ipc-child".into()],
             };
-            let opts = ipcbench::HopOptions { samples: a.samples, rounds: a.rounds, interval: std::time::Duration::from_micros(a.interval_us), ..Default::default() };
+            let opts = ipcbench::HopOptions {
+                samples: a.samples,
+                rounds: a.rounds,
+                interval: std::time::Duration::from_micros(a.interval_us),
+                ..Default::default()
+            };
             let bar = indicatif::ProgressBar::new_spinner();
             let report = ipcbench::run(&cmd, &opts, |m| bar.set_message(m.to_string()))?;
             bar.finish_and_clear();
@@ -42,7 +50,9 @@ pub fn run(b: Bench) -> Result<ExitCode> {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
                 print!("{}", report.render());
-                println!("target: 640x480 stereo hop through the runtime within 1.25x of raw at p50 and 1.5x at p99");
+                println!(
+                    "target: 640x480 stereo hop through the runtime within 1.25x of raw at p50 and 1.5x at p99"
+                );
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -2,8 +2,8 @@
 
 use anyhow::Result;
 use iceoryx2::prelude::*;
-use runtime::config::PipelineConfig;
 use runtime::Ipc;
+use runtime::config::PipelineConfig;
 use shared_types::ServiceNames;
 use std::path::PathBuf;
 
@@ -32,28 +32,48 @@ impl PipelineArgs {
         if let Some(n) = &self.name {
             config.process(n)?;
         }
-        let prefix = self.prefix.clone().unwrap_or_else(|| config.pipeline.prefix.clone());
+        let prefix = self
+            .prefix
+            .clone()
+            .unwrap_or_else(|| config.pipeline.prefix.clone());
         let names = ServiceNames::new(&prefix).map_err(|m| anyhow::anyhow!("--prefix: {m}"))?;
         runtime::hygiene::cleanup_dead_nodes();
         let node_name = self.name.as_deref().unwrap_or(default_node_name);
         let node = NodeBuilder::new()
-            .name(&NodeName::new(node_name).map_err(|e| anyhow::anyhow!("node name `{node_name}`: {e:?}"))?)
+            .name(
+                &NodeName::new(node_name)
+                    .map_err(|e| anyhow::anyhow!("node name `{node_name}`: {e:?}"))?,
+            )
             .create::<Ipc>()
             .map_err(|e| anyhow::anyhow!("cannot create iceoryx2 node: {e:?}"))?;
-        Ok(Pipeline { config, names, node })
+        Ok(Pipeline {
+            config,
+            names,
+            node,
+        })
     }
 }
 
 /// The service a tool publishes on or reads: `--service`, else the launched process's first
 /// output (or input), else the config's only service of that type.
-pub fn pick_service(p: &Pipeline, args: &PipelineArgs, explicit: Option<&str>, kind: shared_types::TopicKind, output: bool) -> Result<String> {
+pub fn pick_service(
+    p: &Pipeline,
+    args: &PipelineArgs,
+    explicit: Option<&str>,
+    kind: shared_types::TopicKind,
+    output: bool,
+) -> Result<String> {
     if let Some(s) = explicit {
         p.config.service(s, kind)?;
         return Ok(s.to_string());
     }
     if let Some(n) = &args.name {
         let proc_ = p.config.process(n)?;
-        let list = if output { &proc_.outputs } else { &proc_.inputs };
+        let list = if output {
+            &proc_.outputs
+        } else {
+            &proc_.inputs
+        };
         if let Some(s) = list.first() {
             p.config.service(s, kind)?;
             return Ok(s.clone());
@@ -62,8 +82,17 @@ pub fn pick_service(p: &Pipeline, args: &PipelineArgs, explicit: Option<&str>, k
     let of_kind = p.config.services_of(kind);
     match of_kind.as_slice() {
         [one] => Ok(one.to_string()),
-        [] => anyhow::bail!("{}: no service of type {} under [services]", p.config.file.display(), kind.type_name()),
-        many => anyhow::bail!("{}: several {} services ({}); choose one with --service", p.config.file.display(), kind.type_name(), many.join(", ")),
+        [] => anyhow::bail!(
+            "{}: no service of type {} under [services]",
+            p.config.file.display(),
+            kind.type_name()
+        ),
+        many => anyhow::bail!(
+            "{}: several {} services ({}); choose one with --service",
+            p.config.file.display(),
+            kind.type_name(),
+            many.join(", ")
+        ),
     }
 }
 

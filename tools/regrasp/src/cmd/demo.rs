@@ -1,6 +1,6 @@
 use super::common::PipelineArgs;
 use anyhow::{Context as _, Result};
-use bridge::replay::{replay, ReplayOptions};
+use bridge::replay::{ReplayOptions, replay};
 use monitor::MonitorOptions;
 use recording::sample::SampleSpec;
 use std::path::PathBuf;
@@ -42,7 +42,10 @@ pub fn run(a: Args) -> Result<ExitCode> {
     };
     // A prefix of our own, so the demo never disturbs a running pipeline.
     let mut pipeline_args = a.pipeline.clone();
-    let prefix = pipeline_args.prefix.clone().unwrap_or_else(|| format!("demo_{}", std::process::id()));
+    let prefix = pipeline_args
+        .prefix
+        .clone()
+        .unwrap_or_else(|| format!("demo_{}", std::process::id()));
     pipeline_args.prefix = Some(prefix.clone());
     let p = pipeline_args.open("regrasp-demo")?;
 
@@ -50,21 +53,40 @@ pub fn run(a: Args) -> Result<ExitCode> {
     let mut launcher_child = None;
     if !p.config.processes.is_empty() {
         let exe = std::env::current_exe().context("locating the regrasp binary")?;
-        let args = vec!["launch".to_string(), p.config.file.display().to_string(), "--prefix".into(), prefix.clone()];
-        let mut child = launcher::child::spawn(&exe, &args, true)?;
+        let args = vec![
+            "launch".to_string(),
+            p.config.file.display().to_string(),
+            "--prefix".into(),
+            prefix.clone(),
+        ];
+        // The launcher's status lines go to stderr: stdout carries the report (`--json`).
+        use std::os::fd::AsFd;
+        let stderr = std::io::stderr().as_fd().try_clone_to_owned()?;
+        let mut child = launcher::child::spawn_with_stdout(&exe, &args, true, stderr.into())?;
         loop {
             match child.read_ready() {
                 launcher::child::ReadyState::Ready => break,
-                launcher::child::ReadyState::Closed => anyhow::bail!("the pipeline did not start (see above)"),
+                launcher::child::ReadyState::Closed => {
+                    anyhow::bail!("the pipeline did not start (see above)")
+                }
                 launcher::child::ReadyState::Pending => {}
             }
         }
         launcher_child = Some(child);
     } else {
-        eprintln!("{} lists no stage processes yet: replaying into the monitor only", p.config.file.display());
+        eprintln!(
+            "{} lists no stage processes yet: replaying into the monitor only",
+            p.config.file.display()
+        );
     }
 
-    let service = super::common::pick_service(&p, &pipeline_args, None, shared_types::TopicKind::StereoFrame, true)?;
+    let service = super::common::pick_service(
+        &p,
+        &pipeline_args,
+        None,
+        shared_types::TopicKind::StereoFrame,
+        true,
+    )?;
     let frames_per_loop = {
         let mut src = recording::FrameSource::open(&source, 10.0)?;
         let mut pair = recording::StereoPair::default();
@@ -91,10 +113,18 @@ pub fn run(a: Args) -> Result<ExitCode> {
     let (cfg, names) = (p.config.clone(), p.names.clone());
     let service_for_replay = service.clone();
     let replayer = std::thread::spawn(move || -> Result<bridge::replay::ReplayReport> {
-        let node = iceoryx2::prelude::NodeBuilder::new().create::<runtime::Ipc>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let node = iceoryx2::prelude::NodeBuilder::new()
+            .create::<runtime::Ipc>()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
         replay(&node, &cfg, &names, &service_for_replay, &opts, || Ok(()))
     });
-    eprintln!("demo: playing {} {}x on `{}` ({:.1} s)", source.display(), a.loops, p.names.data(&service), play_s);
+    eprintln!(
+        "demo: playing {} {}x on `{}` ({:.1} s)",
+        source.display(),
+        a.loops,
+        p.names.data(&service),
+        play_s
+    );
     use std::io::IsTerminal;
     let mopts = MonitorOptions {
         services: vec![],
@@ -105,7 +135,9 @@ pub fn run(a: Args) -> Result<ExitCode> {
         quiet: a.json,
     };
     let report = monitor::monitor(&p.node, &p.config, &p.names, &mopts);
-    let replayed = replayer.join().map_err(|_| anyhow::anyhow!("the replay thread panicked"))?;
+    let replayed = replayer
+        .join()
+        .map_err(|_| anyhow::anyhow!("the replay thread panicked"))?;
     if let Some(child) = launcher_child {
         child.signal(launcher::child::Signal::SIGTERM);
         launcher::child::wait(child.pid);
@@ -115,8 +147,12 @@ pub fn run(a: Args) -> Result<ExitCode> {
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("--- demo: {} frame(s) replayed in {:.1} s\n{}", replayed.frames, replayed.elapsed_s, report.render());
+        println!(
+            "--- demo: {} frame(s) replayed in {:.1} s\n{}",
+            replayed.frames,
+            replayed.elapsed_s,
+            report.render()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }
-

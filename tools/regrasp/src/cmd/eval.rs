@@ -47,14 +47,19 @@ pub fn run(e: Eval) -> Result<ExitCode> {
 }
 
 fn ik(a: IkArgs) -> Result<ExitCode> {
-    let model = robot::RobotModel::from_toml_file(&a.robot).with_context(|| format!("loading {}", a.robot.display()))?;
+    let model = robot::RobotModel::from_toml_file(&a.robot)
+        .with_context(|| format!("loading {}", a.robot.display()))?;
     let side = match a.side.as_str() {
         "right" => robot::Side::Right,
         "left" => robot::Side::Left,
         other => anyhow::bail!("--side: expected `right` or `left`, got `{other}`"),
     };
     anyhow::ensure!(a.poses > 0, "--poses must be at least 1");
-    anyhow::ensure!(a.k_cap_ms.is_finite() && a.k_cap_ms > 0.0, "--k-cap-ms: expected a positive number of milliseconds, got {}", a.k_cap_ms);
+    anyhow::ensure!(
+        a.k_cap_ms.is_finite() && a.k_cap_ms > 0.0,
+        "--k-cap-ms: expected a positive number of milliseconds, got {}",
+        a.k_cap_ms
+    );
     let opts = robot::eval::ik::IkEvalOptions {
         poses: a.poses,
         seed: a.seed,

@@ -24,7 +24,10 @@ pub struct Args {
 pub fn run(a: Args) -> Result<ExitCode> {
     let cfg = PipelineConfig::load(&a.config)?;
     if let Some(t) = a.ready_timeout {
-        anyhow::ensure!(t > 0.0 && t.is_finite(), "--ready-timeout must be > 0 s, got {t}");
+        anyhow::ensure!(
+            t > 0.0 && t.is_finite(),
+            "--ready-timeout must be > 0 s, got {t}"
+        );
     }
     let exe = std::env::current_exe().context("locating the regrasp binary")?;
     let opts = LaunchOptions {

@@ -1,6 +1,6 @@
 use super::common::PipelineArgs;
 use anyhow::Result;
-use bridge::record::{record, RecordOptions};
+use bridge::record::{RecordOptions, record};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -24,9 +24,21 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<ExitCode> {
     let p = a.pipeline.open("regrasp-record")?;
-    let opts = RecordOptions { output: a.output.clone(), topics: a.topics, duration_s: a.duration, compression: a.compression };
-    let r = record(&p.node, &p.config, &p.names, &opts, || Ok(runtime::readiness::notify_ready()?))?;
-    eprintln!("record: {} message(s) in {:.1} s to {}", r.messages, r.elapsed_s, a.output.display());
+    let opts = RecordOptions {
+        output: a.output.clone(),
+        topics: a.topics,
+        duration_s: a.duration,
+        compression: a.compression,
+    };
+    let r = record(&p.node, &p.config, &p.names, &opts, || {
+        Ok(runtime::readiness::notify_ready()?)
+    })?;
+    eprintln!(
+        "record: {} message(s) in {:.1} s to {}",
+        r.messages,
+        r.elapsed_s,
+        a.output.display()
+    );
     for (s, n) in r.per_service {
         eprintln!("  {s:<20} {n}");
     }

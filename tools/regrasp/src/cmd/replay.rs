@@ -1,6 +1,6 @@
 use super::common::{self, PipelineArgs};
 use anyhow::Result;
-use bridge::replay::{replay, ReplayOptions};
+use bridge::replay::{ReplayOptions, replay};
 use shared_types::TopicKind;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -40,7 +40,13 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<ExitCode> {
     let p = a.pipeline.open("regrasp-replay")?;
-    let service = common::pick_service(&p, &a.pipeline, a.service.as_deref(), TopicKind::StereoFrame, true)?;
+    let service = common::pick_service(
+        &p,
+        &a.pipeline,
+        a.service.as_deref(),
+        TopicKind::StereoFrame,
+        true,
+    )?;
     let opts = ReplayOptions {
         source: a.recording,
         rate: a.rate,
@@ -52,8 +58,19 @@ pub fn run(a: Args) -> Result<ExitCode> {
         max_frames: a.frames,
         progress: common::stderr_is_tty() && !a.paused,
     };
-    let report = replay(&p.node, &p.config, &p.names, &service, &opts, || Ok(runtime::readiness::notify_ready()?))?;
-    let rate = if report.elapsed_s > 0.0 { report.frames as f64 / report.elapsed_s } else { 0.0 };
-    eprintln!("replay: {} frame(s) in {:.2} s ({rate:.1} frames/s) on `{}`", report.frames, report.elapsed_s, p.names.data(&service));
+    let report = replay(&p.node, &p.config, &p.names, &service, &opts, || {
+        Ok(runtime::readiness::notify_ready()?)
+    })?;
+    let rate = if report.elapsed_s > 0.0 {
+        report.frames as f64 / report.elapsed_s
+    } else {
+        0.0
+    };
+    eprintln!(
+        "replay: {} frame(s) in {:.2} s ({rate:.1} frames/s) on `{}`",
+        report.frames,
+        report.elapsed_s,
+        p.names.data(&service)
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -25,18 +25,38 @@ pub fn write(path: &Path, spec: &SampleSpec) -> Result<()> {
         std::fs::create_dir_all(dir)?;
     }
     let bar = indicatif::ProgressBar::new(spec.frames as u64);
-    bar.set_style(indicatif::ProgressStyle::with_template("rendering sample {bar:30} {pos}/{len} frames").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("rendering sample {bar:30} {pos}/{len} frames")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     let tmp = path.with_extension("mcap.tmp");
     sample::write(&tmp, spec, |i| bar.set_position(i as u64))?;
     std::fs::rename(&tmp, path)?;
     bar.finish_and_clear();
-    eprintln!("wrote {} ({} frames {}x{})", path.display(), spec.frames, spec.width, spec.height);
+    eprintln!(
+        "wrote {} ({} frames {}x{})",
+        path.display(),
+        spec.frames,
+        spec.width,
+        spec.height
+    );
     Ok(())
 }
 
 pub fn run(a: Args) -> Result<ExitCode> {
-    anyhow::ensure!(a.frames > 0 && a.width >= 16 && a.height >= 16, "need at least 1 frame of 16x16 pixels");
+    anyhow::ensure!(
+        a.frames > 0 && a.width >= 16 && a.height >= 16,
+        "need at least 1 frame of 16x16 pixels"
+    );
     anyhow::ensure!(a.fps > 0.0, "--fps must be > 0");
-    write(&a.output, &SampleSpec { width: a.width, height: a.height, frames: a.frames, fps: a.fps })?;
+    write(
+        &a.output,
+        &SampleSpec {
+            width: a.width,
+            height: a.height,
+            frames: a.frames,
+            fps: a.fps,
+        },
+    )?;
     Ok(ExitCode::SUCCESS)
 }
