@@ -300,11 +300,11 @@ pub fn replay(
                 }
             } else {
                 let p = *pacer.get_or_insert_with(|| Pacer::new(rec, monotonic_ns(), opts.rate));
-                if let Some(due) = p.due(rec) {
-                    if let Wait::Stop = sleep_until(node, due) {
-                        stopped = true;
-                        break 'outer;
-                    }
+                if let Some(due) = p.due(rec)
+                    && let Wait::Stop = sleep_until(node, due)
+                {
+                    stopped = true;
+                    break 'outer;
                 }
             }
             // Clear stale acknowledgements, publish, and (rate 0) wait for this frame's.

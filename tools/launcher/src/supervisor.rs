@@ -318,17 +318,17 @@ impl Supervisor {
             // Restarts that are due.
             let now = Instant::now();
             for i in 0..self.procs.len() {
-                if let State::Backoff(at) = self.procs[i].state {
-                    if at <= now {
-                        self.procs[i].restarts += 1;
-                        match self.start(i) {
-                            StartResult::Ready => {}
-                            StartResult::Stopping => return LaunchOutcome::Stopped,
-                            StartResult::Failed(why) => {
-                                status("failed", &self.procs[i].cfg.name, None, &why);
-                                if let Some(o) = self.handle_exit(i, Exit::Code(-1)) {
-                                    return o;
-                                }
+                if let State::Backoff(at) = self.procs[i].state
+                    && at <= now
+                {
+                    self.procs[i].restarts += 1;
+                    match self.start(i) {
+                        StartResult::Ready => {}
+                        StartResult::Stopping => return LaunchOutcome::Stopped,
+                        StartResult::Failed(why) => {
+                            status("failed", &self.procs[i].cfg.name, None, &why);
+                            if let Some(o) = self.handle_exit(i, Exit::Code(-1)) {
+                                return o;
                             }
                         }
                     }

@@ -51,10 +51,10 @@ fn once_per_frame(w: &mut Window, last_seq: &mut u64, seq: u64, now_ns: u64, val
     if seq > *last_seq {
         w.push(now_ns, value);
         *last_seq = seq;
-    } else if seq == *last_seq {
-        if let Some(last) = w.items_mut_last() {
-            *last = (*last).max(value);
-        }
+    } else if seq == *last_seq
+        && let Some(last) = w.items_mut_last()
+    {
+        *last = (*last).max(value);
     }
 }
 
