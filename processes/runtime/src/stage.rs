@@ -169,6 +169,26 @@ fn call_one<S: Stage>(
     Ok(())
 }
 
+/// Ends a loop: the stage's own error first, then the WaitSet's; logs the counters.
+fn finish<E: std::fmt::Debug>(
+    outcome: Result<iceoryx2::waitset::WaitSetRunResult, E>,
+    failure: Option<anyhow::Error>,
+    stats: LoopStats,
+    what: &str,
+) -> Result<LoopStats> {
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let outcome = outcome.map_err(|e| anyhow::anyhow!("WaitSet failed: {e:?}"))?;
+    tracing::info!(
+        ?outcome,
+        processed = stats.processed,
+        rejected = stats.rejected,
+        "{what}"
+    );
+    Ok(stats)
+}
+
 /// Runs a one-input stage until SIGINT/SIGTERM: input `inputs[0]`, output `outputs[0]`.
 pub fn run_stage<S: Stage>(ctx: &Context, mut stage: S) -> Result<LoopStats> {
     let rx: Receiver<S::In> = ctx.receiver(ctx.input_name(0)?)?;
@@ -210,17 +230,7 @@ pub fn run_stage<S: Stage>(ctx: &Context, mut stage: S) -> Result<LoopStats> {
         CallbackProgression::Continue
     };
     let outcome = waitset.wait_and_process(on_event);
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    let outcome = outcome.map_err(|e| anyhow::anyhow!("WaitSet failed: {e:?}"))?;
-    tracing::info!(
-        ?outcome,
-        processed = stats.processed,
-        rejected = stats.rejected,
-        "stage loop ended"
-    );
-    Ok(stats)
+    finish(outcome, failure, stats, "stage loop ended")
 }
 
 /// Runs a two-input stage until SIGINT/SIGTERM: inputs `inputs[0]` and `inputs[1]` joined by
@@ -319,17 +329,7 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
         }
     };
     let outcome = waitset.wait_and_process(on_event);
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    let outcome = outcome.map_err(|e| anyhow::anyhow!("WaitSet failed: {e:?}"))?;
-    tracing::info!(
-        ?outcome,
-        processed = stats.processed,
-        rejected = stats.rejected,
-        "join stage loop ended"
-    );
-    Ok(stats)
+    finish(outcome, failure, stats, "join stage loop ended")
 }
 
 #[cfg(test)]
