@@ -141,6 +141,9 @@ pub struct StereoArgs {
     /// Output PFM (little-endian float32, bottom row first, inf = invalid).
     #[arg(long, short = 'o')]
     pub output: PathBuf,
+    /// Also write a colour-mapped picture of the disparity (black = invalid).
+    #[arg(long)]
+    pub png: Option<PathBuf>,
     #[command(flatten)]
     pub sgm: SgmArgs,
 }
@@ -199,6 +202,12 @@ pub fn run_stereo_report(args: &StereoArgs) -> anyhow::Result<StereoRun> {
     pool.install(|| m.compute(&left.data, &right.data, &mut disp))?;
     let time_ms = t.elapsed().as_secs_f64() * 1e3;
     pfm::write(&args.output, left.width, left.height, &disp)?;
+    if let Some(png) = &args.png {
+        imgio::save_png(
+            png,
+            &crate::viz::disparity_image(&disp, left.width, left.height, ndisp as f32),
+        )?;
+    }
     let valid = disp.iter().filter(|d| d.is_finite()).count();
     Ok(StereoRun {
         width: left.width,
@@ -239,7 +248,8 @@ pub struct EvalArgs {
     /// Timed repetitions per scene (the median is reported).
     #[arg(long, default_value_t = 3)]
     pub repeat: usize,
-    /// Also write each scene's disparity as `<dir>/<scene>.pfm`.
+    /// Also write each scene's disparity as `<dir>/<scene>.pfm`, and `<dir>/<scene>.png`: ours |
+    /// ground truth | errors (white within 2 px, red beyond or invalid, grey not scored).
     #[arg(long)]
     pub save_dir: Option<PathBuf>,
     #[command(flatten)]
@@ -328,6 +338,15 @@ pub fn evaluate(args: &EvalArgs) -> anyhow::Result<Report> {
                 scene.height,
                 &disp,
             )?;
+            let panel = crate::viz::scene_panel(
+                &disp,
+                &scene.gt,
+                &scene.mask,
+                scene.width,
+                scene.height,
+                ndisp as f32,
+            );
+            crate::imgio::save_png(&d.join(format!("{}.png", scene.name)), &panel)?;
         }
         scenes.push(rep);
     }

@@ -41,6 +41,7 @@ pub mod refine;
 pub mod speckle;
 pub mod stage;
 pub mod synth;
+pub mod viz;
 pub mod wta;
 
 pub use calib::{Calib, CalibError};
