@@ -44,19 +44,21 @@ enum Wait {
     Stop,
 }
 
-/// Waits for an event on `listener` (or a signal); `timeout` bounds one wait. With `want`,
-/// only an event of that id counts. Returns whether a counting event came.
+/// A WaitSet built once per listener, so waiting per frame creates nothing.
+fn event_waitset() -> Result<WaitSet<Ipc>> {
+    WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))
+}
+
+/// Waits on `ws` (to which `listener` is attached) for an event or a signal; `timeout` bounds
+/// one wait. With `want`, only an event of that id counts. Returns whether a counting event came.
 fn wait_event(
+    ws: &WaitSet<Ipc>,
     listener: &iceoryx2::port::listener::Listener<Ipc>,
     timeout: Duration,
     want: Option<usize>,
 ) -> Result<(Wait, bool)> {
-    let ws = WaitSetBuilder::new()
-        .create::<Ipc>()
-        .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
-    let _guard = ws
-        .attach_notification(listener)
-        .map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}"))?;
     let r = ws
         .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
         .map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))?;
@@ -212,6 +214,14 @@ pub fn replay(
         .listener_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e:?}", names.replay_step()))?;
+    let step_ws = event_waitset()?;
+    let _step_guard = step_ws
+        .attach_notification(&step_listener)
+        .map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}"))?;
+    let ack_ws = event_waitset()?;
+    let _ack_guard = ack_ws
+        .attach_notification(tx.consumed_listener())
+        .map_err(|e| anyhow::anyhow!("WaitSet attach: {e:?}"))?;
     let _terminal = TerminalGuard;
     if opts.paused {
         spawn_keyboard(names.replay_step());
@@ -289,7 +299,7 @@ pub fn replay(
             last_rec = rec;
             if opts.paused {
                 loop {
-                    match wait_event(&step_listener, Duration::from_millis(500), None)? {
+                    match wait_event(&step_ws, &step_listener, Duration::from_millis(500), None)? {
                         (Wait::Stop, _) => {
                             stopped = true;
                             break 'outer;
@@ -318,6 +328,7 @@ pub fn replay(
                 let mut waited = 0;
                 loop {
                     match wait_event(
+                        &ack_ws,
                         tx.consumed_listener(),
                         Duration::from_secs(1),
                         Some(runtime::ports::ack_id(seq)),

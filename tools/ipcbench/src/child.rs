@@ -58,18 +58,25 @@ impl Drop for Probe {
     }
 }
 
+/// The node and service prefix of the bare-iceoryx2 roles.
+fn raw_node(a: &ChildArgs) -> Result<(Node<Ipc>, String)> {
+    let node = NodeBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
+    Ok((
+        node,
+        a.process
+            .prefix
+            .clone()
+            .unwrap_or_else(|| "ipcbench".into()),
+    ))
+}
+
 pub fn main(a: &ChildArgs) -> Result<()> {
     runtime::logging::init("warn");
     match a.path.as_str() {
         "raw" => {
-            let node = NodeBuilder::new()
-                .create::<Ipc>()
-                .map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
-            let prefix = a
-                .process
-                .prefix
-                .clone()
-                .unwrap_or_else(|| "ipcbench".into());
+            let (node, prefix) = raw_node(a)?;
             let sub = RawSubscriber::new(&node, &format!("{prefix}/raw"))?;
             let v = sub.collect(a.samples)?;
             std::fs::write(&a.out, serde_json::to_vec(&v)?)?;
@@ -88,14 +95,7 @@ pub fn main(a: &ChildArgs) -> Result<()> {
             Ok(())
         }
         "raw-echo" => {
-            let node = NodeBuilder::new()
-                .create::<Ipc>()
-                .map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
-            let prefix = a
-                .process
-                .prefix
-                .clone()
-                .unwrap_or_else(|| "ipcbench".into());
+            let (node, prefix) = raw_node(a)?;
             let sub = RawSubscriber::new(&node, &format!("{prefix}/raw"))?;
             let echo = crate::raw::RawPublisher::new(&node, &format!("{prefix}/raw_echo"), 1)?;
             sub.echo(&echo)
