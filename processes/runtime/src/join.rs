@@ -1,69 +1,83 @@
 //! Pairing two input streams by sequence number (perception reads the frame and the cloud of the
-//! same seq). Pure bookkeeping, independent of IPC: items are held in two bounded windows until
-//! their partner arrives.
+//! same seq). Pure bookkeeping, independent of IPC.
+//!
+//! Both sources count upwards, so this is a merge join: it holds at most the head of each stream
+//! and only asks for the next item of a stream whose head is empty. Unread items stay in the
+//! subscriber's queue, so a fast stream never evicts a partner the slow stream has yet to deliver.
 
-use std::collections::VecDeque;
-
-/// Holds up to `window` unmatched items per side.
+/// Holds the unmatched head of each stream.
 pub struct SeqJoiner<A, B> {
-    a: VecDeque<(u64, A)>,
-    b: VecDeque<(u64, B)>,
-    window: usize,
-    /// Items dropped without a partner (evicted from a full window or older than a match).
+    a: Option<(u64, A)>,
+    b: Option<(u64, B)>,
+    /// Items dropped because the other stream had already moved past their seq.
     pub dropped: u64,
 }
 
-impl<A, B> SeqJoiner<A, B> {
-    pub fn new(window: usize) -> Self {
+impl<A, B> Default for SeqJoiner<A, B> {
+    fn default() -> Self {
         SeqJoiner {
-            a: VecDeque::new(),
-            b: VecDeque::new(),
-            window: window.max(1),
+            a: None,
+            b: None,
             dropped: 0,
         }
     }
+}
 
-    /// Adds an item of the first stream; returns a matched pair if its partner is held.
-    pub fn push_a(&mut self, seq: u64, item: A) -> Option<(u64, A, B)> {
-        if let Some(pos) = self.b.iter().position(|(s, _)| *s == seq) {
-            let (_, b) = self.b.remove(pos).expect("position is in range");
-            self.forget_up_to(seq);
-            return Some((seq, item, b));
-        }
-        Self::hold(&mut self.a, seq, item, self.window, &mut self.dropped);
-        None
+impl<A, B> SeqJoiner<A, B> {
+    pub fn new() -> Self {
+        Self::default()
     }
 
-    /// Adds an item of the second stream; returns a matched pair if its partner is held.
-    pub fn push_b(&mut self, seq: u64, item: B) -> Option<(u64, A, B)> {
-        if let Some(pos) = self.a.iter().position(|(s, _)| *s == seq) {
-            let (_, a) = self.a.remove(pos).expect("position is in range");
-            self.forget_up_to(seq);
-            return Some((seq, a, item));
+    /// True when the first stream's head is empty: read its next item.
+    pub fn wants_a(&self) -> bool {
+        self.a.is_none()
+    }
+
+    /// True when the second stream's head is empty: read its next item.
+    pub fn wants_b(&self) -> bool {
+        self.b.is_none()
+    }
+
+    /// Sets the first stream's head (call only when `wants_a`; a held head is replaced and counted
+    /// as dropped).
+    pub fn put_a(&mut self, seq: u64, item: A) {
+        if self.a.replace((seq, item)).is_some() {
+            self.dropped += 1;
         }
-        Self::hold(&mut self.b, seq, item, self.window, &mut self.dropped);
-        None
+    }
+
+    /// Sets the second stream's head (see `put_a`).
+    pub fn put_b(&mut self, seq: u64, item: B) {
+        if self.b.replace((seq, item)).is_some() {
+            self.dropped += 1;
+        }
+    }
+
+    /// Returns the pair when both heads carry the same seq. Otherwise drops the older head, which
+    /// can never match, and returns `None` (read the stream that `wants_*` next).
+    pub fn take_match(&mut self) -> Option<(u64, A, B)> {
+        let (sa, sb) = match (&self.a, &self.b) {
+            (Some((sa, _)), Some((sb, _))) => (*sa, *sb),
+            _ => return None,
+        };
+        if sa < sb {
+            self.a = None;
+            self.dropped += 1;
+            None
+        } else if sb < sa {
+            self.b = None;
+            self.dropped += 1;
+            None
+        } else {
+            let (_, a) = self.a.take()?;
+            let (_, b) = self.b.take()?;
+            Some((sa, a, b))
+        }
     }
 
     /// Number of held, unmatched items (first stream, second stream).
     pub fn held(&self) -> (usize, usize) {
-        (self.a.len(), self.b.len())
-    }
-
-    fn hold<T>(q: &mut VecDeque<(u64, T)>, seq: u64, item: T, window: usize, dropped: &mut u64) {
-        q.push_back((seq, item));
-        while q.len() > window {
-            q.pop_front();
-            *dropped += 1;
-        }
-    }
-
-    // After a match at `seq`, older items can never match (sources count upwards).
-    fn forget_up_to(&mut self, seq: u64) {
-        let before = self.a.len() + self.b.len();
-        self.a.retain(|(s, _)| *s > seq);
-        self.b.retain(|(s, _)| *s > seq);
-        self.dropped += (before - self.a.len() - self.b.len()) as u64;
+        (self.a.is_some() as usize, self.b.is_some() as usize)
     }
 }
 
@@ -71,28 +85,66 @@ impl<A, B> SeqJoiner<A, B> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn pairs_by_seq_in_any_order() {
-        let mut j = SeqJoiner::new(4);
-        assert!(j.push_a(1, "f1").is_none());
-        assert!(j.push_a(2, "f2").is_none());
-        assert_eq!(j.push_b(2, "c2"), Some((2, "f2", "c2")));
-        // f1 can no longer match: it was forgotten.
-        assert_eq!(j.held(), (0, 0));
-        assert_eq!(j.dropped, 1);
-        assert!(j.push_b(3, "c3").is_none());
-        assert_eq!(j.push_a(3, "f3"), Some((3, "f3", "c3")));
+    /// Feeds two streams the way the stage loop does: read a stream only when its head is empty.
+    fn run(a: &[u64], b: &[u64]) -> (Vec<u64>, u64) {
+        let (mut ia, mut ib) = (a.iter(), b.iter());
+        let mut j: SeqJoiner<u64, u64> = SeqJoiner::new();
+        let mut out = vec![];
+        loop {
+            let mut got = false;
+            if j.wants_a()
+                && let Some(&s) = ia.next()
+            {
+                j.put_a(s, s);
+                got = true;
+            }
+            if j.wants_b()
+                && let Some(&s) = ib.next()
+            {
+                j.put_b(s, s * 10);
+                got = true;
+            }
+            if let Some((s, x, y)) = j.take_match() {
+                assert_eq!((x, y), (s, s * 10));
+                out.push(s);
+            } else if !got {
+                return (out, j.dropped);
+            }
+        }
     }
 
     #[test]
-    fn window_is_bounded() {
-        let mut j: SeqJoiner<u64, u64> = SeqJoiner::new(2);
-        for s in 0..5 {
-            assert!(j.push_a(s, s).is_none());
-        }
-        assert_eq!(j.held(), (2, 0));
-        assert_eq!(j.dropped, 3);
-        assert_eq!(j.push_b(4, 40), Some((4, 4, 40)));
-        assert!(j.push_b(0, 0).is_none(), "evicted partner never matches");
+    fn pairs_equal_seqs_and_drops_orphans() {
+        let (out, dropped) = run(&[1, 2, 3, 5, 6], &[2, 3, 4, 6, 7]);
+        assert_eq!(out, vec![2, 3, 6]);
+        // 1 and 5 (first), 4 (second); 7 is still held, waiting for a partner.
+        assert_eq!(dropped, 3);
+    }
+
+    #[test]
+    fn a_long_lead_on_one_stream_loses_nothing() {
+        // The fast stream is far ahead (all of it queued before the slow one delivers anything):
+        // a windowed join would evict; the merge join only reads what it needs.
+        let seqs: Vec<u64> = (1..=100).collect();
+        let (out, dropped) = run(&seqs, &seqs);
+        assert_eq!(out, seqs);
+        assert_eq!(dropped, 0);
+    }
+
+    #[test]
+    fn holds_at_most_one_item_per_stream() {
+        let mut j: SeqJoiner<u64, u64> = SeqJoiner::new();
+        j.put_a(3, 3);
+        assert!(!j.wants_a() && j.wants_b());
+        assert!(j.take_match().is_none());
+        j.put_b(1, 1);
+        assert!(
+            j.take_match().is_none(),
+            "1 < 3: the second stream's head is dropped"
+        );
+        assert_eq!((j.held(), j.dropped), ((1, 0), 1));
+        j.put_b(3, 30);
+        assert_eq!(j.take_match(), Some((3, 3, 30)));
+        assert_eq!(j.held(), (0, 0));
     }
 }

@@ -234,16 +234,12 @@ pub fn run_stage<S: Stage>(ctx: &Context, mut stage: S) -> Result<LoopStats> {
 }
 
 /// Runs a two-input stage until SIGINT/SIGTERM: inputs `inputs[0]` and `inputs[1]` joined by
-/// sequence number (holding up to the services' `max_borrowed - 1` unmatched samples each).
+/// sequence number (a merge join holding one unmatched sample per input; the rest wait in the
+/// subscribers' queues).
 pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopStats> {
     let rx_a: Receiver<S::A> = ctx.receiver(ctx.input_name(0)?)?;
     let rx_b: Receiver<S::B> = ctx.receiver(ctx.input_name(1)?)?;
     let tx: Sender<S::Out> = ctx.sender(ctx.output_name(0)?)?;
-    let window = {
-        let a = ctx.config.services[rx_a.service()].max_borrowed;
-        let b = ctx.config.services[rx_b.service()].max_borrowed;
-        a.min(b).saturating_sub(1).max(1)
-    };
     let components = ctx.components();
     let waitset = WaitSetBuilder::new()
         .create::<Ipc>()
@@ -256,14 +252,11 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
         .map_err(|e| anyhow::anyhow!("cannot attach to WaitSet: {e:?}"))?;
     ctx.notify_ready()?;
 
-    let mut joiner: SeqJoiner<Sample<S::A>, Sample<S::B>> = SeqJoiner::new(window);
+    let mut joiner: SeqJoiner<Sample<S::A>, Sample<S::B>> = SeqJoiner::new();
     let mut stats = LoopStats::default();
     let mut failure: Option<anyhow::Error> = None;
     let mut handle =
-        |pair: Option<(u64, Sample<S::A>, Sample<S::B>)>, stats: &mut LoopStats| -> Result<()> {
-            let Some((seq, a, b)) = pair else {
-                return Ok(());
-            };
+        |(seq, a, b): (u64, Sample<S::A>, Sample<S::B>), stats: &mut LoopStats| -> Result<()> {
             // Held samples are not consumed yet: acknowledge both once the pair is processed.
             let _ack = AckOnDrop {
                 seq,
@@ -306,19 +299,31 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
         let mut step = || -> Result<()> {
             if id.has_event_from(&guard_a) {
                 rx_a.clear_events();
-                while let Some(s) = rx_a.next()? {
-                    let seq = s.user_header().header().seq;
-                    handle(joiner.push_a(seq, s), &mut stats)?;
-                }
             }
             if id.has_event_from(&guard_b) {
                 rx_b.clear_events();
-                while let Some(s) = rx_b.next()? {
-                    let seq = s.user_header().header().seq;
-                    handle(joiner.push_b(seq, s), &mut stats)?;
+            }
+            // Read a stream only while its head is empty, whichever stream woke us.
+            loop {
+                let mut got = false;
+                if joiner.wants_a()
+                    && let Some(s) = rx_a.next()?
+                {
+                    joiner.put_a(s.user_header().header().seq, s);
+                    got = true;
+                }
+                if joiner.wants_b()
+                    && let Some(s) = rx_b.next()?
+                {
+                    joiner.put_b(s.user_header().header().seq, s);
+                    got = true;
+                }
+                match joiner.take_match() {
+                    Some(pair) => handle(pair, &mut stats)?,
+                    None if !got => return Ok(()),
+                    None => {}
                 }
             }
-            Ok(())
         };
         match step() {
             Ok(()) => CallbackProgression::Continue,
