@@ -253,6 +253,10 @@ pub struct GraspHypothesisMeta {
     pub object_class: u32,
     /// [`Direction`] as u32.
     pub direction: u32,
+    /// The object's bounding box: half extents (m) along its axes, all 0 when unknown.
+    pub object_half_extents: [f64; 3],
+    /// `torso <- object box` (box centre and axes).
+    pub object_pose: Pose,
 }
 
 /// Topic marker: grasp hypotheses.
@@ -278,19 +282,34 @@ pub enum PlanStatus {
     NoHypothesis = 4,
 }
 
+impl PlanStatus {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        [
+            PlanStatus::Feasible,
+            PlanStatus::InvalidInput,
+            PlanStatus::Unreachable,
+            PlanStatus::Collision,
+            PlanStatus::NoHypothesis,
+        ]
+        .into_iter()
+        .find(|s| *s as u32 == v)
+    }
+}
+
 /// Joint vector of one 7-DOF arm, radians.
 pub type Joints = [f64; 7];
 
-/// The handover: both arms' initial and optimal configurations (the paper's q_Rini, q_Ropt,
-/// q_Lstr, q_Lopt) and the right hand's optimal pose.
+/// The handover, in the paper's notation for the giver R and the taker L (which arm gives is the
+/// plan's `direction`): the giver at its grasp on the object (q_Rini) and at the handover
+/// (q_Ropt), the taker where it started (q_Lstr) and at the handover (q_Lopt).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("regrasp::HandoverPlanBody")]
 pub struct HandoverPlanBody {
-    pub q_right_initial: Joints,
-    pub q_right_optimal: Joints,
-    pub q_left_start: Joints,
-    pub q_left_optimal: Joints,
+    pub q_giver_initial: Joints,
+    pub q_giver_optimal: Joints,
+    pub q_taker_start: Joints,
+    pub q_taker_optimal: Joints,
     /// `torso <- hand` of the giving hand at the handover.
     pub giver_hand_pose: Pose,
     /// Objective value (max joint displacement sum, or seconds with the timing cost).
@@ -300,7 +319,8 @@ pub struct HandoverPlanBody {
 }
 unsafe impl Pod for HandoverPlanBody {}
 
-/// Meta block of a plan; one [`HandoverPlanBody`] element (none when infeasible).
+/// Meta block of a plan; one [`HandoverPlanBody`] element (all zero unless `status` is
+/// [`PlanStatus::Feasible`]).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("regrasp::HandoverPlanMeta")]

@@ -65,7 +65,13 @@ pub trait JoinStage {
 /// Stamps each configured component the stage did not stamp itself during this call with the
 /// call's span, merged with what earlier stages recorded for it (acquisition: capture in the
 /// source, then stereo matching here, spans from the first start to the last end).
-fn stamp(header: &mut Header, before: &Header, components: &[Component], start: u64, end: u64) {
+pub(crate) fn stamp(
+    header: &mut Header,
+    before: &Header,
+    components: &[Component],
+    start: u64,
+    end: u64,
+) {
     for &c in components {
         if header.stamp(c) == before.stamp(c) {
             header.set_stamp(c, start, end);
@@ -74,7 +80,7 @@ fn stamp(header: &mut Header, before: &Header, components: &[Component], start: 
 }
 
 /// Keeps the stamps of `other` that `header` lacks (the second input of a join).
-fn merge_stamps(header: &mut Header, other: &Header) {
+pub(crate) fn merge_stamps(header: &mut Header, other: &Header) {
     for c in Component::ALL {
         let s = other.stamp(c);
         if s.is_set() {
@@ -116,7 +122,11 @@ pub struct LoopStats {
 }
 
 /// Rejections are counted and logged, fatal errors end the loop.
-fn settle<T>(r: Result<T, StageError>, seq: u64, stats: &mut LoopStats) -> Result<Option<T>> {
+pub(crate) fn settle<T>(
+    r: Result<T, StageError>,
+    seq: u64,
+    stats: &mut LoopStats,
+) -> Result<Option<T>> {
     match r {
         Ok(v) => Ok(Some(v)),
         Err(StageError::Rejected(why)) => {
@@ -170,7 +180,7 @@ fn call_one<S: Stage>(
 }
 
 /// Ends a loop: the stage's own error first, then the WaitSet's; logs the counters.
-fn finish<E: std::fmt::Debug>(
+pub(crate) fn finish<E: std::fmt::Debug>(
     outcome: Result<iceoryx2::waitset::WaitSetRunResult, E>,
     failure: Option<anyhow::Error>,
     stats: LoopStats,

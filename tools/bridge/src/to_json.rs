@@ -31,6 +31,8 @@ pub fn grasps(m: &GraspHypothesisMeta, pairs: &[GraspPair]) -> Value {
         "header": header(&m.header),
         "object_class": m.object_class,
         "direction": m.direction,
+        "object_half_extents": m.object_half_extents,
+        "object_pose": pose(&m.object_pose),
         "pairs": pairs.iter().map(|p| json!({"right": hand(&p.right), "left": hand(&p.left), "score": p.score})).collect::<Vec<_>>(),
     })
 }
@@ -42,8 +44,8 @@ pub fn plan(m: &HandoverPlanMeta, bodies: &[HandoverPlanBody]) -> Value {
         "direction": m.direction,
         "evaluations": m.evaluations,
         "plans": bodies.iter().map(|b| json!({
-            "q_right_initial": b.q_right_initial, "q_right_optimal": b.q_right_optimal,
-            "q_left_start": b.q_left_start, "q_left_optimal": b.q_left_optimal,
+            "q_giver_initial": b.q_giver_initial, "q_giver_optimal": b.q_giver_optimal,
+            "q_taker_start": b.q_taker_start, "q_taker_optimal": b.q_taker_optimal,
             "giver_hand_pose": pose(&b.giver_hand_pose), "cost": b.cost, "move_time_s": b.move_time_s,
         })).collect::<Vec<_>>(),
     })
