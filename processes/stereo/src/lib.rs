@@ -11,10 +11,12 @@
 //! lanes, 16 disparities per vector ([`aggregate`]); adaptive P2 at intensity edges;
 //! winner-take-all with a uniqueness margin and parabolic sub-pixel refinement ([`wta`]);
 //! left–right consistency from the same cost volume ([`lrcheck`]); NaN-aware 3x3 median and
-//! saturated-plateau masking ([`refine`]); speckle filter ([`speckle`]). Kernels are plain Rust
-//! compiled three times (AVX-512, AVX2, baseline) behind runtime feature detection; stripes run
-//! on the current rayon pool and their number is fixed by the parameters, so the result does
-//! not depend on the thread count.
+//! saturated-plateau masking ([`refine`]); run-based speckle filter ([`speckle`]). Kernels are
+//! plain Rust compiled for AVX2 and the baseline behind runtime feature detection; on CPUs with
+//! AVX-512 (F, BW, VL, VBMI, VPOPCNTDQ) explicit row kernels ([`avx512`], x86_64 only) take over
+//! the cost, aggregation, census, saturation mask and left–right verdicts, bit-identical to the
+//! portable ones. Stripes run on the current rayon pool and their number is fixed by the
+//! parameters, so the result does not depend on the thread count or the instruction set.
 //!
 //! Around it: [`cloud`] (disparity → organised point cloud in the camera or any rigid frame),
 //! [`calib`] (Middlebury `calib.txt`), [`pfm`] (Middlebury PFM), [`eval`] (scene layouts and
@@ -26,6 +28,8 @@
 #![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 
 pub mod aggregate;
+#[cfg(target_arch = "x86_64")]
+pub mod avx512;
 pub mod calib;
 pub mod census;
 pub mod cli;

@@ -9,6 +9,12 @@
 //! right→left path in a second pass, where each pixel's summed costs are complete and the
 //! winner, the sub-pixel offset and the right-image minima are taken at once. All buffers live in
 //! the matcher: `compute` allocates nothing.
+//!
+//! With AVX-512 ([`sweep_stripe_avx512`]) the sweep is reorganised around the serial chains of
+//! the two horizontal paths: the vertical paths and the left→right path of row `y` run in the
+//! same loop as the right→left path of row `y - 1` (two independent chains per iteration), the
+//! horizontal path vectors and the right-image minima stay in registers, and winner-take-all
+//! runs in a separate loop over the completed row.
 
 use crate::aggregate::{LANES, Pred, path_stride, reset_path, step_down, step_last};
 #[cfg(target_arch = "x86_64")]
@@ -128,7 +134,7 @@ impl SgmParams {
 /// Which instruction set the kernels were compiled for at run time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Isa {
-    /// AVX-512 (F, BW, VL, VPOPCNTDQ).
+    /// AVX-512 (F, BW, VL, VBMI, VPOPCNTDQ).
     Avx512,
     /// AVX2 + POPCNT.
     Avx2,
@@ -145,6 +151,7 @@ impl Isa {
                 && std::arch::is_x86_feature_detected!("avx512bw")
                 && std::arch::is_x86_feature_detected!("avx512vl")
                 && std::arch::is_x86_feature_detected!("avx512vpopcntdq")
+                && std::arch::is_x86_feature_detected!("avx512vbmi")
                 && std::arch::is_x86_feature_detected!("avx2")
                 && std::arch::is_x86_feature_detected!("popcnt")
             {
@@ -169,16 +176,26 @@ struct Stripe {
     y1: usize,
     /// First aggregated row (`y0 - overlap`, clamped).
     ys: usize,
+    /// Census descriptors and clipped gradients of rows `ys..y1` (each stripe transforms its own
+    /// warm-up rows, so the transform needs no barrier before the sweep).
+    census_l: Vec<u64>,
+    census_r: Vec<u64>,
+    grad_l: Vec<u8>,
+    grad_r: Vec<u8>,
     cost: Vec<u8>,
+    cost2: Vec<u8>,
     rrev: Vec<u64>,
     grev: Vec<u8>,
     sum: Vec<u16>,
+    sum2: Vec<u16>,
     lt: [Vec<u16>; 2],
     ltl: [Vec<u16>; 2],
     ltr: [Vec<u16>; 2],
     mt: [Vec<u16>; 2],
     mtl: [Vec<u16>; 2],
     mtr: [Vec<u16>; 2],
+    /// The path minima of the AVX-512 kernels, each duplicated into a `u32`.
+    m32: [[Vec<u32>; 2]; 3],
     lh: Vec<u16>,
     zero: Vec<u16>,
     rmin: Vec<u16>,
@@ -207,16 +224,23 @@ impl Stripe {
             y0,
             y1,
             ys,
+            census_l: vec![0; (y1 - ys) * w],
+            census_r: vec![0; (y1 - ys) * w],
+            grad_l: vec![0; (y1 - ys) * w],
+            grad_r: vec![0; (y1 - ys) * w],
             cost: vec![0; w * dint],
+            cost2: vec![0; w * dint],
             rrev: vec![0; w + dint],
             grev: vec![0; w + dint],
             sum: vec![0; w * dint],
+            sum2: vec![0; w * dint],
             lt: [path(), path()],
             ltl: [path(), path()],
             ltr: [path(), path()],
             mt: [vec![0; w], vec![0; w]],
             mtl: [vec![0; w], vec![0; w]],
             mtr: [vec![0; w], vec![0; w]],
+            m32: std::array::from_fn(|_| [vec![0; w], vec![0; w]]),
             lh,
             zero,
             rmin: vec![u16::MAX; w + dint],
@@ -226,7 +250,7 @@ impl Stripe {
             sa: vec![0; w],
             sb: vec![0; w],
             sc: vec![0; w],
-            planes: vec![0; 8 * w],
+            planes: vec![0; (8 * w).max(512)],
         }
     }
 }
@@ -242,14 +266,11 @@ struct Ctx<'a> {
     uniq: u32,
     lr: Option<u32>,
     subpixel: bool,
-    census_l: &'a [u64],
-    census_r: &'a [u64],
-    gray_l: &'a [u8],
-    gray_r: &'a [u8],
     grad_cap: u8,
     paths: u8,
     img_l: &'a [u8],
     p2_lut: &'a [u16; 256],
+    p2_lut32: &'a [u32; 256],
 }
 
 /// Semi-global matcher for rectified pairs of one size and disparity range; create once, call
@@ -265,8 +286,6 @@ pub struct SgmMatcher {
     rows_per_stripe: usize,
     pad_l: Vec<u8>,
     pad_r: Vec<u8>,
-    census_l: Vec<u64>,
-    census_r: Vec<u64>,
     stripes: Vec<Stripe>,
     speckle: Vec<SpeckleWorkspace>,
     scratch: Vec<f32>,
@@ -275,9 +294,8 @@ pub struct SgmMatcher {
     pad_tmp: Vec<u8>,
     cen_l: Vec<u8>,
     cen_r: Vec<u8>,
-    grad_l: Vec<u8>,
-    grad_r: Vec<u8>,
     p2_lut: Box<[u16; 256]>,
+    p2_lut32: Box<[u32; 256]>,
 }
 
 impl SgmMatcher {
@@ -329,7 +347,7 @@ impl SgmMatcher {
             .iter()
             .map(|st| SpeckleWorkspace::new(width, st.y1 - st.y0))
             .collect();
-        Ok(Self {
+        let mut m = Self {
             width,
             height,
             ndisp: num_disparities,
@@ -338,8 +356,6 @@ impl SgmMatcher {
             rows_per_stripe,
             pad_l: vec![0; plen],
             pad_r: vec![0; plen],
-            census_l: vec![0; width * height],
-            census_r: vec![0; width * height],
             stripes,
             speckle,
             scratch: vec![0.0; width * height],
@@ -348,8 +364,7 @@ impl SgmMatcher {
             pad_tmp: vec![0; plen],
             cen_l: vec![0; plen],
             cen_r: vec![0; plen],
-            grad_l: vec![0; width * height],
-            grad_r: vec![0; width * height],
+            p2_lut32: Box::new([0; 256]),
             p2_lut: Box::new(std::array::from_fn(|di| {
                 let (p1, p2, a) = (params.p1 as u32, params.p2 as u32, params.p2_alpha as u32);
                 if a == 0 {
@@ -359,7 +374,9 @@ impl SgmMatcher {
                 }
             })),
             params,
-        })
+        };
+        *m.p2_lut32 = std::array::from_fn(|i| m.p2_lut[i] as u32 * 0x1_0001);
+        Ok(m)
     }
 
     /// Image width.
@@ -446,30 +463,6 @@ impl SgmMatcher {
             census::smooth_121(&mut self.cen_r, w, h, &mut self.pad_tmp);
         }
         let chunk = self.rows_per_stripe * w;
-        {
-            let pad_l = &self.pad_l;
-            let pad_r = &self.pad_r;
-            let (cen_l, cen_r) = if self.params.smooth {
-                (&self.cen_l, &self.cen_r)
-            } else {
-                (pad_l, pad_r)
-            };
-            let grad_cap = self.params.grad_cap;
-            self.census_l
-                .par_chunks_mut(chunk)
-                .zip(self.census_r.par_chunks_mut(chunk))
-                .zip(self.stripes.par_iter_mut())
-                .zip(self.grad_l.par_chunks_mut(chunk))
-                .zip(self.grad_r.par_chunks_mut(chunk))
-                .for_each(|((((ol, or), st), gl), gr)| {
-                    census_dispatch(isa, pad_l, cen_l, w, st.y0, st.y1, &mut st.planes, ol);
-                    census_dispatch(isa, pad_r, cen_r, w, st.y0, st.y1, &mut st.planes, or);
-                    if grad_cap > 0 {
-                        census::sobel_x_rows(pad_l, w, st.y0, st.y1, grad_cap, gl);
-                        census::sobel_x_rows(pad_r, w, st.y0, st.y1, grad_cap, gr);
-                    }
-                });
-        }
         let ctx = Ctx {
             w,
             ndisp: self.ndisp,
@@ -479,39 +472,74 @@ impl SgmMatcher {
             uniq: self.params.uniqueness_ratio,
             lr: self.params.lr_max_diff,
             subpixel: self.params.subpixel,
-            census_l: &self.census_l,
-            census_r: &self.census_r,
-            gray_l: &self.grad_l,
-            gray_r: &self.grad_r,
             grad_cap: self.params.grad_cap,
             paths: self.params.paths,
             img_l: &self.pad_l,
             p2_lut: &self.p2_lut,
+            p2_lut32: &self.p2_lut32,
         };
-        // 1. sweep: winner-take-all disparities (NaN where not unique) into `scratch`, their
+        // 1. per stripe: census transform (and gradients) of its rows and warm-up rows, then the
+        //    sweep: winner-take-all disparities (NaN where not unique) into `scratch`, their
         //    sortable keys for the median, and the left-right verdicts
         let median = self.params.median;
+        let (pad_l, pad_r) = (&self.pad_l, &self.pad_r);
+        let (cen_l, cen_r) = if self.params.smooth {
+            (&self.cen_l, &self.cen_r)
+        } else {
+            (pad_l, pad_r)
+        };
+        let grad_cap = self.params.grad_cap;
         self.scratch
             .par_chunks_mut(chunk)
             .zip(self.keys.par_chunks_mut(chunk))
             .zip(self.lr_ok.par_chunks_mut(chunk))
             .zip(self.stripes.par_iter_mut())
             .for_each(|(((o, k), ok), st)| {
+                let (ys, y1) = (st.ys, st.y1);
+                census_dispatch(
+                    isa,
+                    pad_l,
+                    cen_l,
+                    w,
+                    ys,
+                    y1,
+                    &mut st.planes,
+                    &mut st.census_l,
+                );
+                census_dispatch(
+                    isa,
+                    pad_r,
+                    cen_r,
+                    w,
+                    ys,
+                    y1,
+                    &mut st.planes,
+                    &mut st.census_r,
+                );
+                if grad_cap > 0 {
+                    census::sobel_x_rows(pad_l, w, ys, y1, grad_cap, &mut st.grad_l);
+                    census::sobel_x_rows(pad_r, w, ys, y1, grad_cap, &mut st.grad_r);
+                }
                 stripe_dispatch(isa, st, &ctx, o, ok);
                 if median {
                     crate::refine::to_keys(o, k);
                 }
             });
         // 2. per stripe: median (it sees the map before the left-right check removes pixels, so
-        //    its windows rarely contain holes), then the left-right and saturation masks
+        //    its windows rarely contain holes), then the left-right and saturation masks, then
+        //    the speckle filter (regions crossing a stripe boundary are kept)
         let (src, keys, lr_ok, pad_l) = (&self.scratch, &self.keys, &self.lr_ok, &self.pad_l);
         let (use_lr, use_sat) = (
             self.params.lr_max_diff.is_some(),
             self.params.mask_saturated,
         );
+        let (win, range) = (self.params.speckle_window, self.params.speckle_range);
+        let last = self.stripes.len() - 1;
         out.par_chunks_mut(chunk)
             .zip(self.stripes.par_iter_mut())
-            .for_each(|(o, st)| {
+            .zip(self.speckle.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, ((o, st), ws))| {
                 let rows = st.y0 * w..st.y1 * w;
                 if median {
                     median_dispatch(isa, keys, src, w, h, st.y0, st.y1, o);
@@ -528,19 +556,11 @@ impl SgmMatcher {
                 if use_sat {
                     saturated_dispatch(isa, pad_l, w, st.y0, st.y1, &mut st.planes, o);
                 }
-            });
-        // 3. speckle filter per stripe in parallel; regions crossing a stripe boundary are kept
-        if self.params.speckle_window > 0 {
-            let (win, range) = (self.params.speckle_window, self.params.speckle_range);
-            let last = self.stripes.len() - 1;
-            out.par_chunks_mut(chunk)
-                .zip(self.speckle.par_iter_mut())
-                .enumerate()
-                .for_each(|(i, (o, ws))| {
+                if win > 0 {
                     let rows = o.len() / w;
                     filter_speckles_band(o, w, rows, win, range, i > 0, i < last, ws);
-                });
-        }
+                }
+            });
         Ok(())
     }
 }
@@ -559,7 +579,7 @@ fn census_dispatch(
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx512` is only selected when the CPU reports these features.
-        Isa::Avx512 => unsafe { census_avx512(pad, cen, w, y0, y1, planes, out) },
+        Isa::Avx512 => unsafe { crate::avx512::census_rows(pad, cen, w, y0, y1, planes, out) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only selected when the CPU reports AVX2 and POPCNT.
         Isa::Avx2 => unsafe { census_avx2(pad, cen, w, y0, y1, planes, out) },
@@ -610,7 +630,10 @@ fn saturated_dispatch(
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: only selected when the CPU reports AVX2 (and AVX-512 for `Avx512`).
-        Isa::Avx512 | Isa::Avx2 => unsafe { saturated_avx2(pad, w, y0, y1, scratch, out) },
+        Isa::Avx512 => unsafe { crate::avx512::saturated_rows(pad, w, y0, y1, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: only selected when the CPU reports AVX2.
+        Isa::Avx2 => unsafe { saturated_avx2(pad, w, y0, y1, scratch, out) },
         _ => crate::refine::invalidate_saturated_rows(pad, w, y0, y1, scratch, out),
     }
 }
@@ -644,19 +667,6 @@ unsafe fn median_avx2(
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vpopcntdq,avx2,popcnt,bmi1,bmi2")]
-unsafe fn census_avx512(
-    pad: &[u8],
-    cen: &[u8],
-    w: usize,
-    y0: usize,
-    y1: usize,
-    planes: &mut [u8],
-    out: &mut [u64],
-) {
-    census::census_rows(pad, cen, w, y0, y1, planes, out)
-}
-#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,popcnt,bmi1,bmi2")]
 unsafe fn census_avx2(
     pad: &[u8],
@@ -670,9 +680,16 @@ unsafe fn census_avx2(
     census::census_rows(pad, cen, w, y0, y1, planes, out)
 }
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vpopcntdq,avx2,popcnt,bmi1,bmi2")]
+#[target_feature(
+    enable = "avx512f,avx512bw,avx512vl,avx512vbmi,avx512vpopcntdq,avx2,popcnt,bmi1,bmi2"
+)]
 unsafe fn stripe_avx512(st: &mut Stripe, ctx: &Ctx, out: &mut [f32], ok: &mut [u8]) {
-    sweep_stripe::<true, true>(st, ctx, out, ok)
+    if crate::avx512::supports(ctx.dint) {
+        // SAFETY: same features as this function; `dint` checked.
+        unsafe { sweep_stripe_avx512(st, ctx, out, ok) }
+    } else {
+        sweep_stripe::<true, true>(st, ctx, out, ok)
+    }
 }
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,popcnt,bmi1,bmi2")]
@@ -699,14 +716,11 @@ fn sweep_stripe<const X86V: bool, const W512: bool>(
         uniq,
         lr,
         subpixel,
-        census_l,
-        census_r,
-        gray_l,
-        gray_r,
         grad_cap,
         paths,
         img_l,
         p2_lut,
+        ..
     } = *ctx;
     let adaptive = p2_lut[255] != p2;
     let five = paths >= 5;
@@ -717,6 +731,10 @@ fn sweep_stripe<const X86V: bool, const W512: bool>(
         y0,
         y1,
         ys,
+        census_l,
+        census_r,
+        grad_l: gray_l,
+        grad_r: gray_r,
         cost,
         rrev,
         grev,
@@ -749,17 +767,31 @@ fn sweep_stripe<const X86V: bool, const W512: bool>(
     let zero: &[u16] = zero;
     for y in ys..y1 {
         let output = y >= y0;
-        let cl = &census_l[y * w..(y + 1) * w];
-        let cr = &census_r[y * w..(y + 1) * w];
+        let cl = &census_l[(y - ys) * w..(y - ys + 1) * w];
+        let cr = &census_r[(y - ys) * w..(y - ys + 1) * w];
         cost::reverse_row(cr, rrev);
         if grad_cap > 0 {
-            cost::reverse_row_u8(&gray_r[y * w..(y + 1) * w], grev);
-            let gl = &gray_l[y * w..(y + 1) * w];
-            cost::census_ad_cost_row::<true>(cl, rrev, gl, grev, grad_cap, ndisp, dint, cost);
+            cost::reverse_row_u8(&gray_r[(y - ys) * w..(y - ys + 1) * w], grev);
+            let gl = &gray_l[(y - ys) * w..(y - ys + 1) * w];
+            if W512 {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `W512` is only instantiated from the AVX-512 wrapper, which runs only
+                // after the CPU reported AVX-512 F/BW/VBMI/VPOPCNTDQ.
+                unsafe {
+                    crate::avx512::cost_row::<true>(cl, rrev, gl, grev, grad_cap, ndisp, dint, cost)
+                };
+            } else {
+                cost::census_ad_cost_row::<true>(cl, rrev, gl, grev, grad_cap, ndisp, dint, cost);
+            }
+        } else if W512 {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            unsafe {
+                crate::avx512::cost_row::<false>(cl, rrev, &[], &[], 0, ndisp, dint, cost)
+            };
         } else {
             cost::census_cost_row(cl, rrev, ndisp, dint, cost);
         }
-
         let [lt_prev, lt_cur] = lt;
         let [ltl_prev, ltl_cur] = ltl;
         let [ltr_prev, ltr_cur] = ltr;
@@ -909,19 +941,330 @@ fn sweep_stripe<const X86V: bool, const W512: bool>(
             };
             (sa[x], sb[x], sc[x]) = (a, b, c);
         }
-        for (((o, &a), &b), &c) in sub.iter_mut().zip(sa.iter()).zip(sb.iter()).zip(sc.iter()) {
-            *o = wta::parabola(a, b, c);
+        finish_row(
+            w,
+            y - y0,
+            lr,
+            subpixel,
+            best,
+            sub,
+            sa,
+            sb,
+            sc,
+            ridx,
+            out,
+            ok,
+        );
+    }
+}
+
+/// Sub-pixel offsets, output disparities and left–right verdicts of output row `row`.
+#[inline(always)]
+fn finish_row(
+    w: usize,
+    row: usize,
+    lr: Option<u32>,
+    _subpixel: bool,
+    best: &[i32],
+    sub: &mut [f32],
+    sa: &[u16],
+    sb: &[u16],
+    sc: &[u16],
+    ridx: &[u16],
+    out: &mut [f32],
+    ok: &mut [u8],
+) {
+    for (((o, &a), &b), &c) in sub.iter_mut().zip(sa.iter()).zip(sb.iter()).zip(sc.iter()) {
+        *o = wta::parabola(a, b, c);
+    }
+    let orow = &mut out[row * w..(row + 1) * w];
+    let okrow = &mut ok[row * w..(row + 1) * w];
+    for x in 0..w {
+        let d = best[x];
+        let v = d as f32 + sub[x];
+        orow[x] = if d >= 0 { v } else { f32::NAN };
+        okrow[x] =
+            (d >= 0 && lr.is_none_or(|m| lrcheck::consistent_subpixel(ridx, w, x, v, m))) as u8;
+    }
+}
+
+/// The AVX-512 sweep of one stripe (row kernels of [`crate::avx512`]): per row the cost row and
+/// the vertical paths; then the left→right path of this row together with the right→left path,
+/// winner-take-all and right minima of the previous row, in one loop. Same results as
+/// [`sweep_stripe`].
+///
+/// # Safety
+/// The CPU must support AVX-512 F, BW, VBMI and VPOPCNTDQ; `crate::avx512::supports(ctx.dint)`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(
+    enable = "avx512f,avx512bw,avx512vl,avx512vbmi,avx512vpopcntdq,avx2,popcnt,bmi1,bmi2"
+)]
+unsafe fn sweep_stripe_avx512(st: &mut Stripe, ctx: &Ctx, out: &mut [f32], ok: &mut [u8]) {
+    use crate::avx512::{DownRow, Horiz, RowB, cost_row, down_row};
+    let Ctx {
+        w,
+        ndisp,
+        dint,
+        p1,
+        p2,
+        uniq,
+        lr,
+        subpixel,
+        grad_cap,
+        paths,
+        img_l,
+        ..
+    } = *ctx;
+    let five = paths >= 5;
+    let pw = census::padded_width(w);
+    let Stripe {
+        y0,
+        y1,
+        ys,
+        census_l,
+        census_r,
+        grad_l: gray_l,
+        grad_r: gray_r,
+        cost,
+        cost2,
+        rrev,
+        grev,
+        sum,
+        sum2,
+        lt,
+        ltl,
+        ltr,
+        m32,
+        zero,
+        ridx,
+        best,
+        sub,
+        sa,
+        sb,
+        sc,
+        ..
+    } = st;
+    let (y0, y1, ys) = (*y0, *y1, *ys);
+    for buf in [&mut lt[0], &mut ltl[0], &mut ltr[0]] {
+        reset_path(buf, dint);
+    }
+    let [mt, mtl, mtr] = m32;
+    for m in [&mut mt[0], &mut mtl[0], &mut mtr[0]] {
+        m.fill(0);
+    }
+    let zero: &[u16] = zero;
+    let adaptive = ctx.p2_lut[255] != p2;
+    let lut = if adaptive { Some(ctx.p2_lut32) } else { None };
+    let hz = Horiz {
+        w,
+        ndisp,
+        dint,
+        p1,
+        p2,
+        p2_lut: lut,
+        img: img_l,
+        uniq,
+        subpixel,
+    };
+    let img_row = |y: usize| (y + census::RY) * pw + census::RX;
+    // rows alternate between the two cost / sum buffers
+    let mut bufs = [(cost, sum), (cost2, sum2)];
+    let track = lr.is_some();
+    for y in ys..y1 {
+        let output = y >= y0;
+        let [b0, b1] = &mut bufs;
+        let (a_buf, b_buf) = if (y - ys) % 2 == 0 {
+            (b0, b1)
+        } else {
+            (b1, b0)
+        };
+        let cl = &census_l[(y - ys) * w..(y - ys + 1) * w];
+        cost::reverse_row(&census_r[(y - ys) * w..(y - ys + 1) * w], rrev);
+        // SAFETY (all kernel calls): AVX-512 F/BW/VBMI/VPOPCNTDQ by this function's contract,
+        // `dint` supported.
+        if grad_cap > 0 {
+            cost::reverse_row_u8(&gray_r[(y - ys) * w..(y - ys + 1) * w], grev);
+            let gl = &gray_l[(y - ys) * w..(y - ys + 1) * w];
+            unsafe { cost_row::<true>(cl, rrev, gl, grev, grad_cap, ndisp, dint, a_buf.0) };
+        } else {
+            unsafe { cost_row::<false>(cl, rrev, &[], &[], 0, ndisp, dint, a_buf.0) };
         }
-        let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
-        let okrow = &mut ok[(y - y0) * w..(y - y0 + 1) * w];
-        for x in 0..w {
-            let d = best[x];
-            let v = d as f32 + sub[x];
-            orow[x] = if d >= 0 { v } else { f32::NAN };
-            okrow[x] =
-                (d >= 0 && lr.is_none_or(|m| lrcheck::consistent_subpixel(ridx, w, x, v, m))) as u8;
+        let [lt_prev, lt_cur] = &mut *lt;
+        let [ltl_prev, ltl_cur] = &mut *ltl;
+        let [ltr_prev, ltr_cur] = &mut *ltr;
+        let [mt_prev, mt_cur] = &mut *mt;
+        let [mtl_prev, mtl_cur] = &mut *mtl;
+        let [mtr_prev, mtr_cur] = &mut *mtr;
+        let dr = DownRow {
+            w,
+            dint,
+            cost: a_buf.0,
+            prev: [lt_prev, ltl_prev, ltr_prev],
+            prev_min: [mt_prev, mtl_prev, mtr_prev],
+            out: [lt_cur, ltl_cur, ltr_cur],
+            out_min: [mt_cur, mtl_cur, mtr_cur],
+            zero,
+            sum: a_buf.1,
+            p1,
+            p2,
+            p2_lut: lut,
+            img: img_l,
+            img_row: img_row(y),
+            pw,
+        };
+        if output {
+            // this row's vertical and left→right paths with the previous row's right→left one
+            let rb = (y > y0).then(|| RowB {
+                cost: b_buf.0,
+                sum: b_buf.1,
+                img_row: img_row(y - 1),
+                ridx: &mut ridx[..],
+                best: &mut best[..],
+                sa: &mut sa[..],
+                sb: &mut sb[..],
+                sc: &mut sc[..],
+            });
+            horiz_dispatch(&hz, Some(dr), rb, track, five);
+        } else {
+            // warm-up row: vertical paths only
+            macro_rules! down {
+                ($($k:literal),*) => {
+                    match (dint.div_ceil(32), dint % 32 == 16, five) {
+                        $(
+                            ($k, false, false) => unsafe { down_row::<$k, false, false, false>(dr) },
+                            ($k, false, true) => unsafe { down_row::<$k, false, false, true>(dr) },
+                            ($k, true, false) => unsafe { down_row::<$k, true, false, false>(dr) },
+                            ($k, true, true) => unsafe { down_row::<$k, true, false, true>(dr) },
+                        )*
+                        _ => unreachable!("dint {dint} not supported by the AVX-512 row kernels"),
+                    }
+                };
+            }
+            down!(1, 2, 3, 4, 5, 6, 7, 8);
+        }
+        std::mem::swap(lt_prev, lt_cur);
+        std::mem::swap(ltl_prev, ltl_cur);
+        std::mem::swap(ltr_prev, ltr_cur);
+        std::mem::swap(mt_prev, mt_cur);
+        std::mem::swap(mtl_prev, mtl_cur);
+        std::mem::swap(mtr_prev, mtr_cur);
+        if output && y > y0 {
+            finish_row_avx512(w, y - 1 - y0, lr, best, sub, sa, sb, sc, ridx, out, ok);
         }
     }
+    if y1 > y0 {
+        let y = y1 - 1;
+        let b_buf = if (y - ys) % 2 == 0 {
+            &mut bufs[0]
+        } else {
+            &mut bufs[1]
+        };
+        let rb = RowB {
+            cost: b_buf.0,
+            sum: b_buf.1,
+            img_row: img_row(y),
+            ridx: &mut ridx[..],
+            best: &mut best[..],
+            sa: &mut sa[..],
+            sb: &mut sb[..],
+            sc: &mut sc[..],
+        };
+        horiz_dispatch(&hz, None, Some(rb), track, five);
+        finish_row_avx512(w, y - y0, lr, best, sub, sa, sb, sc, ridx, out, ok);
+    }
+}
+
+/// [`finish_row`] with the vectorised left–right verdicts of [`crate::avx512::finish_row`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn finish_row_avx512(
+    w: usize,
+    row: usize,
+    lr: Option<u32>,
+    best: &[i32],
+    sub: &mut [f32],
+    sa: &[u16],
+    sb: &[u16],
+    sc: &[u16],
+    ridx: &[u16],
+    out: &mut [f32],
+    ok: &mut [u8],
+) {
+    for (((o, &a), &b), &c) in sub.iter_mut().zip(sa.iter()).zip(sb.iter()).zip(sc.iter()) {
+        *o = wta::parabola(a, b, c);
+    }
+    let orow = &mut out[row * w..(row + 1) * w];
+    let okrow = &mut ok[row * w..(row + 1) * w];
+    // SAFETY: only reached from `sweep_stripe_avx512` (AVX-512 F/BW by its contract).
+    let n = unsafe { crate::avx512::finish_row(w, lr, best, sub, ridx, orow, okrow) };
+    for x in n..w {
+        let d = best[x];
+        let v = d as f32 + sub[x];
+        orow[x] = if d >= 0 { v } else { f32::NAN };
+        okrow[x] =
+            (d >= 0 && lr.is_none_or(|m| lrcheck::consistent_subpixel(ridx, w, x, v, m))) as u8;
+    }
+}
+
+/// [`crate::avx512::horiz_rows`] instantiated for `h.dint`, the rows present and the options.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn horiz_dispatch(
+    h: &crate::avx512::Horiz,
+    ra: Option<crate::avx512::DownRow>,
+    rb: Option<crate::avx512::RowB>,
+    track: bool,
+    tr: bool,
+) {
+    use crate::avx512::{Horiz, horiz_rows};
+    let dint = h.dint;
+    let hz = Horiz { ..*h };
+    let (a, b) = (ra.is_some(), rb.is_some());
+    macro_rules! inst {
+        ($k:literal, $t:literal) => {
+            // SAFETY: only reached from `sweep_stripe_avx512`, whose contract covers the CPU
+            // features and `dint`.
+            match (a, b, track, tr) {
+                (true, true, false, false) => unsafe {
+                    horiz_rows::<$k, $t, true, true, false, false>(hz, ra, rb)
+                },
+                (true, true, false, true) => unsafe {
+                    horiz_rows::<$k, $t, true, true, false, true>(hz, ra, rb)
+                },
+                (true, true, true, false) => unsafe {
+                    horiz_rows::<$k, $t, true, true, true, false>(hz, ra, rb)
+                },
+                (true, true, true, true) => unsafe {
+                    horiz_rows::<$k, $t, true, true, true, true>(hz, ra, rb)
+                },
+                (true, false, _, false) => unsafe {
+                    horiz_rows::<$k, $t, true, false, false, false>(hz, ra, rb)
+                },
+                (true, false, _, true) => unsafe {
+                    horiz_rows::<$k, $t, true, false, false, true>(hz, ra, rb)
+                },
+                (false, true, false, _) => unsafe {
+                    horiz_rows::<$k, $t, false, true, false, false>(hz, ra, rb)
+                },
+                (false, true, true, _) => unsafe {
+                    horiz_rows::<$k, $t, false, true, true, false>(hz, ra, rb)
+                },
+                (false, false, _, _) => {}
+            }
+        };
+    }
+    macro_rules! go {
+        ($($k:literal),*) => {
+            match (dint.div_ceil(32), dint % 32 == 16) {
+                $(
+                    ($k, false) => inst!($k, false),
+                    ($k, true) => inst!($k, true),
+                )*
+                _ => unreachable!("dint {dint} not supported by the AVX-512 row kernels"),
+            }
+        };
+    }
+    go!(1, 2, 3, 4, 5, 6, 7, 8)
 }
 
 #[cfg(test)]
@@ -1174,5 +1517,100 @@ mod tests {
                 .zip(&b)
                 .all(|(x, y)| y.is_nan() || x.to_bits() == y.to_bits())
         );
+    }
+}
+
+#[cfg(test)]
+mod isa_tests {
+    use super::*;
+    use crate::synth::random_dot_pair;
+
+    /// The AVX-512 row kernels (all chunk counts, with and without a 16-lane tail) against the
+    /// baseline kernels, bit for bit.
+    #[test]
+    fn avx512_row_kernels_equal_baseline() {
+        if Isa::detect() != Isa::Avx512 {
+            return;
+        }
+        let mut p = random_dot_pair(300, 40, 4, 11, (60, 200, 10, 30), 21);
+        // saturated and black plateaus, one of them touching the image border
+        for y in 5..25 {
+            for x in 0..40 {
+                p.left[y * 300 + x] = 255;
+                p.right[y * 300 + x] = 255;
+            }
+            for x in 230..290 {
+                p.left[y * 300 + x] = 0;
+            }
+        }
+        for (ndisp, params) in [
+            (16, SgmParams::default()),
+            (32, SgmParams::default()),
+            (48, SgmParams::default()),
+            (
+                70,
+                SgmParams {
+                    paths: 5,
+                    ..SgmParams::default()
+                },
+            ),
+            (
+                96,
+                SgmParams {
+                    lr_max_diff: None,
+                    subpixel: false,
+                    ..SgmParams::default()
+                },
+            ),
+            (
+                130,
+                SgmParams {
+                    p2_alpha: 0,
+                    grad_cap: 0,
+                    uniqueness_ratio: 15,
+                    ..SgmParams::default()
+                },
+            ),
+            (
+                256,
+                SgmParams {
+                    paths: 5,
+                    ..SgmParams::default()
+                },
+            ),
+            (272, SgmParams::default()),
+        ] {
+            let run = |isa: Isa| {
+                let mut m = SgmMatcher::new(p.width, p.height, ndisp, params.clone()).unwrap();
+                m.set_isa(isa);
+                let mut d = vec![0f32; p.width * p.height];
+                m.compute(&p.left, &p.right, &mut d).unwrap();
+                d
+            };
+            let a = run(Isa::Avx512);
+            let b = run(Isa::Baseline);
+            let c = run(Isa::Avx2);
+            let same =
+                |x: &[f32], y: &[f32]| x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits());
+            assert!(same(&a, &b), "ndisp {ndisp}: AVX-512 differs from baseline");
+            assert!(same(&c, &b), "ndisp {ndisp}: AVX2 differs from baseline");
+            assert!(a.iter().any(|v| v.is_finite()));
+        }
+        // tiny and odd sizes (partial vectors everywhere)
+        for (w, h, ndisp) in [(2, 2, 1), (5, 4, 4), (17, 9, 16), (70, 3, 33)] {
+            let q = random_dot_pair(w, h, 1, 1.min(ndisp - 1), (0, w, 0, h), 5);
+            let run = |isa: Isa| {
+                let mut m = SgmMatcher::new(w, h, ndisp, SgmParams::default()).unwrap();
+                m.set_isa(isa);
+                let mut d = vec![0f32; w * h];
+                m.compute(&q.left, &q.right, &mut d).unwrap();
+                d
+            };
+            let (a, b) = (run(Isa::Avx512), run(Isa::Baseline));
+            assert!(
+                a.iter().zip(&b).all(|(u, v)| u.to_bits() == v.to_bits()),
+                "{w}x{h}, {ndisp} disparities"
+            );
+        }
     }
 }

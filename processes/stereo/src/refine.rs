@@ -124,10 +124,47 @@ fn sort2(a: &mut [u32; 16], b: &mut [u32; 16]) {
     }
 }
 
+/// Sort nine key vectors lane-wise (a 25-exchange sorting network).
+#[inline(always)]
+fn sort9(q: &mut [[u32; 16]; 9]) {
+    const NET: [(usize, usize); 25] = [
+        (0, 3),
+        (1, 7),
+        (2, 5),
+        (4, 8),
+        (0, 7),
+        (2, 4),
+        (3, 8),
+        (5, 6),
+        (0, 2),
+        (1, 3),
+        (4, 5),
+        (7, 8),
+        (1, 4),
+        (3, 6),
+        (5, 7),
+        (0, 1),
+        (2, 4),
+        (3, 5),
+        (6, 8),
+        (2, 3),
+        (4, 5),
+        (6, 7),
+        (1, 2),
+        (3, 4),
+        (5, 6),
+    ];
+    for (a, b) in NET {
+        let (lo, hi) = q.split_at_mut(b);
+        sort2(&mut lo[a], &mut hi[0]);
+    }
+}
+
 #[inline(always)]
 /// [`median3x3_rows`] on keys from [`to_keys`] (non-negative disparities): a 19-exchange
-/// median-of-9 network over 16 pixels at a time, falling back to the NaN-aware scalar median for
-/// windows that contain invalid pixels and for the first and last column.
+/// median-of-9 network over 16 pixels at a time; blocks with invalid pixels take a full 25-exchange
+/// sort and the lower median of their valid values. The first and last row and column use the
+/// scalar median.
 pub fn median3x3_keys_rows(
     keys: &[u32],
     src: &[f32],
@@ -161,62 +198,101 @@ pub fn median3x3_keys_rows(
         let orow = &mut dst[(y - y0) * width..(y - y0 + 1) * width];
         let mut x = 1;
         while x + 16 < width {
-            let mut p = [[0u32; 16]; 9];
-            for (r, row) in rows.iter().enumerate() {
-                for (dx, slot) in p[r * 3..r * 3 + 3].iter_mut().enumerate() {
-                    slot.copy_from_slice(&row[x + dx - 1..x + dx + 15]);
-                }
-            }
-            let mut mx = [0u32; 16];
-            for q in &p {
-                for i in 0..16 {
-                    mx[i] = mx[i].max(q[i]);
-                }
-            }
-            let [
-                mut p0,
-                mut p1,
-                mut p2,
-                mut p3,
-                mut p4,
-                mut p5,
-                mut p6,
-                mut p7,
-                mut p8,
-            ] = p;
-            sort2(&mut p1, &mut p2);
-            sort2(&mut p4, &mut p5);
-            sort2(&mut p7, &mut p8);
-            sort2(&mut p0, &mut p1);
-            sort2(&mut p3, &mut p4);
-            sort2(&mut p6, &mut p7);
-            sort2(&mut p1, &mut p2);
-            sort2(&mut p4, &mut p5);
-            sort2(&mut p7, &mut p8);
-            sort2(&mut p0, &mut p3);
-            sort2(&mut p5, &mut p8);
-            sort2(&mut p4, &mut p7);
-            sort2(&mut p3, &mut p6);
-            sort2(&mut p1, &mut p4);
-            sort2(&mut p2, &mut p5);
-            sort2(&mut p4, &mut p7);
-            sort2(&mut p4, &mut p2);
-            sort2(&mut p6, &mut p4);
-            sort2(&mut p4, &mut p2);
-            for i in 0..16 {
-                orow[x + i] = f32::from_bits(p4[i]);
-            }
-            for i in 0..16 {
-                if mx[i] >= NAN_KEY {
-                    median3x3_rows(src, width, height, y, y + 1, &mut orow[x + i..], x + i, 1);
-                }
-            }
+            median_block(&rows, x, &mut orow[x..x + 16]);
             x += 16;
+        }
+        if x < width - 1 && width >= 18 {
+            // the last block overlaps the previous one; recomputing those pixels is harmless
+            x = width - 17;
+            median_block(&rows, x, &mut orow[x..x + 16]);
+            x = width - 1;
         }
         median3x3_rows(src, width, height, y, y + 1, &mut orow[..1], 0, 1);
         if x < width {
             let n = width - x;
             median3x3_rows(src, width, height, y, y + 1, &mut orow[x..], x, n);
+        }
+    }
+}
+
+/// Medians of pixels `x..x+16` of the middle row of `rows` (`1 <= x`, `x + 17 <= width`).
+#[inline(always)]
+fn median_block(rows: &[&[u32]; 3], x: usize, out: &mut [f32]) {
+    let mut p = [[0u32; 16]; 9];
+    for (r, row) in rows.iter().enumerate() {
+        for (dx, slot) in p[r * 3..r * 3 + 3].iter_mut().enumerate() {
+            slot.copy_from_slice(&row[x + dx - 1..x + dx + 15]);
+        }
+    }
+    let mut mx = [0u32; 16];
+    for q in &p {
+        for i in 0..16 {
+            mx[i] = mx[i].max(q[i]);
+        }
+    }
+    let [
+        mut p0,
+        mut p1,
+        mut p2,
+        mut p3,
+        mut p4,
+        mut p5,
+        mut p6,
+        mut p7,
+        mut p8,
+    ] = p;
+    sort2(&mut p1, &mut p2);
+    sort2(&mut p4, &mut p5);
+    sort2(&mut p7, &mut p8);
+    sort2(&mut p0, &mut p1);
+    sort2(&mut p3, &mut p4);
+    sort2(&mut p6, &mut p7);
+    sort2(&mut p1, &mut p2);
+    sort2(&mut p4, &mut p5);
+    sort2(&mut p7, &mut p8);
+    sort2(&mut p0, &mut p3);
+    sort2(&mut p5, &mut p8);
+    sort2(&mut p4, &mut p7);
+    sort2(&mut p3, &mut p6);
+    sort2(&mut p1, &mut p4);
+    sort2(&mut p2, &mut p5);
+    sort2(&mut p4, &mut p7);
+    sort2(&mut p4, &mut p2);
+    sort2(&mut p6, &mut p4);
+    sort2(&mut p4, &mut p2);
+    let any_nan = mx.iter().any(|&m| m >= NAN_KEY);
+    if !any_nan {
+        for i in 0..16 {
+            out[i] = f32::from_bits(p4[i]);
+        }
+    } else {
+        // windows with holes: the lower median of the valid values, from a full sort
+        // (invalid keys sort last) and the count of invalid values
+        let mut q = [[0u32; 16]; 9];
+        for (r, row) in rows.iter().enumerate() {
+            for (dx, slot) in q[r * 3..r * 3 + 3].iter_mut().enumerate() {
+                slot.copy_from_slice(&row[x + dx - 1..x + dx + 15]);
+            }
+        }
+        let centre = q[4];
+        let mut nan = [0u32; 16];
+        for v in &q {
+            for i in 0..16 {
+                nan[i] += (v[i] >= NAN_KEY) as u32;
+            }
+        }
+        sort9(&mut q);
+        for i in 0..16 {
+            let k = (9 - nan[i]).max(1);
+            let mut m = q[0][i];
+            for (j, v) in q.iter().enumerate().take(5).skip(1) {
+                m = if (k - 1) / 2 == j as u32 { v[i] } else { m };
+            }
+            out[i] = if centre[i] >= NAN_KEY {
+                f32::NAN
+            } else {
+                f32::from_bits(m)
+            };
         }
     }
 }
