@@ -30,6 +30,10 @@ pub fn regrasp_bin() -> PathBuf {
                 "stereo",
                 "--bin",
                 "regrasp-stereo",
+                "-p",
+                "planner",
+                "--bin",
+                "regrasp-planner",
             ]);
             if profile_release {
                 cmd.arg("--release");

@@ -28,9 +28,32 @@ fn finite_or_inf(v: f64) -> f64 {
 /// Every cell of `grid`, on all rayon threads; ties go to the lowest cell index, so the
 /// result does not depend on the thread count.
 pub fn brute_force<F: Fn(&PoseVector) -> f64 + Sync>(grid: &Grid, f: F) -> SearchResult {
-    let (fb, ib) = (0..grid.len())
+    brute_force_with_progress(grid, f, |_| {})
+}
+
+/// Cells per progress report of [`brute_force_with_progress`].
+pub const PROGRESS_CHUNK: u64 = 4096;
+
+/// [`brute_force`], calling `progress(cells)` after each chunk of cells (from any thread).
+pub fn brute_force_with_progress<F, P>(grid: &Grid, f: F, progress: P) -> SearchResult
+where
+    F: Fn(&PoseVector) -> f64 + Sync,
+    P: Fn(u64) + Sync,
+{
+    let n = grid.len();
+    let (fb, ib) = (0..n.div_ceil(PROGRESS_CHUNK))
         .into_par_iter()
-        .map(|i| (finite_or_inf(f(&grid.point(i))), i))
+        .map(|c| {
+            let cells = c * PROGRESS_CHUNK..((c + 1) * PROGRESS_CHUNK).min(n);
+            let len = cells.end - cells.start;
+            // strict < keeps the lowest index within the chunk
+            let best = cells.fold((f64::INFINITY, u64::MAX), |a, i| {
+                let v = finite_or_inf(f(&grid.point(i)));
+                if (v, i) < a { (v, i) } else { a }
+            });
+            progress(len);
+            best
+        })
         .reduce(
             || (f64::INFINITY, u64::MAX),
             |a, b| if (b.0, b.1) < (a.0, a.1) { b } else { a },
@@ -38,7 +61,7 @@ pub fn brute_force<F: Fn(&PoseVector) -> f64 + Sync>(grid: &Grid, f: F) -> Searc
     SearchResult {
         x: grid.point(if ib == u64::MAX { 0 } else { ib }),
         f: fb,
-        evaluations: grid.len(),
+        evaluations: n,
     }
 }
 
@@ -163,6 +186,12 @@ mod tests {
             .unwrap();
         assert_eq!(r.f, serial.0);
         assert_eq!(r.x, g.point(serial.1));
+        let seen = std::sync::atomic::AtomicU64::new(0);
+        let p = brute_force_with_progress(&g, bowl, |n| {
+            seen.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+        });
+        assert_eq!((p.x, p.f), (r.x, r.f));
+        assert_eq!(seen.into_inner(), g.len());
         // a NaN cost never wins
         let r = brute_force(&g, |x| if x[3] < 0.5 { f64::NAN } else { bowl(x) });
         assert!(r.f.is_finite());

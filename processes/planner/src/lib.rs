@@ -16,15 +16,23 @@
 
 #![allow(clippy::needless_range_loop)] // axis-indexed loops over several arrays read clearer
 
+pub mod argmin_peer;
 pub mod baselines;
+pub mod cmaes;
 pub mod cost;
+pub mod eval;
+pub mod examples_table;
 pub mod grid;
 pub mod nelder_mead;
 pub mod plan;
 pub mod pose;
 pub mod problem;
 pub mod reachability;
+pub mod seed_file;
 pub mod seeds;
+pub mod sequence;
+pub mod stage;
+pub mod train;
 
 pub use cost::{Evaluation, Infeasibility, evaluate};
 pub use plan::{Plan, PlanOptions, plan};

@@ -39,6 +39,9 @@ enum Command {
     /// Evaluations against ground truth and peers, side by side in the same run.
     #[command(subcommand)]
     Eval(cmd::eval::Eval),
+    /// Offline training from example regrasps.
+    #[command(subcommand)]
+    Train(cmd::train::Train),
 }
 
 fn main() -> ExitCode {
@@ -57,6 +60,7 @@ fn main() -> ExitCode {
         Command::Demo(a) => cmd::demo::run(a),
         Command::Bench(b) => cmd::bench::run(b),
         Command::Eval(e) => cmd::eval::run(e),
+        Command::Train(t) => cmd::train::run(t),
     };
     match result {
         Ok(code) => code,

@@ -9,6 +9,9 @@ pub enum Eval {
     Ik(IkArgs),
     /// Stereo: bad-1, bad-2, mean error on non-occluded pixels, density and time on Middlebury scenes.
     Stereo(stereo::cli::EvalArgs),
+    /// Handover optimisers (paper Fig. 5): quality against the best solution, time, and how
+    /// often each beats brute force, on 10 configurations of each of 4 objects.
+    Optimizer(planner::eval::EvalOptimizerArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -41,6 +44,10 @@ pub fn run(e: Eval) -> Result<ExitCode> {
         Eval::Ik(a) => ik(a),
         Eval::Stereo(a) => {
             stereo::cli::run_eval(&a)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Eval::Optimizer(a) => {
+            planner::eval::run_eval_optimizer(&a)?;
             Ok(ExitCode::SUCCESS)
         }
     }

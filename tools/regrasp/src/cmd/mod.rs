@@ -10,3 +10,4 @@ pub mod record;
 pub mod replay;
 pub mod sample;
 pub mod step;
+pub mod train;

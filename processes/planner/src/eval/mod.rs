@@ -1,0 +1,461 @@
+//! Experiment V-A (paper Fig. 5): the optimisers side by side on 10 configurations of each of
+//! the four objects, held out from the seed training; `regrasp eval optimizer` runs
+//! [`run_eval_optimizer`].
+//!
+//! * [`algorithms`]: each algorithm on one problem, timed.
+//! * [`cache`]: brute-force results on disk.
+//! * [`report`]: quality normalised to the best solution found, time median and p99.
+//! * [`plot`]: the PNG of Fig. 5.
+
+pub mod algorithms;
+pub mod cache;
+pub mod plot;
+pub mod report;
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use anyhow::Context as _;
+use robot::{IkOptions, RobotModel};
+
+use crate::baselines::{HierarchicalOptions, SearchResult, brute_force_with_progress};
+use crate::cost::cost;
+use crate::examples_table::{ObjectKind, PhaseRegion, sample_phases};
+use crate::grid::{Grid, GridError, Workspace};
+use crate::nelder_mead::NelderMeadOptions;
+use crate::problem::{CostOptions, Problem, ProblemError};
+use crate::seed_file::load_seed_database;
+use crate::seeds::SeedDatabase;
+use crate::train::{DEFAULT_SEED_PATH, load_robot, progress_bar, thread_pool};
+
+pub use algorithms::{Algorithm, Run, RunSizes};
+pub use cache::BruteForceCache;
+pub use report::{AlgorithmSummary, EvalReport, ProblemRuns};
+
+/// The brute-force grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum EvalGrid {
+    /// 45° and 15 cm (~0.3 M cells, tens of seconds a problem on 2 cores).
+    Coarse,
+    /// The paper's 10° and 5 cm (~10⁸ cells: hours a problem; a bench-only option).
+    Paper,
+}
+
+impl EvalGrid {
+    /// Angle (rad) and position (m) steps.
+    pub fn steps(self) -> (f64, f64) {
+        match self {
+            EvalGrid::Coarse => (45f64.to_radians(), 0.15),
+            EvalGrid::Paper => (
+                crate::grid::PAPER_ANGLE_STEP,
+                crate::grid::PAPER_POSITION_STEP,
+            ),
+        }
+    }
+}
+
+/// `regrasp eval optimizer`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EvalOptimizerArgs {
+    /// Print the report as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Also draw Fig. 5 (quality and time bars) to this PNG.
+    #[arg(long, value_name = "PNG")]
+    pub plot: Option<PathBuf>,
+    /// Brute-force grid.
+    #[arg(long, value_enum, default_value_t = EvalGrid::Coarse)]
+    pub grid: EvalGrid,
+    /// A smoke run: one configuration per object, tiny grids, short anytime runs.
+    #[arg(long)]
+    pub quick: bool,
+    /// Configurations per object.
+    #[arg(long, default_value_t = 10)]
+    pub configs: usize,
+    /// Trained seed database.
+    #[arg(long, default_value = DEFAULT_SEED_PATH)]
+    pub seeds: PathBuf,
+    /// Directory of cached brute-force results.
+    #[arg(long, default_value = "target/regrasp-cache/eval-optimizer")]
+    pub cache: PathBuf,
+    /// Recompute brute force even when cached (the new results are still stored).
+    #[arg(long)]
+    pub no_cache: bool,
+    /// Worker threads of the grid searches (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Sampling seed of the configurations (the training uses others).
+    #[arg(long, default_value_t = 1000)]
+    pub seed: u64,
+    /// Robot configuration (default: the built-in HERB model).
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
+}
+
+/// What to evaluate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalConfig {
+    /// Objects.
+    pub objects: Vec<ObjectKind>,
+    /// Configurations of each.
+    pub configs_per_object: usize,
+    /// Sampling seed.
+    pub seed: u64,
+    /// Brute-force steps (rad, m).
+    pub grid_steps: (f64, f64),
+    /// Sizes of the other runs.
+    pub sizes: RunSizes,
+    /// Cost options of every problem.
+    pub cost: CostOptions,
+}
+
+impl EvalConfig {
+    /// The experiment: 10 configurations of each object, the paper's anytime and
+    /// hierarchical settings.
+    pub fn paper(grid: EvalGrid, configs_per_object: usize, seed: u64) -> Self {
+        Self {
+            objects: ObjectKind::ALL.to_vec(),
+            configs_per_object,
+            seed,
+            grid_steps: grid.steps(),
+            sizes: RunSizes {
+                anytime_evaluations: 5000,
+                random_runs: 10,
+                reach_samples: 200_000,
+                hierarchical: HierarchicalOptions::default(),
+                restarts: 3,
+                max_evaluations: NelderMeadOptions::default().max_evaluations,
+            },
+            cost: CostOptions::default(),
+        }
+    }
+
+    /// A smoke run for tests: one configuration per object, a 180°/0.6 m grid (144 cells),
+    /// a one-layer 180°/0.9 m hierarchical search, 100 evaluations per optimiser, the fast IK.
+    pub fn quick(seed: u64) -> Self {
+        let (a, p) = (std::f64::consts::PI, 0.6);
+        Self {
+            objects: ObjectKind::ALL.to_vec(),
+            configs_per_object: 1,
+            seed,
+            grid_steps: (a, p),
+            sizes: RunSizes {
+                anytime_evaluations: 30,
+                random_runs: 3,
+                reach_samples: 2000,
+                hierarchical: HierarchicalOptions {
+                    layers: 1,
+                    angle_step: a,
+                    position_step: 0.9,
+                },
+                restarts: 1,
+                max_evaluations: 100,
+            },
+            cost: CostOptions {
+                ik: IkOptions::fast(),
+                ..CostOptions::default()
+            },
+        }
+    }
+}
+
+/// An evaluation that cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A grid cannot be built for this robot.
+    #[error("grid: {0}")]
+    Grid(#[from] GridError),
+    /// A configuration is not a valid problem.
+    #[error("configuration {index}: {source}")]
+    Problem {
+        /// Index.
+        index: usize,
+        /// Why.
+        source: ProblemError,
+    },
+    /// Fewer configurations than asked could be sampled.
+    #[error("{object:?}: only {found} of {asked} configurations are reachable")]
+    TooFewPhases {
+        /// Object.
+        object: ObjectKind,
+        /// Found.
+        found: usize,
+        /// Asked.
+        asked: usize,
+    },
+}
+
+/// Progress callbacks of [`evaluate_optimizers`].
+pub struct Progress<'a> {
+    /// Brute force is about to search this many cells (uncached problems only).
+    pub brute_force_total: &'a dyn Fn(u64),
+    /// Cells searched.
+    pub brute_force_cells: &'a (dyn Fn(u64) + Sync),
+    /// One problem's other algorithms are done.
+    pub problem_done: &'a dyn Fn(),
+}
+
+/// Run every algorithm on every configuration (brute force first, cached when `cache` is
+/// given; `refresh` recomputes cached results).
+pub fn evaluate_optimizers(
+    model: &RobotModel,
+    seeds: &SeedDatabase,
+    cfg: &EvalConfig,
+    cache: Option<&BruteForceCache>,
+    refresh: bool,
+    progress: &Progress<'_>,
+) -> Result<EvalReport, EvalError> {
+    let ws = Workspace::handover(model)?;
+    let bf_grid = Grid::over(&ws, cfg.grid_steps.0, cfg.grid_steps.1)?;
+    let mut phases = Vec::new();
+    for (k, &object) in cfg.objects.iter().enumerate() {
+        // a seed per object, far from the training's small seeds
+        let seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(k as u64);
+        let got = sample_phases(
+            model,
+            &[object],
+            &PhaseRegion::default(),
+            cfg.configs_per_object,
+            seed,
+        );
+        if got.len() < cfg.configs_per_object {
+            return Err(EvalError::TooFewPhases {
+                object,
+                found: got.len(),
+                asked: cfg.configs_per_object,
+            });
+        }
+        phases.extend(got);
+    }
+    let problems = phases
+        .iter()
+        .enumerate()
+        .map(|(index, (_, spec))| {
+            Problem::with_options(model, spec.clone(), cfg.cost.clone())
+                .map_err(|source| EvalError::Problem { index, source })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let threads = rayon::current_num_threads();
+
+    // brute force: the cached results, then the rest
+    let mut bf: Vec<Option<Run>> = problems
+        .iter()
+        .map(|p| {
+            cache
+                .filter(|_| !refresh)
+                .and_then(|c| c.load(p, &bf_grid))
+                .map(|r| r.0)
+        })
+        .collect();
+    let missing = bf.iter().filter(|r| r.is_none()).count() as u64;
+    (progress.brute_force_total)(missing * bf_grid.len());
+    for (p, slot) in problems.iter().zip(bf.iter_mut()) {
+        if slot.is_some() {
+            continue;
+        }
+        let t = Instant::now();
+        let SearchResult { x, f, evaluations } =
+            brute_force_with_progress(&bf_grid, |x| cost(p, x), progress.brute_force_cells);
+        let run = Run {
+            x,
+            cost: f,
+            seconds: t.elapsed().as_secs_f64(),
+            evaluations,
+            trace: Vec::new(),
+        };
+        if let Some(c) = cache {
+            // a cache that cannot be written only costs time next run
+            let _ = c.store(p, &bf_grid, &run, threads);
+        }
+        *slot = Some(run);
+    }
+
+    let mut per_problem = Vec::with_capacity(problems.len());
+    for ((phase, _), (p, bf)) in phases.iter().zip(problems.iter().zip(bf)) {
+        let ctx = algorithms::Context {
+            problem: p,
+            seeds,
+            grid: &bf_grid,
+            workspace: &ws,
+            sizes: &cfg.sizes,
+        };
+        let runs = Algorithm::ALL
+            .iter()
+            .map(|&a| {
+                let r = if a == Algorithm::BruteForce {
+                    bf.clone().into_iter().collect()
+                } else {
+                    algorithms::run(&ctx, a)
+                };
+                (a, r)
+            })
+            .collect();
+        per_problem.push(ProblemRuns {
+            phase: *phase,
+            runs,
+        });
+        (progress.problem_done)();
+    }
+    let algorithms = Algorithm::ALL
+        .iter()
+        .map(|&a| report::summarise(&per_problem, a))
+        .collect();
+    let (a, p) = cfg.grid_steps;
+    Ok(EvalReport {
+        grid: format!("{:.0}deg/{p}m", a.to_degrees()),
+        grid_cells: bf_grid.len(),
+        threads,
+        problems: per_problem.len(),
+        infeasible_problems: per_problem.iter().filter(|p| !report::solvable(p)).count(),
+        seeds: seeds.entries().len(),
+        algorithms,
+        per_problem,
+    })
+}
+
+/// Run `regrasp eval optimizer`: print the table (or JSON), draw the chart when asked.
+pub fn run_eval_optimizer(args: &EvalOptimizerArgs) -> anyhow::Result<()> {
+    let model = load_robot(args.robot.as_deref())?;
+    let seeds = load_seed_database(&args.seeds, &model)
+        .context("loading the trained seeds (run `regrasp train seeds` to make them)")?;
+    let cfg = if args.quick {
+        EvalConfig::quick(args.seed)
+    } else {
+        EvalConfig::paper(args.grid, args.configs, args.seed)
+    };
+    let cache = BruteForceCache::new(&args.cache);
+    let pool = thread_pool(args.threads)?;
+    let bf_bar = progress_bar(0, "brute force ");
+    let bf_done = AtomicU64::new(0);
+    let problems = (cfg.objects.len() * cfg.configs_per_object) as u64;
+    let opt_bar = progress_bar(problems, "optimisers  ");
+    opt_bar.set_position(0);
+    let report = pool
+        .install(|| {
+            evaluate_optimizers(
+                &model,
+                &seeds,
+                &cfg,
+                Some(&cache),
+                args.no_cache,
+                &Progress {
+                    brute_force_total: &|n| bf_bar.set_length(n),
+                    brute_force_cells: &|n| {
+                        let before = bf_done.fetch_add(n, Ordering::Relaxed);
+                        bf_bar.set_position(before + n);
+                    },
+                    problem_done: &|| opt_bar.inc(1),
+                },
+            )
+        })
+        .context("evaluating the optimisers")?;
+    bf_bar.finish_and_clear();
+    opt_bar.finish_and_clear();
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).context("serialising the report")?
+        );
+    } else {
+        print!("{}", report.table());
+    }
+    if let Some(path) = &args.plot {
+        plot::plot_fig5(&report, path).context("drawing Fig. 5")?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        eval: EvalOptimizerArgs,
+    }
+
+    fn shipped_seeds() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/models/seeds.json")
+    }
+
+    #[test]
+    fn quick_eval_makes_a_well_formed_report_table_json_and_png() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = BruteForceCache::new(dir.path().join("cache"));
+        let model = RobotModel::default_herb();
+        let db = load_seed_database(&shipped_seeds(), &model).unwrap();
+        let cfg = EvalConfig::quick(1000);
+        let total = AtomicU64::new(0);
+        let cells = AtomicU64::new(0);
+        let progress = Progress {
+            brute_force_total: &|n| total.store(n, Ordering::Relaxed),
+            brute_force_cells: &|n| {
+                cells.fetch_add(n, Ordering::Relaxed);
+            },
+            problem_done: &|| {},
+        };
+        let r = evaluate_optimizers(&model, &db, &cfg, Some(&cache), false, &progress).unwrap();
+        assert_eq!(total.into_inner(), cells.into_inner());
+        assert_eq!(r.problems, 4);
+        assert_eq!(r.grid_cells, 144);
+        assert_eq!(r.algorithms.len(), Algorithm::ALL.len());
+        for s in &r.algorithms {
+            assert!(
+                s.quality_mean_pct > 0.0 && s.quality_mean_pct <= 100.0,
+                "{s:?}"
+            );
+            assert!(s.quality_min_pct <= s.quality_mean_pct);
+            assert!(s.time_p99_s >= s.time_median_s && s.time_median_s >= 0.0);
+            assert_eq!(s.reported_at_evaluations.is_some(), s.algorithm.anytime());
+        }
+        for p in &r.per_problem {
+            assert!(p.best_cost().is_finite());
+            let rgs = p
+                .runs
+                .iter()
+                .find(|(a, _)| *a == Algorithm::RandomGrid)
+                .unwrap();
+            assert_eq!(rgs.1.len(), 3);
+        }
+        // brute force was cached, one file per problem
+        assert_eq!(std::fs::read_dir(cache.dir()).unwrap().count(), 4);
+        let table = r.table();
+        for a in Algorithm::ALL {
+            assert!(table.contains(a.name()), "{table}");
+        }
+        let json: serde_json::Value = serde_json::to_value(&r).unwrap();
+        assert_eq!(json["algorithms"].as_array().unwrap().len(), 9);
+        assert_eq!(json["per_problem"].as_array().unwrap().len(), 4);
+        let png = dir.path().join("fig5.png");
+        plot::plot_fig5(&r, &png).unwrap();
+        assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    }
+
+    #[test]
+    fn args_parse_with_defaults() {
+        let a = Cli::parse_from(["x"]).eval;
+        assert_eq!(a.grid, EvalGrid::Coarse);
+        assert_eq!((a.configs, a.quick, a.json), (10, false, false));
+        assert_eq!(a.seeds, PathBuf::from(DEFAULT_SEED_PATH));
+        let a = Cli::parse_from([
+            "x", "--quick", "--json", "--plot", "f.png", "--grid", "paper",
+        ]);
+        assert_eq!(a.eval.plot, Some(PathBuf::from("f.png")));
+        assert_eq!(a.eval.grid, EvalGrid::Paper);
+        assert!(Cli::try_parse_from(["x", "--grid", "fine"]).is_err());
+    }
+
+    #[test]
+    fn a_missing_seed_file_is_an_error_naming_it() {
+        let args = Cli::parse_from(["x", "--quick", "--seeds", "/nonexistent/seeds.json"]).eval;
+        let e = run_eval_optimizer(&args).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("/nonexistent/seeds.json"),
+            "{e:#}"
+        );
+    }
+}

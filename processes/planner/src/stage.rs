@@ -1,0 +1,590 @@
+//! The planner stage as a pure function: grasp hypotheses and the arms' joint state in, a
+//! handover plan (and, when executing, the regrasp sequence's arm commands) out. No IPC here;
+//! the `regrasp-planner` binary moves the data.
+//!
+//! For each hypothesis the best grasp pair whose giving grasp the giver reaches is planned:
+//! `q_Rini` is the IK solution nearest the giver's current configuration, `q_Lstr` is the
+//! taker's current configuration (the arms' home before the first joint state arrives).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use robot::math::Frame;
+use robot::{IkOptions, JointVector, RobotModel, Side};
+use shared_types::{
+    ArmId, ArmJointState, GraspHypothesisMeta, GraspPair, HandGrasp, HandoverPlanBody, PlanStatus,
+    Pose,
+};
+
+use crate::PlanOptions;
+use crate::cmaes::CmaesOptions;
+use crate::cost::Infeasibility;
+use crate::nelder_mead::NelderMeadOptions;
+use crate::plan::{Optimizer, optimize};
+use crate::pose::isometry_of;
+use crate::problem::{CostMetric, CostOptions, Direction, Grasp, ObjectBox, Problem, ProblemSpec};
+use crate::seeds::SeedDatabase;
+use crate::sequence::{ArmStep, SequenceInput, SequenceOptions, regrasp_sequence};
+
+/// The cost the stage minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Metric {
+    /// Eq. 5, the paper's.
+    #[default]
+    MaxDisplacement,
+    /// The synchronised move time under the velocity and acceleration limits.
+    MoveTime,
+}
+
+/// The optimiser the stage runs from the guess (see `regrasp eval optimizer`: CMA-ES reaches
+/// the better handovers and is always feasible where one exists; Nelder–Mead is faster).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OptimizerChoice {
+    #[default]
+    Cmaes,
+    /// The paper's Algorithm 1 (with `restarts`).
+    NelderMead,
+}
+
+/// `[process.settings]` of the planner process.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerSettings {
+    /// Robot description (`config/robot.toml`); the built-in HERB-like model when absent.
+    pub robot: Option<PathBuf>,
+    /// Trained seed database (`regrasp train seeds`); the geometric default guess when absent.
+    pub seeds: Option<PathBuf>,
+    pub metric: Metric,
+    pub optimizer: OptimizerChoice,
+    /// Nelder–Mead restarts from the best point (0: the paper's single run).
+    pub restarts: usize,
+    /// Cost evaluations per plan, over all runs.
+    pub max_evaluations: usize,
+    /// Grasp pairs tried, best first, until one is reachable by the giver.
+    pub max_pairs: usize,
+    /// Publish the regrasp sequence's arm commands with each feasible plan.
+    pub execute: bool,
+    pub sequence: SequenceOptions,
+}
+
+impl PlannerSettings {
+    /// Makes relative `robot` and `seeds` paths relative to `base` (the pipeline config's
+    /// folder), so the process finds them whatever its working directory.
+    pub fn resolve_paths(mut self, base: &Path) -> Self {
+        for p in [&mut self.robot, &mut self.seeds].into_iter().flatten() {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        }
+        self
+    }
+}
+
+impl Default for PlannerSettings {
+    fn default() -> Self {
+        PlannerSettings {
+            robot: None,
+            seeds: None,
+            metric: Metric::default(),
+            optimizer: OptimizerChoice::default(),
+            restarts: 0,
+            max_evaluations: 5000,
+            max_pairs: 3,
+            execute: false,
+            sequence: SequenceOptions::default(),
+        }
+    }
+}
+
+/// What the stage made of one hypothesis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Planned {
+    pub status: PlanStatus,
+    pub direction: Direction,
+    pub evaluations: u32,
+    pub body: Option<HandoverPlanBody>,
+    /// The regrasp sequence (empty unless executing a feasible plan).
+    pub commands: Vec<ArmStep>,
+    /// Why the plan is not feasible, for the log.
+    pub reason: Option<String>,
+}
+
+impl Planned {
+    fn failed(status: PlanStatus, direction: Direction, reason: String) -> Self {
+        Planned {
+            status,
+            direction,
+            evaluations: 0,
+            body: None,
+            commands: Vec::new(),
+            reason: Some(reason),
+        }
+    }
+}
+
+pub struct PlannerStage {
+    model: RobotModel,
+    seeds: Option<SeedDatabase>,
+    settings: PlannerSettings,
+}
+
+impl PlannerStage {
+    /// Loads the robot and the seed database the settings name; errors name the key and file.
+    pub fn new(settings: PlannerSettings) -> anyhow::Result<Self> {
+        settings.sequence.validate().context("settings.sequence")?;
+        anyhow::ensure!(
+            settings.max_evaluations > 0,
+            "settings.max_evaluations must be > 0"
+        );
+        anyhow::ensure!(settings.max_pairs > 0, "settings.max_pairs must be > 0");
+        let model = match &settings.robot {
+            Some(p) => RobotModel::from_toml_file(p).with_context(|| "settings.robot")?,
+            None => RobotModel::default_herb(),
+        };
+        let seeds = match &settings.seeds {
+            Some(p) => Some(
+                crate::seed_file::load_seed_database(p, &model)
+                    .with_context(|| format!("settings.seeds: `{}`", p.display()))?,
+            ),
+            None => None,
+        };
+        Ok(PlannerStage {
+            model,
+            seeds,
+            settings,
+        })
+    }
+
+    pub fn model(&self) -> &RobotModel {
+        &self.model
+    }
+
+    /// Plans one hypothesis.
+    pub fn plan(
+        &self,
+        meta: &GraspHypothesisMeta,
+        pairs: &[GraspPair],
+        joints: Option<&[ArmJointState]>,
+    ) -> Planned {
+        let direction = match shared_types::Direction::from_u32(meta.direction) {
+            Some(shared_types::Direction::RightToLeft) => Direction::RightToLeft,
+            Some(shared_types::Direction::LeftToRight) => Direction::LeftToRight,
+            None => {
+                return Planned::failed(
+                    PlanStatus::InvalidInput,
+                    Direction::RightToLeft,
+                    format!("unknown direction {}", meta.direction),
+                );
+            }
+        };
+        let fail = |status, reason: String| Planned::failed(status, direction, reason);
+        if pairs.is_empty() {
+            return fail(PlanStatus::NoHypothesis, "no grasp pair".into());
+        }
+        let (g, t) = (direction.giver(), direction.taker());
+        let now = match current_configurations(&self.model, joints) {
+            Ok(now) => now,
+            Err(why) => return fail(PlanStatus::InvalidInput, why),
+        };
+        let (q_giver_now, q_taker_now) = (now[g.index()], now[t.index()]);
+
+        // The best pair whose giving grasp is reachable.
+        let mut last_err = String::new();
+        let mut chosen = None;
+        for (i, pair) in pairs.iter().take(self.settings.max_pairs).enumerate() {
+            let (giver, taker) = match direction {
+                Direction::RightToLeft => (&pair.right, &pair.left),
+                Direction::LeftToRight => (&pair.left, &pair.right),
+            };
+            let (giver, taker) = match (grasp_of(giver), grasp_of(taker)) {
+                (Ok(a), Ok(b)) => (a, b),
+                (Err(e), _) | (_, Err(e)) => {
+                    last_err = format!("pair {i}: {e}");
+                    continue;
+                }
+            };
+            match self.model.solve_ik(
+                g,
+                &giver.frame().to_isometry(),
+                &q_giver_now,
+                &IkOptions::default(),
+            ) {
+                Ok(s) => {
+                    chosen = Some((giver, taker, s.q));
+                    break;
+                }
+                Err(e) => last_err = format!("pair {i}: giver grasp unreachable: {e}"),
+            }
+        }
+        let Some((giver, taker, q_giver)) = chosen else {
+            let status = if last_err.contains("unreachable") {
+                PlanStatus::Unreachable
+            } else {
+                PlanStatus::InvalidInput
+            };
+            return fail(status, last_err);
+        };
+        let object = match object_box(meta, &giver, &taker) {
+            Ok(o) => o,
+            Err(why) => return fail(PlanStatus::InvalidInput, why),
+        };
+        let options = CostOptions {
+            metric: match self.settings.metric {
+                Metric::MaxDisplacement => CostMetric::MaxDisplacement,
+                Metric::MoveTime => CostMetric::MoveTime,
+            },
+            ..CostOptions::default()
+        };
+        let spec = ProblemSpec {
+            direction,
+            giver_grasp: giver,
+            taker_grasp: taker,
+            q_giver,
+            q_taker: q_taker_now,
+            object,
+        };
+        let problem = match Problem::with_options(&self.model, spec, options) {
+            Ok(p) => p,
+            Err(e) => return fail(PlanStatus::InvalidInput, e.to_string()),
+        };
+        let guess = match &self.seeds {
+            Some(db) => db.guess(&problem),
+            None => problem.default_guess(),
+        };
+        let optimizer = match self.settings.optimizer {
+            OptimizerChoice::Cmaes => Optimizer::Cmaes(CmaesOptions {
+                max_evaluations: self.settings.max_evaluations,
+                ..CmaesOptions::default()
+            }),
+            OptimizerChoice::NelderMead => Optimizer::NelderMead(PlanOptions {
+                nelder_mead: NelderMeadOptions {
+                    max_evaluations: self.settings.max_evaluations,
+                    ..NelderMeadOptions::default()
+                },
+                restarts: self.settings.restarts,
+            }),
+        };
+        let p = optimize(&problem, &guess, &optimizer);
+        let evaluations = p.evaluations.min(u32::MAX as usize) as u32;
+        let e = &p.evaluation;
+        let (Some(q_giver_opt), Some(q_taker_opt), true) = (e.q_giver, e.q_taker, e.feasible)
+        else {
+            let status = match &e.reason {
+                Some(Infeasibility::Collision { .. }) => PlanStatus::Collision,
+                _ => PlanStatus::Unreachable,
+            };
+            return Planned {
+                evaluations,
+                ..fail(status, format!("best handover infeasible: {:?}", e.reason))
+            };
+        };
+        let (right, left) = match g {
+            Side::Right => ((&q_giver, &q_giver_opt), (&q_taker_now, &q_taker_opt)),
+            Side::Left => ((&q_taker_now, &q_taker_opt), (&q_giver, &q_giver_opt)),
+        };
+        let move_time_s = self.model.dual_move_time(right, left).unwrap_or(f64::NAN);
+        let body = HandoverPlanBody {
+            q_giver_initial: q_giver,
+            q_giver_optimal: q_giver_opt,
+            q_taker_start: q_taker_now,
+            q_taker_optimal: q_taker_opt,
+            giver_hand_pose: pose_of(&isometry_of(&p.x)),
+            cost: e.cost,
+            move_time_s,
+        };
+        let commands = if self.settings.execute {
+            let input = SequenceInput {
+                direction,
+                q_giver_now,
+                q_giver_grasp: q_giver,
+                q_giver_handover: q_giver_opt,
+                q_taker_now,
+                q_taker_handover: q_taker_opt,
+            };
+            match regrasp_sequence(&self.model, &input, &self.settings.sequence) {
+                Ok(c) => c,
+                Err(err) => {
+                    return Planned {
+                        evaluations,
+                        body: Some(body),
+                        ..fail(PlanStatus::InvalidInput, format!("sequence: {err}"))
+                    };
+                }
+            }
+        } else {
+            Vec::new()
+        };
+        Planned {
+            status: PlanStatus::Feasible,
+            direction,
+            evaluations,
+            body: Some(body),
+            commands,
+            reason: None,
+        }
+    }
+}
+
+/// Both arms' configurations now: from the joint state, or home before the first one.
+fn current_configurations(
+    model: &RobotModel,
+    joints: Option<&[ArmJointState]>,
+) -> Result<[JointVector; 2], String> {
+    let mut now = [model.arm(Side::Right).home, model.arm(Side::Left).home];
+    let Some(joints) = joints else {
+        return Ok(now);
+    };
+    for s in joints {
+        let side = match ArmId::from_u32(s.arm) {
+            Some(ArmId::Right) => Side::Right,
+            Some(ArmId::Left) => Side::Left,
+            None => return Err(format!("joint state of unknown arm {}", s.arm)),
+        };
+        model
+            .arm(side)
+            .check_configuration(&s.q)
+            .map_err(|e| format!("joint state of the {side} arm: {e}"))?;
+        now[side.index()] = s.q;
+    }
+    Ok(now)
+}
+
+fn rotation_of(p: &Pose) -> Matrix3<f64> {
+    Matrix3::from_row_slice(&p.rotation)
+}
+
+fn pose_of(iso: &Isometry3<f64>) -> Pose {
+    let r = iso.rotation.to_rotation_matrix();
+    let m = r.matrix();
+    Pose {
+        rotation: std::array::from_fn(|i| m[(i / 3, i % 3)]),
+        translation: iso.translation.vector.into(),
+    }
+}
+
+fn grasp_of(h: &HandGrasp) -> Result<Grasp, String> {
+    if !h.pose.is_finite() {
+        return Err("grasp pose is not finite".into());
+    }
+    Ok(Grasp {
+        position: Vector3::from(h.pose.translation),
+        rotation: rotation_of(&h.pose),
+    })
+}
+
+/// The held object's box in the giver's hand frame: from the hypothesis when perception sent
+/// one, else a 6 cm thick bar between the two grasp points (stopping 2 cm short of each hand).
+fn object_box(
+    meta: &GraspHypothesisMeta,
+    giver: &Grasp,
+    taker: &Grasp,
+) -> Result<ObjectBox, String> {
+    let giver_inv = giver.frame().inverse();
+    let he = meta.object_half_extents;
+    if he.iter().any(|v| *v != 0.0) {
+        if !(he.iter().all(|v| v.is_finite() && *v > 0.0) && meta.object_pose.is_finite()) {
+            return Err(format!("object box is invalid: half extents {he:?}"));
+        }
+        let r = rotation_of(&meta.object_pose);
+        let in_hand = giver_inv.mul(&Frame {
+            r,
+            p: Vector3::from(meta.object_pose.translation),
+        });
+        return Ok(ObjectBox {
+            half_extents: Vector3::from(he),
+            pose_in_giver_hand: in_hand.to_isometry(),
+        });
+    }
+    let along = taker.position - giver.position;
+    let length = along.norm();
+    let x = if length > 1e-6 {
+        along / length
+    } else {
+        giver.rotation.column(2).into_owned()
+    };
+    let rotation = UnitQuaternion::rotation_between(&Vector3::x(), &x).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+    });
+    let centre = giver.position + 0.5 * along;
+    let in_torso = Isometry3::from_parts(Translation3::from(centre), rotation);
+    Ok(ObjectBox {
+        half_extents: Vector3::new((0.5 * length - 0.02).max(0.01), 0.03, 0.03),
+        pose_in_giver_hand: giver_inv.to_isometry() * in_torso,
+    })
+}
+
+/// A hypothesis with one pair, for tests and benches: the example problem's can grasps.
+pub fn example_hypothesis(
+    model: &RobotModel,
+) -> Result<(GraspHypothesisMeta, GraspPair), crate::ProblemError> {
+    let p = Problem::example(model)?;
+    let s = p.spec();
+    let hand = |g: &Grasp| HandGrasp {
+        pose: pose_of(&g.frame().to_isometry()),
+        probability: 1.0,
+        pixel: [0, 0],
+    };
+    let object = s.object.pose_in_giver_hand;
+    let in_torso = s.giver_grasp.frame().to_isometry() * object;
+    let meta = GraspHypothesisMeta {
+        object_half_extents: s.object.half_extents.into(),
+        object_pose: pose_of(&in_torso),
+        ..Default::default()
+    };
+    let pair = GraspPair {
+        right: hand(&s.giver_grasp),
+        left: hand(&s.taker_grasp),
+        score: 1.0,
+    };
+    Ok((meta, pair))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize as _;
+
+    fn stage(execute: bool) -> PlannerStage {
+        PlannerStage::new(PlannerSettings {
+            execute,
+            ..Default::default()
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn the_example_hypothesis_gets_a_feasible_plan_and_its_commands() {
+        let s = stage(true);
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        let out = s.plan(&meta, &[pair], None);
+        assert_eq!(out.status, PlanStatus::Feasible, "{:?}", out.reason);
+        let body = out.body.unwrap();
+        let m = s.model();
+        // q_Ropt reaches the planned giver pose; q_Rini reaches the giving grasp
+        let reached = m.arm(Side::Right).fk(&body.q_giver_optimal).unwrap();
+        let planned = Isometry3::from_parts(
+            Translation3::from(Vector3::from(body.giver_hand_pose.translation)),
+            UnitQuaternion::from_matrix(&rotation_of(&body.giver_hand_pose)),
+        );
+        let (dp, dr) = robot::math::pose_error(&reached, &planned);
+        assert!(dp < 1e-5 && dr < 1e-5, "{dp} {dr}");
+        assert_eq!(body.q_taker_start, m.arm(Side::Left).home);
+        assert!(body.move_time_s > 0.0 && body.cost > 0.0);
+        assert!(out.evaluations > 7);
+        assert_eq!(out.commands.len(), 7);
+    }
+
+    #[test]
+    fn the_shipped_pipeline_settings_load_with_their_trained_seeds() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let file = root.join("config/pipeline.toml");
+        let cfg = runtime::PipelineConfig::load(&file).unwrap();
+        let p = cfg.processes.iter().find(|p| p.name == "planner").unwrap();
+        let settings = PlannerSettings::deserialize(toml::Value::Table(p.settings.clone()))
+            .unwrap()
+            .resolve_paths(&root.join("config"));
+        assert!(settings.seeds.is_some());
+        let s = PlannerStage::new(settings).unwrap();
+        assert!(
+            s.seeds.is_some(),
+            "the seed database matches config/robot.toml"
+        );
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        assert_eq!(s.plan(&meta, &[pair], None).status, PlanStatus::Feasible);
+    }
+
+    #[test]
+    fn nelder_mead_is_a_setting_too() {
+        let s = PlannerStage::new(PlannerSettings {
+            optimizer: OptimizerChoice::NelderMead,
+            ..Default::default()
+        })
+        .unwrap();
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        let out = s.plan(&meta, &[pair], None);
+        assert_eq!(out.status, PlanStatus::Feasible, "{:?}", out.reason);
+    }
+
+    #[test]
+    fn without_execute_there_are_no_commands() {
+        let s = stage(false);
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        let out = s.plan(&meta, &[pair], None);
+        assert_eq!(out.status, PlanStatus::Feasible);
+        assert!(out.commands.is_empty());
+    }
+
+    #[test]
+    fn bad_hypotheses_and_joint_states_get_a_status_not_a_panic() {
+        let s = stage(true);
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        assert_eq!(s.plan(&meta, &[], None).status, PlanStatus::NoHypothesis);
+        let mut nan = pair;
+        nan.right.pose.translation[0] = f64::NAN;
+        let out = s.plan(&meta, &[nan], None);
+        assert_eq!(out.status, PlanStatus::InvalidInput);
+        assert!(out.reason.unwrap().contains("not finite"));
+        let mut far = pair;
+        far.right.pose.translation[0] += 3.0;
+        assert_eq!(s.plan(&meta, &[far], None).status, PlanStatus::Unreachable);
+        // the reachable second pair is used when the first is not
+        assert_eq!(
+            s.plan(&meta, &[far, pair], None).status,
+            PlanStatus::Feasible
+        );
+        let bad_dir = GraspHypothesisMeta {
+            direction: 7,
+            ..meta
+        };
+        assert_eq!(
+            s.plan(&bad_dir, &[pair], None).status,
+            PlanStatus::InvalidInput
+        );
+        let mut js = ArmJointState {
+            arm: ArmId::Left as u32,
+            q: s.model().arm(Side::Left).home,
+            ..Default::default()
+        };
+        js.q[3] = 9.0;
+        let out = s.plan(&meta, &[pair], Some(&[js]));
+        assert_eq!(out.status, PlanStatus::InvalidInput);
+        assert!(out.reason.unwrap().contains("left arm"), "names the arm");
+    }
+
+    #[test]
+    fn the_taker_starts_where_the_joint_state_says() {
+        let s = stage(false);
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        let mut q = s.model().arm(Side::Left).home;
+        q[0] += 0.2;
+        let js = ArmJointState {
+            arm: ArmId::Left as u32,
+            q,
+            ..Default::default()
+        };
+        let out = s.plan(&meta, &[pair], Some(&[js]));
+        assert_eq!(out.status, PlanStatus::Feasible);
+        assert_eq!(out.body.unwrap().q_taker_start, q);
+    }
+
+    #[test]
+    fn a_missing_seed_file_or_robot_file_is_named() {
+        let e = PlannerStage::new(PlannerSettings {
+            seeds: Some("/nonexistent/seeds.json".into()),
+            ..Default::default()
+        })
+        .err()
+        .unwrap();
+        assert!(format!("{e:#}").contains("/nonexistent/seeds.json"));
+        let e = PlannerStage::new(PlannerSettings {
+            robot: Some("/nonexistent/robot.toml".into()),
+            ..Default::default()
+        })
+        .err()
+        .unwrap();
+        assert!(format!("{e:#}").contains("settings.robot"));
+    }
+}

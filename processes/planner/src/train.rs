@@ -1,0 +1,382 @@
+//! Seed training (paper IV-C): a sparse grid search over many example regrasping phases of the
+//! table (objects, table positions, yaws, grasp pairs), each phase's best configuration stored
+//! with its descriptor; `regrasp train seeds` runs [`run_train`].
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use robot::RobotModel;
+
+use crate::baselines::brute_force_with_progress;
+use crate::cost::{COLLISION_PENALTY, cost};
+use crate::examples_table::{ObjectKind, PhaseRegion, sample_phases};
+use crate::grid::{Grid, GridError, Workspace};
+use crate::plan::{PlanOptions, plan};
+use crate::problem::{CostOptions, Problem, ProblemError};
+use crate::seed_file::{
+    SEED_FILE_FORMAT, SEED_FILE_VERSION, SeedFile, SeedHeader, robot_fingerprint,
+};
+use crate::seeds::{SeedEntry, descriptor};
+
+/// The default output, relative to the workspace root.
+pub const DEFAULT_SEED_PATH: &str = "config/models/seeds.json";
+
+/// Resolution of the training grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TrainGrid {
+    /// 60° and 25 cm, the hierarchical search's first layer (~17 k cells a phase).
+    Coarse,
+    /// 45° and 15 cm (~10× the cells).
+    Fine,
+}
+
+impl TrainGrid {
+    /// Angle (rad) and position (m) steps.
+    pub fn steps(self) -> (f64, f64) {
+        match self {
+            TrainGrid::Coarse => (60f64.to_radians(), 0.25),
+            TrainGrid::Fine => (45f64.to_radians(), 0.15),
+        }
+    }
+
+    /// The grid over the robot's handover box.
+    pub fn grid(self, model: &RobotModel) -> Result<Grid, GridError> {
+        let (a, p) = self.steps();
+        Grid::over(&Workspace::handover(model)?, a, p)
+    }
+
+    /// E.g. `"60deg/0.25m"`.
+    pub fn label(self) -> String {
+        let (a, p) = self.steps();
+        format!("{:.0}deg/{p}m", a.to_degrees())
+    }
+}
+
+/// What to train.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainConfig {
+    /// Phases to sample.
+    pub phases: usize,
+    /// Sampling seed.
+    pub seed: u64,
+    /// Grid of the search.
+    pub grid: TrainGrid,
+    /// Refine each grid optimum with Nelder–Mead (the stored seed is then a continuous optimum,
+    /// what the online planner would find from it; costs ~1% of the grid search).
+    pub polish: bool,
+    /// How the costs are computed.
+    pub cost: CostOptions,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            phases: 150,
+            seed: 1,
+            grid: TrainGrid::Coarse,
+            polish: true,
+            cost: CostOptions::default(),
+        }
+    }
+}
+
+/// Training that cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The grid cannot be built for this robot.
+    #[error("training grid: {0}")]
+    Grid(#[from] GridError),
+    /// A sampled phase is not a valid problem (should not happen: the sampler validates).
+    #[error("phase {index}: {source}")]
+    Problem {
+        /// Phase index.
+        index: usize,
+        /// Why.
+        source: ProblemError,
+    },
+    /// The phase region gave no reachable phase.
+    #[error("no phase the giver reaches was sampled (asked for {0})")]
+    NoPhases(usize),
+}
+
+/// The best configuration of one phase: the grid's best cell, polished when asked by
+/// Nelder–Mead from that cell and from the default guess (a coarse grid's best cell can be a
+/// colliding one when the feasible region is thin).
+pub fn train_phase(
+    problem: &Problem<'_>,
+    grid: &Grid,
+    polish: bool,
+    progress: &(dyn Fn(u64) + Sync),
+) -> SeedEntry {
+    let best = brute_force_with_progress(grid, |x| cost(problem, x), progress);
+    let (mut x, mut f) = (best.x, best.f);
+    if polish {
+        for start in [best.x, problem.default_guess()] {
+            let p = plan(problem, &start, &PlanOptions::default());
+            if p.evaluation.cost < f {
+                (x, f) = (p.x, p.evaluation.cost);
+            }
+        }
+    }
+    SeedEntry {
+        direction: problem.spec().direction,
+        descriptor: descriptor(problem.spec()),
+        x,
+        cost: f,
+    }
+}
+
+/// Train a database: sample phases of all four objects, search each. `progress` receives the
+/// grid cells done (for a bar of `phases × grid.len()` cells).
+pub fn train_seeds(
+    model: &RobotModel,
+    cfg: &TrainConfig,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<SeedFile, TrainError> {
+    let start = Instant::now();
+    let grid = cfg.grid.grid(model)?;
+    let phases = sample_phases(
+        model,
+        &ObjectKind::ALL,
+        &PhaseRegion::default(),
+        cfg.phases,
+        cfg.seed,
+    );
+    if phases.is_empty() && cfg.phases > 0 {
+        return Err(TrainError::NoPhases(cfg.phases));
+    }
+    let mut entries = Vec::with_capacity(phases.len());
+    for (index, (_, spec)) in phases.into_iter().enumerate() {
+        let problem = Problem::with_options(model, spec, cfg.cost.clone())
+            .map_err(|source| TrainError::Problem { index, source })?;
+        let e = train_phase(&problem, &grid, cfg.polish, progress);
+        // an infeasible optimum would seed the search inside a penalty: leave the phase out
+        if e.cost < COLLISION_PENALTY {
+            entries.push(e);
+        }
+    }
+    Ok(SeedFile {
+        header: SeedHeader {
+            format: SEED_FILE_FORMAT.into(),
+            version: SEED_FILE_VERSION,
+            robot_fingerprint: robot_fingerprint(model),
+            grid: cfg.grid.label(),
+            phases: cfg.phases,
+            seed: cfg.seed,
+            polished: cfg.polish,
+            seconds: start.elapsed().as_secs_f64(),
+        },
+        entries,
+    })
+}
+
+/// `regrasp train seeds`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainArgs {
+    /// Example regrasping phases to sample and search.
+    #[arg(long, default_value_t = 150)]
+    pub phases: usize,
+    /// Sampling seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Output file.
+    #[arg(short, long, default_value = DEFAULT_SEED_PATH)]
+    pub output: PathBuf,
+    /// Grid resolution.
+    #[arg(long, value_enum, default_value_t = TrainGrid::Coarse)]
+    pub grid: TrainGrid,
+    /// Store the grid optima as found, without the Nelder–Mead refinement.
+    #[arg(long)]
+    pub no_polish: bool,
+    /// Robot configuration (default: the built-in HERB model, equal to config/robot.toml).
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
+}
+
+/// The robot of `--robot`, or the default.
+pub fn load_robot(path: Option<&std::path::Path>) -> anyhow::Result<RobotModel> {
+    match path {
+        Some(p) => RobotModel::from_toml_file(p)
+            .with_context(|| format!("loading the robot model {}", p.display())),
+        None => Ok(RobotModel::default_herb()),
+    }
+}
+
+/// A rayon pool of `threads` workers (0: rayon's default).
+pub fn thread_pool(threads: usize) -> anyhow::Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("starting the worker threads")
+}
+
+/// A progress bar over `len` units.
+pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    let style = ProgressStyle::with_template(&format!(
+        "{what} {{bar:40}} {{percent:>3}}% {{elapsed_precise}} (eta {{eta}})"
+    ))
+    .unwrap_or_else(|_| ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar
+}
+
+/// Run the training and write the database.
+pub fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
+    let model = load_robot(args.robot.as_deref())?;
+    let cfg = TrainConfig {
+        phases: args.phases,
+        seed: args.seed,
+        grid: args.grid,
+        polish: !args.no_polish,
+        ..TrainConfig::default()
+    };
+    let grid = cfg
+        .grid
+        .grid(&model)
+        .context("building the training grid")?;
+    let bar = progress_bar(grid.len() * cfg.phases as u64, "training seeds");
+    let done = AtomicU64::new(0);
+    let pool = thread_pool(args.threads)?;
+    let file = pool
+        .install(|| {
+            train_seeds(&model, &cfg, &|n| {
+                // the bar is cheap, but batching keeps its lock off the hot path
+                let before = done.fetch_add(n, Ordering::Relaxed);
+                if (before + n) / (1 << 16) != before / (1 << 16) {
+                    bar.set_position(before + n);
+                }
+            })
+        })
+        .context("training the seed database")?;
+    bar.finish_and_clear();
+    file.save(&args.output)
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    let size = std::fs::metadata(&args.output)
+        .map(|m| m.len())
+        .unwrap_or(0);
+    let mean = file.entries.iter().map(|e| e.cost).sum::<f64>() / file.entries.len().max(1) as f64;
+    println!(
+        "{} seeds of {} phases ({} grid, {} cells a phase) in {:.1} s, mean cost {mean:.3}: {} ({:.1} kB)",
+        file.entries.len(),
+        cfg.phases,
+        file.header.grid,
+        grid.len(),
+        file.header.seconds,
+        args.output.display(),
+        size as f64 / 1e3,
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Axis;
+    use crate::seed_file::load_seed_database;
+    use clap::Parser;
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        train: TrainArgs,
+    }
+
+    #[test]
+    fn args_parse_with_defaults() {
+        let c = Cli::parse_from(["x"]);
+        assert_eq!(c.train.output, PathBuf::from(DEFAULT_SEED_PATH));
+        assert_eq!(c.train.grid, TrainGrid::Coarse);
+        let c = Cli::parse_from(["x", "--phases", "3", "-o", "/tmp/s.json", "--grid", "fine"]);
+        assert_eq!((c.train.phases, c.train.grid), (3, TrainGrid::Fine));
+        assert!(Cli::try_parse_from(["x", "--grid", "huge"]).is_err());
+        assert_eq!(TrainGrid::Coarse.label(), "60deg/0.25m");
+    }
+
+    #[test]
+    fn a_tiny_training_run_writes_a_loadable_database() {
+        let m = RobotModel::default_herb();
+        let problem = Problem::example(&m).unwrap();
+        // a 3^6 grid around the default guess keeps the debug build quick
+        let g = problem.default_guess();
+        let step = |d: usize| if d < 3 { 0.3 } else { 0.1 };
+        let grid = Grid {
+            axes: std::array::from_fn(|d| Axis::around(d, g[d], step(d), step(d), None).unwrap()),
+        };
+        let done = AtomicU64::new(0);
+        let e = train_phase(&problem, &grid, true, &|n| {
+            done.fetch_add(n, Ordering::Relaxed);
+        });
+        assert_eq!(done.into_inner(), grid.len());
+        let raw = train_phase(&problem, &grid, false, &|_| {});
+        assert!(e.cost <= raw.cost && e.cost == cost(&problem, &e.x));
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("seeds.json");
+        let file = SeedFile {
+            header: SeedHeader {
+                format: SEED_FILE_FORMAT.into(),
+                version: SEED_FILE_VERSION,
+                robot_fingerprint: robot_fingerprint(&m),
+                grid: "3^6".into(),
+                phases: 1,
+                seed: 0,
+                polished: true,
+                seconds: 0.0,
+            },
+            entries: vec![e],
+        };
+        file.save(&path).unwrap();
+        let db = load_seed_database(&path, &m).unwrap();
+        let guess = db.guess(&problem);
+        assert!(
+            (0..6).all(|i| (guess[i] - e.x[i]).abs() < 1e-12),
+            "{guess:?}"
+        );
+    }
+
+    /// The shipped database, trained on phases of seed 1, seeds Algorithm 1 better than the
+    /// geometric default guess on phases it has not seen.
+    #[test]
+    fn shipped_seeds_beat_the_default_guess_on_held_out_phases() {
+        let m = RobotModel::default_herb();
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(DEFAULT_SEED_PATH);
+        let db = load_seed_database(&path, &m).unwrap();
+        let held_out = sample_phases(&m, &ObjectKind::ALL, &PhaseRegion::default(), 6, 4242);
+        assert_eq!(held_out.len(), 6);
+        let fast = CostOptions {
+            ik: robot::IkOptions::fast(),
+            ..CostOptions::default()
+        };
+        let (mut seeded, mut guessed, mut wins) = (0.0, 0.0, 0);
+        for (_, spec) in held_out {
+            let p = Problem::with_options(&m, spec, fast.clone()).unwrap();
+            let (nearest, distance) = db.nearest(p.spec()).unwrap();
+            assert!(
+                distance > 0.0,
+                "a held-out phase is not in the training set"
+            );
+            let a = plan(&p, &nearest.x, &PlanOptions::default())
+                .evaluation
+                .cost;
+            let b = plan(&p, &p.default_guess(), &PlanOptions::default())
+                .evaluation
+                .cost;
+            seeded += a;
+            guessed += b;
+            wins += usize::from(a < b);
+        }
+        assert!(
+            seeded < guessed,
+            "seeded {seeded:.3} vs default guess {guessed:.3}"
+        );
+        assert!(wins >= 3, "the seed won {wins} of 6");
+    }
+}
