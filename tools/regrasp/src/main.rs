@@ -39,6 +39,9 @@ enum Command {
     /// Evaluations against ground truth and peers, side by side in the same run.
     #[command(subcommand)]
     Eval(cmd::eval::Eval),
+    /// Generated world: rendered stereo scenes with ground truth as a replayable recording
+    /// (`synth -o rec.mcap`), or training sets (`synth dataset`).
+    Synth(synth::cli::SynthArgs),
     /// Offline training from example regrasps.
     #[command(subcommand)]
     Train(cmd::train::Train),
@@ -61,6 +64,7 @@ fn main() -> ExitCode {
         Command::Bench(b) => cmd::bench::run(b),
         Command::Eval(e) => cmd::eval::run(e),
         Command::Train(t) => cmd::train::run(t),
+        Command::Synth(a) => synth::cli::run_synth(&a).map(|()| ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,

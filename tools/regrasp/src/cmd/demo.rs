@@ -2,17 +2,17 @@ use super::common::PipelineArgs;
 use anyhow::{Context as _, Result};
 use bridge::replay::{ReplayOptions, replay};
 use monitor::MonitorOptions;
-use recording::sample::SampleSpec;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Recording to play (default: the bundled sample, rendered on first use).
+    /// Recording to play (default: generated scenes of the four paper objects, rendered on
+    /// first use with `regrasp synth`).
     #[arg(long)]
     pub recording: Option<PathBuf>,
-    /// Where the bundled sample lives.
-    #[arg(long, default_value = "target/regrasp/sample.mcap")]
+    /// Where the generated recording lives.
+    #[arg(long, default_value = "target/regrasp/demo_scenes.mcap")]
     pub sample: PathBuf,
     /// Times to play the recording.
     #[arg(long, default_value_t = 3)]
@@ -30,12 +30,11 @@ pub struct Args {
 pub fn run(a: Args) -> Result<ExitCode> {
     anyhow::ensure!(a.loops > 0, "--loops must be at least 1");
     anyhow::ensure!(a.rate > 0.0, "--rate must be > 0 for the demo");
-    let spec = SampleSpec::default();
     let source = match a.recording.clone() {
         Some(r) => r,
         None => {
             if !a.sample.is_file() {
-                super::sample::write(&a.sample, &spec)?;
+                write_scenes(&a.sample)?;
             }
             a.sample.clone()
         }
@@ -155,4 +154,24 @@ pub fn run(a: Args) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The demo's recording: 20 generated scenes of the objects in config/objects, 5 frames/s.
+fn write_scenes(path: &std::path::Path) -> Result<()> {
+    use clap::Parser as _;
+    #[derive(clap::Parser)]
+    struct Synth {
+        #[command(flatten)]
+        args: synth::cli::SynthArgs,
+    }
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let tmp = path.with_extension("mcap.tmp");
+    let tmp_arg = tmp.display().to_string();
+    let argv = ["synth", "--scenes", "20", "--seed", "1", "--fps", "5", "-o", &tmp_arg];
+    let synth = Synth::try_parse_from(argv).context("demo scene options")?;
+    synth::cli::run_synth(&synth.args)?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
 }

@@ -1,0 +1,124 @@
+//! Renders scenes of the shipped world at 640x480 and writes, per scene, the pair as PNGs with
+//! the ground-truth disparity as Middlebury PFM, so OpenCV (or anything) can be run on them:
+//!
+//! ```text
+//! <out>/scene_N/left.png right.png          the rendered pair (RGB8)
+//! <out>/scene_N/disp_gt.pfm                 ground-truth left disparity (px, inf = none)
+//! <out>/scene_N/object_mask.png             255 = object pixel visible in the right image
+//! <out>/scene_N/disp_ours.pfm               stereo::SgmMatcher (default parameters)
+//! <out>/scene_N/disp_opencv.pfm             OpenCV StereoSGBM via processes/stereo/benches/opencv_sgbm.py
+//! ```
+//!
+//! and prints bad-2 (error > 2 px or no disparity) on the object mask for both matchers.
+//!
+//! `cargo run --release -p synth --example stereo_pair -- [--out DIR] [--scenes N] [--seed S] [--ndisp 128] [--blur PX] [--noise GREY] [--no-opencv]`
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use stereo::{SgmMatcher, SgmParams, pfm};
+use synth::render::instance;
+use synth::{ObjectLibrary, RenderOptions, Renderer, SceneParams, StereoCamera, World, imgio};
+
+fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn opencv(script: &Path, dir: &Path, ndisp: usize) -> Result<Vec<f32>, String> {
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    let out = dir.join("disp_opencv.pfm");
+    let o = Command::new(&python)
+        .arg(script)
+        .args(["--left", &dir.join("left.png").display().to_string()])
+        .args(["--right", &dir.join("right.png").display().to_string()])
+        .args([
+            "--ndisp",
+            &ndisp.to_string(),
+            "--block",
+            "5",
+            "--repeat",
+            "1",
+        ])
+        .args(["--out", &out.display().to_string()])
+        .output()
+        .map_err(|e| format!("cannot run {python}: {e}"))?;
+    if !o.status.success() {
+        return Err(String::from_utf8_lossy(&o.stderr).trim().to_string());
+    }
+    Ok(pfm::read(&out).map_err(|e| e.to_string())?.data)
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let out = PathBuf::from(arg(&args, "--out", "target/synth_stereo_pair".to_string()));
+    let scenes: u32 = arg(&args, "--scenes", 4);
+    let seed: u64 = arg(&args, "--seed", 7);
+    let ndisp: usize = arg(&args, "--ndisp", 128);
+    let use_cv = !args.iter().any(|a| a == "--no-opencv");
+    let blur: f64 = arg(&args, "--blur", -1.0);
+    let noise: f64 = arg(&args, "--noise", -1.0);
+    let cfg = synth::config_dir();
+    let robot = robot::RobotConfig::from_toml_file(cfg.join("robot.toml"))?;
+    let mut camera = StereoCamera::load(&cfg.join("camera.toml"))?;
+    if blur >= 0.0 {
+        camera.sensor.blur_sigma = blur;
+    }
+    if noise >= 0.0 {
+        camera.sensor.noise_sigma = noise;
+    }
+    let world = World::new(robot, camera, &cfg.join("camera.toml"))?;
+    let lib = ObjectLibrary::load(&[cfg.join("objects")], None)?;
+    let script = cfg.join("../processes/stereo/benches/opencv_sgbm.py");
+    let (w, h) = (world.camera.width as usize, world.camera.height as usize);
+    let mut matcher = SgmMatcher::new(w, h, ndisp, SgmParams::default())?;
+    let mut renderer = Renderer::new();
+    let mut disp = vec![0f32; w * h];
+    println!(
+        "scene  object        pixels  max_gt_disp  ours_bad2%  ours_density%  opencv_bad2%  opencv_density%"
+    );
+    for i in 0..scenes {
+        let scene = world.sample_scene(&lib, &SceneParams::default(), seed, i)?;
+        let mut o = RenderOptions::for_camera(&world.camera);
+        o.noise_seed = scene.seed;
+        let pair = world.render(&mut renderer, &lib, &scene, &o)?;
+        let g = &pair.gt;
+        let dir = out.join(format!("scene_{i}"));
+        std::fs::create_dir_all(&dir)?;
+        imgio::save_rgb_png(&dir.join("left.png"), w, h, &pair.left)?;
+        imgio::save_rgb_png(&dir.join("right.png"), w, h, &pair.right)?;
+        imgio::save_pfm(&dir.join("disp_gt.pfm"), w, h, &g.disparity)?;
+        let mask: Vec<bool> = (0..w * h)
+            .map(|k| g.instance[k] == instance::OBJECT && g.visible_right[k] == 1)
+            .collect();
+        let mask8: Vec<u8> = mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
+        imgio::save_gray_png(&dir.join("object_mask.png"), w, h, &mask8)?;
+        matcher.compute(&pair.left, &pair.right, &mut disp)?;
+        imgio::save_pfm(&dir.join("disp_ours.pfm"), w, h, &disp)?;
+        let ours = stereo::eval::score(&disp, &g.disparity, &mask)?;
+        let max_gt = g
+            .disparity
+            .iter()
+            .filter(|d| d.is_finite())
+            .fold(0f32, |a, &b| a.max(b));
+        let cv = if use_cv {
+            match opencv(&script, &dir, ndisp) {
+                Ok(d) => {
+                    let s = stereo::eval::score(&d, &g.disparity, &mask)?;
+                    format!("{:>12.2}  {:>15.1}", s.bad2, s.density)
+                }
+                Err(e) => format!("(opencv unavailable: {e})"),
+            }
+        } else {
+            "(skipped)".into()
+        };
+        println!(
+            "{i:>5}  {:<12}  {:>6}  {:>11.1}  {:>10.2}  {:>13.1}  {cv}",
+            scene.object, ours.eval_pixels, max_gt, ours.bad2, ours.density
+        );
+    }
+    println!("files in {}", out.display());
+    Ok(())
+}

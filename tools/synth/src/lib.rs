@@ -1,0 +1,50 @@
+//! regrasp's own world: objects with human-style grasp annotations, rendered as the torso's
+//! stereo camera sees them, with ground truth.
+//!
+//! * [`objects`]: object files (`config/objects/*.toml`: procedural [`shape`]s; `ycb/*.toml`:
+//!   OBJ meshes via [`obj`]), materials ([`texture`]), grasp regions and hand orientations.
+//! * [`camera`]: `config/camera.toml`, the rectified stereo camera and its pose on the torso.
+//! * [`raster`], [`render`]: z-buffer rasterisation of both eyes, Lambert + ambient shading,
+//!   sensor noise and blur; per-pixel ground truth of the left image.
+//! * [`scene`]: the table, floor and reach model, random scenes.
+//! * [`gt`]: recordings with ground truth beside each frame, and reading it back.
+//! * [`dataset`]: training sets for the grasp-point classifier, the object classifier and the
+//!   orientation database; [`imgio`]: PNG and PFM writers.
+//! * [`cli`]: `regrasp synth` and `regrasp synth dataset`.
+
+pub mod camera;
+pub mod cli;
+pub mod dataset;
+pub mod error;
+pub mod gt;
+pub mod imgio;
+pub mod mesh;
+pub mod obj;
+pub mod objects;
+pub mod raster;
+pub mod record;
+pub mod render;
+pub mod scene;
+pub mod shape;
+pub mod texture;
+
+pub use camera::StereoCamera;
+pub use error::{Result, SynthError};
+pub use objects::{ObjectLibrary, ObjectModel};
+pub use render::{GroundTruth, RenderOptions, RenderedPair, Renderer};
+pub use scene::{Direction, Scene, SceneParams, World};
+
+use std::path::PathBuf;
+
+/// `../shared/data` of this checkout (the YCB meshes and Middlebury pairs), or
+/// `$REGRASP_SHARED_DATA`. It may not exist: callers check and skip.
+pub fn shared_data_root() -> PathBuf {
+    std::env::var_os("REGRASP_SHARED_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"))
+}
+
+/// The workspace's `config/` folder.
+pub fn config_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config")
+}
