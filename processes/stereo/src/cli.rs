@@ -237,7 +237,7 @@ pub fn run_stereo(args: &StereoArgs) -> anyhow::Result<()> {
 #[derive(Debug, Clone, clap::Args)]
 pub struct EvalArgs {
     /// Scene directories (Middlebury 2014 `im0.png`/`disp0GT.pfm`/`mask0nocc.png`, 2001 or 2003 layouts).
-    #[arg(required = true, num_args = 1..)]
+    #[arg(num_args = 0..)]
     pub scenes: Vec<PathBuf>,
     /// Print the report as JSON instead of a table.
     #[arg(long)]
@@ -320,15 +320,29 @@ pub fn evaluate_scene(
 
 /// Evaluate without printing.
 pub fn evaluate(args: &EvalArgs) -> anyhow::Result<Report> {
+    evaluate_with(args, Vec::new())
+}
+
+/// [`evaluate`] on the scene directories of `args` and then on already loaded scenes (e.g.
+/// generated ones).
+pub fn evaluate_with(args: &EvalArgs, loaded: Vec<Scene>) -> anyhow::Result<Report> {
+    anyhow::ensure!(
+        !args.scenes.is_empty() || !loaded.is_empty(),
+        "no scenes: give scene directories (or generated scenes)"
+    );
     let params = args.sgm.params();
     params.validate()?;
     let pool = args.sgm.pool()?;
     if let Some(d) = &args.save_dir {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
+    let from_dirs = args
+        .scenes
+        .iter()
+        .map(|dir| Scene::load(dir).with_context(|| format!("loading scene {}", dir.display())));
     let mut scenes = Vec::new();
-    for dir in &args.scenes {
-        let scene = Scene::load(dir).with_context(|| format!("loading scene {}", dir.display()))?;
+    for scene in from_dirs.chain(loaded.into_iter().map(Ok)) {
+        let scene = scene?;
         let ndisp = args.disparities.unwrap_or(scene.ndisp);
         let (rep, disp) = pool.install(|| evaluate_scene(&scene, ndisp, &params, args.repeat))?;
         if let Some(d) = &args.save_dir {
@@ -390,7 +404,12 @@ pub fn format_report(r: &Report) -> String {
 /// Run `regrasp eval stereo`: evaluate, print the table (or JSON with `--json`) to stdout, and
 /// return the report.
 pub fn run_eval(args: &EvalArgs) -> anyhow::Result<Report> {
-    let r = evaluate(args)?;
+    run_eval_with(args, Vec::new())
+}
+
+/// [`run_eval`] with already loaded scenes after the directories.
+pub fn run_eval_with(args: &EvalArgs, loaded: Vec<Scene>) -> anyhow::Result<Report> {
+    let r = evaluate_with(args, loaded)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {

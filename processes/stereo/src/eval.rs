@@ -54,6 +54,8 @@ pub enum Layout {
     Middlebury2001Truedisp,
     Middlebury2001Disp,
     Middlebury2003,
+    /// Rendered by the scene generator (`regrasp synth`), exact ground truth.
+    Generated,
 }
 
 /// A loaded scene: the pair, the left ground truth and the mask of scored pixels.
@@ -77,7 +79,8 @@ pub struct Scene {
     pub calib: Option<Calib>,
 }
 
-fn round16(n: usize) -> usize {
+/// `n` rounded up to a multiple of 16 (at least 16): the matcher's disparity granularity.
+pub fn round16(n: usize) -> usize {
     n.div_ceil(16).max(1) * 16
 }
 

@@ -169,7 +169,9 @@ fn write_scenes(path: &std::path::Path) -> Result<()> {
     }
     let tmp = path.with_extension("mcap.tmp");
     let tmp_arg = tmp.display().to_string();
-    let argv = ["synth", "--scenes", "20", "--seed", "1", "--fps", "5", "-o", &tmp_arg];
+    let argv = [
+        "synth", "--scenes", "20", "--seed", "1", "--fps", "5", "-o", &tmp_arg,
+    ];
     let synth = Synth::try_parse_from(argv).context("demo scene options")?;
     synth::cli::run_synth(&synth.args)?;
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;

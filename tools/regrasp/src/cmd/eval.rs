@@ -7,11 +7,83 @@ use std::time::Duration;
 pub enum Eval {
     /// IK: TRAC-IK's protocol (random configurations -> FK -> IK from mid-limits), ours vs the k crate.
     Ik(IkArgs),
-    /// Stereo: bad-1, bad-2, mean error on non-occluded pixels, density and time on Middlebury scenes.
-    Stereo(stereo::cli::EvalArgs),
+    /// Stereo: bad-1, bad-2, mean error on non-occluded pixels, density and time on Middlebury
+    /// scenes and on generated ones (`--synth N`).
+    Stereo(StereoArgs),
     /// Handover optimisers (paper Fig. 5): quality against the best solution, time, and how
     /// often each beats brute force, on 10 configurations of each of 4 objects.
     Optimizer(planner::eval::EvalOptimizerArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct StereoArgs {
+    #[command(flatten)]
+    pub eval: stereo::cli::EvalArgs,
+    /// Also score this many scenes rendered by the scene generator from config/objects,
+    /// config/camera.toml and config/robot.toml (exact ground truth; scored: every pixel whose
+    /// surface point both eyes see).
+    #[arg(long, default_value_t = 0)]
+    pub synth: u32,
+    /// Sampling seed of the generated scenes.
+    #[arg(long, default_value_t = 7)]
+    pub synth_seed: u64,
+}
+
+/// Renders `n` scenes as stereo evaluation scenes.
+fn generated_scenes(n: u32, seed: u64) -> Result<Vec<stereo::eval::Scene>> {
+    use clap::Parser as _;
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    #[derive(clap::Parser)]
+    struct Defaults {
+        #[command(flatten)]
+        scene: synth::cli::SceneArgs,
+    }
+    let args = Defaults::try_parse_from(["synth"]).context("scene generator defaults")?;
+    let (world, lib, params) = synth::cli::load(&args.scene)?;
+    let (w, h) = (world.camera.width as usize, world.camera.height as usize);
+    let mut renderer = synth::Renderer::new();
+    let image = |data: Vec<u8>| stereo::imgio::Image8 {
+        width: w,
+        height: h,
+        channels: 3,
+        data,
+    };
+    let mut scenes = Vec::with_capacity(n as usize);
+    for i in 0..n {
+        let scene = world.sample_scene(&lib, &params, seed, i)?;
+        let mut o = synth::RenderOptions::for_camera(&world.camera);
+        o.noise_seed = scene.seed;
+        let pair = world.render(&mut renderer, &lib, &scene, &o)?;
+        let g = &pair.gt;
+        let gt: Vec<f32> = g
+            .disparity
+            .iter()
+            .map(|&d| if d.is_finite() { d } else { f32::NAN })
+            .collect();
+        let mask: Vec<bool> = (0..w * h)
+            .map(|k| gt[k].is_finite() && g.visible_right[k] == 1)
+            .collect();
+        let max = gt
+            .iter()
+            .filter(|d| d.is_finite())
+            .fold(0f32, |a, &b| a.max(b));
+        scenes.push(stereo::eval::Scene {
+            name: format!("synth_{i}_{}", scene.object),
+            dir: std::path::PathBuf::from("<generated>"),
+            layout: stereo::eval::Layout::Generated,
+            width: w,
+            height: h,
+            left: image(pair.left.clone()),
+            right: image(pair.right.clone()),
+            gt,
+            mask,
+            ndisp: stereo::eval::round16(max.ceil() as usize + 1),
+            calib: None,
+        });
+    }
+    Ok(scenes)
 }
 
 #[derive(Debug, clap::Args)]
@@ -43,7 +115,8 @@ pub fn run(e: Eval) -> Result<ExitCode> {
     match e {
         Eval::Ik(a) => ik(a),
         Eval::Stereo(a) => {
-            stereo::cli::run_eval(&a)?;
+            let generated = generated_scenes(a.synth, a.synth_seed)?;
+            stereo::cli::run_eval_with(&a.eval, generated)?;
             Ok(ExitCode::SUCCESS)
         }
         Eval::Optimizer(a) => {
