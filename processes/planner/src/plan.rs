@@ -2,12 +2,12 @@
 //! restarts (a fresh paper simplex around the best point: Nelder–Mead's simplex can collapse
 //! onto a kink of eq. 5's max terms before reaching a local minimum).
 //!
-//! [`optimize`] is the shipped default: CMA-ES from the guess ([`Optimizer::default`]). On
-//! experiment V-A's 40 held-out configurations (`regrasp eval optimizer`, trained seeds) it
-//! reached 98% of the best solution found against Algorithm 1's 90%, was feasible wherever
-//! any algorithm was (Algorithm 1 ended in a collision on 2 of 35), and beat brute force on
-//! every feasible configuration, for ~40 ms median instead of ~6 ms: within the paper's
-//! 366 ms budget. [`plan`] remains the paper's Algorithm 1.
+//! [`optimize`] runs any of them. On experiment V-A's 40 held-out configurations (`regrasp
+//! eval optimizer`, trained seeds) CMA-ES reached 98% of the best solution found against
+//! Algorithm 1's 89%, and was feasible wherever any algorithm was (Algorithm 1 ended in a
+//! collision on 2 of 35), but took ~40 ms median against ~5 ms under load. Our optimisation
+//! target is 10 ms, so the default ([`Optimizer::default`]) is Algorithm 1, with CMA-ES only
+//! when Algorithm 1's best is infeasible. [`plan`] remains the paper's Algorithm 1.
 
 use crate::cmaes::{self, CmaesOptions};
 use crate::cost::{Evaluation, cost, evaluate};
@@ -78,12 +78,15 @@ pub enum Optimizer {
     NelderMead(PlanOptions),
     /// CMA-ES, its search distribution scaled by the paper's simplex steps (5°, 5 cm).
     Cmaes(CmaesOptions),
+    /// Algorithm 1, then CMA-ES from the same guess when Algorithm 1's best is infeasible
+    /// (Nelder–Mead's speed, CMA-ES's feasibility; the planner stage's default).
+    NelderMeadThenCmaes(PlanOptions, CmaesOptions),
 }
 
 impl Default for Optimizer {
-    /// CMA-ES with its default options (see the module docs for why).
+    /// Algorithm 1, CMA-ES when that ends infeasible (see the module docs for why).
     fn default() -> Self {
-        Optimizer::Cmaes(CmaesOptions::default())
+        Optimizer::NelderMeadThenCmaes(PlanOptions::default(), CmaesOptions::default())
     }
 }
 
@@ -92,6 +95,17 @@ impl Default for Optimizer {
 pub fn optimize(problem: &Problem<'_>, guess: &PoseVector, optimizer: &Optimizer) -> Plan {
     match optimizer {
         Optimizer::NelderMead(opts) => plan(problem, guess, opts),
+        Optimizer::NelderMeadThenCmaes(nm, cma) => {
+            let first = plan(problem, guess, nm);
+            if first.evaluation.feasible {
+                return first;
+            }
+            let second = optimize(problem, guess, &Optimizer::Cmaes(*cma));
+            Plan {
+                evaluations: first.evaluations + second.evaluations,
+                ..second
+            }
+        }
         Optimizer::Cmaes(opts) => {
             let m = cmaes::minimize(|x| cost(problem, x), guess, &POSE_STEPS, opts);
             // the guess itself when nothing was evaluated (a zero cap)
@@ -166,7 +180,31 @@ mod tests {
         assert_eq!(r.evaluation.cost, cost(&p, &r.x));
         let nm = optimize(&p, &guess, &Optimizer::NelderMead(PlanOptions::default()));
         assert_eq!(nm, plan(&p, &guess, &PlanOptions::default()));
-        assert!(matches!(Optimizer::default(), Optimizer::Cmaes(_)));
+        assert!(matches!(
+            Optimizer::default(),
+            Optimizer::NelderMeadThenCmaes(..)
+        ));
+        // the fallback keeps a feasible Nelder–Mead result as it is...
+        let cma = CmaesOptions {
+            max_evaluations: 300,
+            ..CmaesOptions::default()
+        };
+        let both = Optimizer::NelderMeadThenCmaes(PlanOptions::default(), cma);
+        assert_eq!(optimize(&p, &guess, &both), nm);
+        // ...and runs CMA-ES after an infeasible one (3 m out of reach, one evaluation)
+        let mut far = guess;
+        far[3] += 3.0;
+        let one = PlanOptions {
+            nelder_mead: NelderMeadOptions {
+                max_evaluations: 1,
+                ..NelderMeadOptions::default()
+            },
+            ..PlanOptions::default()
+        };
+        let first = plan(&p, &far, &one);
+        assert!(!first.evaluation.feasible);
+        let r = optimize(&p, &far, &Optimizer::NelderMeadThenCmaes(one, cma));
+        assert!(r.evaluations > first.evaluations, "CMA-ES ran");
     }
 
     #[test]

@@ -38,15 +38,20 @@ pub enum Metric {
     MoveTime,
 }
 
-/// The optimiser the stage runs from the guess (see `regrasp eval optimizer`: CMA-ES reaches
-/// the better handovers and is always feasible where one exists; Nelder–Mead is faster).
+/// The optimiser the stage runs from the guess. `regrasp eval optimizer` measured CMA-ES to
+/// reach the better handovers (98% of the best vs 89%) and always a feasible one where one
+/// exists, Nelder–Mead from a trained seed to take a fifth of the time but to end in a
+/// collision on a few problems: the default runs Nelder–Mead and falls back to CMA-ES then.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum OptimizerChoice {
-    #[default]
+    /// CMA-ES only.
     Cmaes,
-    /// The paper's Algorithm 1 (with `restarts`).
+    /// The paper's Algorithm 1 (with `restarts`) only.
     NelderMead,
+    /// Algorithm 1; CMA-ES from the same guess when its best handover is infeasible.
+    #[default]
+    NelderMeadThenCmaes,
 }
 
 /// `[process.settings]` of the planner process.
@@ -254,18 +259,23 @@ impl PlannerStage {
             Some(db) => db.guess(&problem),
             None => problem.default_guess(),
         };
-        let optimizer = match self.settings.optimizer {
-            OptimizerChoice::Cmaes => Optimizer::Cmaes(CmaesOptions {
+        let cmaes = CmaesOptions {
+            max_evaluations: self.settings.max_evaluations,
+            ..CmaesOptions::default()
+        };
+        let nelder_mead = PlanOptions {
+            nelder_mead: NelderMeadOptions {
                 max_evaluations: self.settings.max_evaluations,
-                ..CmaesOptions::default()
-            }),
-            OptimizerChoice::NelderMead => Optimizer::NelderMead(PlanOptions {
-                nelder_mead: NelderMeadOptions {
-                    max_evaluations: self.settings.max_evaluations,
-                    ..NelderMeadOptions::default()
-                },
-                restarts: self.settings.restarts,
-            }),
+                ..NelderMeadOptions::default()
+            },
+            restarts: self.settings.restarts,
+        };
+        let optimizer = match self.settings.optimizer {
+            OptimizerChoice::Cmaes => Optimizer::Cmaes(cmaes),
+            OptimizerChoice::NelderMead => Optimizer::NelderMead(nelder_mead),
+            OptimizerChoice::NelderMeadThenCmaes => {
+                Optimizer::NelderMeadThenCmaes(nelder_mead, cmaes)
+            }
         };
         let p = optimize(&problem, &guess, &optimizer);
         let evaluations = p.evaluations.min(u32::MAX as usize) as u32;
@@ -497,15 +507,22 @@ mod tests {
     }
 
     #[test]
-    fn nelder_mead_is_a_setting_too() {
-        let s = PlannerStage::new(PlannerSettings {
-            optimizer: OptimizerChoice::NelderMead,
-            ..Default::default()
-        })
-        .unwrap();
-        let (meta, pair) = example_hypothesis(s.model()).unwrap();
-        let out = s.plan(&meta, &[pair], None);
-        assert_eq!(out.status, PlanStatus::Feasible, "{:?}", out.reason);
+    fn every_optimizer_choice_plans_the_example() {
+        for optimizer in [OptimizerChoice::NelderMead, OptimizerChoice::Cmaes] {
+            let s = PlannerStage::new(PlannerSettings {
+                optimizer,
+                ..Default::default()
+            })
+            .unwrap();
+            let (meta, pair) = example_hypothesis(s.model()).unwrap();
+            let out = s.plan(&meta, &[pair], None);
+            assert_eq!(
+                out.status,
+                PlanStatus::Feasible,
+                "{optimizer:?}: {:?}",
+                out.reason
+            );
+        }
     }
 
     #[test]

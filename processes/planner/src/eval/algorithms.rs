@@ -26,8 +26,10 @@ pub enum Algorithm {
     NelderMeadRestarts,
     /// argmin's Nelder–Mead from the seed.
     ArgminNelderMead,
-    /// CMA-ES from the seed (the shipped default, `plan::optimize`).
+    /// CMA-ES from the seed.
     CmaesSeed,
+    /// Algorithm 1 from the seed, CMA-ES when that ends infeasible (the planner stage's default).
+    NelderMeadThenCmaes,
     /// Every cell of the evaluation grid.
     BruteForce,
     /// Random cells of the grid (anytime).
@@ -40,12 +42,13 @@ pub enum Algorithm {
 
 impl Algorithm {
     /// All, in report order.
-    pub const ALL: [Algorithm; 9] = [
+    pub const ALL: [Algorithm; 10] = [
         Algorithm::NelderMeadSeed,
         Algorithm::NelderMeadGuess,
         Algorithm::NelderMeadRestarts,
         Algorithm::ArgminNelderMead,
         Algorithm::CmaesSeed,
+        Algorithm::NelderMeadThenCmaes,
         Algorithm::BruteForce,
         Algorithm::RandomGrid,
         Algorithm::Reachability,
@@ -59,7 +62,8 @@ impl Algorithm {
             Algorithm::NelderMeadGuess => "NM from default guess",
             Algorithm::NelderMeadRestarts => "NM + seed + restarts",
             Algorithm::ArgminNelderMead => "argmin NM + seed",
-            Algorithm::CmaesSeed => "CMA-ES + seed (default)",
+            Algorithm::CmaesSeed => "CMA-ES + seed",
+            Algorithm::NelderMeadThenCmaes => "NM, else CMA-ES (default)",
             Algorithm::BruteForce => "brute force",
             Algorithm::RandomGrid => "random grid search",
             Algorithm::Reachability => "reachability subspace",
@@ -75,6 +79,7 @@ impl Algorithm {
             Algorithm::NelderMeadRestarts => "NM+restart",
             Algorithm::ArgminNelderMead => "argmin NM",
             Algorithm::CmaesSeed => "CMA-ES",
+            Algorithm::NelderMeadThenCmaes => "NM/CMA-ES",
             Algorithm::BruteForce => "brute",
             Algorithm::RandomGrid => "random",
             Algorithm::Reachability => "reach",
@@ -256,13 +261,24 @@ pub fn run(ctx: &Context<'_, '_>, algorithm: Algorithm) -> Vec<Run> {
                 }],
             }
         }
-        Algorithm::CmaesSeed => {
+        Algorithm::CmaesSeed | Algorithm::NelderMeadThenCmaes => {
             let guess = ctx.seeds.guess(p);
-            // the shipped default, `plan::optimize`, capped like the others
-            let opts = Optimizer::Cmaes(CmaesOptions {
+            // `plan::optimize`, capped like the others
+            let cma = CmaesOptions {
                 max_evaluations: ctx.sizes.max_evaluations,
                 ..CmaesOptions::default()
-            });
+            };
+            let opts = if algorithm == Algorithm::CmaesSeed {
+                Optimizer::Cmaes(cma)
+            } else {
+                Optimizer::NelderMeadThenCmaes(
+                    PlanOptions {
+                        nelder_mead: nm_options(ctx.sizes),
+                        ..PlanOptions::default()
+                    },
+                    cma,
+                )
+            };
             let r = optimize(p, &guess, &opts);
             vec![Run {
                 x: r.x,

@@ -428,7 +428,10 @@ mod tests {
             assert!(table.contains(a.name()), "{table}");
         }
         let json: serde_json::Value = serde_json::to_value(&r).unwrap();
-        assert_eq!(json["algorithms"].as_array().unwrap().len(), 9);
+        assert_eq!(
+            json["algorithms"].as_array().unwrap().len(),
+            Algorithm::ALL.len()
+        );
         assert_eq!(json["per_problem"].as_array().unwrap().len(), 4);
         let png = dir.path().join("fig5.png");
         plot::plot_fig5(&r, &png).unwrap();
