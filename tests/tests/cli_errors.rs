@@ -234,3 +234,24 @@ fn image_png(path: &Path) {
     ];
     std::fs::write(path, PNG_1X1).unwrap();
 }
+
+#[test]
+fn new_verbs_reject_bad_options_by_name() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    fails_with(&["eval", "stereo"], &["no scenes"]);
+    fails_with(
+        &["synth", "--camera", "/nonexistent/camera.toml"],
+        &["/nonexistent/camera.toml"],
+    );
+    fails_with(&["synth", "--noise=-1", "-o", "/dev/null"], &["--noise"]);
+    fails_with(
+        &[
+            "eval",
+            "optimizer",
+            "--seeds",
+            "/nonexistent/seeds.json",
+            "--quick",
+        ],
+        &["/nonexistent/seeds.json"],
+    );
+}

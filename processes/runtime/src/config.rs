@@ -2,6 +2,9 @@
 //! latency budget of each paper component. Every error names the file, the key and what was
 //! expected.
 
+// `!(x > 0.0)` is meant: it rejects NaN too.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use serde::Deserialize;
 use shared_types::{Component, TopicKind, names};
 use std::collections::BTreeMap;

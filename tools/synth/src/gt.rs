@@ -8,9 +8,10 @@
 //! | `/synth/ground_truth/disparity` | `sensor_msgs/msg/Image`, encoding `32FC1` | left disparity (px), little-endian f32, `inf` = no surface |
 //! | `/synth/ground_truth/instance` | `sensor_msgs/msg/Image`, `mono8` | instance ids: 0 none, 1 floor, 2 table, 3 object, 4+k clutter k |
 //! | `/synth/ground_truth/grasp` | `sensor_msgs/msg/Image`, `mono8` | 1 + grasp region index of the object, 0 = not graspable |
+//! | `/synth/ground_truth/depth` | `sensor_msgs/msg/Image`, `32FC1` | depth along the optical axis (m), `inf` = no surface |
+//! | `/synth/ground_truth/normal` | `sensor_msgs/msg/Image`, `32FC3` | unit surface normal (camera frame, facing the camera), 0 = no surface |
+//! | `/synth/ground_truth/visible_right` | `sensor_msgs/msg/Image`, `mono8` | 1 where the surface point is also seen by the right eye (non-occluded) |
 //! | `/synth/ground_truth` | JSON ([`GroundTruthMeta`]) | scene (object, class, placement, poses, clutter), camera pose, calibration |
-//!
-//! Depth follows from the disparity: `Z = fx · baseline / (d + cx_right − cx_left)`.
 
 use crate::camera::{StereoCamera, iso_to_pose, pose_to_iso};
 use crate::error::{Result, SynthError, io_err};
@@ -30,6 +31,9 @@ pub const TOPIC_META: &str = "/synth/ground_truth";
 pub const TOPIC_DISPARITY: &str = "/synth/ground_truth/disparity";
 pub const TOPIC_INSTANCE: &str = "/synth/ground_truth/instance";
 pub const TOPIC_GRASP: &str = "/synth/ground_truth/grasp";
+pub const TOPIC_DEPTH: &str = "/synth/ground_truth/depth";
+pub const TOPIC_NORMAL: &str = "/synth/ground_truth/normal";
+pub const TOPIC_VISIBLE_RIGHT: &str = "/synth/ground_truth/visible_right";
 
 /// Calibration numbers as JSON.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -65,6 +69,9 @@ pub struct GroundTruthMeta {
 pub struct GroundTruthFrame {
     pub meta: GroundTruthMeta,
     pub disparity: Vec<f32>,
+    pub depth: Vec<f32>,
+    pub normal: Vec<[f32; 3]>,
+    pub visible_right: Vec<u8>,
     pub instance: Vec<u8>,
     pub grasp: Vec<u8>,
 }
@@ -143,21 +150,27 @@ pub fn write_frame(
         &camera.calibration,
         &camera.pose(),
     )?;
-    let disp: Vec<u8> = pair
-        .gt
-        .disparity
-        .iter()
-        .flat_map(|v| v.to_le_bytes())
-        .collect();
+    let floats =
+        |v: &mut dyn Iterator<Item = f32>| -> Vec<u8> { v.flat_map(|x| x.to_le_bytes()).collect() };
+    let disp = floats(&mut pair.gt.disparity.iter().copied());
+    let depth = floats(&mut pair.gt.depth.iter().copied());
+    let normal = floats(&mut pair.gt.normal.iter().flatten().copied());
     let schema = schemas::image();
-    w.write_cdr(
-        TOPIC_DISPARITY,
-        schemas::IMAGE_NAME,
-        &schema,
-        i,
-        time_ns,
-        &image_msg(time_ns, wd, ht, "32FC1", 4, &disp),
-    )?;
+    for (topic, encoding, bytes_per_pixel, data) in [
+        (TOPIC_DISPARITY, "32FC1", 4, &disp),
+        (TOPIC_DEPTH, "32FC1", 4, &depth),
+        (TOPIC_NORMAL, "32FC3", 12, &normal),
+        (TOPIC_VISIBLE_RIGHT, "mono8", 1, &pair.gt.visible_right),
+    ] {
+        w.write_cdr(
+            topic,
+            schemas::IMAGE_NAME,
+            &schema,
+            i,
+            time_ns,
+            &image_msg(time_ns, wd, ht, encoding, bytes_per_pixel, data),
+        )?;
+    }
     w.write_cdr(
         TOPIC_INSTANCE,
         schemas::IMAGE_NAME,
@@ -184,8 +197,18 @@ pub fn write_frame(
 struct Partial {
     meta: Option<GroundTruthMeta>,
     disparity: Option<Vec<f32>>,
+    depth: Option<Vec<f32>>,
+    normal: Option<Vec<[f32; 3]>>,
+    visible_right: Option<Vec<u8>>,
     instance: Option<Vec<u8>>,
     grasp: Option<Vec<u8>>,
+}
+
+fn f32s(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect()
 }
 
 /// Reads every frame's ground truth of a recording written by [`write_frame`], in index order.
@@ -233,12 +256,18 @@ pub fn read_ground_truth(path: &Path) -> Result<Vec<GroundTruthFrame>> {
                         let f = frames.entry(header.sequence).or_default();
                         match (t, img.encoding) {
                             (TOPIC_DISPARITY, "32FC1") if img.data.len() == 4 * n => {
-                                f.disparity = Some(
-                                    img.data
-                                        .chunks_exact(4)
-                                        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                                        .collect(),
-                                );
+                                f.disparity = Some(f32s(img.data));
+                            }
+                            (TOPIC_DEPTH, "32FC1") if img.data.len() == 4 * n => {
+                                f.depth = Some(f32s(img.data));
+                            }
+                            (TOPIC_NORMAL, "32FC3") if img.data.len() == 12 * n => {
+                                let v = f32s(img.data);
+                                f.normal =
+                                    Some(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect());
+                            }
+                            (TOPIC_VISIBLE_RIGHT, "mono8") if img.data.len() == n => {
+                                f.visible_right = Some(img.data.to_vec())
                             }
                             (TOPIC_INSTANCE, "mono8") if img.data.len() == n => {
                                 f.instance = Some(img.data.to_vec())
@@ -246,7 +275,11 @@ pub fn read_ground_truth(path: &Path) -> Result<Vec<GroundTruthFrame>> {
                             (TOPIC_GRASP, "mono8") if img.data.len() == n => {
                                 f.grasp = Some(img.data.to_vec())
                             }
-                            (TOPIC_DISPARITY | TOPIC_INSTANCE | TOPIC_GRASP, e) => {
+                            (
+                                TOPIC_DISPARITY | TOPIC_DEPTH | TOPIC_NORMAL | TOPIC_VISIBLE_RIGHT
+                                | TOPIC_INSTANCE | TOPIC_GRASP,
+                                e,
+                            ) => {
                                 return Err(bad(format!(
                                     "{t}: unexpected encoding `{e}` or size {} for {}x{}",
                                     img.data.len(),
@@ -278,6 +311,11 @@ pub fn read_ground_truth(path: &Path) -> Result<Vec<GroundTruthFrame>> {
             Ok(GroundTruthFrame {
                 meta,
                 disparity,
+                depth: p.depth.ok_or_else(|| missing(TOPIC_DEPTH))?,
+                normal: p.normal.ok_or_else(|| missing(TOPIC_NORMAL))?,
+                visible_right: p
+                    .visible_right
+                    .ok_or_else(|| missing(TOPIC_VISIBLE_RIGHT))?,
                 instance: p.instance.ok_or_else(|| missing(TOPIC_INSTANCE))?,
                 grasp: p.grasp.ok_or_else(|| missing(TOPIC_GRASP))?,
             })
@@ -288,12 +326,17 @@ pub fn read_ground_truth(path: &Path) -> Result<Vec<GroundTruthFrame>> {
 impl GroundTruthFrame {
     /// Whether this frame matches rendered ground truth exactly.
     pub fn matches(&self, gt: &GroundTruth) -> bool {
-        let same_disp = self.disparity.len() == gt.disparity.len()
-            && self
-                .disparity
-                .iter()
-                .zip(&gt.disparity)
-                .all(|(a, b)| a == b || (a.is_infinite() && b.is_infinite()));
-        same_disp && self.instance == gt.instance && self.grasp == gt.grasp
+        let same = |a: &[f32], b: &[f32]| {
+            a.len() == b.len()
+                && a.iter()
+                    .zip(b)
+                    .all(|(x, y)| x == y || (x.is_infinite() && y.is_infinite()))
+        };
+        same(&self.disparity, &gt.disparity)
+            && same(&self.depth, &gt.depth)
+            && self.normal == gt.normal
+            && self.visible_right == gt.visible_right
+            && self.instance == gt.instance
+            && self.grasp == gt.grasp
     }
 }

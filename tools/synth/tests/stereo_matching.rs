@@ -5,7 +5,7 @@
 //! above 2 px, or no disparity) on the object's pixels that are visible in the right image
 //! was 2.2 %, 1.8 % and 3.9 % (density 99.3-99.8 %, mean error 0.2-0.5 px); the figures are
 //! printed to stderr (`--nocapture`). The test fails above 5 % (the bar for OpenCV's
-//! StereoSGBM). At 640x480 see `examples/stereo_pair.rs` and the crate README.
+//! StereoSGBM). At 640x480 see `benches/object_stereo.rs` and the crate README.
 
 mod common;
 

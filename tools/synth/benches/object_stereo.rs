@@ -9,9 +9,11 @@
 //! <out>/scene_N/disp_opencv.pfm             OpenCV StereoSGBM via processes/stereo/benches/opencv_sgbm.py
 //! ```
 //!
-//! and prints bad-2 (error > 2 px or no disparity) on the object mask for both matchers.
+//! and prints bad-2 (error > 2 px or no disparity) on the object mask for both matchers, and
+//! how many scenes meet the scene generator's target (OpenCV's bad-2 ≤ 5% on the object: the
+//! texture is good enough for stereo; OpenCV: `pip install opencv-python-headless numpy`):
 //!
-//! `cargo run --release -p synth --example stereo_pair -- [--out DIR] [--scenes N] [--seed S] [--ndisp 128] [--blur PX] [--noise GREY] [--no-opencv]`
+//! `cargo bench -p synth --bench object_stereo -- [--out DIR] [--scenes N] [--seed S] [--ndisp 128] [--blur PX] [--noise GREY] [--no-opencv]`
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -51,9 +53,16 @@ fn opencv(script: &Path, dir: &Path, ndisp: usize) -> Result<Vec<f32>, String> {
     Ok(pfm::read(&out).map_err(|e| e.to_string())?.data)
 }
 
+/// The scene generator's target: bad-2 on the object mask (%).
+const TARGET_BAD2: f64 = 5.0;
+
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
-    let out = PathBuf::from(arg(&args, "--out", "target/synth_stereo_pair".to_string()));
+    let out = PathBuf::from(arg(
+        &args,
+        "--out",
+        "target/synth_object_stereo".to_string(),
+    ));
     let scenes: u32 = arg(&args, "--scenes", 4);
     let seed: u64 = arg(&args, "--seed", 7);
     let ndisp: usize = arg(&args, "--ndisp", 128);
@@ -76,6 +85,7 @@ fn main() -> anyhow::Result<()> {
     let mut matcher = SgmMatcher::new(w, h, ndisp, SgmParams::default())?;
     let mut renderer = Renderer::new();
     let mut disp = vec![0f32; w * h];
+    let (mut ours_ok, mut cv_ok, mut cv_runs) = (0u32, 0u32, 0u32);
     println!(
         "scene  object        pixels  max_gt_disp  ours_bad2%  ours_density%  opencv_bad2%  opencv_density%"
     );
@@ -103,10 +113,13 @@ fn main() -> anyhow::Result<()> {
             .iter()
             .filter(|d| d.is_finite())
             .fold(0f32, |a, &b| a.max(b));
+        ours_ok += (ours.bad2 <= TARGET_BAD2) as u32;
         let cv = if use_cv {
             match opencv(&script, &dir, ndisp) {
                 Ok(d) => {
                     let s = stereo::eval::score(&d, &g.disparity, &mask)?;
+                    cv_ok += (s.bad2 <= TARGET_BAD2) as u32;
+                    cv_runs += 1;
                     format!("{:>12.2}  {:>15.1}", s.bad2, s.density)
                 }
                 Err(e) => format!("(opencv unavailable: {e})"),
@@ -119,6 +132,9 @@ fn main() -> anyhow::Result<()> {
             scene.object, ours.eval_pixels, max_gt, ours.bad2, ours.density
         );
     }
+    println!(
+        "bad-2 <= {TARGET_BAD2}% on the object: ours in {ours_ok} of {scenes} scenes, OpenCV in {cv_ok} of {cv_runs}"
+    );
     println!("files in {}", out.display());
     Ok(())
 }
