@@ -53,6 +53,17 @@ fn opencv(script: &Path, dir: &Path, ndisp: usize) -> Result<Vec<f32>, String> {
     Ok(pfm::read(&out).map_err(|e| e.to_string())?.data)
 }
 
+/// `mask` without the pixels within `r` px (Chebyshev) of a pixel outside it.
+fn erode(mask: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
+    let mut out = vec![false; w * h];
+    for y in r..h.saturating_sub(r) {
+        for x in r..w.saturating_sub(r) {
+            out[y * w + x] = (y - r..=y + r).all(|yy| (x - r..=x + r).all(|xx| mask[yy * w + xx]));
+        }
+    }
+    out
+}
+
 /// The scene generator's target: bad-2 on the object mask (%).
 const TARGET_BAD2: f64 = 5.0;
 
@@ -87,7 +98,7 @@ fn main() -> anyhow::Result<()> {
     let mut disp = vec![0f32; w * h];
     let (mut ours_ok, mut cv_ok, mut cv_runs) = (0u32, 0u32, 0u32);
     println!(
-        "scene  object        pixels  max_gt_disp  ours_bad2%  ours_density%  opencv_bad2%  opencv_density%"
+        "scene  object        pixels  max_gt_disp  ours_bad2%  ours_density%  opencv_bad2%  opencv_density%  opencv_bad2%_inside"
     );
     for i in 0..scenes {
         let scene = world.sample_scene(&lib, &SceneParams::default(), seed, i)?;
@@ -120,7 +131,11 @@ fn main() -> anyhow::Result<()> {
                     let s = stereo::eval::score(&d, &g.disparity, &mask)?;
                     cv_ok += (s.bad2 <= TARGET_BAD2) as u32;
                     cv_runs += 1;
-                    format!("{:>12.2}  {:>15.1}", s.bad2, s.density)
+                    // the same without the 2 px band along the outline, where block matching
+                    // fattens the foreground whatever the texture
+                    let inside = erode(&mask, w, h, 2);
+                    let si = stereo::eval::score(&d, &g.disparity, &inside)?;
+                    format!("{:>12.2}  {:>15.1}  {:>19.2}", s.bad2, s.density, si.bad2)
                 }
                 Err(e) => format!("(opencv unavailable: {e})"),
             }
