@@ -123,7 +123,7 @@ pub struct ServiceConfig {
     /// Samples a subscriber buffers (1 for `latest`).
     #[serde(default = "one")]
     pub depth: usize,
-    /// Samples a subscriber may hold at once (a join keeps a window of them).
+    /// Samples a subscriber may hold at once (a join or a state input holds one).
     #[serde(default = "default_borrowed")]
     pub max_borrowed: usize,
     #[serde(default = "default_subscribers")]
