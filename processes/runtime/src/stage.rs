@@ -199,17 +199,30 @@ pub(crate) fn finish<E: std::fmt::Debug>(
     Ok(stats)
 }
 
+/// A WaitSet for a stage loop.
+pub(crate) fn new_waitset() -> Result<iceoryx2::waitset::WaitSet<Ipc>> {
+    WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| anyhow::anyhow!("cannot create WaitSet: {e:?}"))
+}
+
+/// Wakes `waitset` when `listener` (a receiver's "sent" event) fires.
+pub(crate) fn attach<'w, 'a>(
+    waitset: &'w iceoryx2::waitset::WaitSet<Ipc>,
+    listener: &'a iceoryx2::port::listener::Listener<Ipc>,
+) -> Result<iceoryx2::waitset::WaitSetGuard<'w, 'a, Ipc>> {
+    waitset
+        .attach_notification(listener)
+        .map_err(|e| anyhow::anyhow!("cannot attach to WaitSet: {e:?}"))
+}
+
 /// Runs a one-input stage until SIGINT/SIGTERM: input `inputs[0]`, output `outputs[0]`.
 pub fn run_stage<S: Stage>(ctx: &Context, mut stage: S) -> Result<LoopStats> {
     let rx: Receiver<S::In> = ctx.receiver(ctx.input_name(0)?)?;
     let tx: Sender<S::Out> = ctx.sender(ctx.output_name(0)?)?;
     let components = ctx.components();
-    let waitset = WaitSetBuilder::new()
-        .create::<Ipc>()
-        .map_err(|e| anyhow::anyhow!("cannot create WaitSet: {e:?}"))?;
-    let guard = waitset
-        .attach_notification(rx.listener())
-        .map_err(|e| anyhow::anyhow!("cannot attach to WaitSet: {e:?}"))?;
+    let waitset = new_waitset()?;
+    let guard = attach(&waitset, rx.listener())?;
     ctx.notify_ready()?;
 
     let mut stats = LoopStats::default();
@@ -251,15 +264,9 @@ pub fn run_join_stage<S: JoinStage>(ctx: &Context, mut stage: S) -> Result<LoopS
     let rx_b: Receiver<S::B> = ctx.receiver(ctx.input_name(1)?)?;
     let tx: Sender<S::Out> = ctx.sender(ctx.output_name(0)?)?;
     let components = ctx.components();
-    let waitset = WaitSetBuilder::new()
-        .create::<Ipc>()
-        .map_err(|e| anyhow::anyhow!("cannot create WaitSet: {e:?}"))?;
-    let guard_a = waitset
-        .attach_notification(rx_a.listener())
-        .map_err(|e| anyhow::anyhow!("cannot attach to WaitSet: {e:?}"))?;
-    let guard_b = waitset
-        .attach_notification(rx_b.listener())
-        .map_err(|e| anyhow::anyhow!("cannot attach to WaitSet: {e:?}"))?;
+    let waitset = new_waitset()?;
+    let guard_a = attach(&waitset, rx_a.listener())?;
+    let guard_b = attach(&waitset, rx_b.listener())?;
     ctx.notify_ready()?;
 
     let mut joiner: SeqJoiner<Sample<S::A>, Sample<S::B>> = SeqJoiner::new();

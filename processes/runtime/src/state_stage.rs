@@ -5,7 +5,9 @@
 use crate::Ipc;
 use crate::context::Context;
 use crate::ports::{Receiver, Sample, Sender};
-use crate::stage::{LoopStats, Msg, MsgMut, StageError, finish, settle, stamp};
+use crate::stage::{
+    LoopStats, Msg, MsgMut, StageError, attach, finish, new_waitset, settle, stamp,
+};
 use anyhow::Result;
 use iceoryx2::prelude::*;
 use shared_types::Topic;
@@ -57,15 +59,9 @@ pub fn run_state_stage<S: StateStage>(ctx: &Context, mut stage: S) -> Result<Loo
         None => None,
     };
     let components = ctx.components();
-    let waitset = WaitSetBuilder::new()
-        .create::<Ipc>()
-        .map_err(|e| anyhow::anyhow!("cannot create WaitSet: {e:?}"))?;
-    let guard = waitset
-        .attach_notification(rx.listener())
-        .map_err(|e| anyhow::anyhow!("cannot attach to WaitSet: {e:?}"))?;
-    let guard_state = waitset
-        .attach_notification(rx_state.listener())
-        .map_err(|e| anyhow::anyhow!("cannot attach to WaitSet: {e:?}"))?;
+    let waitset = new_waitset()?;
+    let guard = attach(&waitset, rx.listener())?;
+    let guard_state = attach(&waitset, rx_state.listener())?;
     ctx.notify_ready()?;
 
     let mut state: Option<Sample<S::State>> = None;
