@@ -76,3 +76,20 @@ pub fn shm_files() -> std::collections::BTreeSet<String> {
         })
         .unwrap_or_default()
 }
+
+/// Stops a `regrasp launch` child with SIGTERM, as Ctrl-C would; asserts a clean exit and that
+/// no shared-memory file beyond `before` is left behind.
+pub fn stop_launch_cleanly(
+    launch: &mut std::process::Child,
+    before: &std::collections::BTreeSet<String>,
+) {
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(launch.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .expect("signalling the launcher");
+    let status = launch.wait().expect("waiting for the launcher");
+    assert!(status.success(), "launcher exit: {status:?}");
+    let leaked: Vec<_> = shm_files().difference(before).cloned().collect();
+    assert!(leaked.is_empty(), "shared memory left behind: {leaked:?}");
+}

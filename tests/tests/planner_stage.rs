@@ -2,7 +2,7 @@
 //! a feasible handover plan and the regrasp sequence's arm commands out.
 
 use iceoryx2::prelude::*;
-use regrasp_tests::{regrasp_bin, shm_files, unique_prefix};
+use regrasp_tests::{regrasp_bin, shm_files, stop_launch_cleanly, unique_prefix};
 use robot::{RobotModel, Side};
 use runtime::config::PipelineConfig;
 use runtime::{Ipc, Receiver, Sender};
@@ -164,13 +164,5 @@ fn planner_stage_plans_a_hypothesis_from_the_current_joint_state() {
 
     drop((hyp, joints, plans, commands, plan));
     drop(node);
-    nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(launch.id() as i32),
-        nix::sys::signal::Signal::SIGTERM,
-    )
-    .unwrap();
-    let status = launch.wait().unwrap();
-    assert!(status.success(), "{status:?}");
-    let leaked: Vec<_> = shm_files().difference(&before).cloned().collect();
-    assert!(leaked.is_empty(), "shared memory left behind: {leaked:?}");
+    stop_launch_cleanly(&mut launch, &before);
 }

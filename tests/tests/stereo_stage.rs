@@ -3,7 +3,7 @@
 
 use iceoryx2::prelude::*;
 use recording::sample::{self, SampleSpec};
-use regrasp_tests::{regrasp_bin, shm_files, unique_prefix};
+use regrasp_tests::{regrasp_bin, shm_files, stop_launch_cleanly, unique_prefix};
 use runtime::config::PipelineConfig;
 use runtime::{Ipc, Receiver};
 use shared_types::topic::Meta as _;
@@ -128,13 +128,5 @@ outputs = ["stereo_frame"]
     assert_eq!(clouds, frames, "every frame became a cloud");
     drop(rx);
     drop(node);
-    nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(launch.id() as i32),
-        nix::sys::signal::Signal::SIGTERM,
-    )
-    .unwrap();
-    let status = launch.wait().unwrap();
-    assert!(status.success(), "{status:?}");
-    let leaked: Vec<_> = shm_files().difference(&before).cloned().collect();
-    assert!(leaked.is_empty(), "shared memory left behind: {leaked:?}");
+    stop_launch_cleanly(&mut launch, &before);
 }

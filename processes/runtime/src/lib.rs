@@ -15,6 +15,7 @@ pub mod hygiene;
 pub mod join;
 pub mod logging;
 pub mod ports;
+pub mod process_main;
 pub mod readiness;
 pub mod stage;
 pub mod state_stage;
@@ -25,6 +26,7 @@ pub use config::{
 };
 pub use context::Context;
 pub use ports::{Receiver, Sample, Sender};
+pub use process_main::process_main;
 pub use stage::{JoinStage, LoopStats, Msg, MsgMut, Stage, StageError, run_join_stage, run_stage};
 pub use state_stage::{StateStage, run_state_stage};
 

@@ -27,14 +27,12 @@ struct Cli {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    runtime::logging::init("info");
-    let run = || -> anyhow::Result<()> {
-        let ctx = runtime::Context::new(&cli.process)?;
-        let base = cli
-            .process
-            .config
-            .parent()
-            .unwrap_or(std::path::Path::new("."));
+    let base = cli
+        .process
+        .config
+        .parent()
+        .unwrap_or(std::path::Path::new("."));
+    runtime::process_main("regrasp-planner", &cli.process, |ctx| {
         let settings = ctx.settings::<PlannerSettings>()?.resolve_paths(base);
         let stage = Process {
             stage: PlannerStage::new(settings)?,
@@ -42,14 +40,7 @@ fn main() -> std::process::ExitCode {
         };
         runtime::run_state_stage(&ctx, stage)?;
         Ok(())
-    };
-    match run() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("regrasp-planner: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    })
 }
 
 /// Adapts the pure stage to the runtime's message types; keeps the last plan between

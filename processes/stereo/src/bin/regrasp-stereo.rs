@@ -22,21 +22,11 @@ struct Cli {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    runtime::logging::init("info");
-    let run = || -> anyhow::Result<()> {
-        let ctx = runtime::Context::new(&cli.process)?;
+    runtime::process_main("regrasp-stereo", &cli.process, |ctx| {
         let settings: StereoSettings = ctx.settings()?;
-        let stage = Process(StereoStage::new(settings)?);
-        runtime::run_stage(&ctx, stage)?;
+        runtime::run_stage(&ctx, Process(StereoStage::new(settings)?))?;
         Ok(())
-    };
-    match run() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("regrasp-stereo: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    })
 }
 
 /// Adapts the pure stage to the runtime's message types.
