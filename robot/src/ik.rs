@@ -24,6 +24,7 @@ use nalgebra::{Isometry3, Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 use serde::Serialize;
 
 use crate::arm::{ArmModel, DOF, JointVector};
+use crate::atan2x8::atan2x8;
 use crate::error::JointError;
 use crate::math::{Frame, frame_error, pose_is_valid, wrap_pi};
 
@@ -128,11 +129,11 @@ impl Default for IkOptions {
             fallback_samples: 360,
             refine_candidates: 2,
             refine_infeasible: 2,
-            subdivide: 3,
+            subdivide: 2,
             subdivide_depth: 3,
             subdivide_budget: 4,
             subdivide_jump: 0.6,
-            subdivide_singular: 0.2,
+            subdivide_singular: 0.1,
             subdivide_cost_factor: 1.0,
             subdivide_cost_margin: 0.0,
             refine_iterations: 12,
@@ -314,24 +315,65 @@ fn rx(alpha: f64) -> Matrix3<f64> {
 /// branches; `t1_hint` fixes t1 when t2 ≈ 0 (J1 and J3 aligned).
 #[inline(always)]
 fn euler_triple(g: &Matrix3<f64>, sa: f64, sb: f64, t1_hint: f64) -> [[f64; 3]; 2] {
-    let gx = g[(0, 2)];
-    let gy = g[(1, 2)];
-    let c2 = -g[(2, 2)] / (sa * sb);
-    let s2 = (gx * gx + gy * gy).sqrt();
-    if s2 < 1e-12 {
-        // t2 = 0 (or π): G = Rz(t1 + t3) when a = −b
-        let sum = g[(1, 0)].atan2(g[(0, 0)]);
-        let t1 = t1_hint;
-        let t2 = if c2 >= 0.0 { 0.0 } else { PI };
-        let t3 = wrap_pi(sum - t1);
-        return [[t1, t2, t3], [t1, t2, t3]];
+    let e = EulerArgs::new(g, sa, sb);
+    let angles = std::array::from_fn(|i| e.y[i].atan2(e.x[i]));
+    e.branches(angles, t1_hint)
+}
+
+/// An Euler triple of [`euler_triple`] up to its three `atan2`, so the sweep can take them in
+/// one batch ([`crate::atan2x8`]).
+struct EulerArgs {
+    /// (y, x) of t1, t2, t3; of t1 + t3 in lane 0 when t2 ≈ 0 (lanes 1 and 2 unused then)
+    y: [f64; 3],
+    x: [f64; 3],
+    singular: bool,
+    c2: f64,
+}
+
+impl EulerArgs {
+    #[inline(always)]
+    fn new(g: &Matrix3<f64>, sa: f64, sb: f64) -> Self {
+        let gx = g[(0, 2)];
+        let gy = g[(1, 2)];
+        let c2 = -g[(2, 2)] / (sa * sb);
+        let s2 = (gx * gx + gy * gy).sqrt();
+        if s2 < 1e-12 {
+            // t2 = 0 (or π): G = Rz(t1 + t3) when a = −b
+            return Self {
+                y: [g[(1, 0)], 0.0, 0.0],
+                x: [g[(0, 0)], 1.0, 1.0],
+                singular: true,
+                c2,
+            };
+        }
+        let sig_b = sb.signum();
+        let sig_a = sa.signum();
+        Self {
+            y: [sig_b * gy, s2, -sig_a * g[(2, 1)]],
+            x: [sig_b * gx, c2, sig_a * g[(2, 0)]],
+            singular: false,
+            c2,
+        }
     }
-    let sig_b = sb.signum();
-    let sig_a = sa.signum();
-    let t1 = (sig_b * gy).atan2(sig_b * gx);
-    let t2 = s2.atan2(c2);
-    let t3 = (-sig_a * g[(2, 1)]).atan2(sig_a * g[(2, 0)]);
-    [[t1, t2, t3], [wrap_pi(t1 + PI), -t2, wrap_pi(t3 + PI)]]
+
+    /// The two branches from the three angles.
+    #[inline(always)]
+    fn branches(&self, angles: [f64; 3], t1_hint: f64) -> [[f64; 3]; 2] {
+        if self.singular {
+            let t1 = t1_hint;
+            let t2 = if self.c2 >= 0.0 { 0.0 } else { PI };
+            let t3 = wrap_pi(angles[0] - t1);
+            return [[t1, t2, t3], [t1, t2, t3]];
+        }
+        let [t1, t2, t3] = angles;
+        [[t1, t2, t3], [wrap_pi(t1 + PI), -t2, wrap_pi(t3 + PI)]]
+    }
+}
+
+/// |sin t2| of `G = Rz(t1) Rx(a) Rz(t2) Rx(b) Rz(t3)` (G's third column off the z axis).
+#[inline(always)]
+fn middle_sine(g: &Matrix3<f64>) -> f64 {
+    (g[(0, 2)] * g[(0, 2)] + g[(1, 2)] * g[(1, 2)]).sqrt()
 }
 
 /// The value among `v`, `v ± 2π` within `[lo, hi]` nearest `r`.
@@ -379,6 +421,10 @@ struct Branch {
     q: JointVector,
     dist: f64,
     violation: f64,
+    /// |sin θ2| and |sin θ6|: how near the shoulder and wrist singularities (for the sweep's
+    /// subdivision), from the Euler decomposition, so no sine is taken
+    sin_shoulder: f64,
+    sin_wrist: f64,
 }
 
 impl Branch {
@@ -395,10 +441,10 @@ impl Branch {
 /// Outcome of one (arm angle, elbow) evaluation: 4 branches.
 type Branches = [Branch; 4];
 
-/// All branches of both elbows at one arm angle.
+/// The branches of one elbow at one arm angle.
 struct Sample {
     psi: f64,
-    br: [Option<Branches>; 2],
+    br: Branches,
 }
 
 /// Like [`fit`], but for a value with no 2π-equivalent within the limits returns the nearest
@@ -745,65 +791,104 @@ impl IkSolver {
         Ok(())
     }
 
-    /// Evaluate the 4 shoulder × wrist branches of one elbow at arm angle ψ. Every branch gets
-    /// a configuration (joints outside the limits clamped), its weighted distance to the
-    /// reference and its total limit violation (rad, 0 when feasible).
-    #[inline]
-    fn eval(&self, tg: &Target<'_>, e: &Elbow, psi: f64, rejected: &mut [u32; DOF]) -> Branches {
+    /// The shoulder (J1–J3) and wrist (J5–J7) Euler triples (two branches each) of one elbow
+    /// at arm angle ψ, and |sin θ2|, |sin θ6| (nearness to the two singularities).
+    #[inline(always)]
+    fn triples(&self, tg: &Target<'_>, e: &Elbow, psi: f64) -> ([[[f64; 3]; 2]; 2], f64, f64) {
         let (sp, cp) = psi.sin_cos();
         let n = tg.n0 * cp + tg.m0 * sp;
         let f = Matrix3::from_columns(&[tg.u, n.cross(&tg.u), n]);
         let r03 = f * e.b3t;
         let r = tg.reference;
-        let sh = euler_triple(
-            &(r03 * self.rx3_t),
-            self.sa[0],
-            self.sa[1],
-            r[0] + self.offset[0],
-        );
+        let g3 = r03 * self.rx3_t;
         let r04 = r03 * e.r34;
         let h = r04.transpose() * tg.g7;
-        let wr = euler_triple(&h, self.sa[4], self.sa[5], r[4] + self.offset[4]);
-        let mut shoulder = [([0.0; 3], 0.0); 2];
-        for (k, a) in sh.iter().enumerate() {
-            for j in 0..3 {
-                let (x, v) =
-                    fit_or_violation(a[j] - self.offset[j], self.lower[j], self.upper[j], r[j]);
-                shoulder[k].0[j] = x;
-                if v > 0.0 {
-                    rejected[j] += 1;
-                    shoulder[k].1 += v;
-                }
+        let sh = EulerArgs::new(&g3, self.sa[0], self.sa[1]);
+        let wr = EulerArgs::new(&h, self.sa[4], self.sa[5]);
+        let y = [
+            sh.y[0], sh.y[1], sh.y[2], wr.y[0], wr.y[1], wr.y[2], 0.0, 0.0,
+        ];
+        let x = [
+            sh.x[0], sh.x[1], sh.x[2], wr.x[0], wr.x[1], wr.x[2], 1.0, 1.0,
+        ];
+        let a = atan2x8(&y, &x);
+        (
+            [
+                sh.branches([a[0], a[1], a[2]], r[0] + self.offset[0]),
+                wr.branches([a[3], a[4], a[5]], r[4] + self.offset[4]),
+            ],
+            middle_sine(&g3),
+            middle_sine(&h),
+        )
+    }
+
+    /// One Euler triple as joints `first..first + 3` fitted to their limits (clamped where
+    /// no 2π-equivalent fits): the joints, their share of the weighted distance to the
+    /// reference, and the violation (rad); `rejected` counts the joints out of limits.
+    #[inline(always)]
+    fn fit_triple(
+        &self,
+        tg: &Target<'_>,
+        t: &[f64; 3],
+        first: usize,
+        rejected: &mut [u32; DOF],
+    ) -> ([f64; 3], f64, f64) {
+        let (r, w) = (tg.reference, tg.weights);
+        let mut q = [0.0; 3];
+        let (mut dist, mut violation) = (0.0, 0.0);
+        for j in 0..3 {
+            let i = first + j;
+            let (x, v) =
+                fit_or_violation(t[j] - self.offset[i], self.lower[i], self.upper[i], r[i]);
+            q[j] = x;
+            dist += w[i] * (x - r[i]) * (x - r[i]);
+            if v > 0.0 {
+                rejected[i] += 1;
+                violation += v;
             }
         }
-        let mut wrist = [([0.0; 3], 0.0); 2];
-        for (k, b) in wr.iter().enumerate() {
-            for j in 0..3 {
-                let (x, v) = fit_or_violation(
-                    b[j] - self.offset[4 + j],
-                    self.lower[4 + j],
-                    self.upper[4 + j],
-                    r[4 + j],
-                );
-                wrist[k].0[j] = x;
-                if v > 0.0 {
-                    rejected[4 + j] += 1;
-                    wrist[k].1 += v;
-                }
-            }
+        (q, dist, violation)
+    }
+
+    /// Branch `bi` (shoulder branch bi / 2, wrist branch bi % 2) from its two fitted triples.
+    #[inline(always)]
+    fn branch(
+        tg: &Target<'_>,
+        e: &Elbow,
+        shoulder: &([f64; 3], f64, f64),
+        wrist: &([f64; 3], f64, f64),
+        sines: (f64, f64),
+    ) -> Branch {
+        let (s, w) = (&shoulder.0, &wrist.0);
+        let d4 = e.q4 - tg.reference[3];
+        Branch {
+            q: [s[0], s[1], s[2], e.q4, w[0], w[1], w[2]],
+            dist: shoulder.1 + tg.weights[3] * d4 * d4 + wrist.1,
+            violation: shoulder.2 + wrist.2,
+            sin_shoulder: sines.0,
+            sin_wrist: sines.1,
         }
-        let mut out = [Branch::default(); 4];
-        for (i, (s, vs)) in shoulder.iter().enumerate() {
-            for (j, (w, vw)) in wrist.iter().enumerate() {
-                let q = [s[0], s[1], s[2], e.q4, w[0], w[1], w[2]];
-                out[2 * i + j] = Branch {
-                    q,
-                    dist: weighted_distance(&q, r, tg.weights),
-                    violation: vs + vw,
-                };
-            }
-        }
-        out
+    }
+
+    /// Evaluate the 4 shoulder × wrist branches of one elbow at arm angle ψ. Every branch gets
+    /// a configuration (joints outside the limits clamped), its weighted distance to the
+    /// reference and its total limit violation (rad, 0 when feasible).
+    #[inline]
+    fn eval(&self, tg: &Target<'_>, e: &Elbow, psi: f64, rejected: &mut [u32; DOF]) -> Branches {
+        let ([sh, wr], ss, sw) = self.triples(tg, e, psi);
+        let shoulder = sh.map(|t| self.fit_triple(tg, &t, 0, rejected));
+        let wrist = wr.map(|t| self.fit_triple(tg, &t, 4, rejected));
+        std::array::from_fn(|bi| Self::branch(tg, e, &shoulder[bi / 2], &wrist[bi % 2], (ss, sw)))
+    }
+
+    /// Evaluate branch `bi` only (the refinement's 1-D search follows one branch).
+    #[inline]
+    fn eval_one(&self, tg: &Target<'_>, e: &Elbow, psi: f64, bi: usize) -> Branch {
+        let ([sh, wr], ss, sw) = self.triples(tg, e, psi);
+        let mut scratch = [0u32; DOF];
+        let shoulder = self.fit_triple(tg, &sh[bi / 2], 0, &mut scratch);
+        let wrist = self.fit_triple(tg, &wr[bi % 2], 4, &mut scratch);
+        Self::branch(tg, e, &shoulder, &wrist, (ss, sw))
     }
 
     /// Sweep n arm angles (subdividing intervals where a branch's joints change by more than
@@ -819,142 +904,145 @@ impl IkSolver {
         let step = TAU / n as f64;
         let mut rejected = [0u32; DOF];
         let mut sampled = 0u32;
-        let eval_all = |psi: f64, rejected: &mut [u32; DOF], sampled: &mut u32| -> Sample {
-            let mut br: [Option<Branches>; 2] = [None, None];
-            for (ei, e) in tg.elbows.iter().enumerate() {
-                if let Some(e) = e {
-                    br[ei] = Some(self.eval(tg, e, psi, rejected));
-                    *sampled += 4;
+        // one cyclic list of samples per elbow: the subdivision refines only the elbow whose
+        // branches could hold a nearer solution
+        let mut samples: [Vec<Sample>; 2] = [Vec::new(), Vec::new()];
+        for (ei, e) in tg.elbows.iter().enumerate() {
+            if let Some(e) = e {
+                samples[ei].reserve(n * opts.subdivide_budget.max(1));
+                for k in 0..n {
+                    let psi = psi_ref + step * k as f64;
+                    samples[ei].push(Sample {
+                        psi,
+                        br: self.eval(tg, e, psi, &mut rejected),
+                    });
                 }
+                sampled += 4 * n as u32;
             }
-            Sample { psi, br }
-        };
-        let mut samples: Vec<Sample> = (0..n)
-            .map(|k| eval_all(psi_ref + step * k as f64, &mut rejected, &mut sampled))
-            .collect();
+        }
         // adaptive refinement of under-resolved intervals
         if opts.subdivide > 0 && n > 1 {
             // only where a branch could beat the best sampled solution
             let mut best_d = f64::INFINITY;
-            for smp in &samples {
-                for br in smp.br.iter().flatten() {
-                    for b in br {
-                        if b.violation == 0.0 {
-                            best_d = best_d.min(b.dist);
-                        }
-                    }
+            for b in samples.iter().flatten().flat_map(|s| &s.br) {
+                if b.violation == 0.0 {
+                    best_d = best_d.min(b.dist);
                 }
             }
             let promising = opts.subdivide_cost_factor * best_d + opts.subdivide_cost_margin;
             let r = tg.reference;
             let w = tg.weights;
-            let (off2, off6) = (self.offset[1], self.offset[5]);
-            let near_singular = |q: &JointVector| -> (bool, bool) {
+            let near_singular = |b: &Branch| -> (bool, bool) {
                 (
-                    (q[1] + off2).sin().abs() < opts.subdivide_singular,
-                    (q[5] + off6).sin().abs() < opts.subdivide_singular,
+                    b.sin_shoulder < opts.subdivide_singular,
+                    b.sin_wrist < opts.subdivide_singular,
                 )
             };
             let needs_split = |a: &Sample, b: &Sample| -> bool {
-                for ei in 0..2 {
-                    if let (Some(x), Some(y)) = (&a.br[ei], &b.br[ei]) {
-                        for bi in 0..4 {
-                            // near a shoulder (wrist) singularity J1 and J3 (J5 and J7) may
-                            // turn by up to 2π inside the interval: leave them out of the bound
-                            let (sa, wa) = near_singular(&x[bi].q);
-                            let (sb, wb) = near_singular(&y[bi].q);
-                            let (fast_sh, fast_wr) = (sa || sb, wa || wb);
-                            // lower bound of the distance inside the interval, assuming the
-                            // other joints move monotonically between the end values
-                            let mut jump = 0.0f64;
-                            let mut lb = 0.0;
-                            for j in 0..DOF {
-                                let qa = x[bi].q[j];
-                                let dq = wrap_pi(y[bi].q[j] - qa);
-                                jump = jump.max(dq.abs());
-                                if (fast_sh && (j == 0 || j == 2))
-                                    || (fast_wr && (j == 4 || j == 6))
-                                {
-                                    continue;
-                                }
-                                let (lo, hi) = if dq >= 0.0 {
-                                    (qa, qa + dq)
-                                } else {
-                                    (qa + dq, qa)
-                                };
-                                let d = if r[j] < lo {
-                                    lo - r[j]
-                                } else if r[j] > hi {
-                                    r[j] - hi
-                                } else {
-                                    0.0
-                                };
-                                lb += w[j] * d * d;
-                            }
-                            if (jump > opts.subdivide_jump || fast_sh || fast_wr) && lb < promising
-                            {
-                                return true;
-                            }
+                for bi in 0..4 {
+                    let (x, y) = (&a.br[bi], &b.br[bi]);
+                    // near a shoulder (wrist) singularity J1 and J3 (J5 and J7) may turn by
+                    // up to 2π inside the interval: leave them out of the bound
+                    let (sa, wa) = near_singular(x);
+                    let (sb, wb) = near_singular(y);
+                    let (fast_sh, fast_wr) = (sa || sb, wa || wb);
+                    let mut dq = [0.0; DOF];
+                    let mut jump = 0.0f64;
+                    for j in 0..DOF {
+                        dq[j] = wrap_pi(y.q[j] - x.q[j]);
+                        jump = jump.max(dq[j].abs());
+                    }
+                    if !(jump > opts.subdivide_jump || fast_sh || fast_wr) {
+                        continue;
+                    }
+                    // lower bound of the distance inside the interval, assuming the other
+                    // joints move monotonically between the end values
+                    let mut lb = 0.0;
+                    for j in 0..DOF {
+                        if (fast_sh && (j == 0 || j == 2)) || (fast_wr && (j == 4 || j == 6)) {
+                            continue;
                         }
+                        let qa = x.q[j];
+                        let (lo, hi) = (qa.min(qa + dq[j]), qa.max(qa + dq[j]));
+                        let d = (lo - r[j]).max(r[j] - hi).max(0.0);
+                        lb += w[j] * d * d;
+                    }
+                    if lb < promising {
+                        return true;
                     }
                 }
                 false
             };
-            // intervals as index pairs into `samples`, refined level by level
-            let mut intervals: Vec<(usize, usize)> = (0..n).map(|i| (i, (i + 1) % n)).collect();
             let cap = n * opts.subdivide_budget;
-            for _ in 0..opts.subdivide_depth {
-                let mut next = Vec::new();
-                for &(ia, ib) in &intervals {
-                    if samples.len() + opts.subdivide > cap {
+            for (ei, e) in tg.elbows.iter().enumerate() {
+                let Some(e) = e else { continue };
+                let list = &mut samples[ei];
+                // intervals as index pairs into `list`, refined level by level
+                let mut intervals: Vec<(usize, usize)> = (0..n).map(|i| (i, (i + 1) % n)).collect();
+                for _ in 0..opts.subdivide_depth {
+                    let mut next = Vec::new();
+                    for &(ia, ib) in &intervals {
+                        if list.len() + opts.subdivide > cap {
+                            break;
+                        }
+                        if !needs_split(&list[ia], &list[ib]) {
+                            continue;
+                        }
+                        let pa = list[ia].psi;
+                        let mut pb = list[ib].psi;
+                        if pb <= pa {
+                            pb += TAU;
+                        }
+                        let m = opts.subdivide;
+                        let mut prev = ia;
+                        for s in 1..=m {
+                            let mut psi = pa + (pb - pa) * s as f64 / (m + 1) as f64;
+                            if psi >= psi_ref + TAU {
+                                psi -= TAU;
+                            }
+                            list.push(Sample {
+                                psi,
+                                br: self.eval(tg, e, psi, &mut rejected),
+                            });
+                            sampled += 4;
+                            let idx = list.len() - 1;
+                            next.push((prev, idx));
+                            prev = idx;
+                        }
+                        next.push((prev, ib));
+                    }
+                    if next.is_empty() {
                         break;
                     }
-                    if !needs_split(&samples[ia], &samples[ib]) {
-                        continue;
-                    }
-                    let pa = samples[ia].psi;
-                    let mut pb = samples[ib].psi;
-                    if pb <= pa {
-                        pb += TAU;
-                    }
-                    let m = opts.subdivide;
-                    let mut prev = ia;
-                    for s in 1..=m {
-                        let mut psi = pa + (pb - pa) * s as f64 / (m + 1) as f64;
-                        if psi >= psi_ref + TAU {
-                            psi -= TAU;
-                        }
-                        samples.push(eval_all(psi, &mut rejected, &mut sampled));
-                        let idx = samples.len() - 1;
-                        next.push((prev, idx));
-                        prev = idx;
-                    }
-                    next.push((prev, ib));
+                    intervals = next;
                 }
-                if next.is_empty() {
-                    break;
-                }
-                intervals = next;
             }
-            samples.sort_by(|x, y| x.psi.total_cmp(&y.psi));
         }
-        let ns = samples.len();
-        let at = |i: usize, b: usize| -> Option<&Branch> {
-            samples[i].br[b / 4].as_ref().map(|br| &br[b % 4])
-        };
-        let psi_of = |i: isize| -> f64 {
+        // each elbow's samples in arm-angle order (indices: a sample is a few hundred bytes)
+        let order: [Vec<u16>; 2] = std::array::from_fn(|ei| {
+            let list = &samples[ei];
+            let mut o: Vec<u16> = (0..list.len() as u16).collect();
+            if list.len() > n {
+                o.sort_unstable_by(|&x, &y| list[x as usize].psi.total_cmp(&list[y as usize].psi));
+            }
+            o
+        });
+        // branch b (0..8): elbow b / 4, shoulder × wrist branch b % 4
+        let len = |b: usize| samples[b / 4].len();
+        let sample = |k: usize, b: usize| -> &Sample { &samples[b / 4][order[b / 4][k] as usize] };
+        let at = |k: usize, b: usize| -> &Branch { &sample(k, b).br[b % 4] };
+        let psi_of = |i: isize, b: usize| -> f64 {
             // cyclic with unwrapping
-            let k = i.rem_euclid(ns as isize) as usize;
-            let turns = i.div_euclid(ns as isize) as f64;
-            samples[k].psi + TAU * turns
+            let ns = len(b) as isize;
+            let k = i.rem_euclid(ns) as usize;
+            let turns = i.div_euclid(ns) as f64;
+            sample(k, b).psi + TAU * turns
         };
         let mut best: Option<(f64, JointVector, f64)> = None;
-        for s in &samples {
-            for br in s.br.iter().flatten() {
-                for b in br {
-                    if b.violation == 0.0 && best.as_ref().is_none_or(|(bc, _, _)| b.dist < *bc) {
-                        best = Some((b.dist, b.q, s.psi));
-                    }
+        for s in samples.iter().flatten() {
+            for b in &s.br {
+                if b.violation == 0.0 && best.as_ref().is_none_or(|(bc, _, _)| b.dist < *bc) {
+                    best = Some((b.dist, b.q, s.psi));
                 }
             }
         }
@@ -962,20 +1050,15 @@ impl IkSolver {
         let mut feasible: Vec<(f64, usize, usize)> = Vec::new();
         let mut infeasible: Vec<(f64, usize, usize)> = Vec::new();
         for b in 0..8 {
-            if tg.elbows[b / 4].is_none() {
-                continue;
-            }
+            let ns = len(b);
             for k in 0..ns {
-                let c = at(k, b).map_or(f64::INFINITY, |x| x.penalised());
-                let prev = at((k + ns - 1) % ns, b).map_or(f64::INFINITY, |x| x.penalised());
-                let next = at((k + 1) % ns, b).map_or(f64::INFINITY, |x| x.penalised());
+                let c = at(k, b).penalised();
+                let prev = at(if k == 0 { ns - 1 } else { k - 1 }, b).penalised();
+                let next = at(if k + 1 == ns { 0 } else { k + 1 }, b).penalised();
                 if c <= prev && c <= next {
                     if c < PENALTY {
                         feasible.push((c, b, k));
-                    } else if best
-                        .as_ref()
-                        .is_none_or(|(bc, _, _)| at(k, b).is_some_and(|x| x.dist < *bc))
-                    {
+                    } else if best.as_ref().is_none_or(|(bc, _, _)| at(k, b).dist < *bc) {
                         // might hide a nearer feasible interval between samples
                         infeasible.push((c, b, k));
                     }
@@ -984,11 +1067,16 @@ impl IkSolver {
         }
         feasible.sort_by(|a, b| a.0.total_cmp(&b.0));
         infeasible.sort_by(|a, b| a.0.total_cmp(&b.0));
-        // the branch nearest the reference at the reference's own arm angle (sample 0, ψ_ref):
-        // where the nearest solution usually is when the reference is close to the target
-        let k0 = samples.iter().position(|s| s.psi == psi_ref).unwrap_or(0);
+        // the branch nearest the reference at the reference's own arm angle (ψ_ref, the first
+        // sample: every ψ lies in [ψ_ref, ψ_ref + 2π)): where the nearest solution usually is
+        // when the reference is close to the target
         let own = (0..8)
-            .filter_map(|b| at(k0, b).map(|x| (x.penalised(), b, k0, x.dist)))
+            .filter(|&b| len(b) > 0)
+            .map(|b| {
+                debug_assert_eq!(sample(0, b).psi, psi_ref);
+                let x = at(0, b);
+                (x.penalised(), b, 0, x.dist)
+            })
             .min_by(|a, b| a.3.total_cmp(&b.3))
             .map(|(c, b, k, _)| (c, b, k));
         let mut candidates: Vec<(f64, usize, usize)> = Vec::with_capacity(8);
@@ -1004,23 +1092,24 @@ impl IkSolver {
                 .as_ref()
                 .expect("branch with cost has an elbow");
             let bi = b % 4;
-            let mut scratch = [0u32; DOF];
-            let mut f = |x: f64| self.eval(tg, e, x, &mut scratch)[bi];
+            let f = |x: f64| self.eval_one(tg, e, x, bi);
             // bracket [x0, x2] around the sampled local minimum x1; successive parabolic
             // interpolation, golden-section steps where the parabola is unusable
             let ki = k as isize;
-            let (mut x0, mut x1, mut x2) = (psi_of(ki - 1), psi_of(ki), psi_of(ki + 1));
+            let ns = len(b);
+            let (mut x0, mut x1, mut x2) = (psi_of(ki - 1, b), psi_of(ki, b), psi_of(ki + 1, b));
             if ns == 1 {
                 x0 = x1 - step;
                 x2 = x1 + step;
             }
-            let pen = |i: usize| at(i, b).map_or(f64::INFINITY, |x| x.penalised());
+            let pen = |i: usize| at(i, b).penalised();
             let (mut f0, mut f1, mut f2) = (pen((k + ns - 1) % ns), c0, pen((k + 1) % ns));
             if ns == 1 {
                 f0 = f64::INFINITY;
                 f2 = f64::INFINITY;
             }
-            let mut q1: Option<JointVector> = at(k, b).filter(|x| x.violation == 0.0).map(|x| x.q);
+            let q1_at = at(k, b);
+            let mut q1: Option<JointVector> = (q1_at.violation == 0.0).then_some(q1_at.q);
             for _ in 0..opts.refine_iterations {
                 if x2 - x0 < opts.arm_angle_tolerance {
                     break;

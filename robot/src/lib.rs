@@ -20,6 +20,7 @@
 #![allow(clippy::needless_range_loop)] // joint-indexed loops over several arrays read clearer
 
 pub mod arm;
+pub mod atan2x8;
 pub mod collision;
 pub mod config;
 pub mod error;

@@ -116,12 +116,15 @@ pub fn pose_is_valid(pose: &Isometry3<f64>) -> Result<(), &'static str> {
 /// Wrap an angle to (-π, π].
 #[inline]
 pub fn wrap_pi(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut x = a % two_pi;
-    if x <= -std::f64::consts::PI {
-        x += two_pi;
-    } else if x > std::f64::consts::PI {
-        x -= two_pi;
+    use std::f64::consts::{PI, TAU};
+    // the IK's angles are sums of a few angles in (−π, π]: a step or two, no fmod
+    let mut x = if a.abs() < 2.0 * TAU { a } else { a % TAU };
+    for _ in 0..2 {
+        if x <= -PI {
+            x += TAU;
+        } else if x > PI {
+            x -= TAU;
+        }
     }
     x
 }

@@ -6,6 +6,10 @@
 //! tolerances (1e-5 m, 1e-5 rad) of the target. Both solvers see the same poses in the same
 //! run: ours ([`crate::ik::IkSolver`]) and the `k` crate's `JacobianIkSolver` with random
 //! restarts under a time cap (5 ms).
+//!
+//! Beyond TRAC-IK's protocol, the first poses are also solved by a dense arm-angle sweep
+//! ([`dense_reference`]) to check how often each solver returns the solution nearest the
+//! seed, which is what the planner asks of the IK.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -47,6 +51,25 @@ pub struct IkEvalOptions {
     pub ik: IkOptions,
     /// Options of our solver's second row (fast preset).
     pub ik_fast: IkOptions,
+    /// Poses (the first ones) also solved by the dense reference sweep, to score how often
+    /// a solver returns the nearest solution; 0 skips the check.
+    pub nearest_poses: usize,
+}
+
+/// A squared joint distance (rad²) within this of the dense sweep's counts as the nearest.
+pub const NEAREST_TOLERANCE: f64 = 1e-3;
+
+/// The reference for "nearest": 2,880 arm angles (0.125° apart) with the adaptive
+/// subdivision and 8 refined minima of each kind (about 1.5 ms per pose).
+pub fn dense_reference() -> IkOptions {
+    IkOptions {
+        samples: 2880,
+        subdivide: 3,
+        subdivide_singular: 0.2,
+        refine_candidates: 8,
+        refine_infeasible: 8,
+        ..IkOptions::default()
+    }
 }
 
 impl Default for IkEvalOptions {
@@ -63,6 +86,7 @@ impl Default for IkEvalOptions {
             k_iterations: 15,
             ik: IkOptions::default(),
             ik_fast: IkOptions::fast(),
+            nearest_poses: 1000,
         }
     }
 }
@@ -90,6 +114,14 @@ pub struct SolverStats {
     pub mean_success_us: f64,
     /// Failures by reason.
     pub failures: BTreeMap<String, usize>,
+    /// Of the poses checked against the dense sweep (`nearest_checked`), the share solved with
+    /// a distance to the seed within [`NEAREST_TOLERANCE`] of the nearest known solution.
+    pub nearest_rate: f64,
+    /// Poses checked against the dense sweep (those it solved).
+    pub nearest_checked: usize,
+    /// Largest excess of the squared joint distance over the nearest known (rad²), over the
+    /// checked poses the solver solved.
+    pub nearest_worst_excess: f64,
 }
 
 /// The evaluation report.
@@ -128,11 +160,39 @@ pub enum EvalError {
     Ik(#[from] IkError),
 }
 
+/// How often `found` (squared distance to the seed per pose, infinite where the solver failed)
+/// is within [`NEAREST_TOLERANCE`] of `nearest` (the dense sweep's; infinite: not checked).
+fn nearest_score(found: &[f64], nearest: &[f64]) -> (f64, usize, f64) {
+    let mut hits = 0;
+    let mut checked = 0;
+    let mut worst = 0.0f64;
+    for (f, n) in found.iter().zip(nearest) {
+        if !n.is_finite() {
+            continue;
+        }
+        checked += 1;
+        let excess = f - n;
+        if excess <= NEAREST_TOLERANCE {
+            hits += 1;
+        }
+        if f.is_finite() {
+            worst = worst.max(excess);
+        }
+    }
+    let rate = if checked == 0 {
+        f64::NAN
+    } else {
+        hits as f64 / checked as f64
+    };
+    (rate, checked, worst)
+}
+
 fn stats(
     name: &str,
     times_us: &mut [f64],
     ok: &[bool],
     failures: BTreeMap<String, usize>,
+    nearest: (f64, usize, f64),
 ) -> SolverStats {
     let n = times_us.len();
     let successes = ok.iter().filter(|b| **b).count();
@@ -161,6 +221,9 @@ fn stats(
         max_us: times_us[n - 1],
         mean_success_us: mean_success,
         failures,
+        nearest_rate: nearest.0,
+        nearest_checked: nearest.1,
+        nearest_worst_excess: nearest.2,
     }
 }
 
@@ -199,19 +262,43 @@ pub fn run(model: &RobotModel, opts: &IkEvalOptions) -> Result<IkEvalReport, Eva
         }
     };
 
-    // ours, default (nearest-solution) and fast presets
     let solver = IkSolver::new(arm)?;
+    // the nearest solution known for the first poses (infinite: not checked)
+    let dense = dense_reference();
+    let weights = dense.weights;
+    let nearest: Vec<f64> = targets
+        .iter()
+        .take(opts.nearest_poses)
+        .map(|t| {
+            solver
+                .solve(t, &seed, &dense)
+                .map_or(f64::INFINITY, |s| s.distance)
+        })
+        .collect();
+    let distance = |q: &JointVector| -> f64 {
+        (0..q.len())
+            .map(|i| weights[i] * (q[i] - seed[i]).powi(2))
+            .sum()
+    };
+
+    // ours, default (nearest-solution) and fast presets
     let run_ours = |name: &str, ik: &IkOptions| -> SolverStats {
         let mut times = Vec::with_capacity(opts.poses);
         let mut ok = Vec::with_capacity(opts.poses);
+        let mut found = vec![f64::INFINITY; nearest.len()];
         let mut failures = BTreeMap::new();
-        for t in &targets {
+        for (i, t) in targets.iter().enumerate() {
             let start = Instant::now();
             let res = solver.solve(t, &seed, ik);
             let dt = start.elapsed();
             times.push(dt.as_secs_f64() * 1e6);
             match res {
-                Ok(sol) if accept(&sol.q, t) => ok.push(true),
+                Ok(sol) if accept(&sol.q, t) => {
+                    ok.push(true);
+                    if let Some(f) = found.get_mut(i) {
+                        *f = distance(&sol.q);
+                    }
+                }
                 Ok(_) => {
                     ok.push(false);
                     *failures.entry("inaccurate".to_string()).or_insert(0) += 1;
@@ -222,7 +309,13 @@ pub fn run(model: &RobotModel, opts: &IkEvalOptions) -> Result<IkEvalReport, Eva
                 }
             }
         }
-        stats(name, &mut times, &ok, failures)
+        stats(
+            name,
+            &mut times,
+            &ok,
+            failures,
+            nearest_score(&found, &nearest),
+        )
     };
     let ours = run_ours("regrasp analytic, default (nearest)", &opts.ik);
     let ours_fast = run_ours("regrasp analytic, fast preset", &opts.ik_fast);
@@ -244,14 +337,20 @@ pub fn run(model: &RobotModel, opts: &IkEvalOptions) -> Result<IkEvalReport, Eva
         let mut times = Vec::with_capacity(opts.poses);
         let mut ok = Vec::with_capacity(opts.poses);
         let mut failures = BTreeMap::new();
+        let mut found = vec![f64::INFINITY; nearest.len()];
         let mut krng = StdRng::seed_from_u64(opts.seed ^ 0x6b5f_7265_7374_6172);
-        for t in &targets {
+        for (i, t) in targets.iter().enumerate() {
             let start = Instant::now();
             let (res, _attempts) = ks.solve(t, &seed, opts.k_time_cap, &mut krng);
             let dt = start.elapsed();
             times.push(dt.as_secs_f64() * 1e6);
             match res {
-                Some(q) if accept(&q, t) => ok.push(true),
+                Some(q) if accept(&q, t) => {
+                    ok.push(true);
+                    if let Some(f) = found.get_mut(i) {
+                        *f = distance(&q);
+                    }
+                }
                 Some(_) => {
                     ok.push(false);
                     *failures.entry("inaccurate".to_string()).or_insert(0) += 1;
@@ -272,6 +371,7 @@ pub fn run(model: &RobotModel, opts: &IkEvalOptions) -> Result<IkEvalReport, Eva
             &mut times,
             &ok,
             failures,
+            nearest_score(&found, &nearest),
         ))
     } else {
         None
@@ -302,24 +402,37 @@ impl fmt::Display for IkEvalReport {
             "success: within limits, position ≤ {:e} m, rotation ≤ {:e} rad",
             self.position_tolerance, self.rotation_tolerance
         )?;
+        let checked = self.ours.nearest_checked;
+        if checked > 0 {
+            writeln!(
+                f,
+                "nearest: returned the solution nearest the seed (within {NEAREST_TOLERANCE:e} rad² of a dense arm-angle sweep), first {checked} poses"
+            )?;
+        }
         writeln!(
             f,
-            "{:<58} {:>9} {:>10} {:>10} {:>10} {:>10}",
-            "solver", "success", "mean µs", "p50 µs", "p99 µs", "max µs"
+            "{:<58} {:>9} {:>10} {:>10} {:>10} {:>10} {:>9}",
+            "solver", "success", "mean µs", "p50 µs", "p99 µs", "max µs", "nearest"
         )?;
         for s in [&self.ours, &self.ours_fast]
             .into_iter()
             .chain(self.k.iter())
         {
+            let nearest = if s.nearest_checked > 0 {
+                format!("{:.1}%", 100.0 * s.nearest_rate)
+            } else {
+                "-".into()
+            };
             writeln!(
                 f,
-                "{:<58} {:>8.3}% {:>10.2} {:>10.2} {:>10.2} {:>10.1}",
+                "{:<58} {:>8.3}% {:>10.2} {:>10.2} {:>10.2} {:>10.1} {:>9}",
                 s.solver,
                 100.0 * s.success_rate,
                 s.mean_us,
                 s.p50_us,
                 s.p99_us,
-                s.max_us
+                s.max_us,
+                nearest
             )?;
             if !s.failures.is_empty() {
                 let list: Vec<String> = s
@@ -342,6 +455,19 @@ impl fmt::Display for IkEvalReport {
 mod tests {
     use super::*;
 
+    fn text_has_nearest(t: &str) -> bool {
+        t.contains("nearest") && t.contains("dense arm-angle sweep")
+    }
+
+    #[test]
+    fn nearest_score_counts_only_checked_poses() {
+        let inf = f64::INFINITY;
+        let (rate, checked, worst) = nearest_score(&[1.0, 2.5, inf, 7.0], &[1.0, 2.0, 3.0, inf]);
+        assert_eq!(checked, 3);
+        assert!((rate - 1.0 / 3.0).abs() < 1e-12);
+        assert_eq!(worst, 0.5); // a failed solve is a miss, not an excess
+    }
+
     #[test]
     fn small_evaluation_runs_both_solvers_on_the_same_poses() {
         let m = RobotModel::default_herb();
@@ -354,6 +480,10 @@ mod tests {
         assert_eq!(rep.ours.poses, 20);
         assert!(rep.ours.successes >= 19, "{rep}");
         assert!(rep.ours_fast.successes >= 19, "{rep}");
+        // the default preset is checked against the dense sweep and finds the nearest mostly
+        assert_eq!(rep.ours.nearest_checked, 20, "{rep}");
+        assert!(rep.ours.nearest_rate >= 0.8, "{rep}");
+        assert!(text_has_nearest(&rep.to_string()));
         let k = rep.k.as_ref().unwrap();
         assert_eq!(k.poses, 20);
         assert!(

@@ -109,6 +109,10 @@ pub struct IkArgs {
     /// Skip the k baseline.
     #[arg(long)]
     pub no_k: bool,
+    /// Poses (the first ones) also solved by a dense arm-angle sweep, to score how often each
+    /// solver returns the solution nearest the seed (about 1.5 ms each; 0 skips).
+    #[arg(long, default_value_t = 1000)]
+    pub nearest_poses: usize,
 }
 
 pub fn run(e: Eval) -> Result<ExitCode> {
@@ -146,6 +150,7 @@ fn ik(a: IkArgs) -> Result<ExitCode> {
         side,
         k_time_cap: Duration::from_secs_f64(a.k_cap_ms * 1e-3),
         run_k: !a.no_k,
+        nearest_poses: a.nearest_poses,
         ..Default::default()
     };
     let spinner = indicatif::ProgressBar::new_spinner();
