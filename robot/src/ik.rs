@@ -1133,6 +1133,9 @@ impl IkSolver {
                 }
                 let bu = f(u);
                 let fu = bu.penalised();
+                // converged: the distance no longer improves (the pose is exact at every ψ,
+                // only the distance depends on how exactly ψ is found)
+                let converged = fu < f1 && f1 - fu < 1e-10 && f1 < PENALTY;
                 if fu < f1 {
                     if u > x1 {
                         x0 = x1;
@@ -1150,6 +1153,9 @@ impl IkSolver {
                 } else {
                     x0 = u;
                     f0 = fu;
+                }
+                if converged {
+                    break;
                 }
             }
             if let Some(q) = q1

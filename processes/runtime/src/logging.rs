@@ -1,5 +1,7 @@
 //! `RUST_LOG`-driven logging for every regrasp binary, on stderr.
 
+use std::io::IsTerminal;
+
 use tracing_subscriber::EnvFilter;
 
 /// Installs a tracing subscriber; `RUST_LOG` overrides `default` (e.g. "info").
@@ -9,6 +11,8 @@ pub fn init(default: &str) {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        // colour only on a terminal: logs piped to a file or the launcher stay plain text
+        .with_ansi(std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none())
         .with_target(false)
         .try_init();
     // iceoryx2 logs through its own logger; keep it quiet unless asked.
