@@ -116,28 +116,35 @@ fn barrett_model_urdf_agrees_with_dh_model() {
     assert_eq!(to_palm.dof(), 7);
     assert_eq!(to_grasp.dof(), 7);
 
+    // both arms at the URDF's base: the left arm's model is its own table and limits, not a
+    // copy of the right one
     let mut cfg = RobotConfig::default_herb();
-    cfg.right.mount = PoseConfig {
-        xyz: [0.0, 0.0, 0.346],
-        rpy: [0.0; 3],
-    };
-    cfg.right.tool = PoseConfig {
-        xyz: [0.0, 0.0, 0.12],
-        rpy: [0.0; 3],
-    };
+    for arm in [&mut cfg.right, &mut cfg.left] {
+        arm.mount = PoseConfig {
+            xyz: [0.0, 0.0, 0.346],
+            rpy: [0.0; 3],
+        };
+        arm.tool = PoseConfig {
+            xyz: [0.0, 0.0, 0.12],
+            rpy: [0.0; 3],
+        };
+    }
     let model = RobotModel::from_config(cfg).unwrap();
-    let arm = model.arm(Side::Right);
 
     let mut rng = StdRng::seed_from_u64(42);
     let (mut worst_p, mut worst_r) = (0.0f64, 0.0f64);
-    for _ in 0..1000 {
-        let q = random_q(&model, &mut rng);
-        let (dp, dr) = pose_error(&arm.fk(&q).unwrap(), &to_grasp.fk(&q));
-        let (fp, fr) = pose_error(&arm.fk_flange(&q).unwrap(), &to_palm.fk(&q));
-        worst_p = worst_p.max(dp).max(fp);
-        worst_r = worst_r.max(dr).max(fr);
+    for side in [Side::Right, Side::Left] {
+        let arm = model.arm(side);
+        for _ in 0..1000 {
+            let q: JointVector =
+                std::array::from_fn(|i| rng.random_range(arm.lower[i]..=arm.upper[i]));
+            let (dp, dr) = pose_error(&arm.fk(&q).unwrap(), &to_grasp.fk(&q));
+            let (fp, fr) = pose_error(&arm.fk_flange(&q).unwrap(), &to_palm.fk(&q));
+            worst_p = worst_p.max(dp).max(fp);
+            worst_r = worst_r.max(dr).max(fr);
+        }
     }
-    println!("barrett_model URDF vs DH: worst {worst_p:.2e} m, {worst_r:.2e} rad");
+    println!("barrett_model URDF vs DH, both arms: worst {worst_p:.2e} m, {worst_r:.2e} rad");
     assert!(worst_p <= 1e-6, "position disagreement {worst_p} m");
     assert!(worst_r <= 1e-6, "rotation disagreement {worst_r} rad");
 

@@ -122,6 +122,9 @@ pub struct SolverStats {
     /// Largest excess of the squared joint distance over the nearest known (rad²), over the
     /// checked poses the solver solved.
     pub nearest_worst_excess: f64,
+    /// Every solve time (µs, ascending), for plots; not in the JSON report.
+    #[serde(skip)]
+    pub times_us: Vec<f64>,
 }
 
 /// The evaluation report.
@@ -224,6 +227,7 @@ fn stats(
         nearest_rate: nearest.0,
         nearest_checked: nearest.1,
         nearest_worst_excess: nearest.2,
+        times_us: times_us.to_vec(),
     }
 }
 

@@ -238,9 +238,10 @@ pub fn run(
             )?);
         }
     }
-    for (case, (raw, rt)) in opts.cases.iter().zip(all) {
-        let raw = Latency::of(&raw);
-        let runtime = Latency::of(&rt);
+    let to_us = |ns: &[u64]| -> Vec<f64> { ns.iter().map(|n| *n as f64 / 1e3).collect() };
+    for (case, (raw_ns, rt_ns)) in opts.cases.iter().zip(all) {
+        let raw = Latency::of(&raw_ns);
+        let runtime = Latency::of(&rt_ns);
         sizes.push(SizeReport {
             label: case.label.clone(),
             bytes: case.bytes,
@@ -248,6 +249,8 @@ pub fn run(
             runtime,
             ratio_p50: runtime.p50_us / raw.p50_us.max(1e-9),
             ratio_p99: runtime.p99_us / raw.p99_us.max(1e-9),
+            raw_us: to_us(&raw_ns),
+            runtime_us: to_us(&rt_ns),
         });
     }
     runtime::hygiene::cleanup_dead_nodes();

@@ -39,6 +39,11 @@ pub struct SizeReport {
     /// runtime / raw.
     pub ratio_p50: f64,
     pub ratio_p99: f64,
+    /// Every hop measured (µs), for plots; not in the JSON report.
+    #[serde(skip)]
+    pub raw_us: Vec<f64>,
+    #[serde(skip)]
+    pub runtime_us: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]

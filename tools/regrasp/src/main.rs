@@ -1,6 +1,7 @@
 //! `regrasp`: the one command users type. A thin dispatcher over the libraries.
 
 mod cmd;
+mod plot;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -24,6 +24,9 @@ pub struct IpcArgs {
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Also draw the latency distributions (CDF per payload, runtime vs raw) to this PNG.
+    #[arg(long, value_name = "PNG")]
+    pub plot: Option<std::path::PathBuf>,
 }
 
 pub fn run(b: Bench) -> Result<ExitCode> {
@@ -46,6 +49,31 @@ pub fn run(b: Bench) -> Result<ExitCode> {
             let bar = indicatif::ProgressBar::new_spinner();
             let report = ipcbench::run(&cmd, &opts, |m| bar.set_message(m.to_string()))?;
             bar.finish_and_clear();
+            if let Some(path) = &a.plot {
+                let panels: Vec<crate::plot::Panel> = report
+                    .sizes
+                    .iter()
+                    .map(|s| crate::plot::Panel {
+                        title: format!("{}: runtime / raw p50 {:.2}x", s.label, s.ratio_p50),
+                        series: vec![
+                            crate::plot::Series {
+                                name: "raw iceoryx2",
+                                samples_us: &s.raw_us,
+                            },
+                            crate::plot::Series {
+                                name: "stage runtime",
+                                samples_us: &s.runtime_us,
+                            },
+                        ],
+                    })
+                    .collect();
+                crate::plot::latency_cdfs(
+                    path,
+                    "one IPC hop, publisher -> subscriber process",
+                    &panels,
+                )?;
+                eprintln!("wrote {}", path.display());
+            }
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {

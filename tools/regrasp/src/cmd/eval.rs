@@ -113,6 +113,9 @@ pub struct IkArgs {
     /// solver returns the solution nearest the seed (about 1.5 ms each; 0 skips).
     #[arg(long, default_value_t = 1000)]
     pub nearest_poses: usize,
+    /// Also draw the solve-time distributions (CDF per solver) to this PNG.
+    #[arg(long, value_name = "PNG")]
+    pub plot: Option<PathBuf>,
 }
 
 pub fn run(e: Eval) -> Result<ExitCode> {
@@ -158,6 +161,25 @@ fn ik(a: IkArgs) -> Result<ExitCode> {
     spinner.enable_steady_tick(Duration::from_millis(120));
     let report = robot::eval::ik::run(&model, &opts)?;
     spinner.finish_and_clear();
+    if let Some(path) = &a.plot {
+        let series = [&report.ours, &report.ours_fast]
+            .into_iter()
+            .chain(report.k.iter())
+            .map(|s| crate::plot::Series {
+                name: &s.solver,
+                samples_us: &s.times_us,
+            })
+            .collect();
+        let panel = crate::plot::Panel {
+            title: format!(
+                "{} poses, {} arm, from the mid-limits seed",
+                report.poses, report.side
+            ),
+            series,
+        };
+        crate::plot::latency_cdfs(path, "IK solve time", &[panel])?;
+        eprintln!("wrote {}", path.display());
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
