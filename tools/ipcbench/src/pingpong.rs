@@ -11,6 +11,8 @@ use shared_types::clock::monotonic_ns;
 use shared_types::{Header, ImageEncoding, ServiceNames, StereoFrame, StereoFrameMeta};
 use std::time::Duration;
 
+// one per benchmark run, never moved: the variants' sizes do not matter
+#[allow(clippy::large_enum_variant)]
 enum Ports {
     Raw {
         tx: RawPublisher,

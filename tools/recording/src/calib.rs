@@ -90,13 +90,13 @@ pub fn parse_middlebury(text: &str, path: &Path) -> Result<MiddleburyCalib> {
         cy: cam0[5],
         baseline_m: baseline_mm / 1000.0,
     };
-    if let Some(d) = doffs {
-        if (d - calibration.doffs()).abs() > 1e-3 {
-            return Err(bad(format!(
-                "doffs {d} disagrees with cx1 - cx0 = {}",
-                calibration.doffs()
-            )));
-        }
+    if let Some(d) = doffs
+        && (d - calibration.doffs()).abs() > 1e-3
+    {
+        return Err(bad(format!(
+            "doffs {d} disagrees with cx1 - cx0 = {}",
+            calibration.doffs()
+        )));
     }
     calibration.validate().map_err(bad)?;
     Ok(MiddleburyCalib {

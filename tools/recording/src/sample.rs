@@ -152,8 +152,8 @@ fn render_eye(
         calib.cx_right
     };
     let light = {
-        let l = [0.3, 0.4, 1.0];
-        let n = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2] as f64).sqrt();
+        let l: [f64; 3] = [0.3, 0.4, 1.0];
+        let n = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2]).sqrt();
         [l[0] / n, l[1] / n, l[2] / n]
     };
     out.clear();
