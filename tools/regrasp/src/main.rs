@@ -32,7 +32,7 @@ enum Command {
     Stereo(stereo::cli::StereoArgs),
     /// Write the bundled sample recording (a procedural stereo scene).
     Sample(cmd::sample::Args),
-    /// The main job on bundled data: sample recording, pipeline, replay and monitor.
+    /// The main job on bundled data: generated scenes of the paper objects, pipeline, replay and monitor.
     Demo(cmd::demo::Args),
     /// Benchmarks measured against a bare baseline in the same run.
     #[command(subcommand)]
