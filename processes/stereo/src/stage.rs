@@ -20,8 +20,13 @@ pub enum CloudFrame {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StereoSettings {
+    /// Disparities searched: `min_disparity .. min_disparity + num_disparities` (pixels).
     #[serde(default = "default_disparities")]
     pub num_disparities: usize,
+    /// Smallest disparity searched: points farther than `fx · baseline / min_disparity` are
+    /// not matched, and the matcher's work shrinks with the range (0 = search from infinity).
+    #[serde(default)]
+    pub min_disparity: usize,
     #[serde(default)]
     pub frame: CloudFrame,
     /// Worker threads of the matcher.
@@ -42,6 +47,7 @@ impl Default for StereoSettings {
     fn default() -> Self {
         StereoSettings {
             num_disparities: 64,
+            min_disparity: 0,
             frame: CloudFrame::Torso,
             threads: 2,
             sgm: SgmParams::default(),
@@ -53,7 +59,43 @@ pub struct StereoStage {
     settings: StereoSettings,
     matcher: Option<SgmMatcher>,
     disparity: Vec<f32>,
+    /// With `min_disparity` > 0: the pair cropped so the matcher searches from 0, and its
+    /// disparities before the shift back
+    shifted: Shifted,
     pool: rayon::ThreadPool,
+}
+
+#[derive(Default)]
+struct Shifted {
+    left: Vec<u8>,
+    right: Vec<u8>,
+    disparity: Vec<f32>,
+}
+
+impl Shifted {
+    /// Left columns `dmin..w` and right columns `0..w − dmin` of a `w`-wide image with `c`
+    /// bytes per pixel: left pixel x then matches right x − d − dmin at cropped disparity d.
+    fn crop(&mut self, left: &[u8], right: &[u8], w: usize, c: usize, dmin: usize) {
+        let wc = w - dmin;
+        self.left.clear();
+        self.right.clear();
+        for (l, r) in left.chunks_exact(w * c).zip(right.chunks_exact(w * c)) {
+            self.left.extend_from_slice(&l[dmin * c..]);
+            self.right.extend_from_slice(&r[..wc * c]);
+        }
+    }
+
+    /// The cropped disparities as full-width ones: shifted by `dmin`, NaN in the first `dmin`
+    /// columns (no match can be that far left).
+    fn expand(&self, w: usize, dmin: usize, out: &mut [f32]) {
+        let wc = w - dmin;
+        for (o, d) in out.chunks_exact_mut(w).zip(self.disparity.chunks_exact(wc)) {
+            o[..dmin].fill(f32::NAN);
+            for (o, d) in o[dmin..].iter_mut().zip(d) {
+                *o = d + dmin as f32;
+            }
+        }
+    }
 }
 
 impl StereoStage {
@@ -78,6 +120,7 @@ impl StereoStage {
             settings,
             matcher: None,
             disparity: Vec::new(),
+            shifted: Shifted::default(),
             pool,
         })
     }
@@ -122,30 +165,41 @@ impl StereoStage {
             meta.camera_to_torso.is_finite(),
             "camera_to_torso has a non-finite value"
         );
+        let dmin = self.settings.min_disparity;
         anyhow::ensure!(
-            self.settings.num_disparities < w,
-            "{} disparities do not fit a {w}-pixel-wide image",
-            self.settings.num_disparities
+            dmin + self.settings.num_disparities < w,
+            "disparities {dmin}..{} do not fit a {w}-pixel-wide image",
+            dmin + self.settings.num_disparities
         );
+        let wc = w - dmin;
         if self
             .matcher
             .as_ref()
-            .is_none_or(|m| m.width() != w || m.height() != h)
+            .is_none_or(|m| m.width() != wc || m.height() != h)
         {
             self.matcher = Some(SgmMatcher::new(
-                w,
+                wc,
                 h,
                 self.settings.num_disparities,
                 self.settings.sgm.clone(),
             )?);
             self.disparity = vec![f32::NAN; w * h];
+            self.shifted.disparity = vec![f32::NAN; wc * h];
         }
         let matcher = self.matcher.as_mut().expect("set above");
         let n = meta.image_len();
         let (left, right) = data.split_at(n);
-        let disparity = &mut self.disparity;
-        self.pool
-            .install(|| matcher.compute(left, right, disparity))?;
+        if dmin == 0 {
+            let disparity = &mut self.disparity;
+            self.pool
+                .install(|| matcher.compute(left, right, disparity))?;
+        } else {
+            let shifted = &mut self.shifted;
+            shifted.crop(left, right, w, enc.channels(), dmin);
+            let (l, r, d) = (&shifted.left, &shifted.right, &mut shifted.disparity);
+            self.pool.install(|| matcher.compute(l, r, d))?;
+            shifted.expand(w, dmin, &mut self.disparity);
+        }
         let c = &meta.calibration;
         let k = StereoIntrinsics {
             fx: c.fx,
@@ -166,5 +220,98 @@ impl StereoStage {
             }
         };
         Ok(disparity_to_cloud_in(&self.disparity, w, h, &k, &t, out)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::{ImageEncoding, StereoCalibration};
+
+    fn meta(w: usize, h: usize, encoding: ImageEncoding) -> StereoFrameMeta {
+        StereoFrameMeta {
+            width: w as u32,
+            height: h as u32,
+            encoding: encoding as u32,
+            calibration: StereoCalibration {
+                fx: 500.0,
+                fy: 500.0,
+                cx_left: w as f64 / 2.0,
+                cx_right: w as f64 / 2.0,
+                cy: h as f64 / 2.0,
+                baseline_m: 0.12,
+            },
+            camera_to_torso: shared_types::Pose::IDENTITY,
+            ..Default::default()
+        }
+    }
+
+    /// Disparities of `pair` with the stage searching `dmin..dmin + n`.
+    fn stage_disparity(pair: &crate::synth::SynthPair, dmin: usize, n: usize) -> Vec<f32> {
+        let (w, h) = (pair.width, pair.height);
+        let mut stage = StereoStage::new(StereoSettings {
+            num_disparities: n,
+            min_disparity: dmin,
+            frame: CloudFrame::Camera,
+            threads: 1,
+            ..Default::default()
+        })
+        .unwrap();
+        let data = [pair.left.as_slice(), pair.right.as_slice()].concat();
+        let mut cloud = vec![[0f32; 3]; w * h];
+        stage
+            .run(&meta(w, h, ImageEncoding::Mono8), &data, &mut cloud)
+            .unwrap();
+        // the cloud agrees with the disparity: z = fx · b / d
+        let (x, y) = (w / 2, h / 2);
+        let d = stage.disparity()[y * w + x];
+        assert!((cloud[y * w + x][2] - 60.0 / d).abs() < 1e-3, "{d}");
+        stage.disparity().to_vec()
+    }
+
+    #[test]
+    fn a_shifted_search_range_finds_the_same_disparities() {
+        // background at 40 px, a square at 52 px: both inside 32..64
+        let (w, h) = (240, 160);
+        let pair = crate::synth::random_dot_pair(w, h, 40, 52, (80, 160, 50, 110), 7);
+        let full = stage_disparity(&pair, 0, 64);
+        let shifted = stage_disparity(&pair, 32, 32);
+        let mut compared = 0;
+        for y in 0..h {
+            for x in 0..w {
+                let (a, b) = (full[y * w + x], shifted[y * w + x]);
+                if x < 32 {
+                    assert!(b.is_nan(), "column {x} cannot match below disparity 32");
+                } else if a.is_finite() && b.is_finite() && x >= 64 {
+                    compared += 1;
+                    assert!((a - b).abs() <= 1.0, "({x}, {y}): {a} vs {b}");
+                }
+            }
+        }
+        assert!(
+            compared > (w - 64) * h * 8 / 10,
+            "{compared} pixels compared"
+        );
+        // and the matches are right: the square's centre is at 52 px
+        let c = shifted[80 * w + 120];
+        assert!((c - 52.0).abs() < 0.5, "{c}");
+    }
+
+    #[test]
+    fn a_range_wider_than_the_image_is_an_error() {
+        let pair = crate::synth::random_dot_pair(64, 32, 10, 20, (20, 40, 10, 20), 1);
+        let mut stage = StereoStage::new(StereoSettings {
+            num_disparities: 32,
+            min_disparity: 40,
+            threads: 1,
+            ..Default::default()
+        })
+        .unwrap();
+        let data = [pair.left.as_slice(), pair.right.as_slice()].concat();
+        let mut cloud = vec![[0f32; 3]; 64 * 32];
+        let err = stage
+            .run(&meta(64, 32, ImageEncoding::Mono8), &data, &mut cloud)
+            .unwrap_err();
+        assert!(err.to_string().contains("40..72"), "{err}");
     }
 }

@@ -1,7 +1,8 @@
 //! The `stereo` process: StereoFrame -> organised PointCloud, in shared memory.
 //!
 //! Settings (`[process.settings]` of the stereo entry in pipeline.toml):
-//! `num_disparities` (default 64), `frame` = "torso" | "camera" (default torso), `threads`
+//! `num_disparities` (default 64) searched from `min_disparity` (default 0), `frame` = "torso" |
+//! "camera" (default torso), `threads`
 //! (default 2), and `[process.settings.sgm]` with any `SgmParams` field.
 
 use clap::Parser;

@@ -66,8 +66,13 @@ pub fn run(a: Args) -> Result<ExitCode> {
     } else {
         0.0
     };
+    let stopped = if report.stopped_by_signal {
+        ", stopped by a signal"
+    } else {
+        ""
+    };
     eprintln!(
-        "replay: {} frame(s) in {:.2} s ({rate:.1} frames/s) on `{}`",
+        "replay: {} frame(s) in {:.2} s ({rate:.1} frames/s) on `{}`{stopped}",
         report.frames,
         report.elapsed_s,
         p.names.data(&service)
