@@ -56,7 +56,7 @@ impl Default for HopOptions {
                 },
             ],
             samples: 2000,
-            rounds: 2,
+            rounds: 10,
             warmup: 20,
             interval: Duration::from_millis(1),
         }

@@ -15,8 +15,8 @@ pub struct IpcArgs {
     /// Samples per payload size and path.
     #[arg(long, default_value_t = 2000)]
     pub samples: usize,
-    /// Interleaved rounds (raw, runtime, raw, runtime, ...), so machine drift hits both alike.
-    #[arg(long, default_value_t = 2)]
+    /// Interleaved rounds (raw, runtime, raw, runtime, ...), so machine drift hits both alike: on a noisy host more rounds steady the p99 ratio.
+    #[arg(long, default_value_t = 10)]
     pub rounds: usize,
     /// Microseconds between samples.
     #[arg(long, default_value_t = 1000)]
