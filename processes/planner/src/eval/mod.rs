@@ -36,7 +36,7 @@ pub use report::{AlgorithmSummary, EvalReport, ProblemRuns};
 /// The brute-force grid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum EvalGrid {
-    /// 45° and 15 cm (~0.3 M cells, tens of seconds a problem on 2 cores).
+    /// 45° and 15 cm (~0.3 M cells, about 6 s a problem on 2 cores).
     Coarse,
     /// The paper's 10° and 5 cm (~10⁸ cells: hours a problem; a bench-only option).
     Paper,
