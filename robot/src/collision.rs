@@ -34,6 +34,15 @@ impl Capsule {
         }
     }
 
+    /// The sphere around the capsule: centre at the segment's middle, radius half the length
+    /// plus the capsule's radius.
+    pub fn bounding_sphere(&self) -> BoundingSphere {
+        BoundingSphere {
+            center: (self.a + self.b) * 0.5,
+            radius: 0.5 * (self.b - self.a).norm() + self.radius,
+        }
+    }
+
     /// Transformed by a rigid motion.
     pub fn transformed(&self, t: &Isometry3<f64>) -> Self {
         Self {
@@ -42,6 +51,30 @@ impl Capsule {
             radius: self.radius,
         }
     }
+}
+
+/// A sphere enclosing a capsule, for skipping exact distances that cannot be the smallest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoundingSphere {
+    /// Centre (m).
+    pub center: Vector3<f64>,
+    /// Radius (m).
+    pub radius: f64,
+}
+
+impl BoundingSphere {
+    /// Whether the capsules inside `self` and `other` may be nearer than `best` (m): false
+    /// when the spheres alone are at least `best` apart.
+    #[inline]
+    pub fn may_be_nearer(&self, other: &BoundingSphere, best: f64) -> bool {
+        let reach = best + self.radius + other.radius;
+        reach > 0.0 && (self.center - other.center).norm_squared() < reach * reach
+    }
+}
+
+/// The smallest distance so far, or infinity.
+fn best_distance(best: &Option<Proximity>) -> f64 {
+    best.as_ref().map_or(f64::INFINITY, |p| p.distance)
 }
 
 /// An oriented box.
@@ -108,24 +141,41 @@ pub fn capsule_capsule_distance(x: &Capsule, y: &Capsule) -> f64 {
 
 /// Signed distance from a point to a box (negative inside).
 pub fn point_box_signed_distance(p: &Vector3<f64>, b: &OrientedBox) -> f64 {
-    let local = b.rotation.transpose() * (p - b.center);
-    let q = local.abs() - b.half_extents;
+    local_box_signed_distance(&(b.rotation.transpose() * (p - b.center)), &b.half_extents)
+}
+
+/// Signed distance from a point in the box frame to the box of `half` extents.
+#[inline(always)]
+fn local_box_signed_distance(local: &Vector3<f64>, half: &Vector3<f64>) -> f64 {
+    let q = local.abs() - half;
     let outside = q.map(|v| v.max(0.0)).norm();
     let inside = q.x.max(q.y).max(q.z).min(0.0);
     outside + inside
 }
 
+/// A lower bound of [`capsule_box_distance`] from one point evaluation: the signed distance is
+/// 1-Lipschitz, so no point of the segment is nearer than the midpoint less half the length.
+pub fn capsule_box_lower_bound(c: &Capsule, b: &OrientedBox) -> f64 {
+    let mid = (c.a + c.b) * 0.5;
+    point_box_signed_distance(&mid, b) - 0.5 * (c.b - c.a).norm() - c.radius
+}
+
 /// Signed distance between a capsule and a box (m). The signed distance of a convex set is
-/// convex, so its minimum along the segment is found by golden-section search.
+/// convex, so its minimum along the segment is found by golden-section search, in the box
+/// frame, to 1e-7 of the segment (sub-micrometre for the arm's links).
 pub fn capsule_box_distance(c: &Capsule, b: &OrientedBox) -> f64 {
-    let f = |t: f64| point_box_signed_distance(&(c.a + (c.b - c.a) * t), b);
+    let rt = b.rotation.transpose();
+    let la = rt * (c.a - b.center);
+    let d = rt * (c.b - c.a);
+    let half = b.half_extents;
+    let f = |t: f64| local_box_signed_distance(&(la + d * t), &half);
     let g = 0.5 * (5f64.sqrt() - 1.0);
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     let mut x1 = hi - g * (hi - lo);
     let mut x2 = lo + g * (hi - lo);
     let mut f1 = f(x1);
     let mut f2 = f(x2);
-    for _ in 0..48 {
+    while hi - lo > 1e-7 {
         if f1 <= f2 {
             hi = x2;
             x2 = x1;
@@ -480,8 +530,14 @@ impl CollisionModel {
     /// Closest pair between the two arms.
     pub fn arm_arm(&self, r: &PosedArm, l: &PosedArm) -> Option<Proximity> {
         let mut best = None;
+        let spheres_l: Vec<BoundingSphere> =
+            l.capsules.iter().map(Capsule::bounding_sphere).collect();
         for (i, a) in r.capsules.iter().enumerate() {
+            let sa = a.bounding_sphere();
             for (j, b) in l.capsules.iter().enumerate() {
+                if !sa.may_be_nearer(&spheres_l[j], best_distance(&best)) {
+                    continue;
+                }
                 let d = capsule_capsule_distance(a, b);
                 keep_min(
                     &mut best,
@@ -502,7 +558,11 @@ impl CollisionModel {
             if self.arm_shapes[i].frame < 2 {
                 continue;
             }
+            let sa = a.bounding_sphere();
             for (name, t) in &self.torso {
+                if !sa.may_be_nearer(&t.bounding_sphere(), best_distance(&best)) {
+                    continue;
+                }
                 let d = capsule_capsule_distance(a, t);
                 keep_min(
                     &mut best,
@@ -518,9 +578,21 @@ impl CollisionModel {
     /// Closest pair between an arm and the table.
     pub fn arm_table(&self, p: &PosedArm) -> Option<Proximity> {
         let table = self.table.as_ref()?;
-        let mut best = None;
-        for (i, a) in p.capsules.iter().enumerate() {
-            let d = capsule_box_distance(a, table);
+        let mut best: Option<Proximity> = None;
+        // most links are far above the table: visited nearest bound first, one point evaluation
+        // each says which cannot be the closest
+        let mut order: Vec<(f64, usize)> = p
+            .capsules
+            .iter()
+            .enumerate()
+            .map(|(i, a)| (capsule_box_lower_bound(a, table), i))
+            .collect();
+        order.sort_by(|x, y| x.0.total_cmp(&y.0));
+        for (bound, i) in order {
+            if best.as_ref().is_some_and(|b| bound >= b.distance) {
+                break;
+            }
+            let d = capsule_box_distance(&p.capsules[i], table);
             keep_min(&mut best, || self.arm_body(p.side, i), || Body::Table, d);
         }
         best
@@ -530,8 +602,12 @@ impl CollisionModel {
     /// hand shapes of `skip_hand` arms are not checked.
     pub fn arm_object(&self, p: &PosedArm, object: &Capsule, skip_hand: bool) -> Option<Proximity> {
         let mut best = None;
+        let so = object.bounding_sphere();
         for (i, a) in p.capsules.iter().enumerate() {
             if skip_hand && self.arm_shapes[i].frame == HAND_FRAME {
+                continue;
+            }
+            if !so.may_be_nearer(&a.bounding_sphere(), best_distance(&best)) {
                 continue;
             }
             let d = capsule_capsule_distance(a, object);
@@ -543,7 +619,12 @@ impl CollisionModel {
     /// Closest pair of non-adjacent shapes within one arm.
     pub fn self_collision(&self, p: &PosedArm) -> Option<Proximity> {
         let mut best = None;
+        let spheres: Vec<BoundingSphere> =
+            p.capsules.iter().map(Capsule::bounding_sphere).collect();
         for &(i, j) in &self.self_pairs {
+            if !spheres[i].may_be_nearer(&spheres[j], best_distance(&best)) {
+                continue;
+            }
             let d = capsule_capsule_distance(&p.capsules[i], &p.capsules[j]);
             keep_min(
                 &mut best,
@@ -742,6 +823,68 @@ mod tests {
         };
         let c = Capsule::sphere(v(2.0, 0.0, 0.0), 0.0);
         assert!((capsule_box_distance(&c, &rb) - (2.0 - 2f64.sqrt())).abs() < 1e-9);
+    }
+
+    #[test]
+    fn pruned_checks_find_the_same_closest_pairs_as_every_pair() {
+        use rand::{RngExt, SeedableRng, rngs::StdRng};
+        let m = RobotModel::default_herb();
+        let cm = m.collision();
+        let object = HeldObject::from_bounding_box(
+            Vector3::new(0.05, 0.05, 0.12),
+            Isometry3::translation(0.0, 0.0, 0.05),
+            ObjectPlacement::InHand(Side::Right),
+        )
+        .unwrap();
+        let mut rng = StdRng::seed_from_u64(17);
+        let min_of = |ds: &mut dyn Iterator<Item = f64>| ds.fold(f64::INFINITY, f64::min);
+        for _ in 0..400 {
+            let q = |side: Side, rng: &mut StdRng| -> JointVector {
+                let a = m.arm(side);
+                std::array::from_fn(|i| rng.random_range(a.lower[i]..=a.upper[i]))
+            };
+            let (qr, ql) = (q(Side::Right, &mut rng), q(Side::Left, &mut rng));
+            let (r, l) = (
+                cm.pose_arm(m.arm(Side::Right), &qr).unwrap(),
+                cm.pose_arm(m.arm(Side::Left), &ql).unwrap(),
+            );
+            let d = |p: Option<Proximity>| p.map_or(f64::INFINITY, |p| p.distance);
+            // every pair, no pruning
+            let arm_arm = min_of(&mut r.capsules.iter().flat_map(|a| {
+                l.capsules
+                    .iter()
+                    .map(move |b| capsule_capsule_distance(a, b))
+            }));
+            assert_eq!(d(cm.arm_arm(&r, &l)), arm_arm);
+            for p in [&r, &l] {
+                let table = cm.table.as_ref().unwrap();
+                let t = min_of(&mut p.capsules.iter().map(|c| capsule_box_distance(c, table)));
+                assert_eq!(d(cm.arm_table(p)), t);
+                let s = min_of(
+                    &mut cm
+                        .self_pairs
+                        .iter()
+                        .map(|&(i, j)| capsule_capsule_distance(&p.capsules[i], &p.capsules[j])),
+                );
+                assert_eq!(d(cm.self_collision(p)), s);
+                let torso = min_of(&mut p.capsules.iter().enumerate().flat_map(|(i, a)| {
+                    let skip = cm.arm_shapes[i].frame < 2;
+                    cm.torso
+                        .iter()
+                        .filter(move |_| !skip)
+                        .map(move |(_, t)| capsule_capsule_distance(a, t))
+                }));
+                assert_eq!(d(cm.arm_torso(p)), torso);
+                let world = object.capsule.transformed(&r.hand);
+                let o = min_of(
+                    &mut p
+                        .capsules
+                        .iter()
+                        .map(|c| capsule_capsule_distance(c, &world)),
+                );
+                assert_eq!(d(cm.arm_object(p, &world, false)), o);
+            }
+        }
     }
 
     #[test]

@@ -260,9 +260,15 @@ fn arm_arm_without_hands(
 ) -> Option<(Body, Body, f64)> {
     let shapes = col.arm_shapes();
     let mut best: Option<(usize, usize, f64)> = None;
+    let spheres_b: Vec<_> = b.capsules.iter().map(|c| c.bounding_sphere()).collect();
     for (i, ca) in a.capsules.iter().enumerate() {
+        let sa = ca.bounding_sphere();
         for (j, cb) in b.capsules.iter().enumerate() {
             if shapes[i].frame == HAND_FRAME && shapes[j].frame == HAND_FRAME {
+                continue;
+            }
+            // the spheres alone say this pair cannot be the closest
+            if !sa.may_be_nearer(&spheres_b[j], best.map_or(f64::INFINITY, |b| b.2)) {
                 continue;
             }
             let d = capsule_capsule_distance(ca, cb);
