@@ -529,13 +529,24 @@ impl CollisionModel {
 
     /// Closest pair between the two arms.
     pub fn arm_arm(&self, r: &PosedArm, l: &PosedArm) -> Option<Proximity> {
+        self.arm_arm_except(r, l, |_, _| false)
+    }
+
+    /// Closest pair between the two arms, leaving out the shape pairs `(i, j)` (indices into
+    /// [`Self::arm_shapes`]) for which `skip` holds, e.g. two hands that hold one object.
+    pub fn arm_arm_except(
+        &self,
+        r: &PosedArm,
+        l: &PosedArm,
+        skip: impl Fn(usize, usize) -> bool,
+    ) -> Option<Proximity> {
         let mut best = None;
         let spheres_l: Vec<BoundingSphere> =
             l.capsules.iter().map(Capsule::bounding_sphere).collect();
         for (i, a) in r.capsules.iter().enumerate() {
             let sa = a.bounding_sphere();
             for (j, b) in l.capsules.iter().enumerate() {
-                if !sa.may_be_nearer(&spheres_l[j], best_distance(&best)) {
+                if skip(i, j) || !sa.may_be_nearer(&spheres_l[j], best_distance(&best)) {
                     continue;
                 }
                 let d = capsule_capsule_distance(a, b);

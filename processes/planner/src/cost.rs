@@ -9,9 +9,7 @@
 //! centre's distance outside the arm's reach shell (or, when the wrist is within the shell but
 //! the joint limits block, `LIMIT_WEIGHT ·` its distance from the middle of the shell).
 
-use robot::collision::{
-    Body, CollisionError, CollisionModel, PosedArm, SceneState, capsule_capsule_distance,
-};
+use robot::collision::{Body, CollisionError, CollisionModel, PosedArm, SceneState};
 use robot::math::Frame;
 use robot::timing::max_displacement;
 use robot::{IkError, JointVector, Side};
@@ -259,31 +257,9 @@ fn arm_arm_without_hands(
     b: &PosedArm,
 ) -> Option<(Body, Body, f64)> {
     let shapes = col.arm_shapes();
-    let mut best: Option<(usize, usize, f64)> = None;
-    let spheres_b: Vec<_> = b.capsules.iter().map(|c| c.bounding_sphere()).collect();
-    for (i, ca) in a.capsules.iter().enumerate() {
-        let sa = ca.bounding_sphere();
-        for (j, cb) in b.capsules.iter().enumerate() {
-            if shapes[i].frame == HAND_FRAME && shapes[j].frame == HAND_FRAME {
-                continue;
-            }
-            // the spheres alone say this pair cannot be the closest
-            if !sa.may_be_nearer(&spheres_b[j], best.map_or(f64::INFINITY, |b| b.2)) {
-                continue;
-            }
-            let d = capsule_capsule_distance(ca, cb);
-            if best.is_none_or(|(_, _, bd)| d < bd) {
-                best = Some((i, j, d));
-            }
-        }
-    }
-    best.map(|(i, j, d)| {
-        let body = |side, k: usize| Body::Arm {
-            side,
-            name: shapes[k].name.clone(),
-        };
-        (body(a.side, i), body(b.side, j), d)
-    })
+    let hand = |k: usize| shapes[k].frame == HAND_FRAME;
+    col.arm_arm_except(a, b, |i, j| hand(i) && hand(j))
+        .map(|p| (p.a, p.b, p.distance))
 }
 
 #[cfg(test)]

@@ -127,18 +127,22 @@ mod tests {
     use crate::problem::CostOptions;
     use robot::{IkOptions, RobotModel};
 
-    #[test]
-    fn plan_improves_on_the_guess_and_restarts_do_not_hurt() {
-        let m = RobotModel::default_herb();
-        // the fast IK keeps the debug-build test short
+    /// The example problem with the fast IK, which keeps the debug-build tests short.
+    fn fast_example(m: &RobotModel) -> Problem<'_> {
         let fast = CostOptions {
             ik: IkOptions::fast(),
             ..CostOptions::default()
         };
-        let p = Problem::example(&m)
+        Problem::example(m)
             .unwrap()
             .with_cost_options(fast)
-            .unwrap();
+            .unwrap()
+    }
+
+    #[test]
+    fn plan_improves_on_the_guess_and_restarts_do_not_hurt() {
+        let m = RobotModel::default_herb();
+        let p = fast_example(&m);
         let guess = p.default_guess();
         let f0 = cost(&p, &guess);
         let one = plan(&p, &guess, &PlanOptions::default());
@@ -160,14 +164,7 @@ mod tests {
     #[test]
     fn the_default_optimizer_improves_on_the_guess_within_its_cap() {
         let m = RobotModel::default_herb();
-        let fast = CostOptions {
-            ik: IkOptions::fast(),
-            ..CostOptions::default()
-        };
-        let p = Problem::example(&m)
-            .unwrap()
-            .with_cost_options(fast)
-            .unwrap();
+        let p = fast_example(&m);
         let guess = p.default_guess();
         let capped = Optimizer::Cmaes(CmaesOptions {
             max_evaluations: 300,
