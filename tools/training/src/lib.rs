@@ -1,0 +1,1 @@
+//! regrasp training: what `regrasp train` runs, kept out of the stage crates.
