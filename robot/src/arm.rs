@@ -14,11 +14,11 @@ use serde::{Deserialize, Serialize};
 use crate::error::JointError;
 use crate::math::Frame;
 
-/// Number of arm joints.
-pub const DOF: usize = 7;
+/// Number of arm joints (the wire types' [`shared_types::ARM_DOF`]).
+pub const DOF: usize = shared_types::ARM_DOF;
 
-/// A joint configuration (rad), joint 1 first.
-pub type JointVector = [f64; DOF];
+/// A joint configuration (rad), joint 1 first: the wire type's, one definition everywhere.
+pub use shared_types::JointVector;
 
 /// Which arm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -28,6 +28,24 @@ pub enum Side {
     Right,
     /// The left arm (torso +y side).
     Left,
+}
+
+impl From<shared_types::ArmId> for Side {
+    fn from(a: shared_types::ArmId) -> Side {
+        match a {
+            shared_types::ArmId::Right => Side::Right,
+            shared_types::ArmId::Left => Side::Left,
+        }
+    }
+}
+
+impl From<Side> for shared_types::ArmId {
+    fn from(s: Side) -> shared_types::ArmId {
+        match s {
+            Side::Right => shared_types::ArmId::Right,
+            Side::Left => shared_types::ArmId::Left,
+        }
+    }
 }
 
 impl Side {

@@ -74,7 +74,8 @@ impl RobotModel {
     }
 
     /// One arm.
-    pub fn arm(&self, side: Side) -> &ArmModel {
+    pub fn arm(&self, side: impl Into<Side>) -> &ArmModel {
+        let side = side.into();
         &self.arms[side.index()]
     }
 

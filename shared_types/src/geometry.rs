@@ -2,32 +2,27 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-/// The frames of DESIGN.md: `camera` (left optical centre, z forward), `torso` (x forward, z up).
-#[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FrameId {
-    Camera = 0,
-    Torso = 1,
-    ArmBaseRight = 2,
-    ArmBaseLeft = 3,
-    HandRight = 4,
-    HandLeft = 5,
+crate::wire_enum! {
+    /// The frames of DESIGN.md: `camera` (left optical centre, z forward), `torso` (x forward,
+    /// z up), the arm bases and the hands (palm, z along the approach).
+    pub enum FrameId {
+        /// Left optical centre, z forward.
+        Camera = 0,
+        /// The paper's G: x forward, z up.
+        Torso = 1,
+        /// Base of the right arm.
+        ArmBaseRight = 2,
+        /// Base of the left arm.
+        ArmBaseLeft = 3,
+        /// Right palm.
+        HandRight = 4,
+        /// Left palm.
+        HandLeft = 5,
+    }
 }
 
 impl FrameId {
-    pub fn from_u32(v: u32) -> Option<FrameId> {
-        use FrameId::*;
-        [
-            Camera,
-            Torso,
-            ArmBaseRight,
-            ArmBaseLeft,
-            HandRight,
-            HandLeft,
-        ]
-        .into_iter()
-        .find(|f| *f as u32 == v)
-    }
+    /// The snake_case name.
     pub fn name(self) -> &'static str {
         match self {
             FrameId::Camera => "camera",
@@ -46,7 +41,9 @@ impl FrameId {
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("regrasp::Pose")]
 pub struct Pose {
+    /// Row-major 3x3 rotation.
     pub rotation: [f64; 9],
+    /// Translation (m).
     pub translation: [f64; 3],
 }
 
@@ -57,6 +54,7 @@ impl Default for Pose {
 }
 
 impl Pose {
+    /// No rotation, no translation.
     pub const IDENTITY: Pose = Pose {
         rotation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
         translation: [0.0; 3],
@@ -73,6 +71,7 @@ impl Pose {
         ]
     }
 
+    /// Whether every value is finite.
     pub fn is_finite(&self) -> bool {
         self.rotation
             .iter()
@@ -101,8 +100,9 @@ mod tests {
     #[test]
     fn frame_ids_round_trip() {
         for v in 0..6 {
-            assert_eq!(FrameId::from_u32(v).unwrap() as u32, v);
+            assert_eq!(u32::from(FrameId::try_from(v).unwrap()), v);
         }
-        assert!(FrameId::from_u32(6).is_none());
+        let e = FrameId::try_from(6).unwrap_err();
+        assert_eq!(e.to_string(), "unknown FrameId value 6");
     }
 }

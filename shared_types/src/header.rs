@@ -75,11 +75,14 @@ impl Component {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[type_name("regrasp::Stamp")]
 pub struct Stamp {
+    /// Start, ns of `CLOCK_MONOTONIC` (0 = not stamped).
     pub start_ns: u64,
+    /// End, ns of `CLOCK_MONOTONIC`.
     pub end_ns: u64,
 }
 
 impl Stamp {
+    /// Whether the component was stamped.
     pub fn is_set(&self) -> bool {
         self.start_ns != 0
     }
@@ -107,6 +110,7 @@ pub struct Header {
 }
 
 impl Header {
+    /// A header of frame `seq` captured at `capture_ns`, nothing stamped.
     pub fn new(seq: u64, capture_ns: u64) -> Self {
         Header {
             seq,
@@ -115,6 +119,7 @@ impl Header {
         }
     }
 
+    /// The stamp of `component`.
     pub fn stamp(&self, component: Component) -> Stamp {
         self.stamps[component as usize]
     }

@@ -10,15 +10,19 @@
 //! All types are `repr(C)`, hold no pointers, and use SI units: metres, radians, seconds,
 //! nanoseconds of `CLOCK_MONOTONIC`.
 
+#![warn(missing_docs)]
+
 pub mod clock;
 pub mod geometry;
 pub mod header;
 pub mod messages;
 pub mod names;
 pub mod topic;
+pub mod wire_enum;
 
 pub use geometry::{FrameId, Pose};
 pub use header::{COMPONENT_COUNT, Component, Header, Stamp};
 pub use messages::*;
 pub use names::ServiceNames;
 pub use topic::{Pod, Topic, TopicKind};
+pub use wire_enum::UnknownValue;

@@ -4,6 +4,8 @@
 use crate::geometry::{FrameId, Pose};
 use crate::header::Header;
 use crate::topic::{Meta, Pod, Topic, TopicKind};
+use crate::wire_enum;
+use crate::wire_enum::UnknownValue;
 use iceoryx2::prelude::ZeroCopySend;
 
 macro_rules! impl_meta {
@@ -18,23 +20,20 @@ macro_rules! impl_meta {
 // ---------------------------------------------------------------------------------------------
 // StereoFrame
 
-/// Pixel layout of each image of a stereo pair.
-#[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum ImageEncoding {
-    #[default]
-    Rgb8 = 1,
-    Mono8 = 2,
+wire_enum! {
+    /// Pixel layout of each image of a stereo pair.
+    #[derive(Default)]
+    pub enum ImageEncoding {
+        /// Three bytes per pixel, red first.
+        #[default]
+        Rgb8 = 1,
+        /// One byte per pixel.
+        Mono8 = 2,
+    }
 }
 
 impl ImageEncoding {
-    pub fn from_u32(v: u32) -> Option<Self> {
-        match v {
-            1 => Some(ImageEncoding::Rgb8),
-            2 => Some(ImageEncoding::Mono8),
-            _ => None,
-        }
-    }
+    /// Bytes per pixel.
     pub fn channels(self) -> usize {
         match self {
             ImageEncoding::Rgb8 => 3,
@@ -56,21 +55,28 @@ impl ImageEncoding {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("regrasp::StereoCalibration")]
 pub struct StereoCalibration {
+    /// Focal length along x (px).
     pub fx: f64,
+    /// Focal length along y (px).
     pub fy: f64,
+    /// Principal point x of the left image (px).
     pub cx_left: f64,
+    /// Principal point x of the right image (px).
     pub cx_right: f64,
+    /// Principal point y of both images (px).
     pub cy: f64,
+    /// Distance between the optical centres (m).
     pub baseline_m: f64,
 }
 
 impl StereoCalibration {
+    /// `cx_right - cx_left`, the disparity offset (px).
     pub fn doffs(&self) -> f64 {
         self.cx_right - self.cx_left
     }
 
     /// Checks the values a stereo stage divides by or projects with.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), CalibrationError> {
         let fields = [
             ("fx", self.fx),
             ("fy", self.fy),
@@ -79,26 +85,54 @@ impl StereoCalibration {
             ("cy", self.cy),
             ("baseline_m", self.baseline_m),
         ];
-        for (name, v) in fields {
-            if !v.is_finite() {
-                return Err(format!("calibration {name} is not finite ({v})"));
+        for (field, value) in fields {
+            if !value.is_finite() {
+                return Err(CalibrationError {
+                    field,
+                    value,
+                    expected: "a finite number",
+                });
             }
         }
-        if self.fx <= 0.0 || self.fy <= 0.0 {
-            return Err(format!(
-                "calibration focal length must be > 0 (fx {}, fy {})",
-                self.fx, self.fy
-            ));
-        }
-        if self.baseline_m <= 0.0 {
-            return Err(format!(
-                "calibration baseline must be > 0 m (got {})",
-                self.baseline_m
-            ));
+        for (field, value, expected) in [
+            ("fx", self.fx, "a focal length > 0 px"),
+            ("fy", self.fy, "a focal length > 0 px"),
+            ("baseline_m", self.baseline_m, "a baseline > 0 m"),
+        ] {
+            if value <= 0.0 {
+                return Err(CalibrationError {
+                    field,
+                    value,
+                    expected,
+                });
+            }
         }
         Ok(())
     }
 }
+
+/// A [`StereoCalibration`] value a stereo stage cannot use.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CalibrationError {
+    /// The field, e.g. `baseline_m`.
+    pub field: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// What it should be.
+    pub expected: &'static str,
+}
+
+impl core::fmt::Display for CalibrationError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "calibration {} is {}; expected {}",
+            self.field, self.value, self.expected
+        )
+    }
+}
+
+impl std::error::Error for CalibrationError {}
 
 /// Meta block of a stereo pair. Payload: the left image, then the right image, each
 /// `height` rows of `width * channels` bytes, row-major, origin top-left.
@@ -106,23 +140,28 @@ impl StereoCalibration {
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("regrasp::StereoFrameMeta")]
 pub struct StereoFrameMeta {
+    /// The common header.
     pub header: Header,
+    /// Pixels per row.
     pub width: u32,
+    /// Rows.
     pub height: u32,
-    /// [`ImageEncoding`] as u32.
+    /// [`ImageEncoding`] as u32 (read it with [`StereoFrameMeta::encoding`]).
     pub encoding: u32,
     /// Index of the frame in its recording (or 0 for live frames).
     pub source_index: u32,
+    /// The rectified calibration of the pair.
     pub calibration: StereoCalibration,
     /// `torso <- camera`.
     pub camera_to_torso: Pose,
 }
 
 impl StereoFrameMeta {
-    pub fn encoding(&self) -> Option<ImageEncoding> {
-        ImageEncoding::from_u32(self.encoding)
+    /// The pixel layout.
+    pub fn encoding(&self) -> Result<ImageEncoding, UnknownValue> {
+        ImageEncoding::try_from(self.encoding)
     }
-    /// Bytes of one image.
+    /// Bytes of one image (0 for an unknown encoding).
     pub fn image_len(&self) -> usize {
         self.width as usize * self.height as usize * self.encoding().map_or(0, |e| e.channels())
     }
@@ -148,20 +187,38 @@ impl Topic for StereoFrame {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("regrasp::Point3f")]
 pub struct Point3f {
+    /// x (m).
     pub x: f32,
+    /// y (m).
     pub y: f32,
+    /// z (m).
     pub z: f32,
 }
 unsafe impl Pod for Point3f {}
 
 impl Point3f {
+    /// A pixel without depth.
     pub const INVALID: Point3f = Point3f {
         x: f32::NAN,
         y: f32::NAN,
         z: f32::NAN,
     };
+    /// Whether the point has depth (all three coordinates finite).
     pub fn is_valid(&self) -> bool {
         self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
+    }
+
+    /// The points as `[x, y, z]` arrays, for code written on plain arrays.
+    pub fn as_arrays_mut(points: &mut [Point3f]) -> &mut [[f32; 3]] {
+        const _: () = assert!(
+            core::mem::size_of::<Point3f>() == core::mem::size_of::<[f32; 3]>()
+                && core::mem::align_of::<Point3f>() == core::mem::align_of::<[f32; 3]>()
+        );
+        // SAFETY: `Point3f` is `repr(C)` of three `f32`, the layout of `[f32; 3]` (size and
+        // alignment checked above); the borrow is moved, not duplicated.
+        unsafe {
+            core::slice::from_raw_parts_mut(points.as_mut_ptr().cast::<[f32; 3]>(), points.len())
+        }
     }
 }
 
@@ -170,10 +227,13 @@ impl Point3f {
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("regrasp::PointCloudMeta")]
 pub struct PointCloudMeta {
+    /// The common header.
     pub header: Header,
+    /// Points per row (the left image's width).
     pub width: u32,
+    /// Rows.
     pub height: u32,
-    /// [`FrameId`] of the points, as u32.
+    /// [`FrameId`] of the points, as u32 (read it with [`PointCloudMeta::frame`]).
     pub frame: u32,
     /// Number of points with depth.
     pub valid_points: u32,
@@ -182,8 +242,9 @@ pub struct PointCloudMeta {
 }
 
 impl PointCloudMeta {
-    pub fn frame(&self) -> Option<FrameId> {
-        FrameId::from_u32(self.frame)
+    /// The frame the points are in.
+    pub fn frame(&self) -> Result<FrameId, UnknownValue> {
+        FrameId::try_from(self.frame)
     }
 }
 
@@ -217,29 +278,68 @@ unsafe impl Pod for HandGrasp {}
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("regrasp::GraspPair")]
 pub struct GraspPair {
+    /// The right hand's grasp.
     pub right: HandGrasp,
+    /// The left hand's grasp.
     pub left: HandGrasp,
     /// The pair-selection score (mean probability times pixel distance).
     pub score: f64,
 }
 unsafe impl Pod for GraspPair {}
 
-/// Transfer direction of a regrasp.
-#[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Direction {
-    #[default]
-    RightToLeft = 0,
-    LeftToRight = 1,
+wire_enum! {
+    /// Which arm hands the object to which. Serialised as `right-to-left` / `left-to-right`
+    /// (`RightToLeft` / `LeftToRight` are read too).
+    #[derive(Default, serde::Serialize, serde::Deserialize)]
+    #[serde(rename_all = "kebab-case")]
+    pub enum Direction {
+        /// The right arm holds the object and gives it to the left (the paper's case).
+        #[default]
+        #[serde(alias = "RightToLeft")]
+        RightToLeft = 0,
+        /// The left arm gives to the right.
+        #[serde(alias = "LeftToRight")]
+        LeftToRight = 1,
+    }
 }
 
 impl Direction {
-    pub fn from_u32(v: u32) -> Option<Self> {
-        match v {
-            0 => Some(Direction::RightToLeft),
-            1 => Some(Direction::LeftToRight),
-            _ => None,
+    /// The arm that holds the object before the handover (the paper's R).
+    pub fn giver(self) -> ArmId {
+        match self {
+            Direction::RightToLeft => ArmId::Right,
+            Direction::LeftToRight => ArmId::Left,
         }
+    }
+
+    /// The arm that takes it (the paper's L).
+    pub fn taker(self) -> ArmId {
+        self.giver().other()
+    }
+
+    /// `right-to-left` or `left-to-right`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Direction::RightToLeft => "right-to-left",
+            Direction::LeftToRight => "left-to-right",
+        }
+    }
+}
+
+impl core::fmt::Display for Direction {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl core::str::FromStr for Direction {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Direction::ALL
+            .iter()
+            .copied()
+            .find(|d| d.name() == s)
+            .ok_or_else(|| format!("expected right-to-left or left-to-right, got `{s}`"))
     }
 }
 
@@ -248,15 +348,23 @@ impl Direction {
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("regrasp::GraspHypothesisMeta")]
 pub struct GraspHypothesisMeta {
+    /// The common header.
     pub header: Header,
     /// Object class index (see config/objects), `u32::MAX` when unknown.
     pub object_class: u32,
-    /// [`Direction`] as u32.
+    /// [`Direction`] as u32 (read it with [`GraspHypothesisMeta::direction`]).
     pub direction: u32,
     /// The object's bounding box: half extents (m) along its axes, all 0 when unknown.
     pub object_half_extents: [f64; 3],
     /// `torso <- object box` (box centre and axes).
     pub object_pose: Pose,
+}
+
+impl GraspHypothesisMeta {
+    /// Who gives, who takes.
+    pub fn direction(&self) -> Result<Direction, UnknownValue> {
+        Direction::try_from(self.direction)
+    }
 }
 
 /// Topic marker: grasp hypotheses.
@@ -270,34 +378,29 @@ impl Topic for GraspHypothesis {
 // ---------------------------------------------------------------------------------------------
 // HandoverPlan
 
-/// Why a plan is infeasible (0 = feasible).
-#[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum PlanStatus {
-    #[default]
-    Feasible = 0,
-    InvalidInput = 1,
-    Unreachable = 2,
-    Collision = 3,
-    NoHypothesis = 4,
-}
-
-impl PlanStatus {
-    pub fn from_u32(v: u32) -> Option<Self> {
-        [
-            PlanStatus::Feasible,
-            PlanStatus::InvalidInput,
-            PlanStatus::Unreachable,
-            PlanStatus::Collision,
-            PlanStatus::NoHypothesis,
-        ]
-        .into_iter()
-        .find(|s| *s as u32 == v)
+wire_enum! {
+    /// Why a plan is infeasible (0 = feasible).
+    #[derive(Default)]
+    pub enum PlanStatus {
+        /// The plan can be executed.
+        #[default]
+        Feasible = 0,
+        /// The hypothesis or the joint state was malformed (NaN, unknown enum value, ...).
+        InvalidInput = 1,
+        /// A grasp or the handover is out of an arm's reach.
+        Unreachable = 2,
+        /// The best handover collides.
+        Collision = 3,
+        /// The hypothesis carried no grasp pair.
+        NoHypothesis = 4,
     }
 }
 
-/// Joint vector of one 7-DOF arm, radians.
-pub type Joints = [f64; 7];
+/// Number of joints of one arm.
+pub const ARM_DOF: usize = 7;
+
+/// A joint configuration of one 7-DOF arm (rad), joint 1 first.
+pub type JointVector = [f64; ARM_DOF];
 
 /// The handover, in the paper's notation for the giver R and the taker L (which arm gives is the
 /// plan's `direction`): the giver at its grasp on the object (q_Rini) and at the handover
@@ -306,10 +409,14 @@ pub type Joints = [f64; 7];
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("regrasp::HandoverPlanBody")]
 pub struct HandoverPlanBody {
-    pub q_giver_initial: Joints,
-    pub q_giver_optimal: Joints,
-    pub q_taker_start: Joints,
-    pub q_taker_optimal: Joints,
+    /// q_Rini: the giver at its grasp on the object.
+    pub q_giver_initial: JointVector,
+    /// q_Ropt: the giver at the handover.
+    pub q_giver_optimal: JointVector,
+    /// q_Lstr: the taker where it started.
+    pub q_taker_start: JointVector,
+    /// q_Lopt: the taker at the handover.
+    pub q_taker_optimal: JointVector,
     /// `torso <- hand` of the giving hand at the handover.
     pub giver_hand_pose: Pose,
     /// Objective value (max joint displacement sum, or seconds with the timing cost).
@@ -325,14 +432,27 @@ unsafe impl Pod for HandoverPlanBody {}
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("regrasp::HandoverPlanMeta")]
 pub struct HandoverPlanMeta {
+    /// The common header.
     pub header: Header,
-    /// [`PlanStatus`] as u32.
+    /// [`PlanStatus`] as u32 (read it with [`HandoverPlanMeta::status`]).
     pub status: u32,
-    /// [`Direction`] as u32.
+    /// [`Direction`] as u32 (read it with [`HandoverPlanMeta::direction`]).
     pub direction: u32,
     /// Cost-function evaluations spent.
     pub evaluations: u32,
+    /// Padding, 0.
     pub _reserved: u32,
+}
+
+impl HandoverPlanMeta {
+    /// Whether the plan is feasible, or why not.
+    pub fn status(&self) -> Result<PlanStatus, UnknownValue> {
+        PlanStatus::try_from(self.status)
+    }
+    /// Who gives, who takes.
+    pub fn direction(&self) -> Result<Direction, UnknownValue> {
+        Direction::try_from(self.direction)
+    }
 }
 
 /// Topic marker: the handover plan.
@@ -346,22 +466,30 @@ impl Topic for HandoverPlan {
 // ---------------------------------------------------------------------------------------------
 // ArmCommand and JointState
 
-/// Which arm.
-#[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum ArmId {
-    #[default]
-    Right = 0,
-    Left = 1,
+wire_enum! {
+    /// Which arm (`robot::Side` converts to and from it).
+    #[derive(Default)]
+    pub enum ArmId {
+        /// The right arm (torso −y side).
+        #[default]
+        Right = 0,
+        /// The left arm (torso +y side).
+        Left = 1,
+    }
 }
 
 impl ArmId {
-    pub fn from_u32(v: u32) -> Option<Self> {
-        match v {
-            0 => Some(ArmId::Right),
-            1 => Some(ArmId::Left),
-            _ => None,
+    /// The other arm.
+    pub fn other(self) -> ArmId {
+        match self {
+            ArmId::Right => ArmId::Left,
+            ArmId::Left => ArmId::Right,
         }
+    }
+
+    /// Index 0 (right) or 1 (left).
+    pub fn index(self) -> usize {
+        self as usize
     }
 }
 
@@ -371,9 +499,13 @@ impl ArmId {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("regrasp::JointWaypoint")]
 pub struct JointWaypoint {
+    /// Seconds from the start of the command.
     pub time_s: f64,
-    pub q: Joints,
-    pub qd: Joints,
+    /// Joint positions (rad).
+    pub q: JointVector,
+    /// Joint velocities (rad/s).
+    pub qd: JointVector,
+    /// Hand command: 0 = open, 1 = closed.
     pub hand_close: f64,
 }
 unsafe impl Pod for JointWaypoint {}
@@ -383,11 +515,19 @@ unsafe impl Pod for JointWaypoint {}
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("regrasp::ArmCommandMeta")]
 pub struct ArmCommandMeta {
+    /// The common header.
     pub header: Header,
-    /// [`ArmId`] as u32.
+    /// [`ArmId`] as u32 (read it with [`ArmCommandMeta::arm`]).
     pub arm: u32,
     /// Step of the regrasp sequence this command performs.
     pub step: u32,
+}
+
+impl ArmCommandMeta {
+    /// The arm this command moves.
+    pub fn arm(&self) -> Result<ArmId, UnknownValue> {
+        ArmId::try_from(self.arm)
+    }
 }
 
 /// Topic marker: joint commands.
@@ -403,22 +543,34 @@ impl Topic for ArmCommand {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("regrasp::ArmJointState")]
 pub struct ArmJointState {
-    /// [`ArmId`] as u32.
+    /// [`ArmId`] as u32 (read it with [`ArmJointState::arm`]).
     pub arm: u32,
+    /// Padding, 0.
     pub _reserved: u32,
-    pub q: Joints,
-    pub qd: Joints,
-    pub effort: Joints,
+    /// Joint positions (rad).
+    pub q: JointVector,
+    /// Joint velocities (rad/s).
+    pub qd: JointVector,
+    /// Joint torques (N m).
+    pub effort: JointVector,
     /// Hand closure, 0 = open, 1 = closed.
     pub hand: f64,
 }
 unsafe impl Pod for ArmJointState {}
+
+impl ArmJointState {
+    /// The arm this state is of.
+    pub fn arm(&self) -> Result<ArmId, UnknownValue> {
+        ArmId::try_from(self.arm)
+    }
+}
 
 /// Meta block of the joint state; elements: one [`ArmJointState`] per arm.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("regrasp::JointStateMeta")]
 pub struct JointStateMeta {
+    /// The common header.
     pub header: Header,
 }
 
@@ -480,9 +632,32 @@ mod tests {
         assert!(c.validate().is_ok());
         assert_eq!(c.doffs(), 10.0);
         c.cy = f64::NAN;
-        assert!(c.validate().unwrap_err().contains("cy"));
+        assert_eq!(c.validate().unwrap_err().field, "cy");
         c.cy = 240.0;
         c.baseline_m = 0.0;
-        assert!(c.validate().unwrap_err().contains("baseline"));
+        let e = c.validate().unwrap_err();
+        assert_eq!(e.field, "baseline_m");
+        assert!(e.to_string().contains("baseline > 0 m"), "{e}");
     }
 }
+
+// The wire layout is part of the protocol: a change of any size here must be deliberate (and
+// every process rebuilt), so it fails the build instead of misreading shared memory.
+const _: () = {
+    use core::mem::size_of;
+    assert!(size_of::<Header>() == 144);
+    assert!(size_of::<StereoCalibration>() == 48);
+    assert!(size_of::<Pose>() == 96);
+    assert!(size_of::<StereoFrameMeta>() == 304);
+    assert!(size_of::<Point3f>() == 12);
+    assert!(size_of::<PointCloudMeta>() == 256);
+    assert!(size_of::<HandGrasp>() == 112);
+    assert!(size_of::<GraspPair>() == 232);
+    assert!(size_of::<GraspHypothesisMeta>() == 272);
+    assert!(size_of::<HandoverPlanBody>() == 336);
+    assert!(size_of::<HandoverPlanMeta>() == 160);
+    assert!(size_of::<JointWaypoint>() == 128);
+    assert!(size_of::<ArmCommandMeta>() == 152);
+    assert!(size_of::<ArmJointState>() == 184);
+    assert!(size_of::<JointStateMeta>() == 144);
+};

@@ -36,6 +36,7 @@ pub struct ServiceNames {
 }
 
 impl ServiceNames {
+    /// Service names under `prefix`; the error says why a prefix is not a valid name.
     pub fn new(prefix: &str) -> Result<Self, String> {
         validate_name(prefix)?;
         Ok(ServiceNames {
@@ -43,6 +44,7 @@ impl ServiceNames {
         })
     }
 
+    /// The prefix.
     pub fn prefix(&self) -> &str {
         &self.prefix
     }

@@ -24,22 +24,31 @@ unsafe impl Pod for f64 {}
 
 /// A meta block: starts with the common [`Header`].
 pub trait Meta: Copy + Debug + Default + ZeroCopySend + 'static {
+    /// The common header.
     fn header(&self) -> &Header;
+    /// The common header, mutably.
     fn header_mut(&mut self) -> &mut Header;
 }
 
 /// The topics of the pipeline (DESIGN.md's arrows), as named in config files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum TopicKind {
+    /// A rectified stereo pair.
     StereoFrame,
+    /// An organised point cloud.
     PointCloud,
+    /// Grasp pairs of one frame.
     GraspHypothesis,
+    /// The handover plan.
     HandoverPlan,
+    /// A joint trajectory for one arm.
     ArmCommand,
+    /// The joint state of both arms.
     JointState,
 }
 
 impl TopicKind {
+    /// Every topic kind.
     pub const ALL: [TopicKind; 6] = [
         TopicKind::StereoFrame,
         TopicKind::PointCloud,
@@ -61,6 +70,7 @@ impl TopicKind {
         }
     }
 
+    /// Parses the `pipeline.toml` type name.
     pub fn from_type_name(name: &str) -> Option<TopicKind> {
         TopicKind::ALL.into_iter().find(|t| t.type_name() == name)
     }
@@ -68,7 +78,10 @@ impl TopicKind {
 
 /// A pipeline topic: which meta block and which element type travel on it.
 pub trait Topic: 'static {
+    /// The meta block (iceoryx2 user header).
     type Meta: Meta;
+    /// The element type of the payload slice.
     type Elem: Pod;
+    /// Which of the pipeline's topics this is.
     const KIND: TopicKind;
 }

@@ -84,9 +84,9 @@ fn config_errors_name_the_key() {
     fails_with(&["launch", &cfg], &["queue_depth"]);
     let cfg = config(
         dir.path(),
-        "[[process]]\nname = \"p\"\ncommand = \"regrasp-passthrough\"\ninputs = [\"framez\"]\n",
+        "[[process]]\nname = \"p\"\ncommand = \"regrasp-passthrough\"\ninputs = { frame = \"framez\" }\n",
     );
-    fails_with(&["launch", &cfg], &["process[0].inputs", "framez"]);
+    fails_with(&["launch", &cfg], &["process[0].inputs.frame", "framez"]);
     fails_with(
         &["launch", "/nonexistent/pipeline.toml"],
         &["/nonexistent/pipeline.toml", "cannot read"],
@@ -111,8 +111,8 @@ fn launch_fails_when_a_required_process_cannot_start() {
     // A stage that exits before it is ready (its settings have an unknown key), after one that started.
     let cfg = config(
         dir.path(),
-        "[[process]]\nname = \"ok\"\ncommand = \"regrasp-passthrough\"\ninputs = [\"frames\"]\noutputs = [\"out\"]\n\
-         [[process]]\nname = \"broken\"\ncommand = \"regrasp-passthrough\"\ninputs = [\"frames\"]\noutputs = [\"out\"]\n[process.settings]\ncrash_aftr = 3\n",
+        "[[process]]\nname = \"ok\"\ncommand = \"regrasp-passthrough\"\ninputs = { frame = \"frames\" }\noutputs = { frame = \"out\" }\n\
+         [[process]]\nname = \"broken\"\ncommand = \"regrasp-passthrough\"\ninputs = { frame = \"frames\" }\noutputs = { frame = \"out\" }\n[process.settings]\ncrash_aftr = 3\n",
     );
     let prefix = unique_prefix("cli");
     fails_with(

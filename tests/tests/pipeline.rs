@@ -73,22 +73,22 @@ depth = {depth}
 [[process]]
 name = "pass1"
 command = "regrasp-passthrough"
-inputs = ["frames"]
-outputs = ["a"]
+inputs = {{ frame = "frames" }}
+outputs = {{ frame = "a" }}
 components = ["denoising"]
 restart = "{pass1_restart}"
 backoff_ms = 50
 [[process]]
 name = "pass2"
 command = "regrasp-passthrough"
-inputs = ["a"]
-outputs = ["b"]
+inputs = {{ frame = "a" }}
+outputs = {{ frame = "b" }}
 components = ["pixel_selection"]
 [[process]]
 name = "replay"
 command = "regrasp"
 args = [{}]
-outputs = ["frames"]
+outputs = {{ frame = "frames" }}
 "#,
         args.join(", ")
     );
@@ -424,20 +424,20 @@ depth = 64
 [[process]]
 name = "pass1"
 command = "regrasp-passthrough"
-inputs = ["frames"]
-outputs = ["a"]
+inputs = {{ frame = "frames" }}
+outputs = {{ frame = "a" }}
 components = ["denoising"]
 [[process]]
 name = "join"
 command = "regrasp-test-join"
-inputs = ["frames", "a"]
-outputs = ["b"]
+inputs = {{ a = "frames", b = "a" }}
+outputs = {{ joined = "b" }}
 components = ["pixel_selection"]
 [[process]]
 name = "replay"
 command = "regrasp"
 args = ["replay", "{rec}", "--rate", "0"]
-outputs = ["frames"]
+outputs = {{ frame = "frames" }}
 "#
     );
     let config = dir.path().join("pipeline.toml");
@@ -492,7 +492,7 @@ args = ["record", "-o", "{}", "--topics", "frames"]
 name = "replay"
 command = "regrasp"
 args = ["replay", "{}", "--rate", "1", "--wait-subscribers", "2"]
-outputs = ["frames"]
+outputs = {{ frame = "frames" }}
 "#,
         out.display(),
         rec.display()

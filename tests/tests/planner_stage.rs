@@ -40,8 +40,8 @@ max_elements = 1024
 [[process]]
 name = "planner"
 command = "regrasp-planner"
-inputs = ["grasp_hypothesis", "joint_state"]
-outputs = ["handover_plan", "arm_command"]
+inputs = { hypothesis = "grasp_hypothesis", joint_state = "joint_state" }
+outputs = { plan = "handover_plan", commands = "arm_command" }
 components = ["optimization"]
 [process.settings]
 execute = true
@@ -92,12 +92,12 @@ fn planner_stage_plans_a_hypothesis_from_the_current_joint_state() {
     q_left[0] += 0.15;
     let state = [
         ArmJointState {
-            arm: ArmId::Right as u32,
+            arm: ArmId::Right.into(),
             q: model.arm(Side::Right).home,
             ..Default::default()
         },
         ArmJointState {
-            arm: ArmId::Left as u32,
+            arm: ArmId::Left.into(),
             q: q_left,
             ..Default::default()
         },
@@ -124,7 +124,7 @@ fn planner_stage_plans_a_hypothesis_from_the_current_joint_state() {
     let plan = wait_for("the plan", || plans.receive().unwrap());
     let m = plan.user_header();
     assert_eq!(m.header().seq, 7);
-    assert_eq!(PlanStatus::from_u32(m.status), Some(PlanStatus::Feasible));
+    assert_eq!(m.status(), Ok(PlanStatus::Feasible));
     assert!(m.evaluations > 7);
     let body = plan.payload()[0];
     assert_eq!(

@@ -53,8 +53,8 @@ depth = 16
 [[process]]
 name = "stereo"
 command = "regrasp-stereo"
-inputs = ["stereo_frame"]
-outputs = ["point_cloud"]
+inputs = {{ frame = "stereo_frame" }}
+outputs = {{ cloud = "point_cloud" }}
 components = ["acquisition"]
 [process.settings]
 num_disparities = 32
@@ -64,7 +64,7 @@ threads = 2
 name = "replay"
 command = "regrasp"
 args = ["replay", "{}", "--rate", "0"]
-outputs = ["stereo_frame"]
+outputs = {{ frame = "stereo_frame" }}
 "#,
             rec.display()
         ),
@@ -96,7 +96,7 @@ outputs = ["stereo_frame"]
         clouds += 1;
         assert_eq!(h.seq, clouds as u64, "in order, none lost");
         assert_eq!((m.width, m.height), (W, H));
-        assert_eq!(m.frame(), Some(FrameId::Torso));
+        assert_eq!(m.frame(), Ok(FrameId::Torso));
         let pts = s.payload();
         assert_eq!(pts.len(), (W * H) as usize);
         let valid = pts.iter().filter(|p| p.is_valid()).count();

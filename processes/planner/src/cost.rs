@@ -180,7 +180,10 @@ fn motion_cost(problem: &Problem<'_>, qg: &JointVector, qt: &JointVector) -> f64
             max_displacement(&spec.q_giver, qg) + max_displacement(&spec.q_taker, qt)
         }
         CostMetric::MoveTime => {
-            let (g, t) = (spec.direction.giver(), spec.direction.taker());
+            let (g, t) = (
+                Side::from(spec.direction.giver()),
+                Side::from(spec.direction.taker()),
+            );
             let m = problem.model();
             let tg = robot::timing::move_time(m.arm(g), &spec.q_giver, qg);
             let tt = robot::timing::move_time(m.arm(t), &spec.q_taker, qt);
@@ -205,8 +208,8 @@ pub fn closest_contact(
     let m = problem.model();
     let col = m.collision();
     let (g, t) = (
-        problem.spec().direction.giver(),
-        problem.spec().direction.taker(),
+        Side::from(problem.spec().direction.giver()),
+        Side::from(problem.spec().direction.taker()),
     );
     let giver_only = match g {
         Side::Right => SceneState {

@@ -10,29 +10,8 @@ use robot::{IkError, IkOptions, JointError, JointVector, ModelError, RobotModel,
 
 use crate::pose::{PoseVector, pose_vector};
 
-/// Which arm hands the object to which.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-pub enum Direction {
-    /// The right arm holds the object and gives it to the left (the paper's case).
-    RightToLeft,
-    /// The left arm gives to the right.
-    LeftToRight,
-}
-
-impl Direction {
-    /// The arm that holds the object before the handover (the paper's R).
-    pub fn giver(self) -> Side {
-        match self {
-            Direction::RightToLeft => Side::Right,
-            Direction::LeftToRight => Side::Left,
-        }
-    }
-
-    /// The arm that takes it (the paper's L).
-    pub fn taker(self) -> Side {
-        self.giver().other()
-    }
-}
+/// Which arm hands the object to which (the wire type: one definition for every crate).
+pub use shared_types::Direction;
 
 /// A hand pose in the torso frame: the grasp point `P` and the hand orientation `R`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,13 +59,18 @@ pub struct ProblemSpec {
     pub object: ObjectBox,
 }
 
-/// What the cost measures for a feasible vertex.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// What the cost measures for a feasible vertex (the planner's `metric` setting:
+/// `max_displacement` or `move_time`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum CostMetric {
     /// Eq. 5: the largest joint displacement of each arm (rad), summed over the arms.
+    #[default]
+    #[serde(alias = "MaxDisplacement")]
     MaxDisplacement,
     /// Execution time (s) of both arms moving at once to the handover, each on a
     /// phase-synchronised trapezoidal joint move (`RobotModel::dual_move_time`).
+    #[serde(alias = "MoveTime")]
     MoveTime,
 }
 
@@ -272,7 +256,10 @@ impl<'m> Problem<'m> {
         spec: ProblemSpec,
         options: CostOptions,
     ) -> Result<Self, ProblemError> {
-        let (g, t) = (spec.direction.giver(), spec.direction.taker());
+        let (g, t) = (
+            Side::from(spec.direction.giver()),
+            Side::from(spec.direction.taker()),
+        );
         check_finite("giver_grasp.position", spec.giver_grasp.position.as_slice())?;
         check_finite("taker_grasp.position", spec.taker_grasp.position.as_slice())?;
         check_rotation("giver_grasp.rotation", &spec.giver_grasp.rotation)?;
@@ -576,9 +563,9 @@ mod tests {
 
     #[test]
     fn direction_names_the_arms() {
-        assert_eq!(Direction::RightToLeft.giver(), Side::Right);
-        assert_eq!(Direction::RightToLeft.taker(), Side::Left);
-        assert_eq!(Direction::LeftToRight.giver(), Side::Left);
-        assert_eq!(Direction::LeftToRight.taker(), Side::Right);
+        assert_eq!(Side::from(Direction::RightToLeft.giver()), Side::Right);
+        assert_eq!(Side::from(Direction::RightToLeft.taker()), Side::Left);
+        assert_eq!(Side::from(Direction::LeftToRight.giver()), Side::Left);
+        assert_eq!(Side::from(Direction::LeftToRight.taker()), Side::Right);
     }
 }

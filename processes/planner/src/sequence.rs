@@ -170,7 +170,10 @@ pub fn regrasp_sequence(
     opts: &SequenceOptions,
 ) -> Result<Vec<ArmStep>, SequenceError> {
     opts.validate()?;
-    let (g, t) = (input.direction.giver(), input.direction.taker());
+    let (g, t) = (
+        Side::from(input.direction.giver()),
+        Side::from(input.direction.taker()),
+    );
     let period = opts.sample_period_s;
     let off = opts.approach_offset_m;
     let err = |step, side: Side| {

@@ -8,13 +8,15 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context as _;
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 use robot::math::Frame;
-use robot::{IkOptions, JointVector, RobotModel, Side};
+use robot::{IkError, IkOptions, JointError, JointVector, RobotModel, Side};
+use runtime::{Msg, Out, Port, Stage, StepContext, WithState, Writer};
+use shared_types::topic::Meta as _;
 use shared_types::{
-    ArmId, ArmJointState, GraspHypothesisMeta, GraspPair, HandGrasp, HandoverPlanBody, PlanStatus,
-    Pose,
+    ArmCommand, ArmCommandMeta, ArmJointState, GraspHypothesis, GraspHypothesisMeta, GraspPair,
+    HandGrasp, HandoverPlan, HandoverPlanBody, HandoverPlanMeta, Header, JointState, JointWaypoint,
+    PlanStatus, Pose, UnknownValue,
 };
 
 use crate::PlanOptions;
@@ -23,20 +25,12 @@ use crate::cost::Infeasibility;
 use crate::nelder_mead::NelderMeadOptions;
 use crate::plan::{Optimizer, optimize};
 use crate::pose::isometry_of;
-use crate::problem::{CostMetric, CostOptions, Direction, Grasp, ObjectBox, Problem, ProblemSpec};
+use crate::problem::{
+    CostMetric, CostOptions, Direction, Grasp, ObjectBox, Problem, ProblemError, ProblemSpec,
+};
+use crate::seed_file::SeedFileError;
 use crate::seeds::SeedDatabase;
-use crate::sequence::{ArmStep, SequenceInput, SequenceOptions, regrasp_sequence};
-
-/// The cost the stage minimises.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Metric {
-    /// Eq. 5, the paper's.
-    #[default]
-    MaxDisplacement,
-    /// The synchronised move time under the velocity and acceleration limits.
-    MoveTime,
-}
+use crate::sequence::{ArmStep, SequenceError, SequenceInput, SequenceOptions, regrasp_sequence};
 
 /// The optimiser the stage runs from the guess. `regrasp eval optimizer` measured CMA-ES to
 /// reach the better handovers (98% of the best vs 89%) and always a feasible one where one
@@ -62,7 +56,10 @@ pub struct PlannerSettings {
     pub robot: Option<PathBuf>,
     /// Trained seed database (`regrasp train seeds`); the geometric default guess when absent.
     pub seeds: Option<PathBuf>,
-    pub metric: Metric,
+    /// `max_displacement` (eq. 5, the paper's) or `move_time` (the synchronised move time
+    /// under the velocity and acceleration limits).
+    pub metric: CostMetric,
+    /// Which optimiser runs from the guess.
     pub optimizer: OptimizerChoice,
     /// Nelder–Mead restarts from the best point (0: the paper's single run).
     pub restarts: usize,
@@ -93,7 +90,7 @@ impl Default for PlannerSettings {
         PlannerSettings {
             robot: None,
             seeds: None,
-            metric: Metric::default(),
+            metric: CostMetric::default(),
             optimizer: OptimizerChoice::default(),
             restarts: 0,
             max_evaluations: 5000,
@@ -104,23 +101,94 @@ impl Default for PlannerSettings {
     }
 }
 
+/// Why a hypothesis got no feasible plan; [`PlanFailure::status`] is what the plan carries.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanFailure {
+    /// The hypothesis's direction is not a [`Direction`].
+    #[error("hypothesis: {0}")]
+    Direction(UnknownValue),
+    /// The hypothesis carried no grasp pair.
+    #[error("no grasp pair")]
+    NoPairs,
+    /// A joint state names an arm that does not exist.
+    #[error("joint state: {0}")]
+    UnknownArm(UnknownValue),
+    /// A joint state is outside the arm's limits or not finite.
+    #[error("joint state of the {side} arm: {source}")]
+    JointState {
+        /// The arm.
+        side: Side,
+        /// What is wrong with it.
+        source: JointError,
+    },
+    /// A grasp of the pair has a NaN or infinite pose.
+    #[error("pair {pair}: grasp pose is not finite")]
+    GraspNotFinite {
+        /// Index of the pair in the hypothesis.
+        pair: usize,
+    },
+    /// The giver cannot reach its grasp on any of the pairs tried (the last one's reason).
+    #[error("pair {pair}: giver grasp unreachable: {source}")]
+    GiverUnreachable {
+        /// Index of the pair in the hypothesis.
+        pair: usize,
+        /// The IK's reason.
+        source: IkError,
+    },
+    /// The hypothesis's object box is not usable.
+    #[error("object box is invalid: half extents {0:?}")]
+    ObjectBox([f64; 3]),
+    /// The inputs do not make a valid problem.
+    #[error(transparent)]
+    Problem(ProblemError),
+    /// The best handover found is unreachable or collides.
+    #[error("best handover infeasible: {0:?}")]
+    Infeasible(Option<Infeasibility>),
+    /// The regrasp sequence could not be built for a feasible handover.
+    #[error("sequence: {0}")]
+    Sequence(SequenceError),
+}
+
+impl PlanFailure {
+    /// The status the plan message carries.
+    pub fn status(&self) -> PlanStatus {
+        match self {
+            PlanFailure::NoPairs => PlanStatus::NoHypothesis,
+            PlanFailure::GiverUnreachable { .. } => PlanStatus::Unreachable,
+            PlanFailure::Infeasible(Some(Infeasibility::Collision { .. })) => PlanStatus::Collision,
+            PlanFailure::Infeasible(_) => PlanStatus::Unreachable,
+            PlanFailure::Direction(_)
+            | PlanFailure::UnknownArm(_)
+            | PlanFailure::JointState { .. }
+            | PlanFailure::GraspNotFinite { .. }
+            | PlanFailure::ObjectBox(_)
+            | PlanFailure::Problem(_)
+            | PlanFailure::Sequence(_) => PlanStatus::InvalidInput,
+        }
+    }
+}
+
 /// What the stage made of one hypothesis.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Planned {
+    /// Feasible, or the failure's status.
     pub status: PlanStatus,
+    /// Who gives, who takes.
     pub direction: Direction,
+    /// Cost evaluations spent.
     pub evaluations: u32,
+    /// The handover (also when the sequence failed: the inputs it had).
     pub body: Option<HandoverPlanBody>,
     /// The regrasp sequence (empty unless executing a feasible plan).
     pub commands: Vec<ArmStep>,
-    /// Why the plan is not feasible, for the log.
-    pub reason: Option<String>,
+    /// Why the plan is not feasible.
+    pub reason: Option<PlanFailure>,
 }
 
 impl Planned {
-    fn failed(status: PlanStatus, direction: Direction, reason: String) -> Self {
+    fn failed(direction: Direction, reason: PlanFailure) -> Self {
         Planned {
-            status,
+            status: reason.status(),
             direction,
             evaluations: 0,
             body: None,
@@ -130,6 +198,38 @@ impl Planned {
     }
 }
 
+/// What can stop the planner at start-up.
+#[derive(Debug, thiserror::Error)]
+pub enum PlannerSetupError {
+    /// A setting is out of range.
+    #[error("settings.{key}: {message}")]
+    Setting {
+        /// The key under `[process.settings]`.
+        key: &'static str,
+        /// What was expected.
+        message: String,
+    },
+    /// The robot description cannot be loaded.
+    #[error("settings.robot: `{}`", path.display())]
+    Robot {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: robot::ConfigError,
+    },
+    /// The seed database cannot be loaded.
+    #[error("settings.seeds: `{}`", path.display())]
+    Seeds {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: SeedFileError,
+    },
+}
+
+/// The planner: the robot, the trained seeds, the settings.
 pub struct PlannerStage {
     model: RobotModel,
     seeds: Option<SeedDatabase>,
@@ -138,24 +238,44 @@ pub struct PlannerStage {
 
 impl PlannerStage {
     /// Loads the robot and the seed database the settings name; errors name the key and file.
-    pub fn new(settings: PlannerSettings) -> anyhow::Result<Self> {
-        settings.sequence.validate().context("settings.sequence")?;
-        anyhow::ensure!(
-            settings.max_evaluations > 0,
-            "settings.max_evaluations must be > 0"
-        );
-        anyhow::ensure!(settings.max_pairs > 0, "settings.max_pairs must be > 0");
+    pub fn new(settings: PlannerSettings) -> Result<Self, PlannerSetupError> {
+        settings
+            .sequence
+            .validate()
+            .map_err(|e| PlannerSetupError::Setting {
+                key: "sequence",
+                message: e.to_string(),
+            })?;
+        for (key, value) in [
+            ("max_evaluations", settings.max_evaluations),
+            ("max_pairs", settings.max_pairs),
+        ] {
+            if value == 0 {
+                return Err(PlannerSetupError::Setting {
+                    key,
+                    message: "expected at least 1".into(),
+                });
+            }
+        }
         let model = match &settings.robot {
-            Some(p) => RobotModel::from_toml_file(p).with_context(|| "settings.robot")?,
+            Some(p) => {
+                RobotModel::from_toml_file(p).map_err(|source| PlannerSetupError::Robot {
+                    path: p.clone(),
+                    source,
+                })?
+            }
             None => RobotModel::default_herb(),
         };
-        let seeds = match &settings.seeds {
-            Some(p) => Some(
-                crate::seed_file::load_seed_database(p, &model)
-                    .with_context(|| format!("settings.seeds: `{}`", p.display()))?,
-            ),
-            None => None,
-        };
+        let seeds =
+            match &settings.seeds {
+                Some(p) => Some(crate::seed_file::load_seed_database(p, &model).map_err(
+                    |source| PlannerSetupError::Seeds {
+                        path: p.clone(),
+                        source,
+                    },
+                )?),
+                None => None,
+            };
         Ok(PlannerStage {
             model,
             seeds,
@@ -163,6 +283,7 @@ impl PlannerStage {
         })
     }
 
+    /// The robot model plans are made for.
     pub fn model(&self) -> &RobotModel {
         &self.model
     }
@@ -174,42 +295,32 @@ impl PlannerStage {
         pairs: &[GraspPair],
         joints: Option<&[ArmJointState]>,
     ) -> Planned {
-        let direction = match shared_types::Direction::from_u32(meta.direction) {
-            Some(shared_types::Direction::RightToLeft) => Direction::RightToLeft,
-            Some(shared_types::Direction::LeftToRight) => Direction::LeftToRight,
-            None => {
-                return Planned::failed(
-                    PlanStatus::InvalidInput,
-                    Direction::RightToLeft,
-                    format!("unknown direction {}", meta.direction),
-                );
-            }
+        let direction = match meta.direction() {
+            Ok(d) => d,
+            Err(e) => return Planned::failed(Direction::RightToLeft, PlanFailure::Direction(e)),
         };
-        let fail = |status, reason: String| Planned::failed(status, direction, reason);
+        let fail = |reason| Planned::failed(direction, reason);
         if pairs.is_empty() {
-            return fail(PlanStatus::NoHypothesis, "no grasp pair".into());
+            return fail(PlanFailure::NoPairs);
         }
-        let (g, t) = (direction.giver(), direction.taker());
+        let (g, t) = (Side::from(direction.giver()), Side::from(direction.taker()));
         let now = match current_configurations(&self.model, joints) {
             Ok(now) => now,
-            Err(why) => return fail(PlanStatus::InvalidInput, why),
+            Err(why) => return fail(why),
         };
         let (q_giver_now, q_taker_now) = (now[g.index()], now[t.index()]);
 
         // The best pair whose giving grasp is reachable.
-        let mut last_err = String::new();
+        let mut last_err = PlanFailure::NoPairs;
         let mut chosen = None;
         for (i, pair) in pairs.iter().take(self.settings.max_pairs).enumerate() {
             let (giver, taker) = match direction {
                 Direction::RightToLeft => (&pair.right, &pair.left),
                 Direction::LeftToRight => (&pair.left, &pair.right),
             };
-            let (giver, taker) = match (grasp_of(giver), grasp_of(taker)) {
-                (Ok(a), Ok(b)) => (a, b),
-                (Err(e), _) | (_, Err(e)) => {
-                    last_err = format!("pair {i}: {e}");
-                    continue;
-                }
+            let (Some(giver), Some(taker)) = (grasp_of(giver), grasp_of(taker)) else {
+                last_err = PlanFailure::GraspNotFinite { pair: i };
+                continue;
             };
             match self.model.solve_ik(
                 g,
@@ -221,26 +332,18 @@ impl PlannerStage {
                     chosen = Some((giver, taker, s.q));
                     break;
                 }
-                Err(e) => last_err = format!("pair {i}: giver grasp unreachable: {e}"),
+                Err(source) => last_err = PlanFailure::GiverUnreachable { pair: i, source },
             }
         }
         let Some((giver, taker, q_giver)) = chosen else {
-            let status = if last_err.contains("unreachable") {
-                PlanStatus::Unreachable
-            } else {
-                PlanStatus::InvalidInput
-            };
-            return fail(status, last_err);
+            return fail(last_err);
         };
         let object = match object_box(meta, &giver, &taker) {
             Ok(o) => o,
-            Err(why) => return fail(PlanStatus::InvalidInput, why),
+            Err(why) => return fail(why),
         };
         let options = CostOptions {
-            metric: match self.settings.metric {
-                Metric::MaxDisplacement => CostMetric::MaxDisplacement,
-                Metric::MoveTime => CostMetric::MoveTime,
-            },
+            metric: self.settings.metric,
             ..CostOptions::default()
         };
         let spec = ProblemSpec {
@@ -253,7 +356,7 @@ impl PlannerStage {
         };
         let problem = match Problem::with_options(&self.model, spec, options) {
             Ok(p) => p,
-            Err(e) => return fail(PlanStatus::InvalidInput, e.to_string()),
+            Err(e) => return fail(PlanFailure::Problem(e)),
         };
         let guess = match &self.seeds {
             Some(db) => db.guess(&problem),
@@ -282,13 +385,9 @@ impl PlannerStage {
         let e = &p.evaluation;
         let (Some(q_giver_opt), Some(q_taker_opt), true) = (e.q_giver, e.q_taker, e.feasible)
         else {
-            let status = match &e.reason {
-                Some(Infeasibility::Collision { .. }) => PlanStatus::Collision,
-                _ => PlanStatus::Unreachable,
-            };
             return Planned {
                 evaluations,
-                ..fail(status, format!("best handover infeasible: {:?}", e.reason))
+                ..fail(PlanFailure::Infeasible(e.reason.clone()))
             };
         };
         let (right, left) = match g {
@@ -320,7 +419,7 @@ impl PlannerStage {
                     return Planned {
                         evaluations,
                         body: Some(body),
-                        ..fail(PlanStatus::InvalidInput, format!("sequence: {err}"))
+                        ..fail(PlanFailure::Sequence(err))
                     };
                 }
             }
@@ -342,21 +441,17 @@ impl PlannerStage {
 fn current_configurations(
     model: &RobotModel,
     joints: Option<&[ArmJointState]>,
-) -> Result<[JointVector; 2], String> {
+) -> Result<[JointVector; 2], PlanFailure> {
     let mut now = [model.arm(Side::Right).home, model.arm(Side::Left).home];
     let Some(joints) = joints else {
         return Ok(now);
     };
     for s in joints {
-        let side = match ArmId::from_u32(s.arm) {
-            Some(ArmId::Right) => Side::Right,
-            Some(ArmId::Left) => Side::Left,
-            None => return Err(format!("joint state of unknown arm {}", s.arm)),
-        };
+        let side = Side::from(s.arm().map_err(PlanFailure::UnknownArm)?);
         model
             .arm(side)
             .check_configuration(&s.q)
-            .map_err(|e| format!("joint state of the {side} arm: {e}"))?;
+            .map_err(|source| PlanFailure::JointState { side, source })?;
         now[side.index()] = s.q;
     }
     Ok(now)
@@ -375,11 +470,9 @@ fn pose_of(iso: &Isometry3<f64>) -> Pose {
     }
 }
 
-fn grasp_of(h: &HandGrasp) -> Result<Grasp, String> {
-    if !h.pose.is_finite() {
-        return Err("grasp pose is not finite".into());
-    }
-    Ok(Grasp {
+/// The grasp of a hand, `None` when its pose is not finite.
+fn grasp_of(h: &HandGrasp) -> Option<Grasp> {
+    h.pose.is_finite().then(|| Grasp {
         position: Vector3::from(h.pose.translation),
         rotation: rotation_of(&h.pose),
     })
@@ -391,12 +484,12 @@ fn object_box(
     meta: &GraspHypothesisMeta,
     giver: &Grasp,
     taker: &Grasp,
-) -> Result<ObjectBox, String> {
+) -> Result<ObjectBox, PlanFailure> {
     let giver_inv = giver.frame().inverse();
     let he = meta.object_half_extents;
     if he.iter().any(|v| *v != 0.0) {
         if !(he.iter().all(|v| v.is_finite() && *v > 0.0) && meta.object_pose.is_finite()) {
-            return Err(format!("object box is invalid: half extents {he:?}"));
+            return Err(PlanFailure::ObjectBox(he));
         }
         let r = rotation_of(&meta.object_pose);
         let in_hand = giver_inv.mul(&Frame {
@@ -424,6 +517,75 @@ fn object_box(
         half_extents: Vector3::new((0.5 * length - 0.02).max(0.01), 0.03, 0.03),
         pose_in_giver_hand: giver_inv.to_isometry() * in_torso,
     })
+}
+
+/// The meta block of the plan message of `planned`.
+pub fn plan_meta(header: Header, planned: &Planned) -> HandoverPlanMeta {
+    HandoverPlanMeta {
+        header,
+        status: planned.status.into(),
+        direction: planned.direction.into(),
+        evaluations: planned.evaluations,
+        _reserved: 0,
+    }
+}
+
+/// Writes one step of the regrasp sequence as an ArmCommand: its meta block and waypoints
+/// (`waypoints` has `step.waypoints.len()` elements).
+pub fn encode_command(
+    header: Header,
+    step: &ArmStep,
+    meta: &mut ArmCommandMeta,
+    waypoints: &mut [JointWaypoint],
+) {
+    *meta = ArmCommandMeta {
+        header,
+        arm: shared_types::ArmId::from(step.side).into(),
+        step: step.step as u32,
+    };
+    for (o, w) in waypoints.iter_mut().zip(&step.waypoints) {
+        *o = JointWaypoint {
+            time_s: w.time_s,
+            q: w.q,
+            qd: w.qd,
+            hand_close: w.hand_close,
+        };
+    }
+}
+
+impl Stage for PlannerStage {
+    type Input = WithState<GraspHypothesis, JointState>;
+    type Output = (Out<HandoverPlan>, Out<ArmCommand>);
+    /// Planning never fails the stage: every hypothesis gets a plan with a status.
+    type Error = std::convert::Infallible;
+    const INPUTS: &'static [Port] = &[Port::new("hypothesis"), Port::new("joint_state")];
+    const OUTPUTS: &'static [Port] = &[Port::new("plan"), Port::optional("commands")];
+
+    fn process(
+        &mut self,
+        ctx: &StepContext,
+        (hypothesis, state): (Msg<'_, GraspHypothesis>, Option<Msg<'_, JointState>>),
+        (plan, commands): &mut (Writer<'_, HandoverPlan>, Writer<'_, ArmCommand>),
+    ) -> Result<(), Self::Error> {
+        let planned = self.plan(hypothesis.meta, hypothesis.data, state.map(|s| s.data));
+        match &planned.reason {
+            None => tracing::debug!(seq = ctx.seq, evaluations = planned.evaluations, "plan"),
+            Some(why) => {
+                tracing::warn!(seq = ctx.seq, status = ?planned.status, "no feasible plan: {why}")
+            }
+        }
+        plan.publish(1, |m| {
+            *m.meta = plan_meta(*m.meta.header(), &planned);
+            // An infeasible plan still carries the inputs it had.
+            m.data[0] = planned.body.unwrap_or_default();
+        });
+        for step in &planned.commands {
+            commands.publish(step.waypoints.len(), |m| {
+                encode_command(*m.meta.header(), step, m.meta, m.data);
+            });
+        }
+        Ok(())
+    }
 }
 
 /// A hypothesis with one pair, for tests and benches: the example problem's can grasps.
@@ -543,7 +705,7 @@ mod tests {
         nan.right.pose.translation[0] = f64::NAN;
         let out = s.plan(&meta, &[nan], None);
         assert_eq!(out.status, PlanStatus::InvalidInput);
-        assert!(out.reason.unwrap().contains("not finite"));
+        assert!(out.reason.unwrap().to_string().contains("not finite"));
         let mut far = pair;
         far.right.pose.translation[0] += 3.0;
         assert_eq!(s.plan(&meta, &[far], None).status, PlanStatus::Unreachable);
@@ -561,14 +723,17 @@ mod tests {
             PlanStatus::InvalidInput
         );
         let mut js = ArmJointState {
-            arm: ArmId::Left as u32,
+            arm: shared_types::ArmId::Left.into(),
             q: s.model().arm(Side::Left).home,
             ..Default::default()
         };
         js.q[3] = 9.0;
         let out = s.plan(&meta, &[pair], Some(&[js]));
         assert_eq!(out.status, PlanStatus::InvalidInput);
-        assert!(out.reason.unwrap().contains("left arm"), "names the arm");
+        assert!(
+            out.reason.unwrap().to_string().contains("left arm"),
+            "names the arm"
+        );
     }
 
     #[test]
@@ -578,7 +743,7 @@ mod tests {
         let mut q = s.model().arm(Side::Left).home;
         q[0] += 0.2;
         let js = ArmJointState {
-            arm: ArmId::Left as u32,
+            arm: shared_types::ArmId::Left.into(),
             q,
             ..Default::default()
         };
@@ -595,13 +760,84 @@ mod tests {
         })
         .err()
         .unwrap();
-        assert!(format!("{e:#}").contains("/nonexistent/seeds.json"));
+        assert!(e.to_string().contains("/nonexistent/seeds.json"));
         let e = PlannerStage::new(PlannerSettings {
             robot: Some("/nonexistent/robot.toml".into()),
             ..Default::default()
         })
         .err()
         .unwrap();
-        assert!(format!("{e:#}").contains("settings.robot"));
+        assert!(e.to_string().contains("settings.robot"));
+    }
+
+    #[test]
+    fn the_stage_publishes_the_plan_and_its_commands() {
+        use runtime::OwnedMsg;
+        use runtime::harness::Harness;
+        let s = stage(true);
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        let meta = GraspHypothesisMeta {
+            header: Header::new(9, 1),
+            direction: Direction::RightToLeft.into(),
+            ..meta
+        };
+        let mut h = Harness::new(s).stamping(&[shared_types::Component::Optimization]);
+        let (plans, commands) = h.step(&(OwnedMsg::new(meta, vec![pair]), None)).unwrap();
+        assert_eq!(plans.len(), 1);
+        let plan = &plans[0];
+        assert_eq!(plan.meta.status(), Ok(PlanStatus::Feasible));
+        assert_eq!(plan.meta.direction(), Ok(Direction::RightToLeft));
+        assert_eq!(plan.meta.header.seq, 9);
+        assert!(
+            plan.meta
+                .header
+                .stamp(shared_types::Component::Optimization)
+                .is_set()
+        );
+        assert!(plan.data[0].cost > 0.0);
+        // the sequence: one command per step, each to an arm, waypoints in time order
+        assert_eq!(commands.len(), 7);
+        for (i, c) in commands.iter().enumerate() {
+            assert!(c.meta.arm().is_ok());
+            assert!(!c.data.is_empty(), "command {i} has waypoints");
+            assert!(c.data.windows(2).all(|w| w[0].time_s <= w[1].time_s));
+            assert_eq!(c.meta.header.seq, 9);
+        }
+        // a hypothesis without pairs is published with its status, and no commands
+        let (plans, commands) = h.step(&(OwnedMsg::new(meta, vec![]), None)).unwrap();
+        assert_eq!(plans[0].meta.status(), Ok(PlanStatus::NoHypothesis));
+        assert_eq!(plans[0].data[0], HandoverPlanBody::default());
+        assert!(commands.is_empty());
+    }
+
+    #[test]
+    fn an_arm_command_carries_its_arm_and_waypoints() {
+        let step = ArmStep {
+            side: Side::Left,
+            step: crate::sequence::Step::Handover,
+            waypoints: vec![
+                crate::sequence::Waypoint {
+                    time_s: 0.0,
+                    q: [0.1; 7],
+                    qd: [0.0; 7],
+                    hand_close: 0.0,
+                },
+                crate::sequence::Waypoint {
+                    time_s: 1.5,
+                    q: [0.2; 7],
+                    qd: [0.0; 7],
+                    hand_close: 1.0,
+                },
+            ],
+        };
+        let mut meta = ArmCommandMeta::default();
+        let mut wp = [JointWaypoint::default(); 2];
+        encode_command(Header::new(4, 0), &step, &mut meta, &mut wp);
+        assert_eq!(meta.arm(), Ok(shared_types::ArmId::Left));
+        assert_eq!((meta.step, meta.header.seq), (3, 4));
+        assert_eq!(
+            (wp[1].time_s, wp[1].q[0], wp[1].hand_close),
+            (1.5, 0.2, 1.0)
+        );
     }
 }

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 #[derive(Debug, Clone, clap::Args)]
+/// The arguments the launcher passes every stage process.
 pub struct ProcessArgs {
     /// Pipeline config file (the launcher passes its own).
     #[arg(long, default_value = "config/pipeline.toml", env = "REGRASP_CONFIG")]

@@ -14,9 +14,11 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {key}: {message}", file.display())]
 pub struct ConfigError {
+    /// The file.
     pub file: PathBuf,
     /// Dotted key path, e.g. `services.stereo_frame.queue`.
     pub key: String,
+    /// What was wrong, and what was expected.
     pub message: String,
 }
 
@@ -44,13 +46,17 @@ pub enum QueuePolicy {
 #[serde(rename_all = "kebab-case")]
 pub enum RestartPolicy {
     #[default]
+    /// Never restart it.
     Never,
+    /// Restart it when it exits with an error.
     OnFailure,
+    /// Restart it whenever it exits.
     Always,
 }
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[pipeline]`: names and timeouts of the whole set.
 pub struct PipelineSection {
     /// Prefix of every service name.
     pub prefix: String,
@@ -77,11 +83,13 @@ pub struct FrameLimits {
     #[serde(default = "default_width")]
     pub width: u32,
     #[serde(default = "default_height")]
+    /// Initial frame height (pixels).
     pub height: u32,
     /// Largest frame accepted; bigger frames are an error, never a silent crop.
     #[serde(default = "default_max_width")]
     pub max_width: u32,
     #[serde(default = "default_max_height")]
+    /// Largest frame height (pixels).
     pub max_height: u32,
 }
 
@@ -117,8 +125,10 @@ pub struct ServiceConfig {
     #[serde(rename = "type")]
     pub kind_name: String,
     #[serde(skip, default = "default_kind")]
+    /// The message type, parsed at load time.
     pub kind: TopicKind,
     #[serde(default)]
+    /// `latest` or `fifo`.
     pub queue: QueuePolicy,
     /// Samples a subscriber buffers (1 for `latest`).
     #[serde(default = "one")]
@@ -127,8 +137,10 @@ pub struct ServiceConfig {
     #[serde(default = "default_borrowed")]
     pub max_borrowed: usize,
     #[serde(default = "default_subscribers")]
+    /// Subscribers the service admits.
     pub max_subscribers: usize,
     #[serde(default = "default_publishers")]
+    /// Publishers the service admits.
     pub max_publishers: usize,
     /// Largest element count of one message of a non-image topic.
     #[serde(default = "default_max_elements")]
@@ -158,7 +170,9 @@ fn default_max_elements() -> usize {
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Budget {
+    /// The paper's Table I value, the ceiling.
     pub paper_ms: f64,
+    /// Our target.
     pub target_ms: f64,
 }
 
@@ -166,25 +180,36 @@ pub struct Budget {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessConfig {
+    /// The process's name (its iceoryx2 node name, and `--name`).
     pub name: String,
     /// Binary name (looked up beside the `regrasp` binary, then on PATH) or path.
     pub command: String,
     #[serde(default)]
+    /// Arguments before the ones the launcher appends.
     pub args: Vec<String>,
+    /// Input ports: port name (the stage's) → service name (`inputs = { frame = "stereo_frame" }`).
     #[serde(default)]
-    pub inputs: Vec<String>,
+    pub inputs: BTreeMap<String, String>,
+    /// Output ports: port name → service name.
     #[serde(default)]
-    pub outputs: Vec<String>,
-    /// Paper components this process computes (stamped around each call).
+    pub outputs: BTreeMap<String, String>,
+    /// Paper components this process computes (stamped around each step), by name.
+    #[serde(default, rename = "components")]
+    pub component_names: Vec<String>,
+    /// The same, parsed at load time.
+    #[serde(skip)]
+    pub components: Vec<Component>,
     #[serde(default)]
-    pub components: Vec<String>,
-    #[serde(default)]
+    /// What the launcher does when it exits.
     pub restart: RestartPolicy,
     #[serde(default = "default_max_restarts")]
+    /// Restarts before the launcher gives up.
     pub max_restarts: u32,
     #[serde(default = "default_backoff_ms")]
+    /// First back-off between restarts (ms), doubling.
     pub backoff_ms: u64,
     #[serde(default = "default_backoff_max_ms")]
+    /// Largest back-off (ms).
     pub backoff_max_ms: u64,
     /// A required process that cannot start makes `launch` fail.
     #[serde(default = "yes")]
@@ -227,12 +252,17 @@ struct PipelineFile {
 /// The validated pipeline configuration.
 #[derive(Debug, Clone)]
 pub struct PipelineConfig {
+    /// The file it was read from.
     pub file: PathBuf,
+    /// `[pipeline]`.
     pub pipeline: PipelineSection,
+    /// `[frame]`.
     pub frame: FrameLimits,
+    /// `[services]`, by name.
     pub services: BTreeMap<String, ServiceConfig>,
     /// Per component name (and `total`).
     pub budget: BTreeMap<String, Budget>,
+    /// `[[process]]`, in start order.
     pub processes: Vec<ProcessConfig>,
 }
 
@@ -396,13 +426,13 @@ impl PipelineConfig {
                     "expected a binary name or path",
                 ));
             }
-            for (kind, list) in [("inputs", &p.inputs), ("outputs", &p.outputs)] {
-                for s in list.iter() {
+            for (kind, ports) in [("inputs", &p.inputs), ("outputs", &p.outputs)] {
+                for (port, s) in ports.iter() {
                     if !self.services.contains_key(s) {
                         let known: Vec<_> = self.services.keys().cloned().collect();
                         return Err(err(
                             f,
-                            format!("{at}.{kind}"),
+                            format!("{at}.{kind}.{port}"),
                             format!(
                                 "process `{}` names service `{s}`, which is not under [services] (known: {})",
                                 p.name,
@@ -412,15 +442,27 @@ impl PipelineConfig {
                     }
                 }
             }
-            for c in &p.components {
-                if Component::from_name(c).is_none() {
-                    return Err(err(
+        }
+        for (i, p) in self.processes.iter_mut().enumerate() {
+            let mut parsed = Vec::with_capacity(p.component_names.len());
+            for c in &p.component_names {
+                let component = Component::from_name(c).ok_or_else(|| {
+                    let known: Vec<_> = Component::ALL.iter().map(|c| c.name()).collect();
+                    err(
                         f,
-                        format!("{at}.components"),
-                        format!("unknown paper component `{c}`"),
-                    ));
-                }
+                        format!("process[{i}].components"),
+                        format!(
+                            "unknown paper component `{c}`; expected one of {}",
+                            known.join(", ")
+                        ),
+                    )
+                })?;
+                parsed.push(component);
             }
+            p.components = parsed;
+        }
+        for (i, p) in self.processes.iter().enumerate() {
+            let at = format!("process[{i}]");
             if p.backoff_ms > p.backoff_max_ms {
                 return Err(err(
                     f,
@@ -514,8 +556,8 @@ type = "PointCloud"
 [[process]]
 name = "stereo"
 command = "regrasp-stereo"
-inputs = ["stereo_frame"]
-outputs = ["point_cloud"]
+inputs = { frame = "stereo_frame" }
+outputs = { cloud = "point_cloud" }
 components = ["acquisition"]
 restart = "on-failure"
 "#;
@@ -557,10 +599,9 @@ restart = "on-failure"
         let e = parse(&MINIMAL.replace("\"PointCloud\"", "\"Cloud\"")).unwrap_err();
         assert_eq!(e.key, "services.point_cloud.type");
         assert!(e.message.contains("Cloud") && e.message.contains("PointCloud"));
-        let e =
-            parse(&MINIMAL.replace("outputs = [\"point_cloud\"]", "outputs = [\"pointcloud\"]"))
-                .unwrap_err();
-        assert_eq!(e.key, "process[0].outputs");
+        let e = parse(&MINIMAL.replace("cloud = \"point_cloud\"", "cloud = \"pointcloud\""))
+            .unwrap_err();
+        assert_eq!(e.key, "process[0].outputs.cloud");
         assert!(e.message.contains("pointcloud"));
     }
 

@@ -24,6 +24,7 @@ impl<A, B> Default for SeqJoiner<A, B> {
 }
 
 impl<A, B> SeqJoiner<A, B> {
+    /// An empty joiner.
     pub fn new() -> Self {
         Self::default()
     }

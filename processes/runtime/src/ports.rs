@@ -3,7 +3,7 @@
 
 use crate::Ipc;
 use crate::config::{PipelineConfig, QueuePolicy, ServiceConfig};
-use anyhow::{Context as _, Result};
+use crate::error::{PortOpenError, PublishError, ReceiveFailed};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -29,13 +29,20 @@ pub type Sample<T> = iceoryx2::sample::Sample<Ipc, [<T as Topic>::Elem], <T as T
 
 type Factory<T> = PubSubFactory<Ipc, [<T as Topic>::Elem], <T as Topic>::Meta>;
 
-fn service_name(s: &str) -> Result<ServiceName> {
-    ServiceName::new(s).map_err(|e| anyhow::anyhow!("invalid service name `{s}`: {e:?}"))
+fn service_name(s: &str) -> Result<ServiceName, PortOpenError> {
+    ServiceName::new(s).map_err(|source| PortOpenError::Name {
+        name: s.to_string(),
+        source,
+    })
 }
 
 /// Opens (or creates) the data service with the attributes from config. Every process derives
 /// them from the same file, so openers always agree.
-fn open_data<T: Topic>(node: &Node<Ipc>, full: &str, svc: &ServiceConfig) -> Result<Factory<T>> {
+fn open_data<T: Topic>(
+    node: &Node<Ipc>,
+    full: &str,
+    svc: &ServiceConfig,
+) -> Result<Factory<T>, PortOpenError> {
     node.service_builder(&service_name(full)?)
         .publish_subscribe::<[T::Elem]>()
         .user_header::<T::Meta>()
@@ -47,11 +54,10 @@ fn open_data<T: Topic>(node: &Node<Ipc>, full: &str, svc: &ServiceConfig) -> Res
         .max_publishers(svc.max_publishers)
         .max_nodes(svc.max_subscribers + svc.max_publishers + 2)
         .open_or_create()
-        .map_err(|e| {
-            anyhow::anyhow!(
-                "cannot open service `{full}` ({}): {e:?}",
-                T::KIND.type_name()
-            )
+        .map_err(|source| PortOpenError::Data {
+            service: full.to_string(),
+            message_type: T::KIND.type_name(),
+            source,
         })
 }
 
@@ -59,7 +65,7 @@ fn open_event(
     node: &Node<Ipc>,
     full: &str,
     svc: &ServiceConfig,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, PortOpenError> {
     let ports = svc.max_subscribers + svc.max_publishers + 2;
     node.service_builder(&service_name(full)?)
         .event()
@@ -67,7 +73,10 @@ fn open_event(
         .max_notifiers(ports)
         .max_nodes(ports + 2)
         .open_or_create()
-        .map_err(|e| anyhow::anyhow!("cannot open event service `{full}`: {e:?}"))
+        .map_err(|source| PortOpenError::Event {
+            service: full.to_string(),
+            source,
+        })
 }
 
 /// Publishes messages of `T` on one service.
@@ -87,7 +96,7 @@ impl<T: Topic> Sender<T> {
         cfg: &PipelineConfig,
         names: &ServiceNames,
         service: &str,
-    ) -> Result<Self> {
+    ) -> Result<Self, PortOpenError> {
         let svc = cfg.service(service, T::KIND)?;
         let full = names.data(service);
         let factory = open_data::<T>(node, &full, svc)?;
@@ -98,15 +107,26 @@ impl<T: Topic> Sender<T> {
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .max_loaned_samples(2)
             .create()
-            .map_err(|e| anyhow::anyhow!("cannot create publisher on `{full}`: {e:?}"))?;
-        let sent = open_event(node, &names.sent_event(service), svc)?
+            .map_err(|source| PortOpenError::Publisher {
+                service: full.clone(),
+                source,
+            })?;
+        let sent_name = names.sent_event(service);
+        let sent = open_event(node, &sent_name, svc)?
             .notifier_builder()
             .create()
-            .map_err(|e| anyhow::anyhow!("cannot create notifier on `{full}`: {e:?}"))?;
-        let consumed = open_event(node, &names.consumed_event(service), svc)?
+            .map_err(|source| PortOpenError::Notifier {
+                service: sent_name,
+                source,
+            })?;
+        let consumed_name = names.consumed_event(service);
+        let consumed = open_event(node, &consumed_name, svc)?
             .listener_builder()
             .create()
-            .map_err(|e| anyhow::anyhow!("cannot create listener on `{full}`: {e:?}"))?;
+            .map_err(|source| PortOpenError::Listener {
+                service: consumed_name,
+                source,
+            })?;
         Ok(Sender {
             name: service.to_string(),
             factory,
@@ -117,6 +137,7 @@ impl<T: Topic> Sender<T> {
         })
     }
 
+    /// The service (config name).
     pub fn service(&self) -> &str {
         &self.name
     }
@@ -143,18 +164,22 @@ impl<T: Topic> Sender<T> {
         &self,
         len: usize,
         fill: impl FnOnce(&mut T::Meta, &mut [T::Elem]) -> Result<R, E>,
-    ) -> Result<Result<R, E>> {
-        anyhow::ensure!(
-            len <= self.max_elements,
-            "message of {len} elements exceeds the maximum of {} on `{}` (raise [frame] max_width/max_height or services.{}.max_elements)",
-            self.max_elements,
-            self.name,
-            self.name
-        );
-        let sample = self
-            .publisher
-            .loan_slice_uninit(len)
-            .map_err(|e| anyhow::anyhow!("cannot loan {len} elements on `{}`: {e:?}", self.name))?;
+    ) -> Result<Result<R, E>, PublishError> {
+        if len > self.max_elements {
+            return Err(PublishError::TooLarge {
+                service: self.name.clone(),
+                len,
+                max: self.max_elements,
+            });
+        }
+        let sample =
+            self.publisher
+                .loan_slice_uninit(len)
+                .map_err(|source| PublishError::Loan {
+                    service: self.name.clone(),
+                    len,
+                    source,
+                })?;
         // SAFETY: `T::Elem: Pod`, so any bytes in the shared-memory chunk are a valid value; the
         // stage overwrites what it publishes. This avoids zeroing megabytes per frame.
         let mut sample = unsafe { sample.assume_init() };
@@ -167,12 +192,14 @@ impl<T: Topic> Sender<T> {
         match fill(meta, data) {
             Ok(r) => {
                 sample.user_header_mut().header_mut().publish_ns = monotonic_ns();
-                sample
-                    .send()
-                    .map_err(|e| anyhow::anyhow!("send on `{}` failed: {e:?}", self.name))?;
-                self.sent
-                    .notify()
-                    .map_err(|e| anyhow::anyhow!("notify on `{}` failed: {e:?}", self.name))?;
+                sample.send().map_err(|source| PublishError::Send {
+                    service: self.name.clone(),
+                    source,
+                })?;
+                self.sent.notify().map_err(|source| PublishError::Notify {
+                    service: self.name.clone(),
+                    source,
+                })?;
                 Ok(Ok(r))
             }
             Err(e) => Ok(Err(e)),
@@ -197,7 +224,7 @@ impl<T: Topic> Receiver<T> {
         cfg: &PipelineConfig,
         names: &ServiceNames,
         service: &str,
-    ) -> Result<Self> {
+    ) -> Result<Self, PortOpenError> {
         let svc = cfg.service(service, T::KIND)?;
         let full = names.data(service);
         let factory = open_data::<T>(node, &full, svc)?;
@@ -205,15 +232,26 @@ impl<T: Topic> Receiver<T> {
             .subscriber_builder()
             .buffer_size(svc.depth)
             .create()
-            .map_err(|e| anyhow::anyhow!("cannot create subscriber on `{full}`: {e:?}"))?;
-        let listener = open_event(node, &names.sent_event(service), svc)?
+            .map_err(|source| PortOpenError::Subscriber {
+                service: full.clone(),
+                source,
+            })?;
+        let sent_name = names.sent_event(service);
+        let listener = open_event(node, &sent_name, svc)?
             .listener_builder()
             .create()
-            .map_err(|e| anyhow::anyhow!("cannot create listener on `{full}`: {e:?}"))?;
-        let consumed = open_event(node, &names.consumed_event(service), svc)?
+            .map_err(|source| PortOpenError::Listener {
+                service: sent_name,
+                source,
+            })?;
+        let consumed_name = names.consumed_event(service);
+        let consumed = open_event(node, &consumed_name, svc)?
             .notifier_builder()
             .create()
-            .map_err(|e| anyhow::anyhow!("cannot create notifier on `{full}`: {e:?}"))?;
+            .map_err(|source| PortOpenError::Notifier {
+                service: consumed_name,
+                source,
+            })?;
         Ok(Receiver {
             name: service.to_string(),
             subscriber,
@@ -224,10 +262,12 @@ impl<T: Topic> Receiver<T> {
         })
     }
 
+    /// The service (config name).
     pub fn service(&self) -> &str {
         &self.name
     }
 
+    /// The service's queue policy.
     pub fn policy(&self) -> QueuePolicy {
         self.policy
     }
@@ -243,15 +283,16 @@ impl<T: Topic> Receiver<T> {
     }
 
     /// The oldest unread sample.
-    pub fn receive(&self) -> Result<Option<Sample<T>>> {
-        self.subscriber
-            .receive()
-            .with_context(|| format!("receive on `{}`", self.name))
+    pub fn receive(&self) -> Result<Option<Sample<T>>, ReceiveFailed> {
+        self.subscriber.receive().map_err(|source| ReceiveFailed {
+            service: self.name.clone(),
+            source,
+        })
     }
 
     /// The next sample by the queue policy: the newest one (`latest`, dropping older ones) or the
     /// oldest one (`fifo`).
-    pub fn next(&self) -> Result<Option<Sample<T>>> {
+    pub fn next(&self) -> Result<Option<Sample<T>>, ReceiveFailed> {
         match self.policy {
             QueuePolicy::Fifo => self.receive(),
             QueuePolicy::Latest => {

@@ -1,51 +1,52 @@
-//! A join stage for the cross-process tests: pairs two StereoFrame streams by sequence number
-//! and republishes the first one's content with both streams' stamps. Never part of the product.
+//! A join stage for the cross-process tests: pairs two StereoFrame streams (ports `a`, `b`) by
+//! sequence number and republishes the first one's content (port `joined`) with both streams'
+//! stamps. Never part of the product.
 
-use clap::Parser;
-use runtime::{JoinStage, Msg, MsgMut, ProcessArgs, StageError};
+use runtime::{Fault, Join, Msg, Out, Port, Stage, StageFault, StepContext, Writer};
 use shared_types::StereoFrame;
 use shared_types::topic::Meta as _;
 
-#[derive(Parser)]
-struct Cli {
-    #[command(flatten)]
-    process: ProcessArgs,
+#[derive(Debug, thiserror::Error)]
+#[error("joined frames differ")]
+struct Differ;
+
+impl StageFault for Differ {
+    fn fault(&self) -> Fault {
+        Fault::Input
+    }
 }
 
-struct Join;
+struct JoinTest;
 
-impl JoinStage for Join {
-    type A = StereoFrame;
-    type B = StereoFrame;
-    type Out = StereoFrame;
-    fn output_len(
-        &self,
-        a: &Msg<'_, StereoFrame>,
-        _b: &Msg<'_, StereoFrame>,
-    ) -> Result<usize, StageError> {
-        Ok(a.data.len())
-    }
+impl Stage for JoinTest {
+    type Input = Join<StereoFrame, StereoFrame>;
+    type Output = Out<StereoFrame>;
+    type Error = Differ;
+    const INPUTS: &'static [Port] = &[Port::new("a"), Port::new("b")];
+    const OUTPUTS: &'static [Port] = &[Port::new("joined")];
+
     fn process(
         &mut self,
-        a: &Msg<'_, StereoFrame>,
-        b: &Msg<'_, StereoFrame>,
-        out: &mut MsgMut<'_, StereoFrame>,
-    ) -> Result<(), StageError> {
+        _ctx: &StepContext,
+        (a, b): (Msg<'_, StereoFrame>, Msg<'_, StereoFrame>),
+        out: &mut Writer<'_, StereoFrame>,
+    ) -> Result<(), Differ> {
         if a.meta.header().seq != b.meta.header().seq || a.data != b.data {
-            return Err(StageError::Rejected("joined frames differ".into()));
+            return Err(Differ);
         }
-        let header = *out.meta.header();
-        *out.meta = *a.meta;
-        *out.meta.header_mut() = header;
-        out.data.copy_from_slice(a.data);
+        out.publish(a.data.len(), |m| {
+            *m.meta = shared_types::StereoFrameMeta {
+                header: m.meta.header,
+                ..*a.meta
+            };
+            m.data.copy_from_slice(a.data);
+        });
         Ok(())
     }
 }
 
-fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
-    runtime::logging::init("warn");
-    let ctx = runtime::Context::new(&cli.process)?;
-    runtime::run_join_stage(&ctx, Join)?;
-    Ok(())
+fn main() -> std::process::ExitCode {
+    runtime::stage_main("regrasp-test-join", "joins two frame streams", |_| {
+        Ok::<_, runtime::BoxError>(JoinTest)
+    })
 }

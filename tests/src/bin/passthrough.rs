@@ -1,22 +1,25 @@
 //! A stage that copies its StereoFrame input to its StereoFrame output, byte for byte. It lets
 //! the cross-process tests drive the runtime, the launcher and replay before real stages exist.
-//! Settings: `crash_after = N` exits with an error after N frames (restart tests).
+//! Ports: `frame` in, `frame` out. Settings: `crash_after = N` fails the stage after N frames
+//! (restart tests).
 
-use clap::Parser;
-use runtime::{Msg, MsgMut, ProcessArgs, Stage, StageError};
+use runtime::{Fault, In, Msg, Out, Port, Stage, StageFault, StepContext, Writer};
 use shared_types::StereoFrame;
-use shared_types::topic::Meta as _;
-
-#[derive(Parser)]
-struct Cli {
-    #[command(flatten)]
-    process: ProcessArgs,
-}
 
 #[derive(Debug, Default, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Settings {
     crash_after: Option<u64>,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("crash_after reached")]
+struct Crash;
+
+impl StageFault for Crash {
+    fn fault(&self) -> Fault {
+        Fault::Stage
+    }
 }
 
 struct Passthrough {
@@ -25,39 +28,38 @@ struct Passthrough {
 }
 
 impl Stage for Passthrough {
-    type In = StereoFrame;
-    type Out = StereoFrame;
-    fn output_len(&self, input: &Msg<'_, StereoFrame>) -> Result<usize, StageError> {
-        Ok(input.data.len())
-    }
+    type Input = In<StereoFrame>;
+    type Output = Out<StereoFrame>;
+    type Error = Crash;
+    const INPUTS: &'static [Port] = &[Port::new("frame")];
+    const OUTPUTS: &'static [Port] = &[Port::new("frame")];
+
     fn process(
         &mut self,
-        input: &Msg<'_, StereoFrame>,
-        out: &mut MsgMut<'_, StereoFrame>,
-    ) -> Result<(), StageError> {
-        let header = *out.meta.header();
-        *out.meta = *input.meta;
-        *out.meta.header_mut() = header;
-        out.data.copy_from_slice(input.data);
+        _ctx: &StepContext,
+        input: Msg<'_, StereoFrame>,
+        out: &mut Writer<'_, StereoFrame>,
+    ) -> Result<(), Crash> {
+        out.publish(input.data.len(), |m| {
+            *m.meta = shared_types::StereoFrameMeta {
+                header: m.meta.header,
+                ..*input.meta
+            };
+            m.data.copy_from_slice(input.data);
+        });
         self.frames += 1;
         if self.settings.crash_after.is_some_and(|n| self.frames >= n) {
-            return Err(StageError::Fatal(anyhow::anyhow!("crash_after reached")));
+            return Err(Crash);
         }
         Ok(())
     }
 }
 
-fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
-    runtime::logging::init("warn");
-    let ctx = runtime::Context::new(&cli.process)?;
-    let settings: Settings = ctx.settings()?;
-    runtime::run_stage(
-        &ctx,
-        Passthrough {
-            settings,
+fn main() -> std::process::ExitCode {
+    runtime::stage_main("regrasp-passthrough", "copies frames", |ctx| {
+        Ok::<_, runtime::BoxError>(Passthrough {
+            settings: ctx.settings()?,
             frames: 0,
-        },
-    )?;
-    Ok(())
+        })
+    })
 }

@@ -79,7 +79,7 @@ fn write_frame(
     let m = s.user_header();
     let n = m.image_len();
     let data = s.payload();
-    let (Some(enc), true) = (m.encoding(), data.len() == 2 * n) else {
+    let (Ok(enc), true) = (m.encoding(), data.len() == 2 * n) else {
         tracing::warn!(
             seq = m.header.seq,
             "skipping a malformed stereo frame on `{service}`"

@@ -1,10 +1,10 @@
-//! The subscriber process of a hop: bare iceoryx2, or a real `run_stage` loop whose stage
+//! The subscriber process of a hop: bare iceoryx2, or the runtime's stage loop whose stage
 //! records the latency at the moment it is called.
 
 use crate::raw::RawSubscriber;
 use anyhow::Result;
 use iceoryx2::prelude::*;
-use runtime::{Ipc, Msg, MsgMut, ProcessArgs, Stage, StageError};
+use runtime::{In, Ipc, Msg, Out, Port, ProcessArgs, Stage, StepContext, Writer};
 use shared_types::StereoFrame;
 use shared_types::clock::monotonic_ns;
 use shared_types::topic::Meta as _;
@@ -31,20 +31,24 @@ struct Probe {
 }
 
 impl Stage for Probe {
-    type In = StereoFrame;
-    type Out = StereoFrame;
-    fn output_len(&self, _input: &Msg<'_, StereoFrame>) -> Result<usize, StageError> {
-        Ok(1)
-    }
+    type Input = In<StereoFrame>;
+    type Output = Out<StereoFrame>;
+    type Error = std::convert::Infallible;
+    const INPUTS: &'static [Port] = &[Port::new("frame")];
+    const OUTPUTS: &'static [Port] = &[Port::new("echo")];
+
     fn process(
         &mut self,
-        input: &Msg<'_, StereoFrame>,
-        out: &mut MsgMut<'_, StereoFrame>,
-    ) -> Result<(), StageError> {
+        _ctx: &StepContext,
+        input: Msg<'_, StereoFrame>,
+        out: &mut Writer<'_, StereoFrame>,
+    ) -> Result<(), Self::Error> {
         // Measured here: after the wake-up, the receive and the output loan of the runtime.
-        self.latencies
-            .push(monotonic_ns().saturating_sub(input.meta.header().publish_ns));
-        out.data[0] = input.data[0];
+        out.publish(1, |m| {
+            self.latencies
+                .push(monotonic_ns().saturating_sub(input.meta.header().publish_ns));
+            m.data[0] = input.data[0];
+        });
         Ok(())
     }
 }
@@ -85,7 +89,7 @@ pub fn main(a: &ChildArgs) -> Result<()> {
         "runtime" => {
             let ctx = runtime::Context::new(&a.process)?;
             // Ends at SIGTERM from the parent; the probe writes its file when dropped.
-            runtime::run_stage(
+            runtime::run(
                 &ctx,
                 Probe {
                     latencies: Vec::with_capacity(a.samples),

@@ -76,8 +76,8 @@ type = "StereoFrame"
 [[process]]
 name = "probe"
 command = "unused"
-inputs = ["hop"]
-outputs = ["sink"]
+inputs = { frame = "hop" }
+outputs = { echo = "sink" }
 "#;
 
 pub(crate) fn unique_prefix() -> String {

@@ -81,10 +81,7 @@ impl Tracker {
             .map(|p| {
                 (
                     p.name.clone(),
-                    p.components
-                        .iter()
-                        .filter_map(|c| Component::from_name(c))
-                        .collect(),
+                    p.components.clone(),
                     Window::new(span_ns),
                     0,
                 )
@@ -280,8 +277,8 @@ target_ms = 10
 [[process]]
 name = "stereo"
 command = "x"
-inputs = ["frames"]
-outputs = ["cloud"]
+inputs = { frame = "frames" }
+outputs = { cloud = "cloud" }
 components = ["acquisition"]
 "#,
             Path::new("p.toml"),

@@ -98,7 +98,7 @@ pub fn parse_middlebury(text: &str, path: &Path) -> Result<MiddleburyCalib> {
             calibration.doffs()
         )));
     }
-    calibration.validate().map_err(bad)?;
+    calibration.validate().map_err(|e| bad(e.to_string()))?;
     Ok(MiddleburyCalib {
         calibration,
         width,
@@ -151,7 +151,7 @@ pub fn read_toml(path: &Path) -> Result<(StereoCalibration, Pose)> {
         cy: c.cy,
         baseline_m: c.baseline_m,
     };
-    calibration.validate().map_err(bad)?;
+    calibration.validate().map_err(|e| bad(e.to_string()))?;
     let pose = c.camera_to_torso.map_or(Pose::IDENTITY, |p| Pose {
         rotation: p.rotation,
         translation: p.translation,

@@ -69,7 +69,7 @@ fn parse_calibration(
         cy: num("cy")?,
         baseline_m: num("baseline_m")?,
     };
-    c.validate()?;
+    c.validate().map_err(|e| e.to_string())?;
     let mut pose = Pose::IDENTITY;
     if let Some(r) = m.get("camera_to_torso.rotation") {
         pose.rotation =
@@ -102,7 +102,7 @@ fn calibration_from_infos(
             l.k[5], r.k[5]
         ));
     }
-    c.validate()?;
+    c.validate().map_err(|e| e.to_string())?;
     Ok(c)
 }
 

@@ -147,7 +147,9 @@ impl StereoCamera {
                 return Err(invalid(path, k, format!("must be {need}, got {v}")));
             }
         }
-        calibration.validate().map_err(|m| invalid(path, "fx", m))?;
+        calibration
+            .validate()
+            .map_err(|e| invalid(path, e.field, e.to_string()))?;
         for (k, v) in [
             ("pose.position", f.pose.position),
             ("pose.look_at", f.pose.look_at),

@@ -34,8 +34,8 @@ pub struct SceneArgs {
     pub scenes: u32,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Which arm picks the object up.
-    #[arg(long, value_enum, default_value_t = Direction::RightToLeft)]
+    /// Which arm picks the object up: right-to-left or left-to-right.
+    #[arg(long, default_value_t = Direction::RightToLeft)]
     pub direction: Direction,
     /// Extra boxes and cylinders on the table.
     #[arg(long, default_value_t = 0)]

@@ -22,16 +22,9 @@ use serde::{Deserialize, Serialize};
 use shared_types::Pose;
 use std::path::Path;
 
-/// Which arm picks the object up (it ends in the other hand).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum Direction {
-    /// The object is within the right arm's reach only (camera as configured).
-    #[default]
-    RightToLeft,
-    /// The mirror image: within the left arm's reach only (camera mirrored).
-    LeftToRight,
-}
+/// Which arm picks the object up (it ends in the other hand): right-to-left puts the object
+/// within the right arm's reach only (camera as configured), left-to-right is the mirror image.
+pub use shared_types::Direction;
 
 /// Scene sampling parameters.
 #[derive(Debug, Clone, PartialEq)]

@@ -69,13 +69,16 @@ pub fn pick_service(
     }
     if let Some(n) = &args.name {
         let proc_ = p.config.process(n)?;
-        let list = if output {
+        let ports = if output {
             &proc_.outputs
         } else {
             &proc_.inputs
         };
-        if let Some(s) = list.first() {
-            p.config.service(s, kind)?;
+        // The process's port carrying this message type (a tool has one per type).
+        if let Some(s) = ports
+            .values()
+            .find(|s| p.config.services.get(*s).is_some_and(|c| c.kind == kind))
+        {
             return Ok(s.clone());
         }
     }
