@@ -75,35 +75,20 @@ fn default_shutdown_timeout() -> f64 {
     3.0
 }
 
-/// Image size limits: stereo pairs and organised clouds are sized from these.
+/// Image size limits: stereo pairs and organised clouds are sized from these. Every key is
+/// optional: the defaults are [`FrameLimits::default`]'s (a struct whose keys are all optional
+/// reads its defaults from its `Default`; one with required keys names a default per field).
 #[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct FrameLimits {
     /// Size the shared-memory pools are first made for.
-    #[serde(default = "default_width")]
     pub width: u32,
-    #[serde(default = "default_height")]
     /// Initial frame height (pixels).
     pub height: u32,
     /// Largest frame accepted; bigger frames are an error, never a silent crop.
-    #[serde(default = "default_max_width")]
     pub max_width: u32,
-    #[serde(default = "default_max_height")]
     /// Largest frame height (pixels).
     pub max_height: u32,
-}
-
-fn default_width() -> u32 {
-    640
-}
-fn default_height() -> u32 {
-    480
-}
-fn default_max_width() -> u32 {
-    1280
-}
-fn default_max_height() -> u32 {
-    960
 }
 
 impl Default for FrameLimits {

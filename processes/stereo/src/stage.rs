@@ -118,31 +118,21 @@ impl StageFault for StereoStageError {
     }
 }
 
-/// `[process.settings]` of the stereo process.
+/// `[process.settings]` of the stereo process; every key is optional (defaults: `Default`).
 #[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct StereoSettings {
     /// Disparities searched: `min_disparity .. min_disparity + num_disparities` (pixels).
-    #[serde(default = "default_disparities")]
     pub num_disparities: usize,
     /// Smallest disparity searched: points farther than `fx · baseline / min_disparity` are
     /// not matched, and the matcher's work shrinks with the range (0 = search from infinity).
-    #[serde(default)]
     pub min_disparity: usize,
-    #[serde(default)]
+    /// Frame of the published points.
     pub frame: CloudFrame,
     /// Worker threads of the matcher.
-    #[serde(default = "default_threads")]
     pub threads: usize,
-    #[serde(default)]
+    /// Matcher parameters (any `SgmParams` field).
     pub sgm: SgmParams,
-}
-
-fn default_disparities() -> usize {
-    64
-}
-fn default_threads() -> usize {
-    2
 }
 
 impl Default for StereoSettings {
