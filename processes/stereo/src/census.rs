@@ -18,6 +18,16 @@ pub fn rgb_to_gray(rgb: &[u8], gray: &mut [u8]) {
     }
 }
 
+/// Quantise a floating-point intensity image in `[0, 1]` to 8 bits.
+/// NaN maps to 0, values outside `[0, 1]` saturate. Lets callers holding f32 images
+/// (possibly with NaN holes) use the matcher; such regions come out invalid, never a panic.
+pub fn quantize_unit_f32(src: &[f32], dst: &mut [u8]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        // `as u8` saturates and maps NaN to 0.
+        *d = (s * 255.0 + 0.5) as u8;
+    }
+}
+
 /// Width of the padded image for an image `width` wide.
 pub const fn padded_width(width: usize) -> usize {
     width + 2 * RX

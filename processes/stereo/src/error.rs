@@ -1,8 +1,8 @@
-//! Errors of the matcher and of the image helpers.
+//! Errors of the matcher.
 
 use thiserror::Error;
 
-/// Errors reported by [`crate::SgmMatcher`] and the image helpers.
+/// Errors reported by [`crate::SgmMatcher`].
 #[derive(Debug, Error)]
 pub enum StereoError {
     /// Left and right images differ in size.
@@ -54,10 +54,4 @@ pub enum StereoError {
     /// A matcher parameter is out of range.
     #[error("invalid parameter `{name}`: {reason}")]
     BadParam { name: &'static str, reason: String },
-    /// An image file could not be read or decoded.
-    #[error("cannot read image {path}: {reason}")]
-    ImageRead {
-        path: String,
-        reason: image::ImageError,
-    },
 }

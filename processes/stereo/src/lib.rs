@@ -1,6 +1,5 @@
 //! regrasp `stereo` stage library: a semi-global matcher for rectified pairs, disparity → organised
-//! point cloud, Middlebury I/O (PFM, calib.txt) and evaluation, and the `regrasp stereo` /
-//! `regrasp eval stereo` command implementations.
+//! point cloud, and the stage that runs them in the pipeline.
 //!
 //! Algorithms are pure functions in small modules; [`SgmMatcher`] owns every buffer so
 //! [`SgmMatcher::compute`] allocates nothing per frame. Disparities are `f32` pixels, NaN = invalid.
@@ -19,9 +18,11 @@
 //! parameters, so the result does not depend on the thread count or the instruction set.
 //!
 //! Around it: [`cloud`] (disparity → organised point cloud in the camera or any rigid frame),
-//! [`calib`] (Middlebury `calib.txt`), [`pfm`] (Middlebury PFM), [`eval`] (scene layouts and
-//! bad-1 / bad-2 / mean error / density), [`cli`] (the `regrasp stereo` and `regrasp eval stereo`
-//! implementations and their clap arguments), [`synth`] (random-dot pairs).
+//! [`stage`] (the pipeline stage), [`synth`] (random-dot pairs for tests and benches).
+//!
+//! Elsewhere: Middlebury `calib.txt` and PFM I/O live in `recording::middlebury`, the scoring,
+//! scene layouts and pictures in `eval::stereo`, and the `regrasp stereo` / `regrasp eval stereo`
+//! commands in the `regrasp` CLI.
 
 // Fixed-length lane loops (`for i in 0..LANES`) are written for the auto-vectoriser on purpose,
 // and the kernels take their buffers explicitly.
@@ -30,25 +31,18 @@
 pub mod aggregate;
 #[cfg(target_arch = "x86_64")]
 pub mod avx512;
-pub mod calib;
 pub mod census;
-pub mod cli;
 pub mod cloud;
 pub mod cost;
 pub mod error;
-pub mod eval;
-pub mod imgio;
 pub mod lrcheck;
 pub mod matcher;
-pub mod pfm;
 pub mod refine;
 pub mod speckle;
 pub mod stage;
 pub mod synth;
-pub mod viz;
 pub mod wta;
 
-pub use calib::{Calib, CalibError};
 pub use cloud::{RigidTransform, StereoIntrinsics};
 pub use error::StereoError;
 pub use matcher::{Isa, SgmMatcher, SgmParams};

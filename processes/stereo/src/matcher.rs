@@ -1472,8 +1472,8 @@ mod tests {
         lf[5] = f32::INFINITY;
         lf[6] = -3.0;
         let (mut l8, mut r8) = (vec![0u8; w * h], vec![0u8; w * h]);
-        crate::imgio::quantize_unit_f32(&lf, &mut l8);
-        crate::imgio::quantize_unit_f32(&rf, &mut r8);
+        crate::census::quantize_unit_f32(&lf, &mut l8);
+        crate::census::quantize_unit_f32(&rf, &mut r8);
         assert_eq!((l8[5], l8[6], l8[200]), (255, 0, 0));
         m.compute(&l8, &r8, &mut out).unwrap();
         assert!(out.iter().any(|v| v.is_nan()));

@@ -6,6 +6,7 @@
 //!   or `NNN_left.png` + `NNN_right.png`.
 
 use crate::calib;
+use crate::middlebury::Calib;
 use crate::pair::StereoPair;
 use crate::{RecordingError, Result, io_err};
 use shared_types::{ImageEncoding, Pose, StereoCalibration};
@@ -41,11 +42,11 @@ fn middlebury_scene(dir: &Path) -> Result<PairFiles> {
             message: "missing calibration: the Middlebury layout needs calib.txt beside im0.png and im1.png".into(),
         });
     }
-    let c = calib::read_middlebury(&calib_path)?;
+    let c = Calib::load(&calib_path)?;
     Ok(PairFiles {
         left: dir.join("im0.png"),
         right: dir.join("im1.png"),
-        calibration: c.calibration,
+        calibration: c.calibration(),
         camera_to_torso: Pose::IDENTITY,
     })
 }
@@ -56,7 +57,7 @@ fn folder_calibration(dir: &Path) -> Result<(StereoCalibration, Pose)> {
     if toml.is_file() {
         calib::read_toml(&toml)
     } else if txt.is_file() {
-        Ok((calib::read_middlebury(&txt)?.calibration, Pose::IDENTITY))
+        Ok((Calib::load(&txt)?.calibration(), Pose::IDENTITY))
     } else {
         Err(RecordingError::Calibration {
             path: dir.display().to_string(),

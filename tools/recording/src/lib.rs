@@ -5,6 +5,8 @@
 //!   calibration is stored in the file (a metadata record and the camera_info channels).
 //! - Folders of rectified pairs: the Middlebury 2014 layout (`im0.png`, `im1.png`, `calib.txt`)
 //!   and numbered left/right pairs with one calibration file.
+//! - Middlebury files ([`middlebury`]): `calib.txt` and PFM disparity maps, for every crate that
+//!   reads or writes them (the stereo evaluation, the scene generator, the CLI).
 //!
 //! Every source streams: one pair in memory at a time, never the whole file.
 
@@ -13,6 +15,7 @@ pub mod cdr;
 pub mod folder;
 pub mod mcap_read;
 pub mod mcap_write;
+pub mod middlebury;
 pub mod pair;
 pub mod sample;
 pub mod schemas;
@@ -37,6 +40,9 @@ pub enum RecordingError {
     Invalid { path: String, message: String },
     #[error("{path}: cannot decode image: {message}")]
     Image { path: String, message: String },
+    /// A Middlebury `calib.txt` that does not read or parse.
+    #[error(transparent)]
+    MiddleburyCalib(#[from] middlebury::CalibError),
 }
 
 pub type Result<T> = std::result::Result<T, RecordingError>;

@@ -29,7 +29,7 @@ enum Command {
     /// Step a paused replay by one or more frames.
     Step(cmd::step::Args),
     /// Left disparity of a rectified pair as a Middlebury PFM (the stereo stage's matcher).
-    Stereo(stereo::cli::StereoArgs),
+    Stereo(cmd::stereo::StereoArgs),
     /// Write the bundled sample recording (a procedural stereo scene).
     Sample(cmd::sample::Args),
     /// The main job on bundled data: generated scenes of the paper objects, pipeline, replay and monitor.
@@ -60,7 +60,7 @@ fn main() -> ExitCode {
         Command::Monitor(a) => cmd::monitor::run(a),
         Command::Step(a) => cmd::step::run(a),
         Command::Sample(a) => cmd::sample::run(a),
-        Command::Stereo(a) => stereo::cli::run_stereo(&a).map(|()| ExitCode::SUCCESS),
+        Command::Stereo(a) => cmd::stereo::run_stereo(&a).map(|()| ExitCode::SUCCESS),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Bench(b) => cmd::bench::run(b),
         Command::Eval(e) => cmd::eval::run(e),

@@ -6,7 +6,7 @@
 //! <out>/scene_N/disp_gt.pfm                 ground-truth left disparity (px, inf = none)
 //! <out>/scene_N/object_mask.png             255 = object pixel visible in the right image
 //! <out>/scene_N/disp_ours.pfm               stereo::SgmMatcher (default parameters)
-//! <out>/scene_N/disp_opencv.pfm             OpenCV StereoSGBM via processes/stereo/benches/opencv_sgbm.py
+//! <out>/scene_N/disp_opencv.pfm             OpenCV StereoSGBM via tools/eval/benches/opencv_sgbm.py
 //! ```
 //!
 //! and prints bad-2 (error > 2 px or no disparity) on the object mask for both matchers, and
@@ -15,9 +15,11 @@
 //!
 //! `cargo bench -p synth --bench object_stereo -- [--out DIR] [--scenes N] [--seed S] [--ndisp 128] [--blur PX] [--noise GREY] [--no-opencv]`
 
+use eval::stereo::score;
+use recording::middlebury::pfm;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use stereo::{SgmMatcher, SgmParams, pfm};
+use stereo::{SgmMatcher, SgmParams};
 use synth::render::instance;
 use synth::{ObjectLibrary, RenderOptions, Renderer, SceneParams, StereoCamera, World, imgio};
 
@@ -91,7 +93,7 @@ fn main() -> anyhow::Result<()> {
     }
     let world = World::new(robot, camera, &cfg.join("camera.toml"))?;
     let lib = ObjectLibrary::load(&[cfg.join("objects")], None)?;
-    let script = cfg.join("../processes/stereo/benches/opencv_sgbm.py");
+    let script = cfg.join("../tools/eval/benches/opencv_sgbm.py");
     let (w, h) = (world.camera.width as usize, world.camera.height as usize);
     let mut matcher = SgmMatcher::new(w, h, ndisp, SgmParams::default())?;
     let mut renderer = Renderer::new();
@@ -110,15 +112,15 @@ fn main() -> anyhow::Result<()> {
         std::fs::create_dir_all(&dir)?;
         imgio::save_rgb_png(&dir.join("left.png"), w, h, &pair.left)?;
         imgio::save_rgb_png(&dir.join("right.png"), w, h, &pair.right)?;
-        imgio::save_pfm(&dir.join("disp_gt.pfm"), w, h, &g.disparity)?;
+        pfm::write(&dir.join("disp_gt.pfm"), w, h, &g.disparity)?;
         let mask: Vec<bool> = (0..w * h)
             .map(|k| g.instance[k] == instance::OBJECT && g.visible_right[k] == 1)
             .collect();
         let mask8: Vec<u8> = mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
         imgio::save_gray_png(&dir.join("object_mask.png"), w, h, &mask8)?;
         matcher.compute(&pair.left, &pair.right, &mut disp)?;
-        imgio::save_pfm(&dir.join("disp_ours.pfm"), w, h, &disp)?;
-        let ours = stereo::eval::score(&disp, &g.disparity, &mask)?;
+        pfm::write(&dir.join("disp_ours.pfm"), w, h, &disp)?;
+        let ours = score(&disp, &g.disparity, &mask)?;
         let max_gt = g
             .disparity
             .iter()
@@ -128,13 +130,13 @@ fn main() -> anyhow::Result<()> {
         let cv = if use_cv {
             match opencv(&script, &dir, ndisp) {
                 Ok(d) => {
-                    let s = stereo::eval::score(&d, &g.disparity, &mask)?;
+                    let s = score(&d, &g.disparity, &mask)?;
                     cv_ok += (s.bad2 <= TARGET_BAD2) as u32;
                     cv_runs += 1;
                     // the same without the 2 px band along the outline, where block matching
                     // fattens the foreground whatever the texture
                     let inside = erode(&mask, w, h, 2);
-                    let si = stereo::eval::score(&d, &g.disparity, &inside)?;
+                    let si = score(&d, &g.disparity, &inside)?;
                     format!("{:>12.2}  {:>15.1}  {:>19.2}", s.bad2, s.density, si.bad2)
                 }
                 Err(e) => format!("(opencv unavailable: {e})"),

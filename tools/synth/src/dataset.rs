@@ -24,6 +24,7 @@ use crate::objects::ObjectLibrary;
 use crate::render::{RenderOptions, Renderer, instance};
 use crate::scene::{SceneParams, World, scene_seed};
 use nalgebra::{Point3, Vector3};
+use recording::middlebury::pfm;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
@@ -193,8 +194,8 @@ pub fn write_dataset(
         mkdir(&dir)?;
         imgio::save_rgb_png(&dir.join("left.png"), w, h, &pair.left)?;
         imgio::save_rgb_png(&dir.join("right.png"), w, h, &pair.right)?;
-        imgio::save_pfm(&dir.join("depth.pfm"), w, h, &g.depth)?;
-        imgio::save_pfm(&dir.join("disparity.pfm"), w, h, &g.disparity)?;
+        pfm::write(&dir.join("depth.pfm"), w, h, &g.depth)?;
+        pfm::write(&dir.join("disparity.pfm"), w, h, &g.disparity)?;
         let mask: Vec<u8> = g
             .instance
             .iter()

@@ -32,6 +32,9 @@ pub enum SynthError {
     Sampling(String),
     #[error(transparent)]
     Recording(#[from] recording::RecordingError),
+    /// A Middlebury PFM that cannot be written.
+    #[error(transparent)]
+    Pfm(#[from] recording::middlebury::PfmError),
     /// A ground-truth recording that does not read back.
     #[error("{}: ground truth: {message}", path.display())]
     GroundTruth { path: PathBuf, message: String },

@@ -9,7 +9,7 @@
 //! * [`scene`]: the table, floor and reach model, random scenes.
 //! * [`gt`]: recordings with ground truth beside each frame, and reading it back.
 //! * [`dataset`]: training sets for the grasp-point classifier, the object classifier and the
-//!   orientation database; [`imgio`]: PNG and PFM writers.
+//!   orientation database; [`imgio`]: PNG writers (PFM: `recording::middlebury`).
 //! * [`cli`]: `regrasp synth` and `regrasp synth dataset`.
 
 pub mod camera;

@@ -41,7 +41,7 @@ fn our_matcher_is_dense_and_correct_on_the_object() {
         let mask: Vec<bool> = (0..w * h)
             .map(|k| g.instance[k] == instance::OBJECT && g.visible_right[k] == 1)
             .collect();
-        let s = stereo::eval::score(&disp, &g.disparity, &mask).unwrap();
+        let s = eval::stereo::score(&disp, &g.disparity, &mask).unwrap();
         eprintln!(
             "scene {i} ({}): object pixels {}, bad-2 {:.2} %, bad-1 {:.2} %, density {:.1} %, mean error {:.3} px",
             scene.object, s.eval_pixels, s.bad2, s.bad1, s.density, s.mae_px

@@ -18,7 +18,7 @@ pub enum Eval {
 #[derive(Debug, clap::Args)]
 pub struct StereoArgs {
     #[command(flatten)]
-    pub eval: stereo::cli::EvalArgs,
+    pub eval: super::stereo::EvalArgs,
     /// Also score this many scenes rendered by the scene generator from config/objects,
     /// config/camera.toml and config/robot.toml (exact ground truth; scored: every pixel whose
     /// surface point both eyes see).
@@ -30,7 +30,7 @@ pub struct StereoArgs {
 }
 
 /// Renders `n` scenes as stereo evaluation scenes.
-fn generated_scenes(n: u32, seed: u64) -> Result<Vec<stereo::eval::Scene>> {
+fn generated_scenes(n: u32, seed: u64) -> Result<Vec<eval::stereo::Scene>> {
     use clap::Parser as _;
     if n == 0 {
         return Ok(Vec::new());
@@ -44,7 +44,7 @@ fn generated_scenes(n: u32, seed: u64) -> Result<Vec<stereo::eval::Scene>> {
     let (world, lib, params) = synth::cli::load(&args.scene)?;
     let (w, h) = (world.camera.width as usize, world.camera.height as usize);
     let mut renderer = synth::Renderer::new();
-    let image = |data: Vec<u8>| stereo::imgio::Image8 {
+    let image = |data: Vec<u8>| eval::stereo::Image8 {
         width: w,
         height: h,
         channels: 3,
@@ -69,17 +69,17 @@ fn generated_scenes(n: u32, seed: u64) -> Result<Vec<stereo::eval::Scene>> {
             .iter()
             .filter(|d| d.is_finite())
             .fold(0f32, |a, &b| a.max(b));
-        scenes.push(stereo::eval::Scene {
+        scenes.push(eval::stereo::Scene {
             name: format!("synth_{i}_{}", scene.object),
             dir: std::path::PathBuf::from("<generated>"),
-            layout: stereo::eval::Layout::Generated,
+            layout: eval::stereo::Layout::Generated,
             width: w,
             height: h,
             left: image(pair.left.clone()),
             right: image(pair.right.clone()),
             gt,
             mask,
-            ndisp: stereo::eval::round16(max.ceil() as usize + 1),
+            ndisp: eval::stereo::round16(max.ceil() as usize + 1),
             calib: None,
         });
     }
@@ -123,7 +123,7 @@ pub fn run(e: Eval) -> Result<ExitCode> {
         Eval::Ik(a) => ik(a),
         Eval::Stereo(a) => {
             let generated = generated_scenes(a.synth, a.synth_seed)?;
-            stereo::cli::run_eval_with(&a.eval, generated)?;
+            super::stereo::run_eval_with(&a.eval, generated)?;
             Ok(ExitCode::SUCCESS)
         }
         Eval::Optimizer(a) => {

@@ -10,4 +10,5 @@ pub mod record;
 pub mod replay;
 pub mod sample;
 pub mod step;
+pub mod stereo;
 pub mod train;

@@ -219,4 +219,20 @@ mod tests {
         be.extend_from_slice(&3.5f32.to_be_bytes());
         assert_eq!(decode(&be[..], "x").unwrap().data, vec![3.5]);
     }
+
+    #[test]
+    fn pfm_round_trip_flips_rows() {
+        let d = vec![1.0, 2.0, f32::INFINITY, 4.0, 5.0, f32::NAN];
+        let b = encode(3, 2, &d).unwrap();
+        let e = decode(&b[..], "x.pfm").unwrap();
+        assert_eq!((e.width, e.height), (3, 2));
+        assert_eq!(&e.data[..2], &d[..2]);
+        assert_eq!(&e.data[3..5], &d[3..5]);
+        // unknown (inf in the file) reads back as NaN
+        assert!(e.data[2].is_nan() && e.data[5].is_nan());
+        // Bottom row first in the file.
+        let body = &b[b.len() - 24..];
+        assert_eq!(f32::from_le_bytes(body[0..4].try_into().unwrap()), 4.0);
+        assert!(f32::from_le_bytes(body[20..24].try_into().unwrap()).is_infinite());
+    }
 }

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""OpenCV StereoSGBM reference for the `vs_opencv` bench of the regrasp `stereo` crate.
+"""OpenCV StereoSGBM reference for the `vs_opencv` bench of the regrasp `eval` crate.
 
 Loads a rectified pair, runs cv2.StereoSGBM (MODE_SGBM_3WAY by default) `--repeat` times with
 `--threads` OpenCV threads, writes the last left disparity as a Middlebury PFM (little-endian

@@ -1,10 +1,10 @@
-//! Timing helper: `cargo run --release -p stereo --example prof -- [threads] [runs] [paths]`
+//! Timing helper: `cargo run --release -p eval --example prof -- [threads] [runs] [paths]`
 //! runs `SgmMatcher::compute` on the 640x480 Adirondack crop (64 disparities) and prints the
 //! minimum and median time.
 
+use eval::stereo::Scene;
 use std::path::PathBuf;
 use std::time::Instant;
-use stereo::eval::Scene;
 use stereo::{SgmMatcher, SgmParams};
 
 fn main() {

@@ -1,7 +1,23 @@
-//! Loading images from disk into plain row-major buffers.
+//! PNG (and PGM/PPM) files to and from plain row-major buffers: the scene images, ground
+//! truth and masks of the evaluation, and its pictures.
 
-use crate::error::StereoError;
 use std::path::Path;
+use thiserror::Error;
+
+/// An image file that cannot be read, decoded or written; names the file.
+#[derive(Debug, Error)]
+pub enum ImageError {
+    #[error("cannot read image {path}: {source}")]
+    Read {
+        path: String,
+        source: image::ImageError,
+    },
+    #[error("cannot write image {path}: {source}")]
+    Write {
+        path: String,
+        source: image::ImageError,
+    },
+}
 
 /// An 8-bit image, row-major, origin top-left, `channels` interleaved bytes per pixel (1 or 3).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -13,13 +29,13 @@ pub struct Image8 {
 }
 
 impl Image8 {
-    /// The image converted to one gray channel (same weights as [`crate::census::rgb_to_gray`]).
+    /// The image converted to one gray channel (the matcher's weights, [`::stereo::census::rgb_to_gray`]).
     pub fn to_gray(&self) -> Image8 {
         if self.channels == 1 {
             return self.clone();
         }
         let mut data = vec![0u8; self.width * self.height];
-        crate::census::rgb_to_gray(&self.data, &mut data);
+        ::stereo::census::rgb_to_gray(&self.data, &mut data);
         Image8 {
             width: self.width,
             height: self.height,
@@ -48,26 +64,21 @@ impl Image8 {
     }
 }
 
-fn read_dynamic(path: &Path) -> Result<image::DynamicImage, StereoError> {
+fn read_dynamic(path: &Path) -> Result<image::DynamicImage, ImageError> {
+    let err = |source| ImageError::Read {
+        path: path.display().to_string(),
+        source,
+    };
     image::ImageReader::open(path)
-        .map_err(|e| StereoError::ImageRead {
-            path: path.display().to_string(),
-            reason: image::ImageError::IoError(e),
-        })?
+        .map_err(|e| err(image::ImageError::IoError(e)))?
         .with_guessed_format()
-        .map_err(|e| StereoError::ImageRead {
-            path: path.display().to_string(),
-            reason: image::ImageError::IoError(e),
-        })?
+        .map_err(|e| err(image::ImageError::IoError(e)))?
         .decode()
-        .map_err(|e| StereoError::ImageRead {
-            path: path.display().to_string(),
-            reason: e,
-        })
+        .map_err(err)
 }
 
 /// Load an image (PNG, PGM/PPM) as 8-bit gray.
-pub fn load_gray(path: &Path) -> Result<Image8, StereoError> {
+pub fn load_gray(path: &Path) -> Result<Image8, ImageError> {
     let img = read_dynamic(path)?.to_luma8();
     let (w, h) = img.dimensions();
     Ok(Image8 {
@@ -79,7 +90,7 @@ pub fn load_gray(path: &Path) -> Result<Image8, StereoError> {
 }
 
 /// Load an image (PNG, PGM/PPM) as 8-bit RGB.
-pub fn load_rgb(path: &Path) -> Result<Image8, StereoError> {
+pub fn load_rgb(path: &Path) -> Result<Image8, ImageError> {
     let img = read_dynamic(path)?.to_rgb8();
     let (w, h) = img.dimensions();
     Ok(Image8 {
@@ -92,31 +103,21 @@ pub fn load_rgb(path: &Path) -> Result<Image8, StereoError> {
 
 /// Load a single-channel 8-bit image keeping raw values (PGM ground truth, masks).
 /// Palette / RGB images are converted to luma.
-pub fn load_raw_u8(path: &Path) -> Result<Image8, StereoError> {
+pub fn load_raw_u8(path: &Path) -> Result<Image8, ImageError> {
     load_gray(path)
 }
 
 /// Write an 8-bit gray or RGB image as PNG.
-pub fn save_png(path: &Path, img: &Image8) -> Result<(), StereoError> {
+pub fn save_png(path: &Path, img: &Image8) -> Result<(), ImageError> {
     let color = if img.channels == 3 {
         image::ExtendedColorType::Rgb8
     } else {
         image::ExtendedColorType::L8
     };
     image::save_buffer(path, &img.data, img.width as u32, img.height as u32, color).map_err(|e| {
-        StereoError::ImageRead {
+        ImageError::Write {
             path: path.display().to_string(),
-            reason: e,
+            source: e,
         }
     })
-}
-
-/// Quantise a floating-point intensity image in `[0, 1]` to 8 bits.
-/// NaN maps to 0, values outside `[0, 1]` saturate. Lets callers holding f32 images
-/// (possibly with NaN holes) use the matcher; such regions come out invalid, never a panic.
-pub fn quantize_unit_f32(src: &[f32], dst: &mut [u8]) {
-    for (d, &s) in dst.iter_mut().zip(src) {
-        // `as u8` saturates and maps NaN to 0.
-        *d = (s * 255.0 + 0.5) as u8;
-    }
 }

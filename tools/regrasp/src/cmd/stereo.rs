@@ -1,15 +1,14 @@
 //! `regrasp stereo` and `regrasp eval stereo`: clap argument structs and their implementations,
-//! ready to be mounted as subcommands (`#[command(flatten)]` or as a variant's payload).
+//! ready to be mounted as subcommands (`#[command(flatten)]` or as a variant's payload). The
+//! matcher is the stereo stage's; scenes, scores and pictures come from `eval::stereo`, PFM and
+//! calib.txt from `recording::middlebury`.
 
-use crate::calib::Calib;
-use crate::eval::{self, Scene, SceneReport};
-use crate::imgio;
-use crate::matcher::{SgmMatcher, SgmParams};
-use crate::pfm;
 use anyhow::{Context, bail};
-use serde::Serialize;
+use eval::stereo::{Report, Scene, evaluate_scene, format_report, imgio, viz};
+use recording::middlebury::{Calib, pfm};
 use std::path::PathBuf;
 use std::time::Instant;
+use stereo::{SgmMatcher, SgmParams};
 
 /// Matcher parameters on the command line (defaults = [`SgmParams::default`]).
 #[derive(Debug, Clone, clap::Args)]
@@ -149,7 +148,7 @@ pub struct StereoArgs {
 }
 
 /// What [`run_stereo_report`] measured.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct StereoRun {
     pub width: usize,
     pub height: usize,
@@ -205,7 +204,7 @@ pub fn run_stereo_report(args: &StereoArgs) -> anyhow::Result<StereoRun> {
     if let Some(png) = &args.png {
         imgio::save_png(
             png,
-            &crate::viz::disparity_image(&disp, left.width, left.height, ndisp as f32),
+            &viz::disparity_image(&disp, left.width, left.height, ndisp as f32),
         )?;
     }
     let valid = disp.iter().filter(|d| d.is_finite()).count();
@@ -256,75 +255,8 @@ pub struct EvalArgs {
     pub sgm: SgmArgs,
 }
 
-/// The result of `regrasp eval stereo`.
-#[derive(Debug, Clone, Serialize)]
-pub struct Report {
-    pub params: SgmParams,
-    pub scenes: Vec<SceneReport>,
-    /// Means over the scenes (%).
-    pub mean_bad1: f64,
-    pub mean_bad2: f64,
-    pub mean_density: f64,
-}
-
-/// Median of a slice (sorted in place); NaN for an empty slice.
-pub fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
-/// Evaluate one loaded scene with the given parameters on the current rayon pool; returns the
-/// report line and the disparity map.
-pub fn evaluate_scene(
-    scene: &Scene,
-    ndisp: usize,
-    params: &SgmParams,
-    repeat: usize,
-) -> anyhow::Result<(SceneReport, Vec<f32>)> {
-    let left = scene.left.to_gray();
-    let right = scene.right.to_gray();
-    let mut m = SgmMatcher::new(scene.width, scene.height, ndisp, params.clone())
-        .with_context(|| format!("scene {}", scene.name))?;
-    let mut disp = vec![0f32; scene.width * scene.height];
-    let mut times = Vec::with_capacity(repeat.max(1));
-    for _ in 0..repeat.max(1) {
-        let t = Instant::now();
-        m.compute(&left.data, &right.data, &mut disp)?;
-        times.push(t.elapsed().as_secs_f64() * 1e3);
-    }
-    let scores = eval::score(&disp, &scene.gt, &scene.mask)?;
-    Ok((
-        SceneReport {
-            scene: scene.name.clone(),
-            dir: scene.dir.display().to_string(),
-            layout: scene.layout,
-            width: scene.width,
-            height: scene.height,
-            ndisp,
-            scores,
-            time_ms: median(&mut times),
-            min_time_ms: times.iter().copied().fold(f64::INFINITY, f64::min),
-            threads: rayon::current_num_threads(),
-        },
-        disp,
-    ))
-}
-
-/// Evaluate without printing.
-pub fn evaluate(args: &EvalArgs) -> anyhow::Result<Report> {
-    evaluate_with(args, Vec::new())
-}
-
-/// [`evaluate`] on the scene directories of `args` and then on already loaded scenes (e.g.
-/// generated ones).
+/// Evaluate the scene directories of `args` and then already loaded scenes (e.g. generated
+/// ones), without printing.
 pub fn evaluate_with(args: &EvalArgs, loaded: Vec<Scene>) -> anyhow::Result<Report> {
     anyhow::ensure!(
         !args.scenes.is_empty() || !loaded.is_empty(),
@@ -352,7 +284,7 @@ pub fn evaluate_with(args: &EvalArgs, loaded: Vec<Scene>) -> anyhow::Result<Repo
                 scene.height,
                 &disp,
             )?;
-            let panel = crate::viz::scene_panel(
+            let panel = viz::scene_panel(
                 &disp,
                 &scene.gt,
                 &scene.mask,
@@ -360,54 +292,15 @@ pub fn evaluate_with(args: &EvalArgs, loaded: Vec<Scene>) -> anyhow::Result<Repo
                 scene.height,
                 ndisp as f32,
             );
-            crate::imgio::save_png(&d.join(format!("{}.png", scene.name)), &panel)?;
+            imgio::save_png(&d.join(format!("{}.png", scene.name)), &panel)?;
         }
         scenes.push(rep);
     }
-    let n = scenes.len().max(1) as f64;
-    Ok(Report {
-        mean_bad1: scenes.iter().map(|s| s.scores.bad1).sum::<f64>() / n,
-        mean_bad2: scenes.iter().map(|s| s.scores.bad2).sum::<f64>() / n,
-        mean_density: scenes.iter().map(|s| s.scores.density).sum::<f64>() / n,
-        params,
-        scenes,
-    })
+    Ok(Report::new(params, scenes))
 }
 
-/// Render a report as a text table.
-pub fn format_report(r: &Report) -> String {
-    let mut s = format!(
-        "{:<16} {:>9} {:>5} {:>7} {:>7} {:>7} {:>8} {:>9} {:>9}\n",
-        "scene", "size", "ndisp", "bad1%", "bad2%", "mae px", "dens%", "median ms", "min ms"
-    );
-    for sc in &r.scenes {
-        s += &format!(
-            "{:<16} {:>9} {:>5} {:>7.2} {:>7.2} {:>7.3} {:>8.1} {:>9.2} {:>9.2}\n",
-            sc.scene,
-            format!("{}x{}", sc.width, sc.height),
-            sc.ndisp,
-            sc.scores.bad1,
-            sc.scores.bad2,
-            sc.scores.mae_px,
-            sc.scores.density,
-            sc.time_ms,
-            sc.min_time_ms
-        );
-    }
-    s += &format!(
-        "{:<16} {:>9} {:>5} {:>7.2} {:>7.2} {:>7} {:>8.1}\n",
-        "mean", "", "", r.mean_bad1, r.mean_bad2, "", r.mean_density
-    );
-    s
-}
-
-/// Run `regrasp eval stereo`: evaluate, print the table (or JSON with `--json`) to stdout, and
-/// return the report.
-pub fn run_eval(args: &EvalArgs) -> anyhow::Result<Report> {
-    run_eval_with(args, Vec::new())
-}
-
-/// [`run_eval`] with already loaded scenes after the directories.
+/// Run `regrasp eval stereo` on the scene directories of `args` and then on already loaded
+/// scenes: evaluate, print the table (or JSON with `--json`) to stdout, and return the report.
 pub fn run_eval_with(args: &EvalArgs, loaded: Vec<Scene>) -> anyhow::Result<Report> {
     let r = evaluate_with(args, loaded)?;
     if args.json {
@@ -416,4 +309,173 @@ pub fn run_eval_with(args: &EvalArgs, loaded: Vec<Scene>) -> anyhow::Result<Repo
         print!("{}", format_report(&r));
     }
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    //! The `regrasp stereo` / `regrasp eval stereo` implementations on generated files.
+
+    use super::*;
+    use clap::Parser;
+    use eval::stereo::imgio::{Image8, save_png};
+    use std::path::{Path, PathBuf};
+    use stereo::synth;
+
+    fn evaluate(args: &EvalArgs) -> anyhow::Result<Report> {
+        evaluate_with(args, Vec::new())
+    }
+
+    #[derive(Parser)]
+    struct StereoCmd {
+        #[command(flatten)]
+        a: StereoArgs,
+    }
+
+    #[derive(Parser)]
+    struct EvalCmd {
+        #[command(flatten)]
+        a: EvalArgs,
+    }
+
+    fn tmpdir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("stereo-test-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn gray(w: usize, h: usize, data: Vec<u8>) -> Image8 {
+        Image8 {
+            width: w,
+            height: h,
+            channels: 1,
+            data,
+        }
+    }
+
+    fn write_pair(dir: &Path) -> synth::SynthPair {
+        let p = synth::random_dot_pair(96, 72, 5, 12, (30, 80, 20, 55), 21);
+        save_png(&dir.join("L.png"), &gray(p.width, p.height, p.left.clone())).unwrap();
+        save_png(
+            &dir.join("R.png"),
+            &gray(p.width, p.height, p.right.clone()),
+        )
+        .unwrap();
+        p
+    }
+
+    const CALIB: &str = "cam0=[100 0 48; 0 100 36; 0 0 1]\ncam1=[100 0 50; 0 100 36; 0 0 1]\ndoffs=2\nbaseline=120\nwidth=96\nheight=72\nndisp=16\n";
+
+    #[test]
+    fn stereo_writes_a_middlebury_pfm() {
+        let dir = tmpdir("pfm");
+        let p = write_pair(&dir);
+        std::fs::write(dir.join("calib.txt"), CALIB).unwrap();
+        let out = dir.join("d.pfm");
+        let args = StereoCmd::parse_from([
+            "x",
+            "--left",
+            dir.join("L.png").to_str().unwrap(),
+            "--right",
+            dir.join("R.png").to_str().unwrap(),
+            "--calib",
+            dir.join("calib.txt").to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        run_stereo(&args.a).unwrap();
+        let d = pfm::read(&out).unwrap();
+        assert_eq!((d.width, d.height), (96, 72));
+        let good = d
+            .data
+            .iter()
+            .zip(&p.gt)
+            .zip(&p.nonocc)
+            .filter(|((v, g), m)| **m && v.is_finite() && (**v - **g).abs() <= 1.0)
+            .count();
+        let total = p.nonocc.iter().filter(|m| **m).count();
+        assert!(good as f64 > 0.9 * total as f64, "{good} of {total}");
+        // raw bytes: little-endian float32, bottom row first, invalid as inf
+        let bytes = std::fs::read(&out).unwrap();
+        assert!(bytes.starts_with(b"Pf\n96 72\n-1.0\n"));
+        assert!(
+            !bytes[14..]
+                .chunks_exact(4)
+                .any(|c| f32::from_le_bytes(c.try_into().unwrap()).is_nan())
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn stereo_reports_bad_input_clearly() {
+        let dir = tmpdir("bad");
+        write_pair(&dir);
+        save_png(&dir.join("small.png"), &gray(90, 72, vec![7; 90 * 72])).unwrap();
+        std::fs::write(dir.join("broken.png"), b"not a png at all").unwrap();
+        std::fs::write(
+            dir.join("unrect.txt"),
+            CALIB.replace("0 100 36; 0 0 1]\ndoffs", "0 100 39; 0 0 1]\ndoffs"),
+        )
+        .unwrap();
+        let run = |extra: &[&str]| {
+            let mut v = vec![
+                "x".to_string(),
+                "-o".into(),
+                dir.join("o.pfm").display().to_string(),
+            ];
+            v.extend(extra.iter().map(|s| s.to_string()));
+            format!("{:#}", run_stereo(&StereoCmd::parse_from(v).a).unwrap_err())
+        };
+        let l = dir.join("L.png").display().to_string();
+        let r = dir.join("R.png").display().to_string();
+        let small = dir.join("small.png").display().to_string();
+        let broken = dir.join("broken.png").display().to_string();
+        let unrect = dir.join("unrect.txt").display().to_string();
+        let e = run(&["--left", &l, "--right", &small, "-d", "16"]);
+        assert!(e.contains("96x72") && e.contains("90x72"), "{e}");
+        let e = run(&["--left", &l, "--right", &broken, "-d", "16"]);
+        assert!(e.contains("broken.png"), "{e}");
+        let e = run(&["--left", &l, "--right", &r, "--calib", &unrect]);
+        assert!(e.contains("not rectified") && e.contains("cy"), "{e}");
+        let e = run(&["--left", &l, "--right", &r, "-d", "0"]);
+        assert!(e.contains("number of disparities 0"), "{e}");
+        let e = run(&["--left", &l, "--right", &r, "-d", "500"]);
+        assert!(e.contains("number of disparities 500"), "{e}");
+        let e = run(&["--left", &l, "--right", &r]);
+        assert!(e.contains("--disparities"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn eval_scores_a_2014_layout_scene() {
+        let dir = tmpdir("eval");
+        let scene = dir.join("Dots");
+        std::fs::create_dir_all(&scene).unwrap();
+        let p = synth::random_dot_pair(96, 72, 5, 12, (30, 80, 20, 55), 4);
+        save_png(&scene.join("im0.png"), &gray(96, 72, p.left.clone())).unwrap();
+        save_png(&scene.join("im1.png"), &gray(96, 72, p.right.clone())).unwrap();
+        pfm::write(&scene.join("disp0GT.pfm"), 96, 72, &p.gt).unwrap();
+        let mask: Vec<u8> = p
+            .nonocc
+            .iter()
+            .map(|&m| if m { 255 } else { 128 })
+            .collect();
+        save_png(&scene.join("mask0nocc.png"), &gray(96, 72, mask)).unwrap();
+        std::fs::write(scene.join("calib.txt"), CALIB).unwrap();
+        let args = EvalCmd::parse_from(["x", scene.to_str().unwrap(), "--json", "--repeat", "1"]);
+        let r = evaluate(&args.a).unwrap();
+        assert_eq!(r.scenes.len(), 1);
+        let s = &r.scenes[0];
+        assert_eq!(
+            (s.scene.as_str(), s.width, s.height, s.ndisp),
+            ("Dots", 96, 72, 16)
+        );
+        assert!(s.scores.bad2 < 10.0 && s.scores.density > 90.0, "{s:?}");
+        let json = serde_json::to_value(&r).unwrap();
+        assert!(json["scenes"][0]["bad2"].is_number());
+        // an unknown directory is an error naming it
+        let e = evaluate(&EvalCmd::parse_from(["x", dir.join("nothing").to_str().unwrap()]).a)
+            .unwrap_err();
+        assert!(format!("{e:#}").contains("nothing"), "{e:#}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

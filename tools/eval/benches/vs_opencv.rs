@@ -9,23 +9,23 @@
 //!
 //! Both matchers get the same gray images (ours, written to a temp dir as PNG); OpenCV runs in
 //! `benches/opencv_sgbm.py` as a subprocess, writes its disparity as PFM, and both maps are
-//! scored by `stereo::eval::score` (bad-2 on non-occluded pixels, invalid = bad).
+//! scored by `eval::stereo::score` (bad-2 on non-occluded pixels, invalid = bad).
 //!
 //! Timing: for each thread count, 3 interleaved rounds (ours, then OpenCV) of `repeat/3` runs
 //! each; medians (and minima) over all rounds; time ratios are ours / OpenCV medians.
 //!
-//! `cargo bench -p stereo --bench vs_opencv`. Environment: `STEREO_BENCH_REPEAT` (timed runs per
+//! `cargo bench -p eval --bench vs_opencv`. Environment: `STEREO_BENCH_REPEAT` (timed runs per
 //! configuration, default 21), `STEREO_BENCH_ONLY` (substring filter on scene names),
 //! `PYTHON` (default `python3`), `STEREO_BENCH_JSON` (path: also write all rows as JSON).
 
+use eval::stereo::imgio::{Image8, save_png};
+use eval::stereo::{Scene, median, score};
+use recording::middlebury::pfm;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
-use stereo::cli::median;
-use stereo::eval::{Scene, score};
-use stereo::imgio::{Image8, save_png};
-use stereo::{SgmMatcher, SgmParams, pfm};
+use stereo::{SgmMatcher, SgmParams};
 
 #[derive(Debug, Serialize)]
 struct Row {

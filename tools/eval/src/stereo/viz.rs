@@ -1,7 +1,7 @@
 //! Pictures of disparity maps, for people who would rather look than read: a colour map with
 //! black for invalid pixels, and a scene panel of ours | ground truth | errors.
 
-use crate::imgio::Image8;
+use super::imgio::Image8;
 
 /// A perceptually ordered colour ramp (dark blue → cyan → yellow → red) at t in [0, 1].
 fn ramp(t: f32) -> [u8; 3] {

@@ -1,9 +1,9 @@
-//! Accuracy helper: `cargo run --release -p stereo --example acc -- [stripes] [paths]` prints
+//! Accuracy helper: `cargo run --release -p eval --example acc -- [stripes] [paths]` prints
 //! bad-2 (non-occluded, invalid = bad) of `SgmParams::default()` (with the given stripe and path
 //! counts) on every Middlebury pair in `shared/data/stereo` and the 640x480 crop.
 
+use eval::stereo::{Scene, score};
 use std::path::PathBuf;
-use stereo::eval::{Scene, score};
 use stereo::{SgmMatcher, SgmParams};
 
 fn main() {

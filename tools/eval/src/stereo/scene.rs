@@ -1,5 +1,5 @@
-//! Middlebury evaluation: load a scene directory in any of the supported layouts and score a
-//! left disparity map on its non-occluded pixels.
+//! Evaluation scenes: load a Middlebury scene directory in any of the supported layouts, with
+//! its left ground truth and the mask of the pixels that are scored.
 //!
 //! Layouts:
 //! * 2014 (MiddEval3): `im0.png`, `im1.png`, `calib.txt`, `disp0GT.pfm` (inf = unknown),
@@ -12,10 +12,8 @@
 //! The last two ship no occlusion mask; a left pixel is non-occluded when the right ground truth
 //! at `x − d` agrees with `d` within 1 pixel.
 
-use crate::calib::{Calib, CalibError};
-use crate::error::StereoError;
-use crate::imgio::{self, Image8};
-use crate::pfm::{self, PfmError};
+use super::imgio::{self, Image8, ImageError};
+use recording::middlebury::{Calib, CalibError, PfmError, pfm};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -28,7 +26,7 @@ pub enum EvalError {
     )]
     UnknownLayout(String),
     #[error(transparent)]
-    Image(#[from] StereoError),
+    Image(#[from] ImageError),
     #[error(transparent)]
     Pfm(#[from] PfmError),
     #[error(transparent)]
@@ -42,8 +40,26 @@ pub enum EvalError {
         width: usize,
         height: usize,
     },
+    #[error(
+        "left image is {left_width}x{left_height} but right image is {right_width}x{right_height}; a rectified pair must have the same size"
+    )]
+    PairSize {
+        left_width: usize,
+        left_height: usize,
+        right_width: usize,
+        right_height: usize,
+    },
     #[error("score: disparity has {got} values, ground truth {expected}")]
     ScoreSize { got: usize, expected: usize },
+    /// The matcher refused the scene (size, disparity range or parameters).
+    #[error("scene {scene}")]
+    Matcher {
+        scene: String,
+        #[source]
+        source: ::stereo::StereoError,
+    },
+    #[error(transparent)]
+    Stereo(#[from] ::stereo::StereoError),
 }
 
 /// The scene layouts [`Scene::load`] understands.
@@ -227,12 +243,12 @@ impl Scene {
             calib = None;
         }
         if (right.width, right.height) != (left.width, left.height) {
-            return Err(EvalError::Image(StereoError::SizeMismatch {
+            return Err(EvalError::PairSize {
                 left_width: left.width,
                 left_height: left.height,
                 right_width: right.width,
                 right_height: right.height,
-            }));
+            });
         }
         let mask = mask
             .iter()
@@ -284,104 +300,9 @@ impl Scene {
     }
 }
 
-/// Scores of one disparity map; percentages in `0..=100`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Scores {
-    /// Scored pixels with error > 1 px or no disparity (%).
-    pub bad1: f64,
-    /// Scored pixels with error > 2 px or no disparity (%).
-    pub bad2: f64,
-    /// Mean absolute error over scored pixels that have a disparity (px).
-    pub mae_px: f64,
-    /// Scored pixels that have a disparity (%).
-    pub density: f64,
-    /// Number of scored pixels.
-    pub eval_pixels: usize,
-}
-
-/// Score `disp` (NaN = invalid) against `gt` on the pixels where `mask` is true and `gt` is known.
-/// Invalid disparities count as bad.
-pub fn score(disp: &[f32], gt: &[f32], mask: &[bool]) -> Result<Scores, EvalError> {
-    if disp.len() != gt.len() || mask.len() != gt.len() {
-        return Err(EvalError::ScoreSize {
-            got: disp.len(),
-            expected: gt.len(),
-        });
-    }
-    let (mut n, mut valid, mut b1, mut b2) = (0usize, 0usize, 0usize, 0usize);
-    let mut abs = 0f64;
-    for ((&d, &g), &m) in disp.iter().zip(gt).zip(mask) {
-        if !m || !g.is_finite() {
-            continue;
-        }
-        n += 1;
-        if !d.is_finite() {
-            b1 += 1;
-            b2 += 1;
-            continue;
-        }
-        valid += 1;
-        let e = (d - g).abs() as f64;
-        abs += e;
-        b1 += (e > 1.0) as usize;
-        b2 += (e > 2.0) as usize;
-    }
-    let pct = |k: usize| {
-        if n == 0 {
-            0.0
-        } else {
-            100.0 * k as f64 / n as f64
-        }
-    };
-    Ok(Scores {
-        bad1: pct(b1),
-        bad2: pct(b2),
-        mae_px: if valid == 0 {
-            f64::NAN
-        } else {
-            abs / valid as f64
-        },
-        density: pct(valid),
-        eval_pixels: n,
-    })
-}
-
-/// One scene's line of an evaluation report.
-#[derive(Debug, Clone, Serialize)]
-pub struct SceneReport {
-    pub scene: String,
-    pub dir: String,
-    pub layout: Layout,
-    pub width: usize,
-    pub height: usize,
-    pub ndisp: usize,
-    #[serde(flatten)]
-    pub scores: Scores,
-    /// Median wall time of `SgmMatcher::compute` (ms).
-    pub time_ms: f64,
-    /// Fastest repetition (ms): less sensitive to other load on the machine.
-    pub min_time_ms: f64,
-    /// Threads of the rayon pool that ran it.
-    pub threads: usize,
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn score_counts_invalid_as_bad_and_ignores_masked() {
-        let gt = [10.0, 10.0, 10.0, 10.0, f32::NAN, 10.0];
-        let d = [10.4, 11.5, 13.0, f32::NAN, 3.0, 0.0];
-        let m = [true, true, true, true, true, false];
-        let s = score(&d, &gt, &m).unwrap();
-        assert_eq!(s.eval_pixels, 4);
-        assert_eq!(s.bad1, 75.0);
-        assert_eq!(s.bad2, 50.0);
-        assert_eq!(s.density, 75.0);
-        assert!((s.mae_px - (0.4 + 1.5 + 3.0) / 3.0).abs() < 1e-6);
-        assert!(score(&d[..5], &gt, &m).is_err());
-    }
 
     #[test]
     fn nonocc_from_lr_marks_disagreement() {
