@@ -10,8 +10,9 @@
 //! lanes, 16 disparities per vector ([`aggregate`]); adaptive P2 at intensity edges;
 //! winner-take-all with a uniqueness margin and parabolic sub-pixel refinement ([`wta`]);
 //! left–right consistency from the same cost volume ([`lrcheck`]); NaN-aware 3x3 median and
-//! saturated-plateau masking ([`refine`]); run-based speckle filter ([`speckle`]). Kernels are
-//! plain Rust compiled for AVX2 and the baseline behind runtime feature detection; on CPUs with
+//! saturated-plateau masking ([`refine`]); run-based speckle filter ([`speckle`]). The stripe
+//! sweep and its named buffers are in `sweep`. Kernels are plain Rust compiled for AVX2 and the
+//! baseline behind runtime feature detection ([`isa`]); on CPUs with
 //! AVX-512 (F, BW, VL, VBMI, VPOPCNTDQ) explicit row kernels ([`avx512`], x86_64 only) take over
 //! the cost, aggregation, census, saturation mask and left–right verdicts, bit-identical to the
 //! portable ones. Stripes run on the current rayon pool and their number is fixed by the
@@ -35,14 +36,17 @@ pub mod census;
 pub mod cloud;
 pub mod cost;
 pub mod error;
+pub mod isa;
 pub mod lrcheck;
 pub mod matcher;
 pub mod refine;
 pub mod speckle;
 pub mod stage;
+mod sweep;
 pub mod synth;
 pub mod wta;
 
 pub use cloud::{RigidTransform, StereoIntrinsics};
 pub use error::StereoError;
-pub use matcher::{Isa, SgmMatcher, SgmParams};
+pub use isa::Isa;
+pub use matcher::{SgmMatcher, SgmParams};
