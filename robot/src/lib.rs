@@ -11,7 +11,6 @@
 //! * [`collision`]: sphere/capsule/box envelopes, arm–arm, arm–torso, arm–table, arm–object
 //!   distances.
 //! * [`timing`]: time-optimal, phase-synchronised trapezoidal joint moves and sampled trajectories.
-//! * [`eval`]: the IK evaluation protocol (TRAC-IK style) against the `k` crate's solver.
 //!
 //! Frames: `torso` (x forward, z up), `arm_base_{right,left}` (DH frame 0 of each arm, at the
 //! shoulder), `hand_{right,left}` (palm frame at the grasp centre, z along the approach). SI
@@ -24,7 +23,6 @@ pub mod atan2x8;
 pub mod collision;
 pub mod config;
 pub mod error;
-pub mod eval;
 pub mod ik;
 pub mod math;
 pub mod model;

@@ -3,6 +3,8 @@
 //! Paper section IV-C: the giver's hand pose `x = (roll, pitch, yaw, X, Y, Z)` is optimised by
 //! Nelder–Mead (Algorithm 1) for the cost of eqs. 1–5 (the joint motion of both arms); the
 //! taker's pose follows from the grasp pair. Experiment V-A's baselines search a grid.
+//! This crate holds the stage; the seed training is in the `training` crate (`regrasp train
+//! seeds`) and the optimiser comparison of Fig. 5 in the `eval` crate (`regrasp eval optimizer`).
 //!
 //! * [`pose`]: `x` ↔ rotation and position.
 //! * [`problem`]: [`Problem`], the validated inputs; [`Problem::example`].
@@ -11,17 +13,16 @@
 //! * [`grid`]: the search grid (10°, 5 cm) over a box both arms reach.
 //! * [`baselines`]: brute force, random grid search, hierarchical search;
 //!   [`reachability`]: cells ranked by how many arm configurations reach them.
-//! * [`seeds`]: the guess from the nearest trained regrasping phase (kiddo k-d tree).
+//! * [`seeds`]: the guess from the nearest trained regrasping phase (kiddo k-d tree);
+//!   [`seed_file`]: the trained database on disk.
+//! * [`cmaes`]: CMA-ES, the fallback when Algorithm 1 ends infeasible.
 //! * [`mod@plan`]: the optimisation component: Nelder–Mead on a problem, optionally restarted.
 
 #![allow(clippy::needless_range_loop)] // axis-indexed loops over several arrays read clearer
 
-pub mod argmin_peer;
 pub mod baselines;
 pub mod cmaes;
 pub mod cost;
-pub mod eval;
-pub mod examples_table;
 pub mod grid;
 pub mod nelder_mead;
 pub mod plan;
@@ -32,7 +33,6 @@ pub mod seed_file;
 pub mod seeds;
 pub mod sequence;
 pub mod stage;
-pub mod train;
 
 pub use cost::{Evaluation, Infeasibility, evaluate};
 pub use plan::{Plan, PlanOptions, plan};

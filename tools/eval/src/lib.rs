@@ -1,2 +1,8 @@
 //! regrasp evaluations: the scoring and the figures behind `regrasp eval`, kept out of the stage
 //! crates so a stage crate holds only its stage.
+//!
+//! * [`optimizer`]: the optimisers side by side (paper Fig. 5), `regrasp eval optimizer`.
+//! * [`ik`]: the IK against the `k` crate's solver (TRAC-IK's protocol), `regrasp eval ik`.
+
+pub mod ik;
+pub mod optimizer;

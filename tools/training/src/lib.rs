@@ -1,1 +1,12 @@
 //! regrasp training: what `regrasp train` runs, kept out of the stage crates.
+//!
+//! * [`seeds`]: the planner's seed database (`regrasp train seeds`, `config/models/seeds.json`):
+//!   a grid search over example phases, each best configuration stored for the planner's
+//!   nearest-neighbour guess.
+//! * [`examples`]: the table of example regrasping phases of the paper's four objects (the
+//!   training data, and the held-out problems of `regrasp eval optimizer`).
+//! * [`support`]: robot loading, worker pool and progress bars of the long runs.
+
+pub mod examples;
+pub mod seeds;
+pub mod support;

@@ -12,7 +12,7 @@ pub enum Eval {
     Stereo(StereoArgs),
     /// Handover optimisers (paper Fig. 5): quality against the best solution, time, and how
     /// often each beats brute force, on 10 configurations of each of 4 objects.
-    Optimizer(planner::eval::EvalOptimizerArgs),
+    Optimizer(OptimizerArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -118,6 +118,80 @@ pub struct IkArgs {
     pub plot: Option<PathBuf>,
 }
 
+/// `regrasp eval optimizer`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct OptimizerArgs {
+    /// Print the report as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Also draw Fig. 5 (quality and time bars) to this PNG.
+    #[arg(long, value_name = "PNG")]
+    pub plot: Option<PathBuf>,
+    /// Brute-force grid.
+    #[arg(long, value_enum, default_value_t = OptimizerGrid::Coarse)]
+    pub grid: OptimizerGrid,
+    /// A smoke run: one configuration per object, tiny grids, short anytime runs.
+    #[arg(long)]
+    pub quick: bool,
+    /// Configurations per object.
+    #[arg(long, default_value_t = 10)]
+    pub configs: usize,
+    /// Trained seed database.
+    #[arg(long, default_value = training::seeds::DEFAULT_SEED_PATH)]
+    pub seeds: PathBuf,
+    /// Directory of cached brute-force results.
+    #[arg(long, default_value = eval::optimizer::DEFAULT_CACHE_DIR)]
+    pub cache: PathBuf,
+    /// Recompute brute force even when cached (the new results are still stored).
+    #[arg(long)]
+    pub no_cache: bool,
+    /// Worker threads of the grid searches (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Sampling seed of the configurations (the training uses others).
+    #[arg(long, default_value_t = 1000)]
+    pub seed: u64,
+    /// Robot configuration (default: the built-in HERB model).
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
+}
+
+/// The brute-force grid ([`eval::optimizer::EvalGrid`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OptimizerGrid {
+    /// 45° and 15 cm (~0.3 M cells, about 6 s a problem on 2 cores).
+    Coarse,
+    /// The paper's 10° and 5 cm (~10⁸ cells: hours a problem; a bench-only option).
+    Paper,
+}
+
+impl From<OptimizerGrid> for eval::optimizer::EvalGrid {
+    fn from(g: OptimizerGrid) -> Self {
+        match g {
+            OptimizerGrid::Coarse => Self::Coarse,
+            OptimizerGrid::Paper => Self::Paper,
+        }
+    }
+}
+
+impl From<OptimizerArgs> for eval::optimizer::OptimizerEvalOptions {
+    fn from(a: OptimizerArgs) -> Self {
+        Self {
+            json: a.json,
+            plot: a.plot,
+            grid: a.grid.into(),
+            quick: a.quick,
+            configs: a.configs,
+            seeds: a.seeds,
+            cache: a.cache,
+            no_cache: a.no_cache,
+            threads: a.threads,
+            seed: a.seed,
+            robot: a.robot,
+        }
+    }
+}
+
 pub fn run(e: Eval) -> Result<ExitCode> {
     match e {
         Eval::Ik(a) => ik(a),
@@ -127,7 +201,7 @@ pub fn run(e: Eval) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Eval::Optimizer(a) => {
-            planner::eval::run_eval_optimizer(&a)?;
+            eval::optimizer::run_eval_optimizer(&a.into())?;
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -147,7 +221,7 @@ fn ik(a: IkArgs) -> Result<ExitCode> {
         "--k-cap-ms: expected a positive number of milliseconds, got {}",
         a.k_cap_ms
     );
-    let opts = robot::eval::ik::IkEvalOptions {
+    let opts = eval::ik::IkEvalOptions {
         poses: a.poses,
         seed: a.seed,
         side,
@@ -159,7 +233,7 @@ fn ik(a: IkArgs) -> Result<ExitCode> {
     let spinner = indicatif::ProgressBar::new_spinner();
     spinner.set_message(format!("solving {} poses with each solver", a.poses));
     spinner.enable_steady_tick(Duration::from_millis(120));
-    let report = robot::eval::ik::run(&model, &opts)?;
+    let report = eval::ik::run(&model, &opts)?;
     spinner.finish_and_clear();
     if let Some(path) = &a.plot {
         let series = [&report.ours, &report.ours_fast]
@@ -186,4 +260,33 @@ fn ik(a: IkArgs) -> Result<ExitCode> {
         println!("{report}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+    use eval::optimizer::{EvalGrid, OptimizerEvalOptions};
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        optimizer: OptimizerArgs,
+    }
+
+    #[test]
+    fn optimizer_args_parse_with_the_library_defaults() {
+        let a = Cli::parse_from(["x"]).optimizer;
+        assert_eq!(
+            OptimizerEvalOptions::from(a),
+            OptimizerEvalOptions::default()
+        );
+        let a = Cli::parse_from([
+            "x", "--quick", "--json", "--plot", "f.png", "--grid", "paper",
+        ]);
+        let o = OptimizerEvalOptions::from(a.optimizer);
+        assert_eq!(o.plot, Some(PathBuf::from("f.png")));
+        assert_eq!((o.grid, o.quick, o.json), (EvalGrid::Paper, true, true));
+        assert!(Cli::try_parse_from(["x", "--grid", "fine"]).is_err());
+    }
 }

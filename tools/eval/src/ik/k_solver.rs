@@ -11,8 +11,8 @@ use k::prelude::*;
 use nalgebra::Isometry3;
 use rand::{Rng, RngExt};
 
-use crate::arm::{ArmModel, DOF, JointVector};
-use crate::math::Frame;
+use robot::math::Frame;
+use robot::{ArmModel, DOF, JointVector};
 
 /// A `k` serial chain of one arm (mount, 7 DH joints with limits, tool) and its solver.
 pub struct KSolver {
@@ -50,7 +50,7 @@ impl KSolver {
         iterations: usize,
     ) -> Self {
         let mut nodes: Vec<k::Node<f64>> = Vec::with_capacity(DOF + 1);
-        let mut origin = arm.mount_f;
+        let mut origin = Frame::from_isometry(&arm.mount);
         for i in 0..DOF {
             let node = k::NodeBuilder::new()
                 .name(&format!("j{}", i + 1))
@@ -68,7 +68,7 @@ impl KSolver {
         let end = k::NodeBuilder::new()
             .name("hand")
             .joint_type(k::JointType::Fixed)
-            .origin(to_k(&origin.mul(&arm.tool_f)))
+            .origin(to_k(&origin.mul(&Frame::from_isometry(&arm.tool))))
             .into_node();
         nodes.push(end);
         for i in 1..nodes.len() {

@@ -6,8 +6,10 @@
 //! * [`cache`]: brute-force results on disk.
 //! * [`report`]: quality normalised to the best solution found, time median and p99.
 //! * [`plot`]: the PNG of Fig. 5.
+//! * [`argmin_peer`]: argmin's Nelder–Mead, a peer of the planner's.
 
 pub mod algorithms;
+pub mod argmin_peer;
 pub mod cache;
 pub mod plot;
 pub mod report;
@@ -17,24 +19,24 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use anyhow::Context as _;
+use planner::baselines::{HierarchicalOptions, SearchResult, brute_force_with_progress};
+use planner::cost::cost;
+use planner::grid::{Grid, GridError, Workspace};
+use planner::nelder_mead::NelderMeadOptions;
+use planner::problem::{CostOptions, Problem, ProblemError};
+use planner::seed_file::load_seed_database;
+use planner::seeds::SeedDatabase;
 use robot::{IkOptions, RobotModel};
-
-use crate::baselines::{HierarchicalOptions, SearchResult, brute_force_with_progress};
-use crate::cost::cost;
-use crate::examples_table::{ObjectKind, PhaseRegion, sample_phases};
-use crate::grid::{Grid, GridError, Workspace};
-use crate::nelder_mead::NelderMeadOptions;
-use crate::problem::{CostOptions, Problem, ProblemError};
-use crate::seed_file::load_seed_database;
-use crate::seeds::SeedDatabase;
-use crate::train::{DEFAULT_SEED_PATH, load_robot, progress_bar, thread_pool};
+use training::examples::{ObjectKind, PhaseRegion, sample_phases};
+use training::seeds::DEFAULT_SEED_PATH;
+use training::support::{load_robot, progress_bar, thread_pool};
 
 pub use algorithms::{Algorithm, Run, RunSizes};
 pub use cache::BruteForceCache;
 pub use report::{AlgorithmSummary, EvalReport, ProblemRuns};
 
 /// The brute-force grid.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EvalGrid {
     /// 45° and 15 cm (~0.3 M cells, about 6 s a problem on 2 cores).
     Coarse,
@@ -48,49 +50,61 @@ impl EvalGrid {
         match self {
             EvalGrid::Coarse => (45f64.to_radians(), 0.15),
             EvalGrid::Paper => (
-                crate::grid::PAPER_ANGLE_STEP,
-                crate::grid::PAPER_POSITION_STEP,
+                planner::grid::PAPER_ANGLE_STEP,
+                planner::grid::PAPER_POSITION_STEP,
             ),
         }
     }
 }
 
-/// `regrasp eval optimizer`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct EvalOptimizerArgs {
+/// Where brute-force results are cached by default, relative to the working directory.
+pub const DEFAULT_CACHE_DIR: &str = "target/regrasp-cache/eval-optimizer";
+
+/// What `regrasp eval optimizer` runs and prints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OptimizerEvalOptions {
     /// Print the report as JSON instead of a table.
-    #[arg(long)]
     pub json: bool,
     /// Also draw Fig. 5 (quality and time bars) to this PNG.
-    #[arg(long, value_name = "PNG")]
     pub plot: Option<PathBuf>,
     /// Brute-force grid.
-    #[arg(long, value_enum, default_value_t = EvalGrid::Coarse)]
     pub grid: EvalGrid,
     /// A smoke run: one configuration per object, tiny grids, short anytime runs.
-    #[arg(long)]
     pub quick: bool,
     /// Configurations per object.
-    #[arg(long, default_value_t = 10)]
     pub configs: usize,
     /// Trained seed database.
-    #[arg(long, default_value = DEFAULT_SEED_PATH)]
     pub seeds: PathBuf,
     /// Directory of cached brute-force results.
-    #[arg(long, default_value = "target/regrasp-cache/eval-optimizer")]
     pub cache: PathBuf,
     /// Recompute brute force even when cached (the new results are still stored).
-    #[arg(long)]
     pub no_cache: bool,
     /// Worker threads of the grid searches (0: one per core).
-    #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Sampling seed of the configurations (the training uses others).
-    #[arg(long, default_value_t = 1000)]
     pub seed: u64,
-    /// Robot configuration (default: the built-in HERB model).
-    #[arg(long)]
+    /// Robot configuration (`None`: the built-in HERB model).
     pub robot: Option<PathBuf>,
+}
+
+impl Default for OptimizerEvalOptions {
+    /// The experiment as in the paper on the coarse grid: a table, 10 configurations per
+    /// object, the shipped seeds, the cache under [`DEFAULT_CACHE_DIR`].
+    fn default() -> Self {
+        Self {
+            json: false,
+            plot: None,
+            grid: EvalGrid::Coarse,
+            quick: false,
+            configs: 10,
+            seeds: PathBuf::from(DEFAULT_SEED_PATH),
+            cache: PathBuf::from(DEFAULT_CACHE_DIR),
+            no_cache: false,
+            threads: 0,
+            seed: 1000,
+            robot: None,
+        }
+    }
 }
 
 /// What to evaluate.
@@ -315,7 +329,7 @@ pub fn evaluate_optimizers(
 }
 
 /// Run `regrasp eval optimizer`: print the table (or JSON), draw the chart when asked.
-pub fn run_eval_optimizer(args: &EvalOptimizerArgs) -> anyhow::Result<()> {
+pub fn run_eval_optimizer(args: &OptimizerEvalOptions) -> anyhow::Result<()> {
     let model = load_robot(args.robot.as_deref())?;
     let seeds = load_seed_database(&args.seeds, &model)
         .context("loading the trained seeds (run `regrasp train seeds` to make them)")?;
@@ -370,13 +384,6 @@ pub fn run_eval_optimizer(args: &EvalOptimizerArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::Parser;
-
-    #[derive(clap::Parser)]
-    struct Cli {
-        #[command(flatten)]
-        eval: EvalOptimizerArgs,
-    }
 
     fn shipped_seeds() -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/models/seeds.json")
@@ -439,22 +446,12 @@ mod tests {
     }
 
     #[test]
-    fn args_parse_with_defaults() {
-        let a = Cli::parse_from(["x"]).eval;
-        assert_eq!(a.grid, EvalGrid::Coarse);
-        assert_eq!((a.configs, a.quick, a.json), (10, false, false));
-        assert_eq!(a.seeds, PathBuf::from(DEFAULT_SEED_PATH));
-        let a = Cli::parse_from([
-            "x", "--quick", "--json", "--plot", "f.png", "--grid", "paper",
-        ]);
-        assert_eq!(a.eval.plot, Some(PathBuf::from("f.png")));
-        assert_eq!(a.eval.grid, EvalGrid::Paper);
-        assert!(Cli::try_parse_from(["x", "--grid", "fine"]).is_err());
-    }
-
-    #[test]
     fn a_missing_seed_file_is_an_error_naming_it() {
-        let args = Cli::parse_from(["x", "--quick", "--seeds", "/nonexistent/seeds.json"]).eval;
+        let args = OptimizerEvalOptions {
+            quick: true,
+            seeds: PathBuf::from("/nonexistent/seeds.json"),
+            ..OptimizerEvalOptions::default()
+        };
         let e = run_eval_optimizer(&args).unwrap_err();
         assert!(
             format!("{e:#}").contains("/nonexistent/seeds.json"),

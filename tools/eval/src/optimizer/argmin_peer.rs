@@ -7,7 +7,7 @@ use std::cell::Cell;
 use argmin::core::{CostFunction, Executor};
 use argmin::solver::neldermead::NelderMead;
 
-use crate::nelder_mead::{Minimum, Termination, initial_simplex};
+use planner::nelder_mead::{Minimum, Termination, initial_simplex};
 
 /// Options of [`minimize`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,7 +59,7 @@ impl<const N: usize> CostFunction for Objective<'_, N> {
 }
 
 /// Minimise `f` with argmin's Nelder–Mead from the simplex of `guess` and `steps` (as
-/// [`crate::nelder_mead::minimize`]). Returns the best point evaluated.
+/// [`planner::nelder_mead::minimize`]). Returns the best point evaluated.
 pub fn minimize<const N: usize>(
     f: &dyn Fn(&[f64; N]) -> f64,
     guess: &[f64; N],

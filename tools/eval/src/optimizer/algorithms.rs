@@ -3,17 +3,18 @@
 
 use std::time::Instant;
 
-use crate::argmin_peer::{self, ArgminOptions};
-use crate::baselines::{HierarchicalOptions, hierarchical_search, random_grid_search};
-use crate::cmaes::CmaesOptions;
-use crate::cost::cost;
-use crate::grid::{Grid, Workspace};
-use crate::nelder_mead::{Minimum, NelderMeadOptions, POSE_STEPS};
-use crate::plan::{Optimizer, PlanOptions, optimize, plan};
-use crate::pose::PoseVector;
-use crate::problem::Problem;
-use crate::reachability::{rank_cells, reachability_search};
-use crate::seeds::SeedDatabase;
+use planner::baselines::{HierarchicalOptions, hierarchical_search, random_grid_search};
+use planner::cmaes::CmaesOptions;
+use planner::cost::cost;
+use planner::grid::{Grid, Workspace};
+use planner::nelder_mead::{Minimum, NelderMeadOptions, POSE_STEPS};
+use planner::plan::{Optimizer, PlanOptions, optimize, plan};
+use planner::pose::PoseVector;
+use planner::problem::Problem;
+use planner::reachability::{rank_cells, reachability_search};
+use planner::seeds::SeedDatabase;
+
+use crate::optimizer::argmin_peer::{self, ArgminOptions};
 
 /// The algorithms compared, in report order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -198,7 +199,7 @@ pub struct Context<'a, 'm> {
     pub sizes: &'a RunSizes,
 }
 
-/// Run `algorithm` (not brute force, which is cached: see `eval::cache`); the random grid
+/// Run `algorithm` (not brute force, which is cached: see `optimizer::cache`); the random grid
 /// search returns one run per seed.
 pub fn run(ctx: &Context<'_, '_>, algorithm: Algorithm) -> Vec<Run> {
     let p = ctx.problem;

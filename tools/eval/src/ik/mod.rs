@@ -4,12 +4,16 @@
 //! target hand pose, and each solver starts from the mid-limits seed. A solve succeeds when it
 //! returns a configuration within the limits whose pose is within the position and rotation
 //! tolerances (1e-5 m, 1e-5 rad) of the target. Both solvers see the same poses in the same
-//! run: ours ([`crate::ik::IkSolver`]) and the `k` crate's `JacobianIkSolver` with random
+//! run: ours ([`robot::ik::IkSolver`]) and the `k` crate's `JacobianIkSolver` with random
 //! restarts under a time cap (5 ms).
 //!
 //! Beyond TRAC-IK's protocol, the first poses are also solved by a dense arm-angle sweep
 //! ([`dense_reference`]) to check how often each solver returns the solution nearest the
 //! seed, which is what the planner asks of the IK.
+//!
+//! * [`k_solver`]: the `k` crate's solver on a chain built from our DH model.
+
+pub mod k_solver;
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -19,11 +23,11 @@ use nalgebra::Isometry3;
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 use serde::Serialize;
 
-use crate::arm::{JointVector, Side};
-use crate::eval::k_solver::KSolver;
-use crate::ik::{IkError, IkOptions, IkSolver};
-use crate::math::pose_error;
-use crate::model::RobotModel;
+use robot::ik::{IkError, IkOptions, IkSolver, Unreachable};
+use robot::math::pose_error;
+use robot::{JointVector, RobotModel, Side};
+
+use k_solver::KSolver;
 
 /// Options of the evaluation.
 #[derive(Debug, Clone)]
@@ -234,11 +238,11 @@ fn stats(
 fn reason_key(e: &IkError) -> String {
     match e {
         IkError::Unreachable { reason, .. } => match reason {
-            crate::ik::Unreachable::TooFar { .. } => "too far".into(),
-            crate::ik::Unreachable::TooClose { .. } => "too close".into(),
-            crate::ik::Unreachable::ElbowLimit { .. } => "elbow limit".into(),
-            crate::ik::Unreachable::JointLimits { .. } => "joint limits".into(),
-            crate::ik::Unreachable::Inaccurate { .. } => "inaccurate".into(),
+            Unreachable::TooFar { .. } => "too far".into(),
+            Unreachable::TooClose { .. } => "too close".into(),
+            Unreachable::ElbowLimit { .. } => "elbow limit".into(),
+            Unreachable::JointLimits { .. } => "joint limits".into(),
+            Unreachable::Inaccurate { .. } => "inaccurate".into(),
         },
         other => other.to_string(),
     }

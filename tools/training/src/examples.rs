@@ -16,7 +16,7 @@ use rand::{RngExt, SeedableRng};
 use robot::{IkError, IkOptions, RobotModel, Side};
 use serde::{Deserialize, Serialize};
 
-use crate::problem::{Direction, Grasp, ObjectBox, Problem, ProblemError, ProblemSpec};
+use planner::{Direction, Grasp, ObjectBox, Problem, ProblemError, ProblemSpec};
 
 /// The paper's objects.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

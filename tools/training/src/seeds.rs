@@ -1,31 +1,32 @@
 //! Seed training (paper IV-C): a sparse grid search over many example regrasping phases of the
 //! table (objects, table positions, yaws, grasp pairs), each phase's best configuration stored
-//! with its descriptor; `regrasp train seeds` runs [`run_train`].
+//! with its descriptor; `regrasp train seeds` runs [`run_train`]. The planner loads the result
+//! with `planner::seed_file`.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use anyhow::Context;
-use indicatif::{ProgressBar, ProgressStyle};
-use robot::RobotModel;
-
-use crate::baselines::brute_force_with_progress;
-use crate::cost::{COLLISION_PENALTY, cost};
-use crate::examples_table::{ObjectKind, PhaseRegion, sample_phases};
-use crate::grid::{Grid, GridError, Workspace};
-use crate::plan::{PlanOptions, plan};
-use crate::problem::{CostOptions, Problem, ProblemError};
-use crate::seed_file::{
+use planner::baselines::brute_force_with_progress;
+use planner::cost::{COLLISION_PENALTY, cost};
+use planner::grid::{Grid, GridError, Workspace};
+use planner::plan::{PlanOptions, plan};
+use planner::problem::{CostOptions, Problem, ProblemError};
+use planner::seed_file::{
     SEED_FILE_FORMAT, SEED_FILE_VERSION, SeedFile, SeedHeader, robot_fingerprint,
 };
-use crate::seeds::{SeedEntry, descriptor};
+use planner::seeds::{SeedEntry, descriptor};
+use robot::RobotModel;
+
+use crate::examples::{ObjectKind, PhaseRegion, sample_phases};
+use crate::support::{load_robot, progress_bar, thread_pool};
 
 /// The default output, relative to the workspace root.
 pub const DEFAULT_SEED_PATH: &str = "config/models/seeds.json";
 
 /// Resolution of the training grid.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TrainGrid {
     /// 60° and 25 cm, the hierarchical search's first layer (~17 k cells a phase).
     Coarse,
@@ -173,62 +174,42 @@ pub fn train_seeds(
     })
 }
 
-/// `regrasp train seeds`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct TrainArgs {
+/// What `regrasp train seeds` runs: the training, its worker threads and its output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainSeedsOptions {
     /// Example regrasping phases to sample and search.
-    #[arg(long, default_value_t = 150)]
     pub phases: usize,
     /// Sampling seed.
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Worker threads (0: one per core).
-    #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Output file.
-    #[arg(short, long, default_value = DEFAULT_SEED_PATH)]
     pub output: PathBuf,
     /// Grid resolution.
-    #[arg(long, value_enum, default_value_t = TrainGrid::Coarse)]
     pub grid: TrainGrid,
     /// Store the grid optima as found, without the Nelder–Mead refinement.
-    #[arg(long)]
     pub no_polish: bool,
-    /// Robot configuration (default: the built-in HERB model, equal to config/robot.toml).
-    #[arg(long)]
+    /// Robot configuration (`None`: the built-in HERB model, equal to config/robot.toml).
     pub robot: Option<PathBuf>,
 }
 
-/// The robot of `--robot`, or the default.
-pub fn load_robot(path: Option<&std::path::Path>) -> anyhow::Result<RobotModel> {
-    match path {
-        Some(p) => RobotModel::from_toml_file(p)
-            .with_context(|| format!("loading the robot model {}", p.display())),
-        None => Ok(RobotModel::default_herb()),
+impl Default for TrainSeedsOptions {
+    /// 150 phases of seed 1 on the coarse grid, polished, to [`DEFAULT_SEED_PATH`].
+    fn default() -> Self {
+        Self {
+            phases: 150,
+            seed: 1,
+            threads: 0,
+            output: PathBuf::from(DEFAULT_SEED_PATH),
+            grid: TrainGrid::Coarse,
+            no_polish: false,
+            robot: None,
+        }
     }
 }
 
-/// A rayon pool of `threads` workers (0: rayon's default).
-pub fn thread_pool(threads: usize) -> anyhow::Result<rayon::ThreadPool> {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .context("starting the worker threads")
-}
-
-/// A progress bar over `len` units.
-pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
-    let bar = ProgressBar::new(len);
-    let style = ProgressStyle::with_template(&format!(
-        "{what} {{bar:40}} {{percent:>3}}% {{elapsed_precise}} (eta {{eta}})"
-    ))
-    .unwrap_or_else(|_| ProgressStyle::default_bar());
-    bar.set_style(style);
-    bar
-}
-
 /// Run the training and write the database.
-pub fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
+pub fn run_train(args: &TrainSeedsOptions) -> anyhow::Result<()> {
     let model = load_robot(args.robot.as_deref())?;
     let cfg = TrainConfig {
         phases: args.phases,
@@ -278,25 +259,17 @@ pub fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::Axis;
-    use crate::seed_file::load_seed_database;
-    use clap::Parser;
-
-    #[derive(clap::Parser)]
-    struct Cli {
-        #[command(flatten)]
-        train: TrainArgs,
-    }
+    use planner::grid::Axis;
+    use planner::seed_file::load_seed_database;
 
     #[test]
-    fn args_parse_with_defaults() {
-        let c = Cli::parse_from(["x"]);
-        assert_eq!(c.train.output, PathBuf::from(DEFAULT_SEED_PATH));
-        assert_eq!(c.train.grid, TrainGrid::Coarse);
-        let c = Cli::parse_from(["x", "--phases", "3", "-o", "/tmp/s.json", "--grid", "fine"]);
-        assert_eq!((c.train.phases, c.train.grid), (3, TrainGrid::Fine));
-        assert!(Cli::try_parse_from(["x", "--grid", "huge"]).is_err());
+    fn defaults_and_grid_labels() {
+        let o = TrainSeedsOptions::default();
+        assert_eq!(o.output, PathBuf::from(DEFAULT_SEED_PATH));
+        assert_eq!((o.phases, o.grid), (150, TrainGrid::Coarse));
+        assert_eq!(TrainConfig::default().phases, o.phases);
         assert_eq!(TrainGrid::Coarse.label(), "60deg/0.25m");
+        assert_eq!(TrainGrid::Fine.label(), "45deg/0.15m");
     }
 
     #[test]

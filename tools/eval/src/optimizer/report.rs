@@ -6,9 +6,10 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
-use crate::cost::COLLISION_PENALTY;
-use crate::eval::algorithms::{Algorithm, Run};
-use crate::examples_table::ExamplePhase;
+use planner::cost::COLLISION_PENALTY;
+use training::examples::ExamplePhase;
+
+use crate::optimizer::algorithms::{Algorithm, Run};
 
 /// The runs on one problem.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -297,7 +298,7 @@ impl EvalReport {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::examples_table::ObjectKind;
+    use training::examples::ObjectKind;
 
     fn run(cost: f64, seconds: f64) -> Run {
         Run {

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::eval::report::EvalReport;
+use crate::optimizer::report::EvalReport;
 
 /// A chart that cannot be drawn.
 #[derive(Debug, thiserror::Error)]

@@ -4,10 +4,11 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::eval::algorithms::Run;
-use crate::grid::Grid;
-use crate::problem::Problem;
-use crate::seed_file::{fnv1a, robot_fingerprint};
+use planner::grid::Grid;
+use planner::problem::Problem;
+use planner::seed_file::{fnv1a, robot_fingerprint};
+
+use crate::optimizer::algorithms::Run;
 
 /// What a cached result is stored with.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -25,7 +26,8 @@ pub struct BruteForceCache {
     dir: PathBuf,
 }
 
-/// The text a result depends on.
+/// The text a result depends on. It still starts with `planner`, where the evaluation lived
+/// first, so results cached then stay valid (the version is the workspace's).
 pub fn key_text(problem: &Problem<'_>, grid: &Grid) -> String {
     format!(
         "planner {}|robot {}|{:?}|{:?}|{:?}",
@@ -89,7 +91,7 @@ impl BruteForceCache {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::Workspace;
+    use planner::grid::Workspace;
     use robot::RobotModel;
 
     #[test]

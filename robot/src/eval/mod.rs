@@ -1,4 +1,0 @@
-//! Evaluations of the robot model.
-
-pub mod ik;
-pub mod k_solver;
