@@ -901,277 +901,12 @@ impl IkSolver {
         n: usize,
         opts: &IkOptions,
     ) -> Result<(JointVector, f64), Unreachable> {
-        let step = TAU / n as f64;
-        let mut rejected = [0u32; DOF];
-        let mut sampled = 0u32;
-        // one cyclic list of samples per elbow: the subdivision refines only the elbow whose
-        // branches could hold a nearer solution
-        let mut samples: [Vec<Sample>; 2] = [Vec::new(), Vec::new()];
-        for (ei, e) in tg.elbows.iter().enumerate() {
-            if let Some(e) = e {
-                samples[ei].reserve(n * opts.subdivide_budget.max(1));
-                for k in 0..n {
-                    let psi = psi_ref + step * k as f64;
-                    samples[ei].push(Sample {
-                        psi,
-                        br: self.eval(tg, e, psi, &mut rejected),
-                    });
-                }
-                sampled += 4 * n as u32;
-            }
-        }
-        // adaptive refinement of under-resolved intervals
+        let mut sweep = Sweep::new(self, tg, psi_ref, n, opts);
+        sweep.sample_evenly();
         if opts.subdivide > 0 && n > 1 {
-            // only where a branch could beat the best sampled solution
-            let mut best_d = f64::INFINITY;
-            for b in samples.iter().flatten().flat_map(|s| &s.br) {
-                if b.violation == 0.0 {
-                    best_d = best_d.min(b.dist);
-                }
-            }
-            let promising = opts.subdivide_cost_factor * best_d + opts.subdivide_cost_margin;
-            let r = tg.reference;
-            let w = tg.weights;
-            let near_singular = |b: &Branch| -> (bool, bool) {
-                (
-                    b.sin_shoulder < opts.subdivide_singular,
-                    b.sin_wrist < opts.subdivide_singular,
-                )
-            };
-            let needs_split = |a: &Sample, b: &Sample| -> bool {
-                for bi in 0..4 {
-                    let (x, y) = (&a.br[bi], &b.br[bi]);
-                    // near a shoulder (wrist) singularity J1 and J3 (J5 and J7) may turn by
-                    // up to 2π inside the interval: leave them out of the bound
-                    let (sa, wa) = near_singular(x);
-                    let (sb, wb) = near_singular(y);
-                    let (fast_sh, fast_wr) = (sa || sb, wa || wb);
-                    let mut dq = [0.0; DOF];
-                    let mut jump = 0.0f64;
-                    for j in 0..DOF {
-                        dq[j] = wrap_pi(y.q[j] - x.q[j]);
-                        jump = jump.max(dq[j].abs());
-                    }
-                    if !(jump > opts.subdivide_jump || fast_sh || fast_wr) {
-                        continue;
-                    }
-                    // lower bound of the distance inside the interval, assuming the other
-                    // joints move monotonically between the end values
-                    let mut lb = 0.0;
-                    for j in 0..DOF {
-                        if (fast_sh && (j == 0 || j == 2)) || (fast_wr && (j == 4 || j == 6)) {
-                            continue;
-                        }
-                        let qa = x.q[j];
-                        let (lo, hi) = (qa.min(qa + dq[j]), qa.max(qa + dq[j]));
-                        let d = (lo - r[j]).max(r[j] - hi).max(0.0);
-                        lb += w[j] * d * d;
-                    }
-                    if lb < promising {
-                        return true;
-                    }
-                }
-                false
-            };
-            let cap = n * opts.subdivide_budget;
-            for (ei, e) in tg.elbows.iter().enumerate() {
-                let Some(e) = e else { continue };
-                let list = &mut samples[ei];
-                // intervals as index pairs into `list`, refined level by level
-                let mut intervals: Vec<(usize, usize)> = (0..n).map(|i| (i, (i + 1) % n)).collect();
-                for _ in 0..opts.subdivide_depth {
-                    let mut next = Vec::new();
-                    for &(ia, ib) in &intervals {
-                        if list.len() + opts.subdivide > cap {
-                            break;
-                        }
-                        if !needs_split(&list[ia], &list[ib]) {
-                            continue;
-                        }
-                        let pa = list[ia].psi;
-                        let mut pb = list[ib].psi;
-                        if pb <= pa {
-                            pb += TAU;
-                        }
-                        let m = opts.subdivide;
-                        let mut prev = ia;
-                        for s in 1..=m {
-                            let mut psi = pa + (pb - pa) * s as f64 / (m + 1) as f64;
-                            if psi >= psi_ref + TAU {
-                                psi -= TAU;
-                            }
-                            list.push(Sample {
-                                psi,
-                                br: self.eval(tg, e, psi, &mut rejected),
-                            });
-                            sampled += 4;
-                            let idx = list.len() - 1;
-                            next.push((prev, idx));
-                            prev = idx;
-                        }
-                        next.push((prev, ib));
-                    }
-                    if next.is_empty() {
-                        break;
-                    }
-                    intervals = next;
-                }
-            }
+            sweep.subdivide();
         }
-        // each elbow's samples in arm-angle order (indices: a sample is a few hundred bytes)
-        let order: [Vec<u16>; 2] = std::array::from_fn(|ei| {
-            let list = &samples[ei];
-            let mut o: Vec<u16> = (0..list.len() as u16).collect();
-            if list.len() > n {
-                o.sort_unstable_by(|&x, &y| list[x as usize].psi.total_cmp(&list[y as usize].psi));
-            }
-            o
-        });
-        // branch b (0..8): elbow b / 4, shoulder × wrist branch b % 4
-        let len = |b: usize| samples[b / 4].len();
-        let sample = |k: usize, b: usize| -> &Sample { &samples[b / 4][order[b / 4][k] as usize] };
-        let at = |k: usize, b: usize| -> &Branch { &sample(k, b).br[b % 4] };
-        let psi_of = |i: isize, b: usize| -> f64 {
-            // cyclic with unwrapping
-            let ns = len(b) as isize;
-            let k = i.rem_euclid(ns) as usize;
-            let turns = i.div_euclid(ns) as f64;
-            sample(k, b).psi + TAU * turns
-        };
-        let mut best: Option<(f64, JointVector, f64)> = None;
-        for s in samples.iter().flatten() {
-            for b in &s.br {
-                if b.violation == 0.0 && best.as_ref().is_none_or(|(bc, _, _)| b.dist < *bc) {
-                    best = Some((b.dist, b.q, s.psi));
-                }
-            }
-        }
-        // local minima of the penalised cost over the cycle, per branch
-        let mut feasible: Vec<(f64, usize, usize)> = Vec::new();
-        let mut infeasible: Vec<(f64, usize, usize)> = Vec::new();
-        for b in 0..8 {
-            let ns = len(b);
-            for k in 0..ns {
-                let c = at(k, b).penalised();
-                let prev = at(if k == 0 { ns - 1 } else { k - 1 }, b).penalised();
-                let next = at(if k + 1 == ns { 0 } else { k + 1 }, b).penalised();
-                if c <= prev && c <= next {
-                    if c < PENALTY {
-                        feasible.push((c, b, k));
-                    } else if best.as_ref().is_none_or(|(bc, _, _)| at(k, b).dist < *bc) {
-                        // might hide a nearer feasible interval between samples
-                        infeasible.push((c, b, k));
-                    }
-                }
-            }
-        }
-        feasible.sort_by(|a, b| a.0.total_cmp(&b.0));
-        infeasible.sort_by(|a, b| a.0.total_cmp(&b.0));
-        // the branch nearest the reference at the reference's own arm angle (ψ_ref, the first
-        // sample: every ψ lies in [ψ_ref, ψ_ref + 2π)): where the nearest solution usually is
-        // when the reference is close to the target
-        let own = (0..8)
-            .filter(|&b| len(b) > 0)
-            .map(|b| {
-                debug_assert_eq!(sample(0, b).psi, psi_ref);
-                let x = at(0, b);
-                (x.penalised(), b, 0, x.dist)
-            })
-            .min_by(|a, b| a.3.total_cmp(&b.3))
-            .map(|(c, b, k, _)| (c, b, k));
-        let mut candidates: Vec<(f64, usize, usize)> = Vec::with_capacity(8);
-        candidates.extend(feasible.iter().take(opts.refine_candidates.max(1)));
-        candidates.extend(infeasible.iter().take(opts.refine_infeasible));
-        if let Some(o) = own
-            && !candidates.iter().any(|c| c.1 == o.1 && c.2 == o.2)
-        {
-            candidates.push(o);
-        }
-        for &(c0, b, k) in &candidates {
-            let e = tg.elbows[b / 4]
-                .as_ref()
-                .expect("branch with cost has an elbow");
-            let bi = b % 4;
-            let f = |x: f64| self.eval_one(tg, e, x, bi);
-            // bracket [x0, x2] around the sampled local minimum x1; successive parabolic
-            // interpolation, golden-section steps where the parabola is unusable
-            let ki = k as isize;
-            let ns = len(b);
-            let (mut x0, mut x1, mut x2) = (psi_of(ki - 1, b), psi_of(ki, b), psi_of(ki + 1, b));
-            if ns == 1 {
-                x0 = x1 - step;
-                x2 = x1 + step;
-            }
-            let pen = |i: usize| at(i, b).penalised();
-            let (mut f0, mut f1, mut f2) = (pen((k + ns - 1) % ns), c0, pen((k + 1) % ns));
-            if ns == 1 {
-                f0 = f64::INFINITY;
-                f2 = f64::INFINITY;
-            }
-            let q1_at = at(k, b);
-            let mut q1: Option<JointVector> = (q1_at.violation == 0.0).then_some(q1_at.q);
-            for _ in 0..opts.refine_iterations {
-                if x2 - x0 < opts.arm_angle_tolerance {
-                    break;
-                }
-                let mut u = f64::NAN;
-                if f0 < PENALTY && f1 < PENALTY && f2 < PENALTY {
-                    let a = (x1 - x0) * (f1 - f2);
-                    let c = (x1 - x2) * (f1 - f0);
-                    let den = 2.0 * (a - c);
-                    if den.abs() > 1e-300 {
-                        u = x1 - ((x1 - x0) * a - (x1 - x2) * c) / den;
-                    }
-                }
-                if !(u > x0 && u < x2) || (u - x1).abs() < 0.25 * opts.arm_angle_tolerance {
-                    const G: f64 = 0.381_966_011_250_105_1;
-                    u = if x2 - x1 > x1 - x0 {
-                        x1 + G * (x2 - x1)
-                    } else {
-                        x1 - G * (x1 - x0)
-                    };
-                }
-                let bu = f(u);
-                let fu = bu.penalised();
-                // converged: the distance no longer improves (the pose is exact at every ψ,
-                // only the distance depends on how exactly ψ is found)
-                let converged = fu < f1 && f1 - fu < 1e-10 && f1 < PENALTY;
-                if fu < f1 {
-                    if u > x1 {
-                        x0 = x1;
-                        f0 = f1;
-                    } else {
-                        x2 = x1;
-                        f2 = f1;
-                    }
-                    x1 = u;
-                    f1 = fu;
-                    q1 = (bu.violation == 0.0).then_some(bu.q);
-                } else if u > x1 {
-                    x2 = u;
-                    f2 = fu;
-                } else {
-                    x0 = u;
-                    f0 = fu;
-                }
-                if converged {
-                    break;
-                }
-            }
-            if let Some(q) = q1
-                && f1 < PENALTY
-                && best.as_ref().is_none_or(|(bc, _, _)| f1 < *bc)
-            {
-                best = Some((f1, q, x1));
-            }
-        }
-        match best {
-            Some((_, q, psi)) => Ok((q, wrap_pi(psi))),
-            None => Err(Unreachable::JointLimits {
-                rejected_by_joint: rejected,
-                sampled,
-            }),
-        }
+        sweep.refine()
     }
 
     /// Damped least-squares Newton steps on the 6-D hand pose error, staying in the limits.
@@ -1230,6 +965,471 @@ impl IkSolver {
             }
         }
         j
+    }
+}
+
+/// A sampled local minimum of one branch's penalised cost: (cost, branch `b` in 0..8, index in
+/// the branch's arm-angle order, see [`Cycles`]).
+type Candidate = (f64, usize, usize);
+
+/// A feasible solution: (distance to the reference, q, ψ).
+type Found = (f64, JointVector, f64);
+
+/// One arm-angle sweep of [`IkSolver::solve`], in three steps: [`Sweep::sample_evenly`],
+/// [`Sweep::subdivide`] (optional), [`Sweep::refine`].
+struct Sweep<'s, 't> {
+    solver: &'s IkSolver,
+    tg: &'s Target<'t>,
+    opts: &'s IkOptions,
+    /// The first arm angle (the reference's own); every sample lies in [ψ_ref, ψ_ref + 2π).
+    psi_ref: f64,
+    /// Samples of the even sweep, `step` apart.
+    n: usize,
+    step: f64,
+    /// One cyclic list of samples per elbow: the subdivision refines only the elbow whose
+    /// branches could hold a nearer solution. In the order evaluated, not by arm angle.
+    samples: [Vec<Sample>; 2],
+    /// Joints out of limits, counted over every sampled branch.
+    rejected: [u32; DOF],
+    /// Branches sampled.
+    sampled: u32,
+}
+
+impl<'s, 't> Sweep<'s, 't> {
+    fn new(
+        solver: &'s IkSolver,
+        tg: &'s Target<'t>,
+        psi_ref: f64,
+        n: usize,
+        opts: &'s IkOptions,
+    ) -> Self {
+        Self {
+            solver,
+            tg,
+            opts,
+            psi_ref,
+            n,
+            step: TAU / n as f64,
+            samples: [Vec::new(), Vec::new()],
+            rejected: [0; DOF],
+            sampled: 0,
+        }
+    }
+
+    /// Evaluate the 4 branches of elbow `ei` at `psi` and keep them.
+    fn push_sample(&mut self, ei: usize, e: &Elbow, psi: f64) {
+        let br = self.solver.eval(self.tg, e, psi, &mut self.rejected);
+        self.samples[ei].push(Sample { psi, br });
+        self.sampled += 4;
+    }
+
+    /// `n` arm angles `step` apart from ψ_ref, for each elbow within the J4 limits.
+    fn sample_evenly(&mut self) {
+        let tg = self.tg;
+        for (ei, e) in tg.elbows.iter().enumerate() {
+            if let Some(e) = e {
+                self.samples[ei].reserve(self.n * self.opts.subdivide_budget.max(1));
+                for k in 0..self.n {
+                    self.push_sample(ei, e, self.psi_ref + self.step * k as f64);
+                }
+            }
+        }
+    }
+
+    /// Adaptive refinement of under-resolved intervals: level by level, split the intervals
+    /// that [`Sweep::needs_split`] into `opts.subdivide + 1`, within the sample budget.
+    fn subdivide(&mut self) {
+        // only where a branch could beat the best sampled solution
+        let promising = self.opts.subdivide_cost_factor * self.nearest_feasible()
+            + self.opts.subdivide_cost_margin;
+        let tg = self.tg;
+        for (ei, e) in tg.elbows.iter().enumerate() {
+            if let Some(e) = e {
+                self.subdivide_elbow(ei, e, promising);
+            }
+        }
+    }
+
+    /// The least distance of a feasible sample (infinite if none).
+    fn nearest_feasible(&self) -> f64 {
+        let mut best_d = f64::INFINITY;
+        for b in self.samples.iter().flatten().flat_map(|s| &s.br) {
+            if b.violation == 0.0 {
+                best_d = best_d.min(b.dist);
+            }
+        }
+        best_d
+    }
+
+    /// [`Sweep::subdivide`] for one elbow.
+    fn subdivide_elbow(&mut self, ei: usize, e: &Elbow, promising: f64) {
+        let (n, m) = (self.n, self.opts.subdivide);
+        let cap = n * self.opts.subdivide_budget;
+        // intervals as index pairs into the elbow's samples, refined level by level
+        let mut intervals: Vec<(usize, usize)> = (0..n).map(|i| (i, (i + 1) % n)).collect();
+        for _ in 0..self.opts.subdivide_depth {
+            let mut next = Vec::new();
+            for &(ia, ib) in &intervals {
+                let list = &self.samples[ei];
+                if list.len() + m > cap {
+                    break;
+                }
+                if !self.needs_split(&list[ia], &list[ib], promising) {
+                    continue;
+                }
+                self.split(ei, e, (ia, ib), &mut next);
+            }
+            if next.is_empty() {
+                break;
+            }
+            intervals = next;
+        }
+    }
+
+    /// Insert `opts.subdivide` samples evenly inside the interval `(ia, ib)` of elbow `ei`;
+    /// its sub-intervals go to `next`.
+    fn split(
+        &mut self,
+        ei: usize,
+        e: &Elbow,
+        (ia, ib): (usize, usize),
+        next: &mut Vec<(usize, usize)>,
+    ) {
+        let m = self.opts.subdivide;
+        let pa = self.samples[ei][ia].psi;
+        let mut pb = self.samples[ei][ib].psi;
+        if pb <= pa {
+            pb += TAU;
+        }
+        let mut prev = ia;
+        for s in 1..=m {
+            let mut psi = pa + (pb - pa) * s as f64 / (m + 1) as f64;
+            if psi >= self.psi_ref + TAU {
+                psi -= TAU;
+            }
+            self.push_sample(ei, e, psi);
+            let idx = self.samples[ei].len() - 1;
+            next.push((prev, idx));
+            prev = idx;
+        }
+        next.push((prev, ib));
+    }
+
+    /// Whether some branch of the interval between samples `a` and `b` varies fast (a joint
+    /// jump above `opts.subdivide_jump`, or an end near a singularity) and could hold a
+    /// solution nearer than `promising`.
+    fn needs_split(&self, a: &Sample, b: &Sample, promising: f64) -> bool {
+        (0..4).any(|bi| self.branch_needs_split(&a.br[bi], &b.br[bi], promising))
+    }
+
+    /// [`Sweep::needs_split`] for one branch, from `x` to `y`.
+    fn branch_needs_split(&self, x: &Branch, y: &Branch, promising: f64) -> bool {
+        let singular = self.opts.subdivide_singular;
+        // near a shoulder (wrist) singularity J1 and J3 (J5 and J7) may turn by up to 2π
+        // inside the interval: leave them out of the bound
+        let fast_sh = x.sin_shoulder < singular || y.sin_shoulder < singular;
+        let fast_wr = x.sin_wrist < singular || y.sin_wrist < singular;
+        let mut dq = [0.0; DOF];
+        let mut jump = 0.0f64;
+        for j in 0..DOF {
+            dq[j] = wrap_pi(y.q[j] - x.q[j]);
+            jump = jump.max(dq[j].abs());
+        }
+        if !(jump > self.opts.subdivide_jump || fast_sh || fast_wr) {
+            return false;
+        }
+        self.distance_lower_bound(x, &dq, fast_sh, fast_wr) < promising
+    }
+
+    /// A lower bound of the distance to the reference inside an interval from `x` moving by
+    /// `dq`, assuming each joint moves monotonically between the end values; J1 and J3
+    /// (`skip_shoulder`), J5 and J7 (`skip_wrist`) left out.
+    fn distance_lower_bound(
+        &self,
+        x: &Branch,
+        dq: &JointVector,
+        skip_shoulder: bool,
+        skip_wrist: bool,
+    ) -> f64 {
+        let (r, w) = (self.tg.reference, self.tg.weights);
+        let mut lb = 0.0;
+        for j in 0..DOF {
+            if (skip_shoulder && (j == 0 || j == 2)) || (skip_wrist && (j == 4 || j == 6)) {
+                continue;
+            }
+            let qa = x.q[j];
+            let (lo, hi) = (qa.min(qa + dq[j]), qa.max(qa + dq[j]));
+            let d = (lo - r[j]).max(r[j] - hi).max(0.0);
+            lb += w[j] * d * d;
+        }
+        lb
+    }
+
+    /// The nearest feasible sample, improved by a 1-D search from the most promising local
+    /// minima ([`Sweep::candidates`]); (q, ψ) of the best, or why there is none.
+    fn refine(self) -> Result<(JointVector, f64), Unreachable> {
+        let cycles = Cycles::new(&self.samples, self.n);
+        let mut best = self.nearest_sample();
+        for c in self.candidates(&cycles, best.as_ref().map(|b| b.0)) {
+            if let Some(found) = self.refine_minimum(&cycles, c)
+                && best.as_ref().is_none_or(|(bc, _, _)| found.0 < *bc)
+            {
+                best = Some(found);
+            }
+        }
+        match best {
+            Some((_, q, psi)) => Ok((q, wrap_pi(psi))),
+            None => Err(Unreachable::JointLimits {
+                rejected_by_joint: self.rejected,
+                sampled: self.sampled,
+            }),
+        }
+    }
+
+    /// The feasible sample nearest the reference (the first of equals, in evaluation order).
+    fn nearest_sample(&self) -> Option<Found> {
+        let mut best: Option<Found> = None;
+        for s in self.samples.iter().flatten() {
+            for b in &s.br {
+                if b.violation == 0.0 && best.as_ref().is_none_or(|(bc, _, _)| b.dist < *bc) {
+                    best = Some((b.dist, b.q, s.psi));
+                }
+            }
+        }
+        best
+    }
+
+    /// What to refine: the `opts.refine_candidates` lowest feasible local minima, the
+    /// `opts.refine_infeasible` lowest infeasible ones nearer than `nearest` (the nearest
+    /// feasible sample's distance), and the branch nearest the reference at ψ_ref.
+    fn candidates(&self, cycles: &Cycles<'_>, nearest: Option<f64>) -> Vec<Candidate> {
+        let (feasible, infeasible) = cycles.local_minima(nearest);
+        let mut candidates: Vec<Candidate> = Vec::with_capacity(8);
+        candidates.extend(feasible.iter().take(self.opts.refine_candidates.max(1)));
+        candidates.extend(infeasible.iter().take(self.opts.refine_infeasible));
+        if let Some(o) = cycles.own_branch(self.psi_ref)
+            && !candidates.iter().any(|c| c.1 == o.1 && c.2 == o.2)
+        {
+            candidates.push(o);
+        }
+        candidates
+    }
+
+    /// Follow one branch from a sampled local minimum: successive parabolic interpolation in a
+    /// bracket of its neighbours, golden-section steps where the parabola is unusable. The
+    /// refined minimum if feasible.
+    fn refine_minimum(&self, cycles: &Cycles<'_>, (c0, b, k): Candidate) -> Option<Found> {
+        let e = self.tg.elbows[b / 4]
+            .as_ref()
+            .expect("branch with cost has an elbow");
+        let bi = b % 4;
+        let tol = self.opts.arm_angle_tolerance;
+        let mut bracket = Bracket::around(cycles, (c0, b, k), self.step);
+        for _ in 0..self.opts.refine_iterations {
+            if bracket.x2 - bracket.x0 < tol {
+                break;
+            }
+            let u = bracket.trial(tol);
+            let converged = bracket.take(u, &self.solver.eval_one(self.tg, e, u, bi));
+            if converged {
+                break;
+            }
+        }
+        match bracket.q1 {
+            Some(q) if bracket.f1 < PENALTY => Some((bracket.f1, q, bracket.x1)),
+            _ => None,
+        }
+    }
+}
+
+/// Each elbow's samples in arm-angle order, as 8 cyclic branches: branch `b` is elbow `b / 4`,
+/// shoulder × wrist branch `b % 4`.
+struct Cycles<'a> {
+    samples: &'a [Vec<Sample>; 2],
+    /// Indices into `samples` by arm angle (a sample is a few hundred bytes).
+    order: [Vec<u16>; 2],
+}
+
+impl<'a> Cycles<'a> {
+    /// Order the samples; a list of only the `n` even samples is in order already.
+    fn new(samples: &'a [Vec<Sample>; 2], n: usize) -> Self {
+        let order = std::array::from_fn(|ei| {
+            let list = &samples[ei];
+            let mut o: Vec<u16> = (0..list.len() as u16).collect();
+            if list.len() > n {
+                o.sort_unstable_by(|&x, &y| list[x as usize].psi.total_cmp(&list[y as usize].psi));
+            }
+            o
+        });
+        Self { samples, order }
+    }
+
+    /// Samples of branch `b`.
+    #[inline]
+    fn len(&self, b: usize) -> usize {
+        self.samples[b / 4].len()
+    }
+
+    /// The `k`-th sample of branch `b` by arm angle.
+    #[inline]
+    fn sample(&self, k: usize, b: usize) -> &'a Sample {
+        &self.samples[b / 4][self.order[b / 4][k] as usize]
+    }
+
+    /// Branch `b` at its `k`-th sample.
+    #[inline]
+    fn at(&self, k: usize, b: usize) -> &'a Branch {
+        &self.sample(k, b).br[b % 4]
+    }
+
+    /// The arm angle of sample `i` of branch `b`, cyclic with unwrapping (`i` may be −1 or
+    /// the length).
+    #[inline]
+    fn psi_of(&self, i: isize, b: usize) -> f64 {
+        let ns = self.len(b) as isize;
+        let k = i.rem_euclid(ns) as usize;
+        let turns = i.div_euclid(ns) as f64;
+        self.sample(k, b).psi + TAU * turns
+    }
+
+    /// Local minima of the penalised cost over the cycle, per branch, each list ascending:
+    /// the feasible ones, and the infeasible ones nearer than `nearest` (a limit violated
+    /// between samples might hide a nearer feasible interval).
+    fn local_minima(&self, nearest: Option<f64>) -> (Vec<Candidate>, Vec<Candidate>) {
+        let mut feasible: Vec<Candidate> = Vec::new();
+        let mut infeasible: Vec<Candidate> = Vec::new();
+        for b in 0..8 {
+            let ns = self.len(b);
+            for k in 0..ns {
+                let c = self.at(k, b).penalised();
+                let prev = self.at(if k == 0 { ns - 1 } else { k - 1 }, b).penalised();
+                let next = self.at(if k + 1 == ns { 0 } else { k + 1 }, b).penalised();
+                if c <= prev && c <= next {
+                    if c < PENALTY {
+                        feasible.push((c, b, k));
+                    } else if nearest.is_none_or(|bc| self.at(k, b).dist < bc) {
+                        infeasible.push((c, b, k));
+                    }
+                }
+            }
+        }
+        feasible.sort_by(|a, b| a.0.total_cmp(&b.0));
+        infeasible.sort_by(|a, b| a.0.total_cmp(&b.0));
+        (feasible, infeasible)
+    }
+
+    /// The branch nearest the reference at the reference's own arm angle (ψ_ref, the first
+    /// sample): where the nearest solution usually is when the reference is close to the
+    /// target.
+    fn own_branch(&self, psi_ref: f64) -> Option<Candidate> {
+        (0..8)
+            .filter(|&b| self.len(b) > 0)
+            .map(|b| {
+                debug_assert_eq!(self.sample(0, b).psi, psi_ref);
+                let x = self.at(0, b);
+                (x.penalised(), b, 0, x.dist)
+            })
+            .min_by(|a, b| a.3.total_cmp(&b.3))
+            .map(|(c, b, k, _)| (c, b, k))
+    }
+}
+
+/// Three arm angles `x0 < x1 < x2` of one branch and their penalised costs, `f1` the lowest;
+/// `q1` the configuration at `x1` if it is feasible.
+struct Bracket {
+    x0: f64,
+    x1: f64,
+    x2: f64,
+    f0: f64,
+    f1: f64,
+    f2: f64,
+    q1: Option<JointVector>,
+}
+
+impl Bracket {
+    /// Around a sampled local minimum and its two neighbours in the cycle (a lone sample:
+    /// `step` either side at infinite cost).
+    fn around(cycles: &Cycles<'_>, (c0, b, k): Candidate, step: f64) -> Self {
+        let ki = k as isize;
+        let ns = cycles.len(b);
+        let (mut x0, x1, mut x2) = (
+            cycles.psi_of(ki - 1, b),
+            cycles.psi_of(ki, b),
+            cycles.psi_of(ki + 1, b),
+        );
+        if ns == 1 {
+            x0 = x1 - step;
+            x2 = x1 + step;
+        }
+        let pen = |i: usize| cycles.at(i, b).penalised();
+        let (mut f0, f1, mut f2) = (pen((k + ns - 1) % ns), c0, pen((k + 1) % ns));
+        if ns == 1 {
+            f0 = f64::INFINITY;
+            f2 = f64::INFINITY;
+        }
+        let at = cycles.at(k, b);
+        Self {
+            x0,
+            x1,
+            x2,
+            f0,
+            f1,
+            f2,
+            q1: (at.violation == 0.0).then_some(at.q),
+        }
+    }
+
+    /// The next arm angle to try: the vertex of the parabola through the three points when all
+    /// are feasible, a golden-section step into the larger side when that falls outside the
+    /// bracket or within `tol / 4` of `x1`.
+    fn trial(&self, tol: f64) -> f64 {
+        let (x0, x1, x2) = (self.x0, self.x1, self.x2);
+        let (f0, f1, f2) = (self.f0, self.f1, self.f2);
+        let mut u = f64::NAN;
+        if f0 < PENALTY && f1 < PENALTY && f2 < PENALTY {
+            let a = (x1 - x0) * (f1 - f2);
+            let c = (x1 - x2) * (f1 - f0);
+            let den = 2.0 * (a - c);
+            if den.abs() > 1e-300 {
+                u = x1 - ((x1 - x0) * a - (x1 - x2) * c) / den;
+            }
+        }
+        if !(u > x0 && u < x2) || (u - x1).abs() < 0.25 * tol {
+            const G: f64 = 0.381_966_011_250_105_1;
+            u = if x2 - x1 > x1 - x0 {
+                x1 + G * (x2 - x1)
+            } else {
+                x1 - G * (x1 - x0)
+            };
+        }
+        u
+    }
+
+    /// Narrow the bracket with the branch `bu` at `u`; whether the search has converged (the
+    /// distance no longer improves: the pose is exact at every ψ, only the distance depends
+    /// on how exactly ψ is found).
+    fn take(&mut self, u: f64, bu: &Branch) -> bool {
+        let fu = bu.penalised();
+        let converged = fu < self.f1 && self.f1 - fu < 1e-10 && self.f1 < PENALTY;
+        if fu < self.f1 {
+            if u > self.x1 {
+                self.x0 = self.x1;
+                self.f0 = self.f1;
+            } else {
+                self.x2 = self.x1;
+                self.f2 = self.f1;
+            }
+            self.x1 = u;
+            self.f1 = fu;
+            self.q1 = (bu.violation == 0.0).then_some(bu.q);
+        } else if u > self.x1 {
+            self.x2 = u;
+            self.f2 = fu;
+        } else {
+            self.x0 = u;
+            self.f0 = fu;
+        }
+        converged
     }
 }
 
