@@ -255,7 +255,7 @@ pub(crate) fn sweep_stripe<const X86V: bool, const W512: bool>(
     let shape = Shape {
         adaptive: ctx.p2_lut[255] != ctx.p2,
         five: ctx.paths >= 5,
-        w512: W512 && cfg!(target_arch = "x86_64") && ctx.dint % 32 == 0,
+        w512: W512 && cfg!(target_arch = "x86_64") && ctx.dint.is_multiple_of(32),
         pw: census::padded_width(ctx.w),
         ds: path_stride(ctx.dint),
     };
