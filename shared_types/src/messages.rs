@@ -194,6 +194,8 @@ pub struct Point3f {
     /// z (m).
     pub z: f32,
 }
+// SAFETY: `repr(C)` of `f32`/`f64`/`u32` fields (all Pod) without padding, so every bit
+// pattern is a valid value.
 unsafe impl Pod for Point3f {}
 
 impl Point3f {
@@ -271,6 +273,8 @@ pub struct HandGrasp {
     /// The left-image pixel the point came from (column, row).
     pub pixel: [u32; 2],
 }
+// SAFETY: `repr(C)` of `f32`/`f64`/`u32` fields (all Pod) without padding, so every bit
+// pattern is a valid value.
 unsafe impl Pod for HandGrasp {}
 
 /// A pair of grasps: the paper's (P_Rini, R_Rini) and (P_Lini, R_Lini).
@@ -285,6 +289,8 @@ pub struct GraspPair {
     /// The pair-selection score (mean probability times pixel distance).
     pub score: f64,
 }
+// SAFETY: `repr(C)` of `f32`/`f64`/`u32` fields (all Pod) without padding, so every bit
+// pattern is a valid value.
 unsafe impl Pod for GraspPair {}
 
 wire_enum! {
@@ -424,6 +430,8 @@ pub struct HandoverPlanBody {
     /// Predicted synchronised move time, seconds.
     pub move_time_s: f64,
 }
+// SAFETY: `repr(C)` of `f32`/`f64`/`u32` fields (all Pod) without padding, so every bit
+// pattern is a valid value.
 unsafe impl Pod for HandoverPlanBody {}
 
 /// Meta block of a plan; one [`HandoverPlanBody`] element (all zero unless `status` is
@@ -508,6 +516,8 @@ pub struct JointWaypoint {
     /// Hand command: 0 = open, 1 = closed.
     pub hand_close: f64,
 }
+// SAFETY: `repr(C)` of `f32`/`f64`/`u32` fields (all Pod) without padding, so every bit
+// pattern is a valid value.
 unsafe impl Pod for JointWaypoint {}
 
 /// Meta block of a command to one arm; elements: its waypoints in time order.
@@ -556,6 +566,8 @@ pub struct ArmJointState {
     /// Hand closure, 0 = open, 1 = closed.
     pub hand: f64,
 }
+// SAFETY: `repr(C)` of `f32`/`f64`/`u32` fields (all Pod) without padding, so every bit
+// pattern is a valid value.
 unsafe impl Pod for ArmJointState {}
 
 impl ArmJointState {
@@ -590,6 +602,27 @@ impl_meta!(
     ArmCommandMeta,
     JointStateMeta
 );
+
+// The wire layout is part of the protocol: a change of any size here must be deliberate (and
+// every process rebuilt), so it fails the build instead of misreading shared memory.
+const _: () = {
+    use core::mem::size_of;
+    assert!(size_of::<Header>() == 144);
+    assert!(size_of::<StereoCalibration>() == 48);
+    assert!(size_of::<Pose>() == 96);
+    assert!(size_of::<StereoFrameMeta>() == 304);
+    assert!(size_of::<Point3f>() == 12);
+    assert!(size_of::<PointCloudMeta>() == 256);
+    assert!(size_of::<HandGrasp>() == 112);
+    assert!(size_of::<GraspPair>() == 232);
+    assert!(size_of::<GraspHypothesisMeta>() == 272);
+    assert!(size_of::<HandoverPlanBody>() == 336);
+    assert!(size_of::<HandoverPlanMeta>() == 160);
+    assert!(size_of::<JointWaypoint>() == 128);
+    assert!(size_of::<ArmCommandMeta>() == 152);
+    assert!(size_of::<ArmJointState>() == 184);
+    assert!(size_of::<JointStateMeta>() == 144);
+};
 
 #[cfg(test)]
 mod tests {
@@ -640,24 +673,3 @@ mod tests {
         assert!(e.to_string().contains("baseline > 0 m"), "{e}");
     }
 }
-
-// The wire layout is part of the protocol: a change of any size here must be deliberate (and
-// every process rebuilt), so it fails the build instead of misreading shared memory.
-const _: () = {
-    use core::mem::size_of;
-    assert!(size_of::<Header>() == 144);
-    assert!(size_of::<StereoCalibration>() == 48);
-    assert!(size_of::<Pose>() == 96);
-    assert!(size_of::<StereoFrameMeta>() == 304);
-    assert!(size_of::<Point3f>() == 12);
-    assert!(size_of::<PointCloudMeta>() == 256);
-    assert!(size_of::<HandGrasp>() == 112);
-    assert!(size_of::<GraspPair>() == 232);
-    assert!(size_of::<GraspHypothesisMeta>() == 272);
-    assert!(size_of::<HandoverPlanBody>() == 336);
-    assert!(size_of::<HandoverPlanMeta>() == 160);
-    assert!(size_of::<JointWaypoint>() == 128);
-    assert!(size_of::<ArmCommandMeta>() == 152);
-    assert!(size_of::<ArmJointState>() == 184);
-    assert!(size_of::<JointStateMeta>() == 144);
-};

@@ -15,12 +15,13 @@ use iceoryx2::prelude::ZeroCopySend;
 /// references or pointers).
 pub unsafe trait Pod: Copy + Debug + ZeroCopySend + 'static {}
 
-unsafe impl Pod for u8 {}
-unsafe impl Pod for u16 {}
-unsafe impl Pod for u32 {}
-unsafe impl Pod for u64 {}
-unsafe impl Pod for f32 {}
-unsafe impl Pod for f64 {}
+macro_rules! primitive_pod {
+    ($($t:ty),*) => {$(
+        // SAFETY: every bit pattern of an integer or a float is a valid value.
+        unsafe impl Pod for $t {}
+    )*};
+}
+primitive_pod!(u8, u16, u32, u64, f32, f64);
 
 /// A meta block: starts with the common [`Header`].
 pub trait Meta: Copy + Debug + Default + ZeroCopySend + 'static {

@@ -689,8 +689,10 @@ pub(crate) unsafe fn sweep_stripe_avx512(
         if grad_cap > 0 {
             cost::reverse_row_u8(&gray_r[(y - ys) * w..(y - ys + 1) * w], grev);
             let gl = &gray_l[(y - ys) * w..(y - ys + 1) * w];
+            // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
             unsafe { cost_row::<true>(cl, rrev, gl, grev, grad_cap, ndisp, dint, a_buf.0) };
         } else {
+            // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
             unsafe { cost_row::<false>(cl, rrev, &[], &[], 0, ndisp, dint, a_buf.0) };
         }
         let [lt_prev, lt_cur] = &mut *lt;
@@ -735,9 +737,13 @@ pub(crate) unsafe fn sweep_stripe_avx512(
                 ($($k:literal),*) => {
                     match (dint.div_ceil(32), dint % 32 == 16, five) {
                         $(
+                            // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                             ($k, false, false) => unsafe { down_row::<$k, false, false, false>(dr) },
+                            // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                             ($k, false, true) => unsafe { down_row::<$k, false, false, true>(dr) },
+                            // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                             ($k, true, false) => unsafe { down_row::<$k, true, false, false>(dr) },
+                            // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                             ($k, true, true) => unsafe { down_row::<$k, true, false, true>(dr) },
                         )*
                         _ => unreachable!("dint {dint} not supported by the AVX-512 row kernels"),
@@ -829,27 +835,35 @@ fn horiz_dispatch(
             // SAFETY: only reached from `sweep_stripe_avx512`, whose contract covers the CPU
             // features and `dint`.
             match (a, b, track, tr) {
+                // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                 (true, true, false, false) => unsafe {
                     horiz_rows::<$k, $t, true, true, false, false>(hz, ra, rb)
                 },
+                // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                 (true, true, false, true) => unsafe {
                     horiz_rows::<$k, $t, true, true, false, true>(hz, ra, rb)
                 },
+                // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                 (true, true, true, false) => unsafe {
                     horiz_rows::<$k, $t, true, true, true, false>(hz, ra, rb)
                 },
+                // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                 (true, true, true, true) => unsafe {
                     horiz_rows::<$k, $t, true, true, true, true>(hz, ra, rb)
                 },
+                // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                 (true, false, _, false) => unsafe {
                     horiz_rows::<$k, $t, true, false, false, false>(hz, ra, rb)
                 },
+                // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                 (true, false, _, true) => unsafe {
                     horiz_rows::<$k, $t, true, false, false, true>(hz, ra, rb)
                 },
+                // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                 (false, true, false, _) => unsafe {
                     horiz_rows::<$k, $t, false, true, false, false>(hz, ra, rb)
                 },
+                // SAFETY: the CPU features and `dint` are this kernel dispatch's contract (above).
                 (false, true, true, _) => unsafe {
                     horiz_rows::<$k, $t, false, true, true, false>(hz, ra, rb)
                 },

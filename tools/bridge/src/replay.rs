@@ -128,6 +128,7 @@ unsafe fn libc_raise_sigint() {
     unsafe extern "C" {
         fn raise(sig: i32) -> i32;
     }
+    // SAFETY: raise(3) with a valid signal number has no memory-safety preconditions.
     unsafe { raise(2) };
 }
 
