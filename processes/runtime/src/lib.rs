@@ -6,7 +6,7 @@
 //! a tuple of them) through [`Writer`]s. The runtime moves the data: it opens the node and the
 //! services `pipeline.toml` maps the ports to, blocks on an iceoryx2 WaitSet (no polling, no
 //! sleeps), hands the stage the received shared-memory slices, loans its outputs, stamps the
-//! paper components, publishes, and reports readiness to the launcher ([`run`]). SIGINT/SIGTERM
+//! paper components, publishes, and reports readiness to the launcher ([`run()`]). SIGINT/SIGTERM
 //! end the loop and every port is dropped, so no shared memory is left behind. [`harness`] runs
 //! the same stage on in-memory messages for unit tests.
 //!

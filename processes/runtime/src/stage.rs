@@ -4,7 +4,7 @@
 //! sequence number, [`WithState`] one port beside the latest sample of a state port), the shape
 //! of its output ([`Out`] or a tuple of them), and names its ports; `pipeline.toml` maps each
 //! port name to a service (`inputs = { frame = "stereo_frame" }`). The runtime's one loop
-//! ([`crate::run`]) or the in-memory [`crate::harness`] moves the messages.
+//! ([`crate::run()`]) or the in-memory [`crate::harness`] moves the messages.
 //!
 //! [`In`]: crate::inputs::In
 //! [`Join`]: crate::inputs::Join

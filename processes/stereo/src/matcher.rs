@@ -10,7 +10,7 @@
 //! winner, the sub-pixel offset and the right-image minima are taken at once. All buffers live in
 //! the matcher: `compute` allocates nothing.
 //!
-//! The stripe sweep and its buffers are in [`crate::sweep`], the run-time choice of the
+//! The stripe sweep and its buffers are in `sweep` (private), the run-time choice of the
 //! instruction set in [`crate::isa`].
 
 use crate::aggregate::LANES;

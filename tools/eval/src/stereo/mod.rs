@@ -1,5 +1,5 @@
 //! Stereo evaluation: Middlebury scene layouts ([`scene`]), bad-1 / bad-2 / mean error / density
-//! scoring ([`score`]), timed runs of the matcher and their report ([`report`]), pictures of
+//! scoring ([`mod@score`]), timed runs of the matcher and their report ([`report`]), pictures of
 //! disparity maps ([`viz`]) and the PNG I/O they need ([`imgio`]). Calibration and PFM files
 //! are read with `recording::middlebury`.
 
