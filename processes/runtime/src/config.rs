@@ -427,6 +427,13 @@ impl PipelineConfig {
                     }
                 }
             }
+            if p.backoff_ms > p.backoff_max_ms {
+                return Err(err(
+                    f,
+                    format!("{at}.backoff_ms"),
+                    "expected backoff_ms <= backoff_max_ms",
+                ));
+            }
         }
         for (i, p) in self.processes.iter_mut().enumerate() {
             let mut parsed = Vec::with_capacity(p.component_names.len());
@@ -445,16 +452,6 @@ impl PipelineConfig {
                 parsed.push(component);
             }
             p.components = parsed;
-        }
-        for (i, p) in self.processes.iter().enumerate() {
-            let at = format!("process[{i}]");
-            if p.backoff_ms > p.backoff_max_ms {
-                return Err(err(
-                    f,
-                    format!("{at}.backoff_ms"),
-                    "expected backoff_ms <= backoff_max_ms",
-                ));
-            }
         }
         Ok(())
     }
