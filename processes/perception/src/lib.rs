@@ -4,3 +4,5 @@
 pub mod object;
 
 pub use object::{ObjectCloud, Plane};
+pub mod geometry;
+pub mod isolate;
