@@ -175,7 +175,11 @@ mod tests {
     fn moments_far_from_the_origin_keep_millimetres() {
         let mut m = Moments::about(Vec3::new(1.0, 1.0, 1.0));
         for k in 0..100 {
-            m.add(Vec3::new(1.0 + (k % 10) as f32 * 1e-3, 1.0, 1.0 + (k / 10) as f32 * 1e-3));
+            m.add(Vec3::new(
+                1.0 + (k % 10) as f32 * 1e-3,
+                1.0,
+                1.0 + (k / 10) as f32 * 1e-3,
+            ));
         }
         let (vals, vecs) = symmetric_eigen3(m.covariance().unwrap());
         assert!(vals[0].abs() < 1e-9);

@@ -87,7 +87,9 @@ pub enum IsolationFailure {
         valid: usize,
     },
     /// Nothing large enough stands on the table.
-    #[error("no object on the table ({clusters} clusters, the largest standing one has {largest} points)")]
+    #[error(
+        "no object on the table ({clusters} clusters, the largest standing one has {largest} points)"
+    )]
     NoObject {
         /// Clusters above the table.
         clusters: usize,
@@ -212,10 +214,7 @@ pub fn isolate(
         let r = find(parent, i);
         scratch.sizes[r as usize] += 1;
         let h = table.height(points[i as usize]);
-        lowest
-            .entry(r)
-            .and_modify(|l| *l = l.min(h))
-            .or_insert(h);
+        lowest.entry(r).and_modify(|l| *l = l.min(h)).or_insert(h);
     }
     let clusters = lowest.len();
     let best = lowest
@@ -302,7 +301,9 @@ fn fit_table(
     let mut rng = SplitMix::new(params.seed);
     scratch.sample.clear();
     for _ in 0..params.ransac_sample.min(valid) {
-        scratch.sample.push(points[scratch.valid[rng.below(valid)] as usize]);
+        scratch
+            .sample
+            .push(points[scratch.valid[rng.below(valid)] as usize]);
     }
     let up = params
         .up
@@ -512,7 +513,10 @@ mod tests {
         assert_eq!(iso.stats.clusters, 3);
         assert_eq!(iso.object.points.len(), 1600);
         assert!(iso.object.points.iter().all(|p| (p.z - 0.78).abs() < 0.01));
-        let (x, y) = (iso.object.pixels[0] as usize % w, iso.object.pixels[0] as usize / w);
+        let (x, y) = (
+            iso.object.pixels[0] as usize % w,
+            iso.object.pixels[0] as usize / w,
+        );
         assert!((40..80).contains(&x) && (30..70).contains(&y));
     }
 

@@ -4,5 +4,10 @@
 pub mod object;
 
 pub use object::{ObjectCloud, Plane};
+pub mod classifier;
+pub mod crop;
+pub mod features;
 pub mod geometry;
 pub mod isolate;
+pub mod pair;
+pub mod region;

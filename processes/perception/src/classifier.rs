@@ -1,0 +1,257 @@
+//! The grasp-point classifier P(z | x; θ) = 1 / (1 + e^(−xᵀθ)) (paper eq. in IV-A) on
+//! standardised features, and its model file (`config/models/grasp_points.json`).
+
+use crate::features::{FeatureMaps, FeatureSpec};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Version of the model file layout.
+pub const MODEL_VERSION: u32 = 1;
+
+/// How and on what the model was trained, kept beside the weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingInfo {
+    /// Seed of the generated training scenes.
+    pub data_seed: u64,
+    /// Training and test scenes.
+    pub train_scenes: usize,
+    /// Test scenes (disjoint seeds).
+    pub test_scenes: usize,
+    /// Labelled pixels used for fitting.
+    pub train_pixels: usize,
+    /// Labelled pixels of the test split.
+    pub test_pixels: usize,
+    /// Accuracy on the test split at threshold 0.5.
+    pub test_accuracy: f64,
+    /// Precision of `P > 0.9` on the test split (the pair selection's threshold).
+    pub test_precision_at_0_9: f64,
+    /// Recall of `P > 0.9` on the test split.
+    pub test_recall_at_0_9: f64,
+    /// Free-form notes (how the features were chosen, augmentations).
+    pub notes: Vec<String>,
+}
+
+/// A fitted grasp-point model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraspPointModel {
+    /// File layout version ([`MODEL_VERSION`]).
+    pub version: u32,
+    /// The features, in gather order.
+    pub features: FeatureSpec,
+    /// Per-feature mean of the training data.
+    pub mean: Vec<f32>,
+    /// Per-feature standard deviation (> 0).
+    pub std: Vec<f32>,
+    /// θ on the standardised features.
+    pub weights: Vec<f32>,
+    /// Intercept.
+    pub intercept: f32,
+    /// Provenance and test figures.
+    pub training: TrainingInfo,
+}
+
+/// A model file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The file cannot be read.
+    #[error("grasp-point model {path}: cannot read it")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not a model file.
+    #[error("grasp-point model {path}: not a model file")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A model that does not fit together.
+    #[error("grasp-point model {path}: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl GraspPointModel {
+    /// Reads and checks a model file.
+    pub fn load(path: &Path) -> Result<Self, ModelError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
+            path: path.into(),
+            source,
+        })?;
+        let model: GraspPointModel =
+            serde_json::from_str(&text).map_err(|source| ModelError::Parse {
+                path: path.into(),
+                source,
+            })?;
+        model.check().map_err(|message| ModelError::Invalid {
+            path: path.into(),
+            message,
+        })?;
+        Ok(model)
+    }
+
+    /// Writes the model as JSON.
+    pub fn save(&self, path: &Path) -> std::io::Result<()> {
+        let text = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        std::fs::write(path, text)
+    }
+
+    /// Checks version, sizes and values.
+    pub fn check(&self) -> Result<(), String> {
+        if self.version != MODEL_VERSION {
+            return Err(format!(
+                "version {} (this build reads version {MODEL_VERSION}); retrain with `regrasp train grasp-points`",
+                self.version
+            ));
+        }
+        self.features.validate().map_err(|e| e.to_string())?;
+        let n = self.features.len();
+        for (name, v) in [
+            ("mean", &self.mean),
+            ("std", &self.std),
+            ("weights", &self.weights),
+        ] {
+            if v.len() != n {
+                return Err(format!("{name} has {} values, the features {n}", v.len()));
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(format!("{name} has a non-finite value"));
+            }
+        }
+        if self.std.iter().any(|&s| s <= 0.0) {
+            return Err("std has a value ≤ 0".into());
+        }
+        if !self.intercept.is_finite() {
+            return Err("intercept is not finite".into());
+        }
+        Ok(())
+    }
+
+    /// The model folded for raw features: `P = σ(w · x + b)`.
+    pub fn folded(&self) -> FoldedModel {
+        let weights: Vec<f32> = self
+            .weights
+            .iter()
+            .zip(&self.std)
+            .map(|(t, s)| t / s)
+            .collect();
+        let bias = self.intercept
+            - self
+                .weights
+                .iter()
+                .zip(&self.std)
+                .zip(&self.mean)
+                .map(|((t, s), m)| t * m / s)
+                .sum::<f32>();
+        FoldedModel { weights, bias }
+    }
+}
+
+/// Weights on raw features: one dot product per pixel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FoldedModel {
+    /// `θ / σ`.
+    pub weights: Vec<f32>,
+    /// `b − Σ θ μ / σ`.
+    pub bias: f32,
+}
+
+impl FoldedModel {
+    /// P(good grasp point) of crop pixel (x, y).
+    #[inline]
+    pub fn probability(&self, maps: &FeatureMaps, x: usize, y: usize) -> f32 {
+        sigmoid(maps.dot(x, y, &self.weights) + self.bias)
+    }
+}
+
+/// The logistic function.
+#[inline]
+pub fn sigmoid(t: f32) -> f32 {
+    1.0 / (1.0 + (-t).exp())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::{Energy, Neighbourhood};
+
+    fn model() -> GraspPointModel {
+        let features = FeatureSpec {
+            filters: vec![11],
+            energies: vec![Energy::Absolute],
+            scales: 1,
+            neighbourhood: Neighbourhood::Centre,
+        };
+        GraspPointModel {
+            version: MODEL_VERSION,
+            features,
+            mean: vec![2.0],
+            std: vec![4.0],
+            weights: vec![8.0],
+            intercept: 1.0,
+            training: TrainingInfo {
+                data_seed: 1,
+                train_scenes: 0,
+                test_scenes: 0,
+                train_pixels: 0,
+                test_pixels: 0,
+                test_accuracy: 0.0,
+                test_precision_at_0_9: 0.0,
+                test_recall_at_0_9: 0.0,
+                notes: vec![],
+            },
+        }
+    }
+
+    #[test]
+    fn folding_matches_standardising() {
+        let m = model();
+        let f = m.folded();
+        let x = 5.0f32;
+        let direct = m.weights[0] * (x - m.mean[0]) / m.std[0] + m.intercept;
+        assert!((f.weights[0] * x + f.bias - direct).abs() < 1e-5);
+    }
+
+    #[test]
+    fn bad_files_name_the_problem() {
+        let dir = std::env::temp_dir().join(format!("regrasp-gpm-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let missing = GraspPointModel::load(&dir.join("none.json")).unwrap_err();
+        assert!(missing.to_string().contains("none.json"), "{missing}");
+        let corrupt = dir.join("corrupt.json");
+        std::fs::write(&corrupt, "{ not json").unwrap();
+        assert!(matches!(
+            GraspPointModel::load(&corrupt),
+            Err(ModelError::Parse { .. })
+        ));
+        let mut m = model();
+        m.weights.push(1.0);
+        let bad = dir.join("bad.json");
+        m.save(&bad).unwrap();
+        let e = GraspPointModel::load(&bad).unwrap_err().to_string();
+        assert!(e.contains("weights has 2 values"), "{e}");
+        let mut m = model();
+        m.version = 99;
+        m.save(&bad).unwrap();
+        assert!(
+            GraspPointModel::load(&bad)
+                .unwrap_err()
+                .to_string()
+                .contains("version 99")
+        );
+        let good = dir.join("good.json");
+        model().save(&good).unwrap();
+        assert_eq!(GraspPointModel::load(&good).unwrap(), model());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

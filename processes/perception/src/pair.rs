@@ -1,0 +1,234 @@
+//! Pair selection (paper IV-A): among the good grasp points (P > 0.9, at least 5 cm above the
+//! table), the two maximising `(P_i + P_j) / 2 · ‖p_i − p_j‖` (pixel distance), exactly.
+//!
+//! Not an O(N²) scan: the farthest candidate from any pixel is a vertex of the candidates'
+//! convex hull, so `(P_i + P_max) / 2 · max_hull ‖p_i − h‖` bounds every pair containing `i`.
+//! The hull's own pairs give a first incumbent; candidates are then visited by falling bound,
+//! each scanned against all, until a bound no longer beats the incumbent. With the thousands of
+//! candidates of a frame, a few dozen are scanned.
+
+use glam::Vec3;
+
+/// A good grasp point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// Left-image pixel (column, row).
+    pub pixel: [u32; 2],
+    /// P(good grasp point).
+    pub probability: f32,
+    /// Its point (torso frame).
+    pub point: Vec3,
+}
+
+/// The selected pair: indices into the candidates and the score.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pair {
+    /// First candidate.
+    pub a: usize,
+    /// Second candidate.
+    pub b: usize,
+    /// `(P_a + P_b) / 2 · ‖p_a − p_b‖`.
+    pub score: f32,
+}
+
+fn score(c: &[Candidate], i: usize, j: usize) -> f32 {
+    let dx = c[i].pixel[0] as f32 - c[j].pixel[0] as f32;
+    let dy = c[i].pixel[1] as f32 - c[j].pixel[1] as f32;
+    0.5 * (c[i].probability + c[j].probability) * (dx * dx + dy * dy).sqrt()
+}
+
+fn better(s: f32, i: usize, j: usize, best: &Option<Pair>) -> bool {
+    // Ties go to the lexicographically smaller pair, so the result does not depend on order.
+    let (i, j) = (i.min(j), i.max(j));
+    match best {
+        None => true,
+        Some(b) => s > b.score || (s == b.score && (i, j) < (b.a, b.b)),
+    }
+}
+
+/// The best pair by plain O(N²) enumeration: the reference [`select_pair`] is checked against.
+pub fn select_pair_exhaustive(c: &[Candidate]) -> Option<Pair> {
+    let mut best = None;
+    for i in 0..c.len() {
+        for j in i + 1..c.len() {
+            let s = score(c, i, j);
+            if better(s, i, j, &best) {
+                best = Some(Pair {
+                    a: i,
+                    b: j,
+                    score: s,
+                });
+            }
+        }
+    }
+    best
+}
+
+/// The best pair (the same as [`select_pair_exhaustive`]), `None` with fewer than two
+/// candidates. `order` is scratch.
+pub fn select_pair(c: &[Candidate], order: &mut Vec<(f32, u32)>) -> Option<Pair> {
+    if c.len() < 2 {
+        return None;
+    }
+    let hull = convex_hull(c);
+    let p_max = c.iter().map(|x| x.probability).fold(f32::MIN, f32::max);
+    let mut best: Option<Pair> = None;
+    for (k, &i) in hull.iter().enumerate() {
+        for &j in &hull[k + 1..] {
+            let s = score(c, i, j);
+            if better(s, i, j, &best) {
+                best = Some(Pair {
+                    a: i.min(j),
+                    b: i.max(j),
+                    score: s,
+                });
+            }
+        }
+    }
+    order.clear();
+    for (i, x) in c.iter().enumerate() {
+        let far2 = hull
+            .iter()
+            .map(|&h| {
+                let dx = x.pixel[0] as f32 - c[h].pixel[0] as f32;
+                let dy = x.pixel[1] as f32 - c[h].pixel[1] as f32;
+                dx * dx + dy * dy
+            })
+            .fold(0.0, f32::max);
+        // A hair above the bound so rounding never prunes the optimum.
+        order.push((
+            0.5 * (x.probability + p_max) * far2.sqrt() * (1.0 + 1e-5),
+            i as u32,
+        ));
+    }
+    order.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
+    for &(bound, i) in order.iter() {
+        let i = i as usize;
+        if best.is_some_and(|b| bound < b.score) {
+            break;
+        }
+        for j in 0..c.len() {
+            if j == i {
+                continue;
+            }
+            let s = score(c, i, j);
+            if better(s, i, j, &best) {
+                best = Some(Pair {
+                    a: i.min(j),
+                    b: i.max(j),
+                    score: s,
+                });
+            }
+        }
+    }
+    best
+}
+
+/// Indices of the convex hull's vertices (Andrew's monotone chain; collinear points dropped).
+fn convex_hull(c: &[Candidate]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..c.len()).collect();
+    idx.sort_unstable_by_key(|&i| (c[i].pixel[0], c[i].pixel[1]));
+    idx.dedup_by_key(|i| c[*i].pixel);
+    if idx.len() < 3 {
+        return idx;
+    }
+    let cross = |o: usize, a: usize, b: usize| {
+        let (o, a, b) = (c[o].pixel, c[a].pixel, c[b].pixel);
+        (a[0] as i64 - o[0] as i64) * (b[1] as i64 - o[1] as i64)
+            - (a[1] as i64 - o[1] as i64) * (b[0] as i64 - o[0] as i64)
+    };
+    let mut hull: Vec<usize> = Vec::with_capacity(2 * idx.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let it: Box<dyn Iterator<Item = &usize>> = if pass == 0 {
+            Box::new(idx.iter())
+        } else {
+            Box::new(idx.iter().rev())
+        };
+        for &p in it {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Which candidate goes to which hand: the point farther from the left arm's base is the right
+/// hand's (paper IV-A). Returns `(right, left)`.
+pub fn assign_hands(a: Candidate, b: Candidate, left_base: Vec3) -> (Candidate, Candidate) {
+    if a.point.distance_squared(left_base) >= b.point.distance_squared(left_base) {
+        (a, b)
+    } else {
+        (b, a)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::SplitMix;
+
+    fn random(n: usize, seed: u64) -> Vec<Candidate> {
+        let mut rng = SplitMix::new(seed);
+        let mut seen = std::collections::HashSet::new();
+        let mut out = vec![];
+        while out.len() < n {
+            let px = [rng.below(200) as u32, rng.below(150) as u32];
+            if seen.insert(px) {
+                out.push(Candidate {
+                    pixel: px,
+                    probability: 0.9 + rng.below(1000) as f32 / 10_000.0,
+                    point: Vec3::ZERO,
+                });
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn matches_the_exhaustive_search() {
+        let mut order = vec![];
+        for seed in 0..40 {
+            for n in [2, 3, 5, 17, 120, 600] {
+                let c = random(n, seed * 31 + n as u64);
+                let fast = select_pair(&c, &mut order).unwrap();
+                let slow = select_pair_exhaustive(&c).unwrap();
+                assert_eq!((fast.a, fast.b), (slow.a, slow.b), "seed {seed} n {n}");
+                assert_eq!(fast.score, slow.score);
+            }
+        }
+        // Collinear and duplicate-free degenerate sets.
+        let line: Vec<Candidate> = (0..30)
+            .map(|k| Candidate {
+                pixel: [k * 3, 7],
+                probability: 0.95,
+                point: Vec3::ZERO,
+            })
+            .collect();
+        let p = select_pair(&line, &mut order).unwrap();
+        assert_eq!((p.a, p.b), (0, 29));
+        assert!(select_pair(&line[..1], &mut order).is_none());
+    }
+
+    #[test]
+    fn the_farther_point_from_the_left_arm_goes_right() {
+        let left = Vec3::new(0.35, 0.22, 0.9);
+        let near = Candidate {
+            pixel: [0, 0],
+            probability: 1.0,
+            point: Vec3::new(0.6, 0.1, 0.8),
+        };
+        let far = Candidate {
+            pixel: [1, 0],
+            probability: 1.0,
+            point: Vec3::new(0.6, -0.2, 0.8),
+        };
+        assert_eq!(assign_hands(near, far, left), (far, near));
+        assert_eq!(assign_hands(far, near, left), (far, near));
+    }
+}
