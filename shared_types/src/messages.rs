@@ -364,12 +364,66 @@ pub struct GraspHypothesisMeta {
     pub object_half_extents: [f64; 3],
     /// `torso <- object box` (box centre and axes).
     pub object_pose: Pose,
+    /// [`PerceptionStatus`] as u32 (read it with [`GraspHypothesisMeta::status`]): why there
+    /// are no grasp pairs, 0 when there are.
+    pub status: u32,
+    /// Points of the isolated object C^G (0 when isolation failed).
+    pub object_points: u32,
+    /// The search-space sizes in pixels: the image, the crop around the object, the search
+    /// region R (classified), and the good grasp points among them (the paper's 307,200 →
+    /// 38,339 → 12,429).
+    pub search_space: [u32; 4],
 }
 
 impl GraspHypothesisMeta {
     /// Who gives, who takes.
     pub fn direction(&self) -> Result<Direction, UnknownValue> {
         Direction::try_from(self.direction)
+    }
+
+    /// Why there is no pair (`Ok` when there is).
+    pub fn status(&self) -> Result<PerceptionStatus, UnknownValue> {
+        PerceptionStatus::try_from(self.status)
+    }
+}
+
+wire_enum! {
+    /// Why a grasp hypothesis carries no pair (0: it carries one).
+    #[derive(Default)]
+    pub enum PerceptionStatus {
+        /// Two grasp points and hand orientations were found.
+        #[default]
+        Ok = 0,
+        /// The cloud has no (or too few) points with depth.
+        NoPoints = 1,
+        /// No table plane in view.
+        NoTable = 2,
+        /// Nothing large enough stands on the table.
+        NoObject = 3,
+        /// Canny found no edge in the crop.
+        NoEdges = 4,
+        /// Fewer than two pixels pass P > 0.9 and the 5 cm clearance.
+        NoGoodPoints = 5,
+        /// The frame and the cloud do not belong together (size, sequence) or are unreadable.
+        BadInput = 6,
+        /// Grasp synthesis (class, orientation, database) failed.
+        NoOrientation = 7,
+    }
+}
+
+impl PerceptionStatus {
+    /// The snake_case name, for logs and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            PerceptionStatus::Ok => "ok",
+            PerceptionStatus::NoPoints => "no_points",
+            PerceptionStatus::NoTable => "no_table",
+            PerceptionStatus::NoObject => "no_object",
+            PerceptionStatus::NoEdges => "no_edges",
+            PerceptionStatus::NoGoodPoints => "no_good_points",
+            PerceptionStatus::BadInput => "bad_input",
+            PerceptionStatus::NoOrientation => "no_orientation",
+        }
     }
 }
 
@@ -615,7 +669,7 @@ const _: () = {
     assert!(size_of::<PointCloudMeta>() == 256);
     assert!(size_of::<HandGrasp>() == 112);
     assert!(size_of::<GraspPair>() == 232);
-    assert!(size_of::<GraspHypothesisMeta>() == 272);
+    assert!(size_of::<GraspHypothesisMeta>() == 296);
     assert!(size_of::<HandoverPlanBody>() == 336);
     assert!(size_of::<HandoverPlanMeta>() == 160);
     assert!(size_of::<JointWaypoint>() == 128);

@@ -191,6 +191,7 @@ mod tests {
             energies: vec![Energy::Absolute],
             scales: 1,
             neighbourhood: Neighbourhood::Centre,
+            sqrt: false,
         };
         GraspPointModel {
             version: MODEL_VERSION,

@@ -126,6 +126,10 @@ pub struct FeatureSpec {
     pub scales: u8,
     /// Patches per scale.
     pub neighbourhood: Neighbourhood,
+    /// Square roots of the energies: a linear classifier then sees contrast rather than its
+    /// square, whose heavy tail a few strong edges dominate.
+    #[serde(default)]
+    pub sqrt: bool,
 }
 
 /// A spec that cannot be computed.
@@ -141,6 +145,7 @@ impl FeatureSpec {
             energies: vec![Energy::Squared],
             scales: 3,
             neighbourhood: Neighbourhood::Grid,
+            sqrt: false,
         }
     }
 
@@ -265,6 +270,9 @@ impl FeatureMaps {
                     let c = k * spec.energies.len() + e_i;
                     energy_box(&self.response, w, h, *e, &mut self.tmp, maps, channels, c);
                 }
+            }
+            if spec.sqrt {
+                maps.iter_mut().for_each(|v| *v = v.sqrt());
             }
         }
     }

@@ -4,10 +4,12 @@
 pub mod object;
 
 pub use object::{ObjectCloud, Plane};
+pub mod canny;
 pub mod classifier;
 pub mod crop;
 pub mod features;
 pub mod geometry;
 pub mod isolate;
 pub mod pair;
+pub mod pixels;
 pub mod region;

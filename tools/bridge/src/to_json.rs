@@ -33,6 +33,9 @@ pub fn grasps(m: &GraspHypothesisMeta, pairs: &[GraspPair]) -> Value {
         "direction": m.direction,
         "object_half_extents": m.object_half_extents,
         "object_pose": pose(&m.object_pose),
+        "status": m.status().map(|s| s.name()).unwrap_or("unknown"),
+        "object_points": m.object_points,
+        "search_space": m.search_space,
         "pairs": pairs.iter().map(|p| json!({"right": hand(&p.right), "left": hand(&p.left), "score": p.score})).collect::<Vec<_>>(),
     })
 }

@@ -5,8 +5,13 @@
 //!   nearest-neighbour guess.
 //! * [`examples`]: the table of example regrasping phases of the paper's four objects (the
 //!   training data, and the held-out problems of `regrasp eval optimizer`).
+//! * [`grasp_points`]: the grasp-point classifier (`regrasp train grasp-points`,
+//!   `config/models/grasp_points.json`) on generated scenes run through stereo and isolation
+//!   ([`scenes`]).
 //! * [`support`]: robot loading, worker pool and progress bars of the long runs.
 
 pub mod examples;
+pub mod grasp_points;
+pub mod scenes;
 pub mod seeds;
 pub mod support;

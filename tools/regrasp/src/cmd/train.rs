@@ -4,6 +4,8 @@ use anyhow::Result;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use clap::Parser as _;
+use training::grasp_points::TrainGraspPointsOptions;
 use training::seeds::{DEFAULT_SEED_PATH, TrainGrid, TrainSeedsOptions};
 
 #[derive(Debug, clap::Subcommand)]
@@ -11,6 +13,105 @@ pub enum Train {
     /// Seed database of the planner: a sparse grid search over example regrasp phases, each
     /// best configuration stored for the nearest-neighbour guess (config/models/seeds.json).
     Seeds(SeedsArgs),
+    /// Grasp-point classifier of the perception stage: generated scenes (randomised lighting,
+    /// exposure, colour, noise, blur) through stereo and isolation, a logistic regression on the
+    /// labelled pixels of the search region (config/models/grasp_points.json).
+    GraspPoints(GraspPointsArgs),
+}
+
+/// `regrasp train grasp-points`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct GraspPointsArgs {
+    /// Training scenes (both directions, the four objects of config/objects).
+    #[arg(long, default_value_t = 160)]
+    pub scenes: u32,
+    /// Held-out test scenes (another seed).
+    #[arg(long, default_value_t = 40)]
+    pub test_scenes: u32,
+    /// Seed of the training scenes.
+    #[arg(long, default_value_t = 11)]
+    pub seed: u64,
+    /// Labelled pixels sampled per training scene.
+    #[arg(long, default_value_t = 400)]
+    pub pixels_per_scene: usize,
+    /// Filters kept by the feature selection.
+    #[arg(long, default_value_t = 6)]
+    pub selected_filters: usize,
+    /// Render every scene with the camera's default look (no augmentation).
+    #[arg(long)]
+    pub no_augment: bool,
+    /// Raw energies instead of their square roots (Saxena's original features).
+    #[arg(long)]
+    pub raw_energies: bool,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Output file.
+    #[arg(short, long, default_value = training::grasp_points::DEFAULT_MODEL_PATH)]
+    pub output: PathBuf,
+    /// Object files or folders (the trained classes).
+    #[arg(long, value_delimiter = ',', default_value = "config/objects")]
+    pub objects: Vec<PathBuf>,
+}
+
+impl From<&GraspPointsArgs> for TrainGraspPointsOptions {
+    fn from(a: &GraspPointsArgs) -> Self {
+        TrainGraspPointsOptions {
+            train_scenes: a.scenes,
+            test_scenes: a.test_scenes,
+            seed: a.seed,
+            pixels_per_scene: a.pixels_per_scene,
+            selected_filters: a.selected_filters,
+            augment: !a.no_augment,
+            sqrt: !a.raw_energies,
+            threads: a.threads,
+            output: a.output.clone(),
+            ..TrainGraspPointsOptions::default()
+        }
+    }
+}
+
+fn grasp_points(a: &GraspPointsArgs) -> Result<()> {
+    #[derive(clap::Parser)]
+    struct Defaults {
+        #[command(flatten)]
+        scene: synth::cli::SceneArgs,
+    }
+    let scene_args = synth::cli::SceneArgs {
+        objects: a.objects.clone(),
+        ..Defaults::parse_from(["synth"]).scene
+    };
+    let (world, lib, _) = synth::cli::load(&scene_args)?;
+    let opts = TrainGraspPointsOptions::from(a);
+    let r = training::grasp_points::train(&opts, &world, &lib)?;
+    let row = |name: &str, s: &training::grasp_points::Scores| {
+        println!(
+            "  {name:<10} {:>4} features  accuracy {:.3}  balanced {:.3}  precision@0.9 {:.3}  recall@0.9 {:.3}",
+            s.features, s.accuracy, s.balanced_accuracy, s.precision_at_0_9, s.recall_at_0_9
+        )
+    };
+    println!(
+        "grasp-point classifier: {} train / {} test scenes ({} / {} skipped: no object isolated)",
+        r.model.training.train_scenes, r.model.training.test_scenes, r.skipped.0, r.skipped.1
+    );
+    row("saxena", &r.full);
+    row("selected", &r.selected);
+    println!(
+        "  graspable share of the test pixels: {:.3}",
+        r.full.positive_share
+    );
+    let ranking: Vec<String> = r
+        .ranking
+        .iter()
+        .map(|(n, s)| format!("{n} {:.0}%", s * 100.0))
+        .collect();
+    println!("  filter weight shares: {}", ranking.join(", "));
+    println!(
+        "wrote {} ({} features)",
+        opts.output.display(),
+        r.model.features.len()
+    );
+    Ok(())
 }
 
 /// `regrasp train seeds`.
@@ -74,6 +175,7 @@ impl From<SeedsArgs> for TrainSeedsOptions {
 pub fn run(t: Train) -> Result<ExitCode> {
     match t {
         Train::Seeds(a) => training::seeds::run_train(&a.into())?,
+        Train::GraspPoints(a) => grasp_points(&a)?,
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -1,0 +1,220 @@
+//! Pixel selection (paper IV-A, Fig. 2(c)-(d)): crop the image around C^G, Canny on the crop,
+//! the search region R (3x3 windows around edge pixels), the classifier at every pixel of R, and
+//! the exact best pair of good points.
+
+use crate::canny::{CannyParams, CannyScratch, canny};
+use crate::classifier::FoldedModel;
+use crate::crop::{Channels, Crop, Rect, cut, object_rect};
+use crate::features::{FeatureMaps, FeatureSpec};
+use crate::object::ObjectCloud;
+use crate::pair::{Candidate, assign_hands, select_pair};
+use crate::region::edge_windows;
+use glam::Vec3;
+use serde::Deserialize;
+
+/// Tuning of [`select_pixels`].
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PixelParams {
+    /// Pixels added around C^G's bounding rectangle.
+    pub margin_px: u32,
+    /// Canny's hysteresis thresholds (gradient magnitude, L1).
+    pub canny_low: f32,
+    /// Upper threshold.
+    pub canny_high: f32,
+    /// A good grasp point has P above this (paper: 0.9).
+    pub min_probability: f32,
+    /// ... and its point at least this high above the table (paper: 5 cm).
+    pub min_height_m: f32,
+    /// Pair candidates must be pixels of C^G (not of clutter or background in the crop).
+    pub on_object_only: bool,
+}
+
+impl Default for PixelParams {
+    fn default() -> Self {
+        PixelParams {
+            margin_px: 8,
+            canny_low: 40.0,
+            canny_high: 100.0,
+            min_probability: 0.9,
+            min_height_m: 0.05,
+            on_object_only: true,
+        }
+    }
+}
+
+/// Why pixel selection found no pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum PixelFailure {
+    /// C^G has no pixels.
+    #[error("the object has no pixels")]
+    EmptyObject,
+    /// Canny found no edge in the crop.
+    #[error("no edges in the {width}x{height} crop")]
+    NoEdges {
+        /// Crop width.
+        width: u32,
+        /// Crop height.
+        height: u32,
+    },
+    /// Fewer than two pixels pass the probability and height tests.
+    #[error("{good} good grasp points among {region} pixels (two needed)")]
+    TooFewGoodPoints {
+        /// Good points.
+        good: usize,
+        /// Pixels classified.
+        region: usize,
+    },
+}
+
+/// The search-space sizes (the paper's 307,200 → 38,339 → 12,429).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SearchSpace {
+    /// Pixels of the image.
+    pub image: usize,
+    /// Pixels of the crop.
+    pub crop: usize,
+    /// Pixels of R (classified).
+    pub region: usize,
+    /// Good grasp points (pair candidates).
+    pub good: usize,
+}
+
+/// The outcome of pixel selection.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PixelSelection {
+    /// The crop I^R.
+    pub rect: Rect,
+    /// Search-space sizes.
+    pub space: SearchSpace,
+    /// `(right hand, left hand)` and the pair score, or why not.
+    pub pair: Result<(Candidate, Candidate, f32), PixelFailure>,
+}
+
+/// Buffers of [`select_pixels`], kept across frames; after a call they hold the crop, its
+/// edges, R and R's probabilities (for figures).
+#[derive(Debug, Default)]
+pub struct PixelScratch {
+    /// The crop.
+    pub crop: Crop,
+    /// Canny edges of the crop (255 = edge).
+    pub edges: Vec<u8>,
+    /// R as crop indices.
+    pub region: Vec<u32>,
+    /// P at each pixel of R.
+    pub probabilities: Vec<f32>,
+    /// The good points.
+    pub candidates: Vec<Candidate>,
+    canny: CannyScratch,
+    mark: Vec<bool>,
+    maps: FeatureMaps,
+    on_object: Vec<bool>,
+    order: Vec<(f32, u32)>,
+}
+
+/// What [`select_pixels`] reads.
+#[derive(Debug, Clone, Copy)]
+pub struct PixelInput<'a> {
+    /// The left image.
+    pub image: &'a [u8],
+    /// Its layout.
+    pub channels: Channels,
+    /// The organised cloud (torso frame, one point per pixel, NaN = none).
+    pub cloud: &'a [Vec3],
+    /// C^G.
+    pub object: &'a ObjectCloud,
+    /// The left arm's base (torso frame), for the hand assignment.
+    pub left_base: Vec3,
+}
+
+/// Runs pixel selection with a folded model of `spec`'s features.
+pub fn select_pixels(
+    input: PixelInput<'_>,
+    spec: &FeatureSpec,
+    model: &FoldedModel,
+    params: &PixelParams,
+    s: &mut PixelScratch,
+) -> PixelSelection {
+    let object = input.object;
+    let (w, h) = (object.width as usize, object.height as usize);
+    let mut space = SearchSpace {
+        image: w * h,
+        ..Default::default()
+    };
+    let Some(rect) = object_rect(object, params.margin_px) else {
+        return PixelSelection {
+            rect: Rect::default(),
+            space,
+            pair: Err(PixelFailure::EmptyObject),
+        };
+    };
+    space.crop = rect.area();
+    cut(input.image, w, input.channels, rect, &mut s.crop);
+    let (cw, ch) = (rect.width as usize, rect.height as usize);
+    s.edges.clear();
+    s.edges.resize(cw * ch, 0);
+    let cp = CannyParams {
+        low: params.canny_low,
+        high: params.canny_high,
+        l2_gradient: false,
+    };
+    if canny(&s.crop.gray, cw, ch, &cp, &mut s.canny, &mut s.edges).is_err() {
+        // Crops smaller than the detector's support have no usable edges.
+        s.edges.fill(0);
+    }
+    edge_windows(&s.edges, cw, ch, &mut s.mark, &mut s.region);
+    space.region = s.region.len();
+    s.probabilities.clear();
+    s.candidates.clear();
+    if s.region.is_empty() {
+        return PixelSelection {
+            rect,
+            space,
+            pair: Err(PixelFailure::NoEdges {
+                width: rect.width,
+                height: rect.height,
+            }),
+        };
+    }
+    s.maps
+        .compute(spec, cw, ch, &s.crop.y, &s.crop.cb, &s.crop.cr);
+    s.on_object.clear();
+    s.on_object.resize(cw * ch, !params.on_object_only);
+    if params.on_object_only {
+        for &i in &object.pixels {
+            let (x, y) = (i % object.width, i / object.width);
+            if rect.contains(x, y) {
+                s.on_object[((y - rect.y) * rect.width + (x - rect.x)) as usize] = true;
+            }
+        }
+    }
+    for &i in &s.region {
+        let (x, y) = (i as usize % cw, i as usize / cw);
+        let p = model.probability(&s.maps, x, y);
+        s.probabilities.push(p);
+        if p <= params.min_probability || !s.on_object[i as usize] {
+            continue;
+        }
+        let (ix, iy) = (x as u32 + rect.x, y as u32 + rect.y);
+        let point = input.cloud[iy as usize * w + ix as usize];
+        if point.is_finite() && object.table.height(point) >= params.min_height_m {
+            s.candidates.push(Candidate {
+                pixel: [ix, iy],
+                probability: p,
+                point,
+            });
+        }
+    }
+    space.good = s.candidates.len();
+    let pair = match select_pair(&s.candidates, &mut s.order) {
+        Some(p) => {
+            let (r, l) = assign_hands(s.candidates[p.a], s.candidates[p.b], input.left_base);
+            Ok((r, l, p.score))
+        }
+        None => Err(PixelFailure::TooFewGoodPoints {
+            good: s.candidates.len(),
+            region: s.region.len(),
+        }),
+    };
+    PixelSelection { rect, space, pair }
+}
