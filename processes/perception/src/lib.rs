@@ -1,6 +1,7 @@
 //! regrasp perception: from a stereo frame and its organised cloud to two grasp points and two
 //! hand orientations (paper IV-A, IV-B).
 
+pub mod canny;
 pub mod object;
 
 pub use object::{ObjectCloud, Plane};
