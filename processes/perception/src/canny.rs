@@ -128,8 +128,10 @@ pub struct CannyScratch {
     gx: Vec<i16>,
     /// `gy` of two rows (ring).
     gy: Vec<i16>,
-    /// Magnitudes of three rows (ring), each with a zero column each side.
-    mag: Vec<i32>,
+    /// L1 magnitudes of three rows (ring), each with a zero column each side.
+    mag16: Vec<i16>,
+    /// Squared L2 magnitudes, the same way.
+    mag32: Vec<i32>,
     /// Pixel classes ([`NONE`], [`WEAK`], [`EDGE`]) with a one-pixel border of [`NONE`].
     map: Vec<u8>,
     /// Hysteresis stack of map indices.
@@ -202,7 +204,7 @@ pub fn canny_strided(
         });
     }
     let (low, high) = thresholds(params)?;
-    scratch.prepare(width, map_len);
+    scratch.prepare(width, map_len, params.l2_gradient);
     run(
         gray,
         width,
@@ -263,19 +265,55 @@ fn thresholds(p: &CannyParams) -> Result<(i32, i32), CannyError> {
 impl CannyScratch {
     /// Sizes the buffers for rows of `w` pixels and a map of `map_len` bytes; zeroes what must
     /// start at zero (map border, magnitude padding).
-    fn prepare(&mut self, w: usize, map_len: usize) {
+    fn prepare(&mut self, w: usize, map_len: usize, l2: bool) {
         self.vsum.resize(w + 2, 0);
         self.vdiff.resize(w + 2, 0);
         self.gx.resize(2 * w, 0);
         self.gy.resize(2 * w, 0);
-        self.mag.clear();
-        self.mag.resize(3 * (w + 2), 0);
+        if l2 {
+            self.mag32.clear();
+            self.mag32.resize(3 * (w + 2), 0);
+        } else {
+            self.mag16.clear();
+            self.mag16.resize(3 * (w + 2), 0);
+        }
         // Every map row but the first and the last is rewritten in full (borders included).
         self.map.resize(map_len, NONE);
         let s = w + 2;
         self.map[..s].fill(NONE);
         self.map[map_len - s..].fill(NONE);
         self.stack.clear();
+    }
+}
+
+/// Gradient magnitude type: `i16` for L1 (≤ 2040), `i32` for squared L2 (≤ 2 080 800).
+trait Magnitude: Copy + Default + PartialOrd {
+    /// Magnitude of one gradient.
+    fn of(gx: i16, gy: i16) -> Self;
+    /// An integer threshold ([`thresholds`]) as this type, comparisons with every reachable
+    /// magnitude unchanged.
+    fn threshold(t: i32) -> Self;
+}
+
+impl Magnitude for i16 {
+    #[inline(always)]
+    fn of(gx: i16, gy: i16) -> i16 {
+        // |gx|, |gy| ≤ 1020: no overflow
+        gx.abs() + gy.abs()
+    }
+    fn threshold(t: i32) -> i16 {
+        t.clamp(-1, i32::from(i16::MAX)) as i16
+    }
+}
+
+impl Magnitude for i32 {
+    #[inline(always)]
+    fn of(gx: i16, gy: i16) -> i32 {
+        let (x, y) = (i32::from(gx), i32::from(gy));
+        x * x + y * y
+    }
+    fn threshold(t: i32) -> i32 {
+        t
     }
 }
 
@@ -292,66 +330,105 @@ fn run(
     sc: &mut CannyScratch,
     out: &mut [u8],
 ) {
-    let ms = w + 2;
-    let row = |y: usize| &gray[y * stride..y * stride + w];
     let CannyScratch {
         vsum,
         vdiff,
         gx,
         gy,
-        mag,
+        mag16,
+        mag32,
         map,
         stack,
     } = sc;
-    // Gradient row `y` goes to gx/gy slot `y % 2` and magnitude slot `(y + 1) % 3`; slot 0 holds
-    // the zero row `-1`.
-    let mut grad = |y: usize, gx: &mut [i16], gy: &mut [i16], mag: &mut [i32]| {
+    let mut rows = Rows {
+        gray,
+        w,
+        h,
+        stride,
+        vsum,
+        vdiff,
+        gx,
+        gy,
+        map,
+        stack,
+    };
+    if l2 {
+        rows.edges(mag32, i32::threshold(low), i32::threshold(high));
+    } else {
+        rows.edges(mag16, i16::threshold(low), i16::threshold(high));
+    }
+    let ms = w + 2;
+    for (o, m) in out.chunks_exact_mut(w).zip(rows.map[ms..].chunks_exact(ms)) {
+        for (o, &m) in o.iter_mut().zip(&m[1..w + 1]) {
+            // EDGE → 255, NONE / WEAK → 0
+            *o = (m >> 1).wrapping_neg();
+        }
+    }
+}
+
+/// The buffers of one call.
+struct Rows<'a> {
+    gray: &'a [u8],
+    w: usize,
+    h: usize,
+    stride: usize,
+    vsum: &'a mut [i16],
+    vdiff: &'a mut [i16],
+    gx: &'a mut [i16],
+    gy: &'a mut [i16],
+    map: &'a mut [u8],
+    stack: &'a mut Vec<u32>,
+}
+
+impl Rows<'_> {
+    /// Gradients, suppression and thresholds row by row into the map, then hysteresis.
+    /// `mag` holds three rows of `w + 2` magnitudes (zero at both ends; slot 0 is the zero row
+    /// above the image); gradient row `y` goes to gx/gy slot `y % 2`, magnitude slot
+    /// `(y + 1) % 3`.
+    #[inline(always)]
+    fn edges<T: Magnitude>(&mut self, mag: &mut [T], low: T, high: T) {
+        let (w, h) = (self.w, self.h);
+        let ms = w + 2;
+        self.grad_row(0, &mut mag[ms..2 * ms]);
+        for y in 0..h {
+            let next = (y + 2) % 3;
+            if y + 1 < h {
+                self.grad_row(y + 1, &mut mag[next * ms..(next + 1) * ms]);
+            } else {
+                mag[next * ms..(next + 1) * ms].fill(T::default());
+            }
+            let (p, a) = (y % 3, (y + 1) % 3);
+            let o = (y % 2) * w;
+            let base = (y + 1) * ms;
+            let mrow = &mut self.map[base..base + ms];
+            nms_row(
+                &mag[p * ms..(p + 1) * ms],
+                &mag[a * ms..(a + 1) * ms],
+                &mag[next * ms..(next + 1) * ms],
+                &self.gx[o..o + w],
+                &self.gy[o..o + w],
+                low,
+                high,
+                mrow,
+            );
+            push_strong(mrow, base, self.stack);
+        }
+        hysteresis(self.map, ms, self.stack);
+    }
+
+    /// Sobel of row `y` into gx/gy slot `y % 2` and its magnitudes into `mag[1..w + 1]`.
+    #[inline(always)]
+    fn grad_row<T: Magnitude>(&mut self, y: usize, mag: &mut [T]) {
+        let (w, s) = (self.w, self.stride);
+        let row = |y: usize| &self.gray[y * s..y * s + w];
         let a = row(y.saturating_sub(1));
         let b = row(y);
-        let c = row((y + 1).min(h - 1));
-        sobel_row(a, b, c, vsum, vdiff, gx, gy);
-        if l2 {
-            mag_l2(gx, gy, &mut mag[1..w + 1]);
-        } else {
-            mag_l1(gx, gy, &mut mag[1..w + 1]);
-        }
-    };
-    {
-        let (gx0, _) = gx.split_at_mut(w);
-        let (gy0, _) = gy.split_at_mut(w);
-        grad(0, gx0, gy0, &mut mag[ms..2 * ms]);
-    }
-    for y in 0..h {
-        let next = (y + 2) % 3;
-        {
-            let m = &mut mag[next * ms..(next + 1) * ms];
-            if y + 1 < h {
-                let o = ((y + 1) % 2) * w;
-                grad(y + 1, &mut gx[o..o + w], &mut gy[o..o + w], m);
-            } else {
-                m.fill(0);
-            }
-        }
-        let (p, a, n) = (y % 3, (y + 1) % 3, next);
+        let c = row((y + 1).min(self.h - 1));
         let o = (y % 2) * w;
-        let base = (y + 1) * ms;
-        let mrow = &mut map[base..base + ms];
-        nms_row(
-            &mag[p * ms..(p + 1) * ms],
-            &mag[a * ms..(a + 1) * ms],
-            &mag[n * ms..(n + 1) * ms],
-            &gx[o..o + w],
-            &gy[o..o + w],
-            low,
-            high,
-            mrow,
-        );
-        push_strong(mrow, base, stack);
-    }
-    hysteresis(map, ms, stack);
-    for (o, m) in out.chunks_exact_mut(w).zip(map[ms..].chunks_exact(ms)) {
-        for (o, &m) in o.iter_mut().zip(&m[1..w + 1]) {
-            *o = (m >> 1).wrapping_neg();
+        let (gx, gy) = (&mut self.gx[o..o + w], &mut self.gy[o..o + w]);
+        sobel_row(a, b, c, self.vsum, self.vdiff, gx, gy);
+        for ((m, &x), &y) in mag[1..w + 1].iter_mut().zip(&*gx).zip(&*gy) {
+            *m = T::of(x, y);
         }
     }
 }
@@ -395,36 +472,37 @@ fn sobel_row(
     }
 }
 
-/// `|gx| + |gy|`.
+/// The sector of a gradient, with OpenCV's rule `|gy|·2^15 < |gx|·TG22` (horizontal) and
+/// `|gy|·2^15 > |gx|·(TG22 + 2^16)` (vertical), computed in 16 bits: with
+/// `t = ⌊|gx|·TG22 / 2^15⌋` (a 16-bit high multiply), horizontal ⇔ `|gy| ≤ t` and `gx ≠ 0`
+/// (`|gx|·TG22` is a multiple of 2^15 only for `gx = 0`), vertical ⇔ `|gy| > 2|gx| + t`.
+/// Returns (horizontal, vertical).
 #[inline(always)]
-fn mag_l1(gx: &[i16], gy: &[i16], mag: &mut [i32]) {
-    for ((m, &x), &y) in mag.iter_mut().zip(gx).zip(gy) {
-        *m = i32::from(x).abs() + i32::from(y).abs();
-    }
-}
-
-/// `gx² + gy²`.
-#[inline(always)]
-fn mag_l2(gx: &[i16], gy: &[i16], mag: &mut [i32]) {
-    for ((m, &x), &y) in mag.iter_mut().zip(gx).zip(gy) {
-        let (x, y) = (i32::from(x), i32::from(y));
-        *m = x * x + y * y;
-    }
+fn sector(gx: i16, gy: i16) -> (bool, bool) {
+    let ax = gx.unsigned_abs() as i16;
+    let ay = gy.unsigned_abs() as i16;
+    let t = ((i32::from(2 * ax) * TG22) >> 16) as i16;
+    let horiz = (ay <= t) & (ax != 0);
+    let vert = ay > 2 * ax + t;
+    (horiz, vert)
 }
 
 /// Non-maximum suppression and double threshold of one row: `p`, `a`, `n` are the magnitudes of
 /// the previous, this and the next row (`w + 2` entries, zero at both ends), `gx`, `gy` this
 /// row's gradients; writes the classes to `out` (`w + 2` entries, [`NONE`] at both ends).
+///
+/// Branch-free (every sector's test is evaluated and the right one selected with boolean
+/// algebra), so it vectorises.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn nms_row(
-    p: &[i32],
-    a: &[i32],
-    n: &[i32],
+fn nms_row<T: Magnitude>(
+    p: &[T],
+    a: &[T],
+    n: &[T],
     gx: &[i16],
     gy: &[i16],
-    low: i32,
-    high: i32,
+    low: T,
+    high: T,
     out: &mut [u8],
 ) {
     let w = gx.len();
@@ -437,51 +515,42 @@ fn nms_row(
     let (nl, nc, nr) = (&n[..w], &n[1..w + 1], &n[2..w + 2]);
     for j in 0..w {
         let m = ac[j];
-        let xs = i32::from(gx[j]);
-        let ys = i32::from(gy[j]);
-        let ax = xs.abs();
-        let ay = ys.abs() << 15;
-        let tg22x = ax * TG22;
-        let tg67x = tg22x + (ax << 16);
-        let horiz = ay < tg22x;
-        let vert = ay > tg67x;
+        let (xs, ys) = (gx[j], gy[j]);
+        let (horiz, vert) = sector(xs, ys);
+        let diag = !(horiz | vert);
         // gradient along the main diagonal (down-right / up-left) when the signs agree
         let same = (xs ^ ys) >= 0;
-        let d1 = if same { pl[j] } else { pr[j] };
-        let d2 = if same { nr[j] } else { nl[j] };
-        let n1 = if horiz {
-            al[j]
-        } else if vert {
-            pc[j]
-        } else {
-            d1
-        };
-        let n2 = if horiz {
-            ar[j]
-        } else if vert {
-            nc[j]
-        } else {
-            d2
-        };
-        // `m >= n2` on the axes, `m > n2` on the diagonals
-        let tie = i32::from(horiz | vert);
-        let keep = (m > low) & (m > n1) & (m + tie > n2);
-        o[j] = u8::from(keep) * (WEAK + u8::from(m > high));
+        let keep_h = (m > al[j]) & (m >= ar[j]);
+        let keep_v = (m > pc[j]) & (m >= nc[j]);
+        let keep_d1 = (m > pl[j]) & (m > nr[j]);
+        let keep_d2 = (m > pr[j]) & (m > nl[j]);
+        let keep = (m > low)
+            & ((horiz & keep_h)
+                | (vert & keep_v)
+                | (diag & same & keep_d1)
+                | (diag & !same & keep_d2));
+        o[j] = u8::from(keep) + u8::from(keep & (m > high));
     }
 }
 
 /// Pushes the map indices of the [`EDGE`] pixels of one map row (starting at map index `base`).
 #[inline(always)]
 fn push_strong(row: &[u8], base: usize, stack: &mut Vec<u32>) {
-    const CH: usize = 32;
-    for (k, chunk) in row.chunks(CH).enumerate() {
-        if chunk.iter().fold(0u8, |acc, &c| acc | c) & EDGE == 0 {
-            continue;
+    // classes are 0, 1, 2: a byte is EDGE iff its bit 1 is set
+    const BIT1: u64 = 0x0202_0202_0202_0202;
+    let mut chunks = row.chunks_exact(8);
+    for (k, c) in chunks.by_ref().enumerate() {
+        let mut bits = u64::from_le_bytes(c.try_into().expect("8 bytes")) & BIT1;
+        while bits != 0 {
+            let i = bits.trailing_zeros() as usize / 8;
+            stack.push((base + 8 * k + i) as u32);
+            bits &= bits - 1;
         }
-        for (i, &c) in chunk.iter().enumerate() {
-            if c == EDGE {
-                stack.push((base + k * CH + i) as u32);
-            }
+    }
+    let done = row.len() - chunks.remainder().len();
+    for (i, &c) in chunks.remainder().iter().enumerate() {
+        if c == EDGE {
+            stack.push((base + done + i) as u32);
         }
     }
 }
@@ -531,21 +600,26 @@ mod tests {
     }
 
     /// The Q15 sector rule equals the exact tan 22.5° / tan 67.5° rule for every pair of Sobel
-    /// gradient magnitudes (each ≤ 1020), so the f64 reference of the tests can use the latter.
+    /// gradient magnitudes (each ≤ 1020), so the f64 reference of the tests can use the latter;
+    /// [`sector`] computes the same in 16 bits.
     #[test]
     fn fixed_point_sectors_are_exact() {
         let t22 = (std::f64::consts::PI / 8.0).tan();
         let t67 = (3.0 * std::f64::consts::PI / 8.0).tan();
         for ax in 0..=1020i32 {
             for ay in 0..=1020i32 {
+                // OpenCV's Q15 rule in 32 bits
                 let tg22x = ax * TG22;
+                let cv_h = (ay << 15) < tg22x;
+                let cv_v = (ay << 15) > tg22x + (ax << 16);
                 let fy = f64::from(ay);
-                assert_eq!((ay << 15) < tg22x, fy < f64::from(ax) * t22, "{ax} {ay}");
-                assert_eq!(
-                    (ay << 15) > tg22x + (ax << 16),
-                    fy > f64::from(ax) * t67,
-                    "{ax} {ay}"
-                );
+                assert_eq!(cv_h, fy < f64::from(ax) * t22, "{ax} {ay}");
+                assert_eq!(cv_v, fy > f64::from(ax) * t67, "{ax} {ay}");
+                // and its 16-bit form used in the row kernel, for either sign
+                let (x, y) = (ax as i16, ay as i16);
+                for (x, y) in [(x, y), (-x, y), (x, -y), (-x, -y)] {
+                    assert_eq!(sector(x, y), (cv_h, cv_v), "{x} {y}");
+                }
             }
         }
     }
