@@ -9,6 +9,8 @@ pub struct Gray {
     pub width: usize,
     pub height: usize,
     pub label: String,
+    /// What the image was cut from.
+    pub source: String,
 }
 
 impl Gray {
@@ -26,7 +28,8 @@ impl Gray {
             data,
             width: w,
             height: h,
-            label: format!("{w}x{h} centre crop ({})", self.label),
+            label: format!("{w}x{h} centre of {}", self.source),
+            source: self.source.clone(),
         }
     }
 }
@@ -45,6 +48,7 @@ pub fn frame_640x480() -> Gray {
                 width: w,
                 height: h,
                 label: format!("Adirondack {w}x{h}"),
+                source: format!("Adirondack {w}x{h}"),
             };
             return full.centre_crop(640, 480);
         }
@@ -90,5 +94,6 @@ pub fn generated(w: usize, h: usize) -> Gray {
         width: w,
         height: h,
         label: format!("generated {w}x{h}"),
+        source: format!("generated {w}x{h}"),
     }
 }
