@@ -15,6 +15,7 @@ fn bench(c: &mut Criterion) {
     let crop = frame.centre_crop(240, 200);
     for img in [&frame, &crop] {
         let (w, h) = (img.width, img.height);
+        eprintln!("canny {w}x{h}: {}", img.label);
         let mut g = c.benchmark_group(format!("canny {w}x{h}"));
         let mut sc = CannyScratch::default();
         let mut out = vec![0u8; w * h];
