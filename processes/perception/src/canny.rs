@@ -85,7 +85,8 @@ pub enum CannyError {
         /// Requested width.
         width: usize,
     },
-    /// The grey buffer is too short for `height` rows of `stride` (the last row: `width`) bytes.
+    /// The grey buffer is not `width * height` bytes ([`canny`]), or too short for `height`
+    /// rows of `stride` bytes, the last one `width` ([`canny_strided`]).
     #[error("grey buffer holds {got} bytes, the image needs {need}")]
     InputSize {
         /// Length of the grey buffer.
@@ -151,8 +152,9 @@ const EDGE: u8 = 2;
 /// tan 22.5° in Q15, as OpenCV (`CANNY_SHIFT` 15).
 const TG22: i32 = 13573;
 
-/// Edges of an 8-bit grey image (row-major, `width * height` bytes): `out[i]` = 255 on an edge,
-/// 0 elsewhere. See the [module docs](self) for the algorithm; no blur is applied.
+/// Edges of an 8-bit grey image (row-major, exactly `width * height` bytes): `out[i]` = 255 on
+/// an edge, 0 elsewhere (`out` is `width * height` bytes). See the [module docs](self) for the
+/// algorithm; no blur is applied.
 pub fn canny(
     gray: &[u8],
     width: usize,
@@ -161,7 +163,22 @@ pub fn canny(
     scratch: &mut CannyScratch,
     out: &mut [u8],
 ) -> Result<(), CannyError> {
+    check_packed(gray, width, height)?;
     canny_strided(gray, width, height, width, params, scratch, out)
+}
+
+/// A packed image's buffer is exactly `width * height` bytes.
+fn check_packed(gray: &[u8], width: usize, height: usize) -> Result<usize, CannyError> {
+    let need = width
+        .checked_mul(height)
+        .ok_or(CannyError::TooLarge { width, height })?;
+    if gray.len() != need {
+        return Err(CannyError::InputSize {
+            got: gray.len(),
+            need,
+        });
+    }
+    Ok(need)
 }
 
 /// [`canny`] of a `width x height` window whose rows start `stride` bytes apart (for instance a
@@ -229,7 +246,9 @@ pub fn canny_owned(
     height: usize,
     params: &CannyParams,
 ) -> Result<Vec<u8>, CannyError> {
-    let mut out = vec![0u8; width.saturating_mul(height)];
+    // validate before allocating, so absurd sizes are an error, not an allocation failure
+    let n = check_packed(gray, width, height)?;
+    let mut out = vec![0u8; n];
     canny(
         gray,
         width,

@@ -312,19 +312,39 @@ fn bad_input_is_an_error() {
         Err(CannyError::InputSize { got: 11, need: 12 })
     ));
     assert!(matches!(
+        canny(&[&img[..], &[0]].concat(), 4, 3, &ok, &mut sc, &mut out),
+        Err(CannyError::InputSize { got: 13, need: 12 })
+    ));
+    assert!(matches!(
+        canny_owned(&img, 1 << 40, 1 << 40, &ok),
+        Err(CannyError::TooLarge { .. })
+    ));
+    assert!(matches!(
+        canny_owned(&img, 1 << 20, 1 << 20, &ok),
+        Err(CannyError::InputSize { .. })
+    ));
+    assert!(matches!(
+        canny_owned(&img, 0, 12, &ok),
+        Err(CannyError::InputSize { .. })
+    ));
+    assert!(matches!(
+        canny_owned(&[], 0, 12, &ok),
+        Err(CannyError::Empty { .. })
+    ));
+    assert!(matches!(
         canny(&img, 4, 3, &ok, &mut sc, &mut out[..11]),
         Err(CannyError::OutputSize { .. })
     ));
     assert!(matches!(
-        canny(&img, 3, 3, &ok, &mut sc, &mut out),
-        Err(CannyError::OutputSize { .. })
+        canny_strided(&img, 3, 3, 4, &ok, &mut sc, &mut out),
+        Err(CannyError::OutputSize { got: 12, need: 9 })
     ));
     assert!(matches!(
-        canny(&img, 0, 3, &ok, &mut sc, &mut out[..0]),
+        canny(&[], 0, 3, &ok, &mut sc, &mut out[..0]),
         Err(CannyError::Empty { .. })
     ));
     assert!(matches!(
-        canny(&img, 4, 0, &ok, &mut sc, &mut out[..0]),
+        canny(&[], 4, 0, &ok, &mut sc, &mut out[..0]),
         Err(CannyError::Empty { .. })
     ));
     assert!(matches!(
