@@ -2,5 +2,6 @@
 //! hand orientations (paper IV-A, IV-B).
 
 pub mod object;
+pub mod synthesis;
 
 pub use object::{ObjectCloud, Plane};
