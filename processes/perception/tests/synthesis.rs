@@ -111,7 +111,10 @@ fn with_pixels(points: Vec<Vec3>) -> ObjectCloud {
         .iter()
         .map(|p| {
             let d = *p - VIEW;
-            let (u, v) = (320.0 - 500.0 * d.y / d.x, 240.0 - 500.0 * d.z / d.x);
+            let (u, v) = (
+                320.0 - 500.0 * d.y / d.x,
+                240.0 + 300.0 * (-d.z / d.x - 1.2),
+            );
             (v.clamp(0.0, 479.0) as u32) * 640 + u.clamp(0.0, 639.0) as u32
         })
         .collect();
@@ -247,7 +250,8 @@ fn frame_of_a_rotated_box_and_a_lying_cylinder() {
 
 #[test]
 fn frame_sign_follows_the_skewed_end() {
-    // A long box with a bump at its +x end: the sign of x is recovered, not only the line.
+    // A long box with a bump at its +x end: the sign of x is recovered, not only the line
+    // (x points along the longer tail, away from the bump).
     let parts = [
         ([-0.1, -0.03, 0.0], [0.1, 0.03, 0.05]),
         ([0.05, -0.03, 0.05], [0.1, 0.03, 0.12]),
@@ -256,7 +260,7 @@ fn frame_sign_follows_the_skewed_end() {
         let cloud = box_cloud(&parts, 0.8, -0.2, yaw, 11);
         let f = estimate_frame(&PreparedCloud::new(&cloud, 4096).unwrap(), VIEW);
         assert_eq!(f.sign_rule, SignRule::Skewness, "yaw {yaw}");
-        let want = Vec3::new(yaw.cos(), yaw.sin(), 0.0);
+        let want = -Vec3::new(yaw.cos(), yaw.sin(), 0.0);
         let e = f
             .rotation
             .x_axis
@@ -264,7 +268,7 @@ fn frame_sign_follows_the_skewed_end() {
             .clamp(-1.0, 1.0)
             .acos()
             .to_degrees();
-        assert!(e < 8.0, "yaw {yaw}: x off by {e:.1} deg");
+        assert!(e < 8.0, "yaw {yaw}: x off by {e:.1} deg ({f:?})");
     }
     // An upright cylinder: no skew, the viewpoint decides (y towards the camera).
     let cloud = cylinder_cloud(0.05, 0.14, false, 0.8, -0.3, 0.0);

@@ -5,8 +5,12 @@
 //!   nearest-neighbour guess.
 //! * [`examples`]: the table of example regrasping phases of the paper's four objects (the
 //!   training data, and the held-out problems of `regrasp eval optimizer`).
+//! * [`grasps`]: the grasp synthesis (`regrasp train grasps`, `config/models/grasps.json`):
+//!   the object classifier and the grasp databases from generator scenes, evaluated on
+//!   held-out scenes.
 //! * [`support`]: robot loading, worker pool and progress bars of the long runs.
 
 pub mod examples;
+pub mod grasps;
 pub mod seeds;
 pub mod support;

@@ -5,10 +5,11 @@
 //!
 //! * **z** is the table normal (objects stand or lie on the table, so one axis of every
 //!   trained pose is vertical);
-//! * **x** is the major principal axis of the points projected on the table (the 2-D
-//!   orthogonal-distance-regression line of the footprint), **y** = z × x;
-//! * the **sign** of x: towards the heavier tail of the points along x (positive third moment)
-//!   when the projection is clearly skewed (normalised skewness above [`SKEW_THRESHOLD`]);
+//! * **x** is the major principal axis of the footprint, the points projected on the table
+//!   (the 2-D orthogonal-distance-regression line of the occupied 5 mm cells, so that dense
+//!   side faces do not tilt it), **y** = z × x;
+//! * the **sign** of x: towards the longer tail of the points along x (positive third moment:
+//!   away from where the points pile up) when the distribution is clearly skewed (normalised skewness above [`SKEW_THRESHOLD`]);
 //!   otherwise (mirror-symmetric footprints: upright cylinders, whose visible arc has no
 //!   skew) such that y points towards the viewpoint (the camera): a rule on the view that the
 //!   training scenes share, so train and test frames agree;
@@ -24,8 +25,11 @@ use super::math::quantile;
 use glam::{Mat3, Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
-/// Normalised skewness of the footprint along x above which its sign decides x's direction.
+/// Normalised skewness of the points along x above which its sign decides x's direction.
 pub const SKEW_THRESHOLD: f32 = 0.25;
+
+/// Cell size of the footprint whose covariance gives the major axis (m).
+const FOOTPRINT_CELL_M: f32 = 0.005;
 
 /// How the sign of the frame's x axis was chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -109,15 +113,31 @@ pub fn estimate_frame(cloud: &PreparedCloud, viewpoint: Vec3) -> ObjectFrame {
     let n = pts.len().max(1) as f64;
     let centroid = (pts.iter().map(|p| p.as_dvec3()).sum::<glam::DVec3>() / n).as_vec3();
     let (e1, e2) = plane_basis(up);
-    let (mut sxx, mut sxy, mut syy) = (0.0f64, 0.0f64, 0.0f64);
+    // The footprint's covariance over occupied cells (each counted once), so the dense lines
+    // that side faces project to do not tilt the axis.
+    let mut cells = std::collections::HashSet::new();
     for p in pts {
         let d = *p - centroid;
-        let (u, v) = (d.dot(e1) as f64, d.dot(e2) as f64);
+        cells.insert((
+            (d.dot(e1) / FOOTPRINT_CELL_M).floor() as i32,
+            (d.dot(e2) / FOOTPRINT_CELL_M).floor() as i32,
+        ));
+    }
+    let nc = cells.len().max(1) as f64;
+    let (mut cu, mut cv) = (0.0f64, 0.0f64);
+    for &(i, j) in &cells {
+        cu += i as f64 + 0.5;
+        cv += j as f64 + 0.5;
+    }
+    let (cu, cv) = (cu / nc, cv / nc);
+    let (mut sxx, mut sxy, mut syy) = (0.0f64, 0.0f64, 0.0f64);
+    for &(i, j) in &cells {
+        let (u, v) = (i as f64 + 0.5 - cu, j as f64 + 0.5 - cv);
         sxx += u * u;
         sxy += u * v;
         syy += v * v;
     }
-    let (sxx, sxy, syy) = (sxx / n, sxy / n, syy / n);
+    let (sxx, sxy, syy) = (sxx / nc, sxy / nc, syy / nc);
     let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
     let mut x = (e1 * theta.cos() as f32 + e2 * theta.sin() as f32).normalize();
     let half_trace = 0.5 * (sxx + syy);

@@ -4,6 +4,7 @@ use anyhow::Result;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use training::grasps::{DEFAULT_GRASPS_PATH, TrainGraspsOptions};
 use training::seeds::{DEFAULT_SEED_PATH, TrainGrid, TrainSeedsOptions};
 
 #[derive(Debug, clap::Subcommand)]
@@ -11,6 +12,77 @@ pub enum Train {
     /// Seed database of the planner: a sparse grid search over example regrasp phases, each
     /// best configuration stored for the nearest-neighbour guess (config/models/seeds.json).
     Seeds(SeedsArgs),
+    /// Grasp synthesis: the object classifier (one-against-one SVM) and the per-class grasp
+    /// databases from generator scenes, evaluated on held-out scenes
+    /// (config/models/grasps.json).
+    Grasps(GraspsArgs),
+}
+
+/// `regrasp train grasps`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct GraspsArgs {
+    /// Training scenes (directions alternate).
+    #[arg(long, default_value_t = 400)]
+    pub scenes: u32,
+    /// Held-out scenes.
+    #[arg(long, default_value_t = 120)]
+    pub test_scenes: u32,
+    /// Seed of the training scenes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Seed of the held-out scenes [default: derived from --seed, never equal to it].
+    #[arg(long)]
+    pub test_seed: Option<u64>,
+    /// Labelled grasp points per training scene.
+    #[arg(long, default_value_t = 24)]
+    pub points_per_scene: usize,
+    /// Labelled grasp points per held-out scene.
+    #[arg(long, default_value_t = 8)]
+    pub test_points_per_scene: usize,
+    /// Render at this fraction of the camera's resolution.
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f64,
+    /// Held-out scenes of the YCB objects (never trained on; skipped without the shared data).
+    #[arg(long, default_value_t = 40)]
+    pub unseen_scenes: u32,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// SVM box constraint C.
+    #[arg(long, default_value_t = 10.0)]
+    pub svm_c: f64,
+    /// RBF kernel width (exp(-|x-y|^2 / eps) on standardised descriptors).
+    #[arg(long, default_value_t = 8.0)]
+    pub kernel_eps: f64,
+    /// Output file.
+    #[arg(short, long, default_value = DEFAULT_GRASPS_PATH)]
+    pub output: PathBuf,
+    /// No progress bars.
+    #[arg(long, short = 'q')]
+    pub quiet: bool,
+}
+
+impl From<GraspsArgs> for TrainGraspsOptions {
+    fn from(a: GraspsArgs) -> Self {
+        Self {
+            scenes: a.scenes,
+            test_scenes: a.test_scenes,
+            seed: a.seed,
+            test_seed: a.test_seed,
+            points_per_scene: a.points_per_scene,
+            test_points_per_scene: a.test_points_per_scene,
+            scale: a.scale,
+            unseen_scenes: a.unseen_scenes,
+            threads: a.threads,
+            svm: training::grasps::SvmParams {
+                c: a.svm_c,
+                kernel_eps: a.kernel_eps,
+            },
+            output: a.output,
+            quiet: a.quiet,
+            ..TrainGraspsOptions::default()
+        }
+    }
 }
 
 /// `regrasp train seeds`.
@@ -74,6 +146,9 @@ impl From<SeedsArgs> for TrainSeedsOptions {
 pub fn run(t: Train) -> Result<ExitCode> {
     match t {
         Train::Seeds(a) => training::seeds::run_train(&a.into())?,
+        Train::Grasps(a) => {
+            training::grasps::run_train(&a.into())?;
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -101,5 +176,24 @@ mod tests {
         assert_eq!((o.phases, o.grid), (3, TrainGrid::Fine));
         assert_eq!(o.output, PathBuf::from("/tmp/s.json"));
         assert!(Cli::try_parse_from(["x", "--grid", "huge"]).is_err());
+    }
+
+    #[derive(clap::Parser)]
+    struct GraspsCli {
+        #[command(flatten)]
+        train: GraspsArgs,
+    }
+
+    #[test]
+    fn grasps_args_parse_with_the_library_defaults() {
+        let c = GraspsCli::parse_from(["x"]);
+        assert_eq!(
+            TrainGraspsOptions::from(c.train),
+            TrainGraspsOptions::default()
+        );
+        let c = GraspsCli::parse_from(["x", "--scenes", "8", "--seed", "3", "-o", "/tmp/g.json"]);
+        let o = TrainGraspsOptions::from(c.train);
+        assert_eq!((o.scenes, o.seed), (8, 3));
+        assert_eq!(o.output, PathBuf::from("/tmp/g.json"));
     }
 }
