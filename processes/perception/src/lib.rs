@@ -2,6 +2,7 @@
 //! hand orientations (paper IV-A, IV-B).
 
 pub mod object;
+pub mod synthesis;
 
 pub use object::{ObjectCloud, Plane};
 pub mod canny;

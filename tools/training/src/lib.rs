@@ -8,10 +8,14 @@
 //! * [`grasp_points`]: the grasp-point classifier (`regrasp train grasp-points`,
 //!   `config/models/grasp_points.json`) on generated scenes run through stereo and isolation
 //!   ([`scenes`]).
+//! * [`grasps`]: the grasp synthesis (`regrasp train grasps`, `config/models/grasps.json`):
+//!   the object classifier and the grasp databases from generator scenes, evaluated on
+//!   held-out scenes.
 //! * [`support`]: robot loading, worker pool and progress bars of the long runs.
 
 pub mod examples;
 pub mod grasp_points;
+pub mod grasps;
 pub mod scenes;
 pub mod seeds;
 pub mod support;
