@@ -30,7 +30,9 @@
 //! and picked at run time, which measured about 1.4x faster than the SSE2 baseline.
 //!
 //! Thresholds follow OpenCV exactly: floored to integers after squaring for L2 (L2 thresholds
-//! first clamped to 32767). Unlike OpenCV, `low > high` is an error rather than swapped.
+//! first clamped to 32767). Unlike OpenCV, `low > high` is an error rather than swapped. The
+//! edge maps are bit-identical to `cv2.Canny` (OpenCV 5.1) on the Middlebury frames of the
+//! `canny_vs_opencv` bench. [`canny_strided`] takes a crop of a larger frame without a copy.
 
 use thiserror::Error;
 
