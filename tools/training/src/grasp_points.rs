@@ -398,6 +398,7 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
             accuracy: 0.0,
             precision_at_0_9: 0.0,
             recall_at_0_9: 0.0,
+            balanced_accuracy: 0.0,
             positive_share: 0.0,
         };
         Ok((
