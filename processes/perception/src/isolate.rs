@@ -395,9 +395,9 @@ fn fit_table(
         let p = points[i as usize];
         if plane.height(p).abs() < tol {
             let c = frame.coords(p);
-            for k in 0..2 {
-                frame.min[k] = frame.min[k].min(c[k]);
-                frame.max[k] = frame.max[k].max(c[k]);
+            for ((lo, hi), v) in frame.min.iter_mut().zip(frame.max.iter_mut()).zip(c) {
+                *lo = lo.min(v);
+                *hi = hi.max(v);
             }
         }
     }

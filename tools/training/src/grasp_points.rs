@@ -122,13 +122,19 @@ struct Labelled {
 
 /// Renders `count` scenes of `seed` and keeps, per scene, the crop and up to `per_scene`
 /// labelled pixels of R on C^G (all of them when `per_scene` is 0).
+/// Where scenes come from.
+#[derive(Clone, Copy)]
+struct Source<'a> {
+    world: &'a World,
+    lib: &'a ObjectLibrary,
+    augment: bool,
+}
+
 fn collect(
-    world: &World,
-    lib: &ObjectLibrary,
+    src: Source<'_>,
     seed: u64,
     count: u32,
     per_scene: usize,
-    augment: bool,
     pool: &rayon::ThreadPool,
     pb: &indicatif::ProgressBar,
 ) -> Result<(Vec<Labelled>, usize)> {
@@ -139,7 +145,7 @@ fn collect(
             .collect::<Vec<_>>()
             .par_chunks(8)
             .map(|idx| {
-                let mut maker = SceneMaker::new(world, lib, augment)?;
+                let mut maker = SceneMaker::new(src.world, src.lib, src.augment)?;
                 let mut canny_s = CannyScratch::default();
                 let (mut edges, mut mark, mut region) = (vec![], vec![], vec![]);
                 let mut out = Vec::with_capacity(idx.len());
@@ -246,13 +252,16 @@ fn design(scenes: &[Labelled], spec: &FeatureSpec) -> (Vec<f32>, Vec<bool>) {
     (x, y)
 }
 
+/// A fitted standardised logistic regression.
+struct Fitted {
+    mean: Vec<f32>,
+    std: Vec<f32>,
+    weights: Vec<f32>,
+    intercept: f32,
+}
+
 /// Fits a standardised logistic regression; returns the model's numbers.
-fn fit(
-    x: &[f32],
-    y: &[bool],
-    n_features: usize,
-    l2: f64,
-) -> Result<(Vec<f32>, Vec<f32>, Vec<f32>, f32)> {
+fn fit(x: &[f32], y: &[bool], n_features: usize, l2: f64) -> Result<Fitted> {
     let n = y.len();
     if n < 10 || y.iter().all(|&v| v) || y.iter().all(|&v| !v) {
         bail!("{n} labelled pixels with one class only: generate more scenes");
@@ -306,7 +315,12 @@ fn fit(
         b = -b;
     }
     let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-    Ok((f(&mean), f(&std), f(&theta), b as f32))
+    Ok(Fitted {
+        mean: f(&mean),
+        std: f(&std),
+        weights: f(&theta),
+        intercept: b as f32,
+    })
 }
 
 fn score(model: &GraspPointModel, scenes: &[Labelled]) -> Scores {
@@ -357,26 +371,20 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
         (opts.train_scenes + opts.test_scenes) as u64,
         "rendering + stereo",
     );
-    let (train_set, skipped_train) = collect(
+    let src = Source {
         world,
         lib,
+        augment: opts.augment,
+    };
+    let (train_set, skipped_train) = collect(
+        src,
         opts.seed,
         opts.train_scenes,
         opts.pixels_per_scene,
-        opts.augment,
         &pool,
         &pb,
     )?;
-    let (test_set, skipped_test) = collect(
-        world,
-        lib,
-        test_seed,
-        opts.test_scenes,
-        2000,
-        opts.augment,
-        &pool,
-        &pb,
-    )?;
+    let (test_set, skipped_test) = collect(src, test_seed, opts.test_scenes, 2000, &pool, &pb)?;
     pb.finish_and_clear();
 
     let info = |train_pixels: usize, test: &Scores, notes: Vec<String>| TrainingInfo {
@@ -392,7 +400,12 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
     };
     let build = |spec: FeatureSpec| -> Result<(GraspPointModel, usize)> {
         let (x, y) = design(&train_set, &spec);
-        let (mean, std, weights, intercept) = fit(&x, &y, spec.len(), opts.l2)?;
+        let Fitted {
+            mean,
+            std,
+            weights,
+            intercept,
+        } = fit(&x, &y, spec.len(), opts.l2)?;
         let placeholder = Scores {
             features: 0,
             accuracy: 0.0,

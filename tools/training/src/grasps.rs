@@ -307,6 +307,10 @@ pub fn render_options(world: &World, scene: &Scene) -> RenderOptions {
     ro
 }
 
+/// What [`map_scenes`] does with each scene: its C^G and the annotated grasp points.
+pub type SceneFn<'a, T> =
+    dyn Fn(&Scene, &ObjectCloud, Vec<GraspLabel>) -> anyhow::Result<T> + Sync + 'a;
+
 /// Renders the scenes of `set` in parallel, builds C^G with `source` and the grasp labels, and
 /// maps each scene with `f` (scenes without a cloud are skipped). Deterministic: results in
 /// scene order.
@@ -316,7 +320,7 @@ pub fn map_scenes<T: Send>(
     set: &SceneSet,
     source: &dyn CloudSource,
     progress: &(dyn Fn() + Sync),
-    f: &(dyn Fn(&Scene, &ObjectCloud, Vec<GraspLabel>) -> anyhow::Result<T> + Sync),
+    f: &SceneFn<'_, T>,
 ) -> anyhow::Result<Vec<SceneItem<T>>> {
     let out: Vec<anyhow::Result<Option<SceneItem<T>>>> = (0..set.scenes)
         .into_par_iter()

@@ -60,7 +60,7 @@ impl<'a> SceneMaker<'a> {
 
     /// Scene `index` of `seed`, the direction alternating with the index.
     pub fn make(&mut self, seed: u64, index: u32) -> Result<SceneView> {
-        let direction = if index % 2 == 0 {
+        let direction = if index.is_multiple_of(2) {
             Direction::RightToLeft
         } else {
             Direction::LeftToRight

@@ -3,7 +3,7 @@
 //! it for neighbourhood queries (local planes, curvature).
 
 use super::SynthesisError;
-use super::math::{mean_covariance, sym_eigen3};
+use crate::geometry::{mean_covariance, sym_eigen3};
 use crate::object::{ObjectCloud, Plane};
 use glam::Vec3;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};

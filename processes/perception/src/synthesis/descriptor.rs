@@ -21,8 +21,8 @@
 //! | `footprint_anisotropy` | (λ1−λ2)/(λ1+λ2) of the footprint's covariance |
 
 use super::cloud::PreparedCloud;
-use super::math::{mean_covariance, quantile, sym_eigen3};
 use super::orientation::ObjectFrame;
+use crate::geometry::{mean_covariance, quantile, sym_eigen3};
 use glam::Vec3;
 use std::collections::HashSet;
 

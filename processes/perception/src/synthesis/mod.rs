@@ -22,7 +22,6 @@ pub mod classify;
 pub mod cloud;
 pub mod database;
 pub mod descriptor;
-mod math;
 pub mod metric;
 pub mod orientation;
 

@@ -21,7 +21,7 @@
 //! reported with the frame for comparison with the training data.
 
 use super::cloud::{ImageMoments, PreparedCloud};
-use super::math::quantile;
+use crate::geometry::quantile;
 use glam::{Mat3, Quat, Vec3};
 use serde::{Deserialize, Serialize};
 

@@ -1,0 +1,173 @@
+//! Per-frame time of each perception kernel on generated 640x480 scenes of the four objects
+//! (rendered, matched by the stereo stage): denoising (isolation), pixel selection (crop, Canny,
+//! features, classifier, pair) with the shipped grasp-point model and with Saxena's full 459
+//! features, and the whole frame (`Perceiver::perceive`, all five components).
+//!
+//! `cargo bench -p perception --bench perceive`
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use glam::Vec3;
+use perception::crop::Channels;
+use perception::features::FeatureSpec;
+use perception::isolate::{IsolationParams, IsolationScratch, isolate};
+use perception::perceive::FrameInput;
+use perception::pixels::{PixelInput, PixelParams, PixelScratch, select_pixels};
+use perception::{Models, Perceiver, PerceptionSettings};
+use shared_types::{Header, ImageEncoding, StereoFrameMeta};
+use std::hint::black_box;
+use std::path::Path;
+use stereo::stage::{CloudFrame, StereoSettings, StereoStage};
+use synth::render::{RenderOptions, Renderer};
+use synth::scene::{Direction, SceneParams, World};
+use synth::{ObjectLibrary, StereoCamera};
+
+struct Frame {
+    image: Vec<u8>,
+    cloud: Vec<Vec3>,
+    viewpoint: Vec3,
+}
+
+fn frames() -> Vec<Frame> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let world = World::new(
+        robot::RobotConfig::default_herb(),
+        StereoCamera::default_bumblebee(),
+        Path::new("<built-in camera>"),
+    )
+    .unwrap();
+    let lib = ObjectLibrary::load(&[root.join("config/objects")], None).unwrap();
+    let mut stereo = StereoStage::new(StereoSettings {
+        num_disparities: 96,
+        frame: CloudFrame::Torso,
+        threads: 1,
+        ..StereoSettings::default()
+    })
+    .unwrap();
+    (0..4)
+        .map(|i| {
+            let scene = world
+                .sample_scene(
+                    &lib,
+                    &SceneParams {
+                        direction: Direction::RightToLeft,
+                        ..SceneParams::default()
+                    },
+                    5,
+                    i,
+                )
+                .unwrap();
+            let camera = world.camera_for(Direction::RightToLeft);
+            let pair = world
+                .render(
+                    &mut Renderer::new(),
+                    &lib,
+                    &scene,
+                    &RenderOptions::for_camera(&camera),
+                )
+                .unwrap();
+            let meta = StereoFrameMeta {
+                header: Header::new(1, 1),
+                width: pair.width as u32,
+                height: pair.height as u32,
+                encoding: ImageEncoding::Rgb8.into(),
+                source_index: 0,
+                calibration: camera.calibration,
+                camera_to_torso: synth::camera::iso_to_pose(&pair.camera_to_torso),
+            };
+            let mut data = pair.left.clone();
+            data.extend_from_slice(&pair.right);
+            let mut pts = vec![[f32::NAN; 3]; pair.width * pair.height];
+            stereo.run(&meta, &data, &mut pts).unwrap();
+            let t = pair.camera_to_torso.translation.vector;
+            Frame {
+                image: pair.left,
+                cloud: pts.into_iter().map(Vec3::from_array).collect(),
+                viewpoint: Vec3::new(t.x as f32, t.y as f32, t.z as f32),
+            }
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/models");
+    let models = Models::load(&root.join("grasp_points.json"), &root.join("grasps.json"))
+        .expect("the shipped models (regrasp train grasp-points / grasps)");
+    let frames = frames();
+    let params = IsolationParams::default();
+    let mut iso = IsolationScratch::default();
+    let objects: Vec<_> = frames
+        .iter()
+        .map(|f| {
+            isolate(&f.cloud, 640, 480, f.viewpoint, &params, &mut iso)
+                .unwrap()
+                .object
+        })
+        .collect();
+
+    let mut g = c.benchmark_group("perception_640x480");
+    g.sample_size(20);
+    g.bench_function("denoising", |b| {
+        let mut k = 0;
+        b.iter(|| {
+            let f = &frames[k % frames.len()];
+            k += 1;
+            black_box(isolate(&f.cloud, 640, 480, f.viewpoint, &params, &mut iso).is_ok())
+        })
+    });
+    let shipped = models.grasp_points.features.clone();
+    let folded = models.grasp_points.folded();
+    // Saxena's 459 with the same pixel pipeline (weights are irrelevant to the time).
+    let saxena = FeatureSpec {
+        sqrt: shipped.sqrt,
+        ..FeatureSpec::saxena()
+    };
+    let saxena_folded = perception::classifier::FoldedModel {
+        weights: vec![1e-3; saxena.len()],
+        bias: 0.0,
+    };
+    for (name, spec, model) in [
+        ("pixel_selection", &shipped, &folded),
+        ("pixel_selection_saxena459", &saxena, &saxena_folded),
+    ] {
+        let mut s = PixelScratch::default();
+        g.bench_function(name, |b| {
+            let mut k = 0;
+            b.iter(|| {
+                let i = k % frames.len();
+                k += 1;
+                let input = PixelInput {
+                    image: &frames[i].image,
+                    channels: Channels::Rgb,
+                    cloud: &frames[i].cloud,
+                    object: &objects[i],
+                    left_base: Vec3::new(0.351, 0.216, 0.913),
+                };
+                black_box(select_pixels(input, spec, model, &PixelParams::default(), &mut s).space)
+            })
+        });
+    }
+    let mut perceiver = Perceiver::new(PerceptionSettings::default(), models);
+    g.bench_function("whole_frame", |b| {
+        let mut k = 0;
+        b.iter(|| {
+            let f = &frames[k % frames.len()];
+            k += 1;
+            black_box(
+                perceiver
+                    .perceive(FrameInput {
+                        image: &f.image,
+                        channels: Channels::Rgb,
+                        width: 640,
+                        height: 480,
+                        cloud: &f.cloud,
+                        viewpoint: f.viewpoint,
+                    })
+                    .status,
+            )
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
