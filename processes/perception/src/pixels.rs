@@ -28,6 +28,9 @@ pub struct PixelParams {
     pub min_height_m: f32,
     /// Pair candidates must be pixels of C^G (not of clutter or background in the crop).
     pub on_object_only: bool,
+    /// ... and not on its outline: C^G's mask is eroded by this many pixels first, since stereo
+    /// fattens foreground edges onto the table behind them.
+    pub erode_px: u32,
 }
 
 impl Default for PixelParams {
@@ -39,6 +42,7 @@ impl Default for PixelParams {
             min_probability: 0.9,
             min_height_m: 0.05,
             on_object_only: true,
+            erode_px: 1,
         }
     }
 }
@@ -188,6 +192,13 @@ pub fn select_pixels(
             }
         }
     }
+    for _ in 0..if params.on_object_only {
+        params.erode_px
+    } else {
+        0
+    } {
+        erode(&mut s.on_object, cw, ch, &mut s.mark);
+    }
     for &i in &s.region {
         let (x, y) = (i as usize % cw, i as usize / cw);
         let p = model.probability(&s.maps, x, y);
@@ -217,4 +228,38 @@ pub fn select_pixels(
         }),
     };
     PixelSelection { rect, space, pair }
+}
+
+/// One step of 4-neighbour erosion of a mask (the border counts as outside); `tmp` is scratch.
+fn erode(mask: &mut [bool], w: usize, h: usize, tmp: &mut Vec<bool>) {
+    tmp.clear();
+    tmp.extend_from_slice(mask);
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            mask[i] = tmp[i]
+                && x > 0
+                && y > 0
+                && x + 1 < w
+                && y + 1 < h
+                && tmp[i - 1]
+                && tmp[i + 1]
+                && tmp[i - w]
+                && tmp[i + w];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn erosion_peels_one_pixel() {
+        let (w, h) = (6, 5);
+        let mut m: Vec<bool> = (0..w * h)
+            .map(|i| (1..5).contains(&(i % w)) && (1..4).contains(&(i / w)))
+            .collect();
+        super::erode(&mut m, w, h, &mut vec![]);
+        let kept: Vec<usize> = (0..w * h).filter(|&i| m[i]).collect();
+        assert_eq!(kept, vec![2 * w + 2, 2 * w + 3]);
+    }
 }

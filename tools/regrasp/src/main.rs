@@ -32,6 +32,8 @@ enum Command {
     Step(cmd::step::Args),
     /// Left disparity of a rectified pair as a Middlebury PFM (the stereo stage's matcher).
     Stereo(cmd::stereo::StereoArgs),
+    /// Stereo and perception on one rectified pair: the grasp hypothesis and each component's time.
+    Perceive(cmd::perceive::Args),
     /// Write the bundled sample recording (a procedural stereo scene).
     Sample(cmd::sample::Args),
     /// The main job on bundled data: generated scenes of the paper objects, pipeline, replay and monitor.
@@ -64,6 +66,7 @@ fn main() -> ExitCode {
         Command::Sample(a) => cmd::sample::run(a),
         Command::Stereo(a) => cmd::stereo::run_stereo(&a).map(|()| ExitCode::SUCCESS),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Perceive(a) => cmd::perceive::run(a),
         Command::Bench(b) => cmd::bench::run(b),
         Command::Eval(e) => cmd::eval::run(e),
         Command::Train(t) => cmd::train::run(t),

@@ -6,6 +6,7 @@ pub mod demo;
 pub mod eval;
 pub mod launch;
 pub mod monitor;
+pub mod perceive;
 pub mod record;
 pub mod replay;
 pub mod sample;
