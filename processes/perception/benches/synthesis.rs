@@ -109,6 +109,22 @@ fn bench(c: &mut Criterion) {
     c.bench_function(&format!("synthesize ({n} points, {which})"), |b| {
         b.iter(|| black_box(model.synthesize(black_box(&cloud), right, left).unwrap()))
     });
+    let params = model.params;
+    c.bench_function("stage: prepare (checks, subsample, grid)", |b| {
+        b.iter(|| black_box(PreparedCloud::new(black_box(&cloud), params.max_points).unwrap()))
+    });
+    let pc = PreparedCloud::new(&cloud, params.max_points).unwrap();
+    c.bench_function("stage: frame", |b| {
+        b.iter(|| black_box(estimate_frame(black_box(&pc), VIEW)))
+    });
+    let frame = estimate_frame(&pc, VIEW);
+    c.bench_function("stage: descriptor", |b| {
+        b.iter(|| black_box(describe(black_box(&pc), &frame, VIEW)))
+    });
+    let d = describe(&pc, &frame, VIEW).to_f64();
+    c.bench_function("stage: classify", |b| {
+        b.iter(|| black_box(model.classifier.classify(black_box(&d)).unwrap()))
+    });
     let big = can_cloud(40_000, 0.051, 0.14, 0.2);
     let n = big.points.len();
     c.bench_function(&format!("synthesize ({n} points, {which})"), |b| {

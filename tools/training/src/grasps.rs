@@ -241,11 +241,12 @@ pub fn grasp_labels(
 ) -> Vec<GraspLabel> {
     let torso_cam = pair.camera_to_torso.rotation;
     let w = pair.width as u32;
+    let sorted = cloud.pixels.is_sorted();
     entries
         .iter()
         .filter_map(|e| {
             let pixel = e.pixel[1] * w + e.pixel[0];
-            let at = if cloud.pixels.is_sorted() {
+            let at = if sorted {
                 cloud.pixels.binary_search(&pixel).ok()
             } else {
                 cloud.pixels.iter().position(|&p| p == pixel)
@@ -307,6 +308,10 @@ pub fn render_options(world: &World, scene: &Scene) -> RenderOptions {
     ro
 }
 
+/// What [`map_scenes`] does with each scene: its C^G and grasp labels to a value.
+pub type SceneFn<'a, T> =
+    dyn Fn(&Scene, &ObjectCloud, Vec<GraspLabel>) -> anyhow::Result<T> + Sync + 'a;
+
 /// Renders the scenes of `set` in parallel, builds C^G with `source` and the grasp labels, and
 /// maps each scene with `f` (scenes without a cloud are skipped). Deterministic: results in
 /// scene order.
@@ -316,7 +321,7 @@ pub fn map_scenes<T: Send>(
     set: &SceneSet,
     source: &dyn CloudSource,
     progress: &(dyn Fn() + Sync),
-    f: &(dyn Fn(&Scene, &ObjectCloud, Vec<GraspLabel>) -> anyhow::Result<T> + Sync),
+    f: &SceneFn<'_, T>,
 ) -> anyhow::Result<Vec<SceneItem<T>>> {
     let out: Vec<anyhow::Result<Option<SceneItem<T>>>> = (0..set.scenes)
         .into_par_iter()

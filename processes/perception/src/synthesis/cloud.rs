@@ -1,15 +1,78 @@
 //! The object cloud C^G checked and made ready for the synthesis: non-finite input rejected, a
-//! deterministic subsample (every k-th point) bounding the work per frame, and a k-d tree over
-//! it for neighbourhood queries (local planes, curvature).
+//! deterministic subsample (every k-th point) bounding the work per frame, and a uniform grid
+//! over it (cells of [`GRID_CELL_M`], sorted by cell) for neighbourhood queries (local planes,
+//! curvature): cheaper to build per frame than a k-d tree and as fast to query at these radii.
 
 use super::SynthesisError;
 use super::math::{mean_covariance, sym_eigen3};
 use crate::object::{ObjectCloud, Plane};
 use glam::Vec3;
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 /// Fewest points of C^G the synthesis accepts.
 pub const MIN_POINTS: usize = 30;
+
+/// Cell of the neighbourhood grid (m): radius queries up to this size visit 27 cells.
+pub const GRID_CELL_M: f32 = 0.03;
+
+/// Points binned in cubes of [`GRID_CELL_M`]: `(cell key, point index)` sorted by key.
+struct Grid {
+    origin: Vec3,
+    entries: Vec<(u64, u32)>,
+}
+
+const KEY_BITS: u32 = 21;
+const KEY_MASK: i64 = (1 << KEY_BITS) - 1;
+
+impl Grid {
+    fn cell(&self, p: Vec3) -> [i64; 3] {
+        let c = ((p - self.origin) / GRID_CELL_M).floor();
+        [c.x as i64, c.y as i64, c.z as i64]
+    }
+
+    fn key(c: [i64; 3]) -> Option<u64> {
+        if c.iter().any(|&v| !(0..=KEY_MASK).contains(&v)) {
+            return None;
+        }
+        Some(((c[0] as u64) << (2 * KEY_BITS)) | ((c[1] as u64) << KEY_BITS) | c[2] as u64)
+    }
+
+    fn new(points: &[Vec3]) -> Grid {
+        let origin = points
+            .iter()
+            .copied()
+            .fold(Vec3::splat(f32::MAX), Vec3::min)
+            - Vec3::splat(GRID_CELL_M);
+        let mut g = Grid {
+            origin,
+            entries: Vec::with_capacity(points.len()),
+        };
+        for (i, &p) in points.iter().enumerate() {
+            if let Some(k) = Self::key(g.cell(p)) {
+                g.entries.push((k, i as u32));
+            }
+        }
+        g.entries.sort_unstable();
+        g
+    }
+
+    /// Indices of points in the 27 cells around `p`.
+    fn visit(&self, p: Vec3, mut f: impl FnMut(usize)) {
+        let c = self.cell(p);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(k) = Self::key([c[0] + dx, c[1] + dy, c[2] + dz]) else {
+                        continue;
+                    };
+                    let start = self.entries.partition_point(|e| e.0 < k);
+                    for e in self.entries[start..].iter().take_while(|e| e.0 == k) {
+                        f(e.1 as usize);
+                    }
+                }
+            }
+        }
+    }
+}
 
 /// Image moments of the object's pixel mask (the paper's image moments of I^R), up to second
 /// order, in pixels.
@@ -28,23 +91,27 @@ pub struct ImageMoments {
 }
 
 impl ImageMoments {
-    /// The moments of the pixels `pixels` (row-major indices into an image `width` wide).
-    pub fn of_pixels(pixels: &[u32], width: u32) -> ImageMoments {
+    /// The moments of the pixels `pixels` (row-major indices into an image `width` wide),
+    /// estimated from every `step`-th pixel (`area` counts them all).
+    pub fn of_pixels(pixels: &[u32], width: u32, step: usize) -> ImageMoments {
         if pixels.is_empty() || width == 0 {
             return ImageMoments::default();
         }
-        let w = width as u64;
-        let n = pixels.len() as f64;
+        let xy: Vec<(f64, f64)> = pixels
+            .iter()
+            .step_by(step.max(1))
+            .map(|&p| ((p % width) as f64, (p / width) as f64))
+            .collect();
+        let n = xy.len() as f64;
         let (mut sx, mut sy) = (0.0f64, 0.0f64);
-        for &p in pixels {
-            sx += (p as u64 % w) as f64;
-            sy += (p as u64 / w) as f64;
+        for &(x, y) in &xy {
+            sx += x;
+            sy += y;
         }
         let (cx, cy) = (sx / n, sy / n);
         let (mut m20, mut m11, mut m02) = (0.0f64, 0.0f64, 0.0f64);
-        for &p in pixels {
-            let dx = (p as u64 % w) as f64 - cx;
-            let dy = (p as u64 / w) as f64 - cy;
+        for &(x, y) in &xy {
+            let (dx, dy) = (x - cx, y - cy);
             m20 += dx * dx;
             m11 += dx * dy;
             m02 += dy * dy;
@@ -54,7 +121,7 @@ impl ImageMoments {
         let disc = (0.25 * (m20 - m02).powi(2) + m11 * m11).sqrt();
         let (l1, l2) = (half_trace + disc, half_trace - disc);
         ImageMoments {
-            area: n as f32,
+            area: pixels.len() as f32,
             centroid: [cx as f32, cy as f32],
             central: [m20 as f32, m11 as f32, m02 as f32],
             angle: (0.5 * (2.0 * m11).atan2(m20 - m02)) as f32,
@@ -86,7 +153,7 @@ pub struct PreparedCloud {
     pub table: Plane,
     /// Moments of the full pixel mask.
     pub moments: ImageMoments,
-    tree: ImmutableKdTree<f32, 3>,
+    grid: Grid,
 }
 
 impl std::fmt::Debug for PreparedCloud {
@@ -138,27 +205,31 @@ impl PreparedCloud {
         };
         let step = cloud.points.len().div_ceil(max_points.max(MIN_POINTS));
         let points: Vec<Vec3> = cloud.points.iter().step_by(step).copied().collect();
-        let coords: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
-        let tree = ImmutableKdTree::new_from_slice(&coords)
-            .map_err(|e| SynthesisError::Index(format!("{e:?}")))?;
+        let grid = Grid::new(&points);
         Ok(PreparedCloud {
             points,
             table,
-            moments: ImageMoments::of_pixels(&cloud.pixels, cloud.width),
-            tree,
+            moments: ImageMoments::of_pixels(&cloud.pixels, cloud.width, step),
+            grid,
         })
     }
 
-    /// Indices of the subsample's points within `radius` of `p`.
+    /// Indices of the subsample's points within `radius` of `p` (in a deterministic order).
     pub fn within(&self, p: Vec3, radius: f32) -> Vec<usize> {
-        self.tree
-            .query(&p.to_array())
-            .within::<SquaredEuclidean<f32>>(radius * radius)
-            .unsorted()
-            .execute()
-            .into_iter()
-            .map(|r| r.item as usize)
-            .collect()
+        let r2 = radius * radius;
+        let mut out = Vec::new();
+        if radius <= GRID_CELL_M {
+            self.grid.visit(p, |i| {
+                if self.points[i].distance_squared(p) <= r2 {
+                    out.push(i);
+                }
+            });
+        } else {
+            out.extend(
+                (0..self.points.len()).filter(|&i| self.points[i].distance_squared(p) <= r2),
+            );
+        }
+        out
     }
 
     /// The best-fit plane of the neighbours of `p` within `radius`, its normal towards

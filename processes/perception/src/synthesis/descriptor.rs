@@ -24,7 +24,6 @@ use super::cloud::PreparedCloud;
 use super::math::{mean_covariance, quantile, sym_eigen3};
 use super::orientation::ObjectFrame;
 use glam::Vec3;
-use std::collections::HashSet;
 
 /// Length of the descriptor.
 pub const DESCRIPTOR_LEN: usize = 21;
@@ -59,7 +58,7 @@ const CELL_M: f32 = 0.01;
 /// Neighbourhood radius of the curvature statistics (m).
 const CURVATURE_RADIUS_M: f32 = 0.025;
 /// Local planes sampled for the curvature statistics.
-const CURVATURE_SAMPLES: usize = 96;
+const CURVATURE_SAMPLES: usize = 48;
 
 /// The object descriptor: [`DESCRIPTOR_FIELDS`] in order.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -94,16 +93,16 @@ pub fn describe(cloud: &PreparedCloud, frame: &ObjectFrame, viewpoint: Vec3) -> 
 
     // Occupancy of the footprint and of the box.
     let cell = |v: f32, lo: f32| ((v - lo) / CELL_M).floor() as i32;
-    let mut cells2 = HashSet::new();
-    let mut cells3 = HashSet::new();
-    for (p, &q) in local.iter().zip(pts) {
-        if p.x < x0 || p.x > x1 || p.y < y0 || p.y > y1 {
-            continue;
-        }
-        let (i, j) = (cell(p.x, x0), cell(p.y, y0));
-        cells2.insert((i, j));
-        cells3.insert((i, j, cell(table.height(q), 0.0)));
-    }
+    let mut cells3: Vec<(i32, i32, i32)> = local
+        .iter()
+        .zip(pts)
+        .filter(|(p, _)| p.x >= x0 && p.x <= x1 && p.y >= y0 && p.y <= y1)
+        .map(|(p, &q)| (cell(p.x, x0), cell(p.y, y0), cell(table.height(q), 0.0)))
+        .collect();
+    cells3.sort_unstable();
+    cells3.dedup();
+    let mut cells2: Vec<(i32, i32)> = cells3.iter().map(|&(i, j, _)| (i, j)).collect();
+    cells2.dedup();
     let nx = (ex / CELL_M).ceil().max(1.0);
     let ny = (ey / CELL_M).ceil().max(1.0);
     let nz = (top / CELL_M).ceil().max(1.0);

@@ -1,6 +1,9 @@
 //! Small dense linear algebra the synthesis needs and glam lacks: the eigen-decomposition of
 //! a symmetric 3×3 matrix (cyclic Jacobi, f64) and covariance accumulation.
 
+// Index loops are how the matrix algebra reads best here.
+#![allow(clippy::needless_range_loop)]
+
 use glam::{DVec3, Vec3};
 
 /// Eigen-decomposition of a symmetric 3×3 matrix: eigenvalues ascending and the matching unit
@@ -18,7 +21,7 @@ pub(crate) fn sym_eigen3(m: [[f64; 3]; 3]) -> Eigen3 {
     for _sweep in 0..32 {
         let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
         let diag = a[0][0] * a[0][0] + a[1][1] * a[1][1] + a[2][2] * a[2][2];
-        if off <= 1e-30 * diag.max(1e-300) {
+        if off <= 1e-24 * diag.max(1e-300) {
             break;
         }
         for (p, q) in [(0usize, 1usize), (0, 2), (1, 2)] {

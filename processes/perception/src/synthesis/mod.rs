@@ -186,7 +186,7 @@ pub struct SynthesisParams {
 impl Default for SynthesisParams {
     fn default() -> Self {
         SynthesisParams {
-            max_points: 4096,
+            max_points: 2048,
             normal_radius_m: 0.03,
             query: QueryParams::default(),
         }

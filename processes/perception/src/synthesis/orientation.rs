@@ -115,14 +115,18 @@ pub fn estimate_frame(cloud: &PreparedCloud, viewpoint: Vec3) -> ObjectFrame {
     let (e1, e2) = plane_basis(up);
     // The footprint's covariance over occupied cells (each counted once), so the dense lines
     // that side faces project to do not tilt the axis.
-    let mut cells = std::collections::HashSet::new();
-    for p in pts {
-        let d = *p - centroid;
-        cells.insert((
-            (d.dot(e1) / FOOTPRINT_CELL_M).floor() as i32,
-            (d.dot(e2) / FOOTPRINT_CELL_M).floor() as i32,
-        ));
-    }
+    let mut cells: Vec<(i32, i32)> = pts
+        .iter()
+        .map(|p| {
+            let d = *p - centroid;
+            (
+                (d.dot(e1) / FOOTPRINT_CELL_M).floor() as i32,
+                (d.dot(e2) / FOOTPRINT_CELL_M).floor() as i32,
+            )
+        })
+        .collect();
+    cells.sort_unstable();
+    cells.dedup();
     let nc = cells.len().max(1) as f64;
     let (mut cu, mut cv) = (0.0f64, 0.0f64);
     for &(i, j) in &cells {
