@@ -241,11 +241,12 @@ pub fn grasp_labels(
 ) -> Vec<GraspLabel> {
     let torso_cam = pair.camera_to_torso.rotation;
     let w = pair.width as u32;
+    let sorted = cloud.pixels.is_sorted();
     entries
         .iter()
         .filter_map(|e| {
             let pixel = e.pixel[1] * w + e.pixel[0];
-            let at = if cloud.pixels.is_sorted() {
+            let at = if sorted {
                 cloud.pixels.binary_search(&pixel).ok()
             } else {
                 cloud.pixels.iter().position(|&p| p == pixel)
@@ -307,7 +308,7 @@ pub fn render_options(world: &World, scene: &Scene) -> RenderOptions {
     ro
 }
 
-/// What [`map_scenes`] does with each scene: its C^G and the annotated grasp points.
+/// What [`map_scenes`] does with each scene: its C^G and grasp labels to a value.
 pub type SceneFn<'a, T> =
     dyn Fn(&Scene, &ObjectCloud, Vec<GraspLabel>) -> anyhow::Result<T> + Sync + 'a;
 
