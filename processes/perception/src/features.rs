@@ -421,18 +421,18 @@ fn energy_box(
     channels: usize,
     c: usize,
 ) {
-    tmp.clear();
-    tmp.extend(r.iter().map(|&v| match e {
+    let energy = |v: f32| match e {
         Energy::Absolute => v.abs(),
         Energy::Squared => v * v,
-    }));
-    // Horizontal sums in place (one row buffer), then vertical into the maps.
-    let mut row = vec![0.0f32; w];
+    };
+    // Horizontal sums of the energies straight from the responses, then vertical into the maps.
+    tmp.clear();
+    tmp.resize(w * h, 0.0);
     for y in 0..h {
-        let t = &mut tmp[y * w..(y + 1) * w];
-        row.copy_from_slice(t);
+        let (row, t) = (&r[y * w..(y + 1) * w], &mut tmp[y * w..(y + 1) * w]);
         for x in 0..w {
-            t[x] = row[x.saturating_sub(1)] + row[x] + row[(x + 1).min(w - 1)];
+            t[x] =
+                energy(row[x.saturating_sub(1)]) + energy(row[x]) + energy(row[(x + 1).min(w - 1)]);
         }
     }
     for y in 0..h {

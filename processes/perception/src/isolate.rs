@@ -128,6 +128,7 @@ pub struct IsolationScratch {
     label: Vec<u32>,
     parent: Vec<u32>,
     sizes: Vec<u32>,
+    lowest: Vec<f32>,
     values: Vec<f32>,
 }
 
@@ -206,21 +207,21 @@ pub fn isolate(
     // Cluster sizes and lowest points, by root.
     scratch.sizes.clear();
     scratch.sizes.resize(points.len(), 0);
-    let mut lowest = std::collections::HashMap::<u32, f32>::new();
+    scratch.lowest.clear();
+    scratch.lowest.resize(points.len(), f32::INFINITY);
     for &i in &scratch.valid {
         if scratch.label[i as usize] == NONE {
             continue;
         }
-        let r = find(parent, i);
-        scratch.sizes[r as usize] += 1;
-        let h = table.height(points[i as usize]);
-        lowest.entry(r).and_modify(|l| *l = l.min(h)).or_insert(h);
+        let r = find(parent, i) as usize;
+        scratch.sizes[r] += 1;
+        scratch.lowest[r] = scratch.lowest[r].min(table.height(points[i as usize]));
     }
-    let clusters = lowest.len();
-    let best = lowest
-        .iter()
-        .filter(|&(_, &low)| low <= params.contact_m)
-        .map(|(&r, _)| (scratch.sizes[r as usize], r))
+    let roots = || (0..points.len()).filter(|&r| scratch.sizes[r] > 0);
+    let clusters = roots().count();
+    let best = roots()
+        .filter(|&r| scratch.lowest[r] <= params.contact_m)
+        .map(|r| (scratch.sizes[r], r as u32))
         .max();
     let Some((size, root)) = best else {
         return Err(IsolationFailure::NoObject {

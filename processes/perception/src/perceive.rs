@@ -158,8 +158,8 @@ pub struct Grasps {
     pub direction: Direction,
 }
 
-/// The outcome of one frame.
-#[derive(Debug, Clone, PartialEq)]
+/// The outcome of one frame (`Default`: status `Ok`, nothing found yet).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Perception {
     /// Why there are no grasps (`Ok` when there are).
     pub status: PerceptionStatus,
@@ -219,14 +219,8 @@ impl Perceiver {
     /// Runs perception on one frame.
     pub fn perceive(&mut self, f: FrameInput<'_>) -> Perception {
         let mut out = Perception {
-            status: PerceptionStatus::Ok,
-            reason: None,
-            isolation: None,
-            selection: None,
-            class: None,
-            object_box: None,
-            grasps: None,
             timings: Vec::with_capacity(5),
+            ..Perception::default()
         };
         let fail = |out: &mut Perception, status, reason: String| {
             out.status = status;

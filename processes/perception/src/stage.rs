@@ -55,12 +55,7 @@ impl PerceptionStage {
         let bad = |reason: String| Perception {
             status: PerceptionStatus::BadInput,
             reason: Some(reason),
-            isolation: None,
-            selection: None,
-            class: None,
-            object_box: None,
-            grasps: None,
-            timings: vec![],
+            ..Perception::default()
         };
         let (fm, cm) = (frame.meta, cloud.meta);
         let channels = match fm.encoding() {

@@ -111,9 +111,6 @@ pub enum SynthesisError {
     /// The class's grasp database has no samples.
     #[error("the grasp database of class `{0}` is empty")]
     EmptyDatabase(String),
-    /// The neighbourhood index could not be built.
-    #[error("indexing the object cloud: {0}")]
-    Index(String),
     /// The classifier refused the descriptor.
     #[error("classifying the object: {0}")]
     Classifier(#[from] ClassifierError),
