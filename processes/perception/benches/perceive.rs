@@ -104,6 +104,32 @@ fn bench(c: &mut Criterion) {
         })
         .collect();
 
+    // What the kernels work on, so the times can be read against the paper's search space.
+    {
+        let mut s = PixelScratch::default();
+        for (i, f) in frames.iter().enumerate() {
+            let sel = select_pixels(
+                PixelInput {
+                    image: &f.image,
+                    channels: Channels::Rgb,
+                    cloud: &f.cloud,
+                    object: &objects[i],
+                    left_base: Vec3::new(0.351, 0.216, 0.913),
+                },
+                &models.grasp_points.features,
+                &models.grasp_points.folded(),
+                &PixelParams::default(),
+                &mut s,
+            );
+            eprintln!(
+                "scene {i}: C^G {} points, crop {}, R {}, good {}",
+                objects[i].points.len(),
+                sel.space.crop,
+                sel.space.region,
+                sel.space.good
+            );
+        }
+    }
     let mut g = c.benchmark_group("perception_640x480");
     g.sample_size(20);
     g.bench_function("denoising", |b| {
