@@ -1,7 +1,8 @@
 //! Per-frame time of each perception kernel on generated 640x480 scenes of the four objects
 //! (rendered, matched by the stereo stage): denoising (isolation), pixel selection (crop, Canny,
 //! features, classifier, pair) with the shipped grasp-point model and with Saxena's full 459
-//! features, and the whole frame (`Perceiver::perceive`, all five components).
+//! features, and the whole frame (`Perceiver::perceive`, all five components). Beside them, in
+//! the same run, one bare pass over the cloud: the memory-bound floor of denoising.
 //!
 //! `cargo bench -p perception --bench perceive`
 
@@ -132,6 +133,21 @@ fn bench(c: &mut Criterion) {
     }
     let mut g = c.benchmark_group("perception_640x480");
     g.sample_size(20);
+    // The floor under any isolation: one pass over the cloud (a height per point, a count).
+    g.bench_function("baseline_cloud_pass", |b| {
+        let mut k = 0;
+        b.iter(|| {
+            let f = &frames[k % frames.len()];
+            k += 1;
+            let plane = objects[0].table;
+            black_box(
+                f.cloud
+                    .iter()
+                    .filter(|&&p| plane.height(p).abs() < 0.01)
+                    .count(),
+            )
+        })
+    });
     g.bench_function("denoising", |b| {
         let mut k = 0;
         b.iter(|| {
