@@ -48,7 +48,7 @@ fn stage() -> Harness<PerceptionStage> {
 type Input = (OwnedMsg<StereoFrame>, OwnedMsg<PointCloud>);
 
 /// Scene `index` rendered, matched and packed as the stereo stage publishes it.
-fn generated(index: u32, direction: Direction) -> (Input, Vec<u8>) {
+fn generated(seed: u64, index: u32, direction: Direction) -> (Input, Vec<u8>) {
     let world = World::new(
         robot::RobotConfig::default_herb(),
         StereoCamera::default_bumblebee(),
@@ -60,7 +60,7 @@ fn generated(index: u32, direction: Direction) -> (Input, Vec<u8>) {
         direction,
         ..SceneParams::default()
     };
-    let scene = world.sample_scene(&lib, &params, 77, index).unwrap();
+    let scene = world.sample_scene(&lib, &params, seed, index).unwrap();
     let camera = world.camera_for(direction);
     let pair = world
         .render(
@@ -118,7 +118,7 @@ fn generated_scenes_give_grasps_on_the_object_in_both_directions() {
         (2, Direction::RightToLeft),
         (3, Direction::LeftToRight),
     ] {
-        let (input, instance_gt) = generated(index, direction);
+        let (input, instance_gt) = generated(77, index, direction);
         let out = h.step(&input).unwrap();
         assert_eq!(out.len(), 1);
         let m: &GraspHypothesisMeta = &out[0].meta;
@@ -179,6 +179,61 @@ fn generated_scenes_give_grasps_on_the_object_in_both_directions() {
         }
     }
     assert!(with_pair >= 2, "{with_pair} of 4 scenes with a pair");
+}
+
+/// C^G is the object: most of its pixels are object pixels (give or take stereo's fattening of
+/// its outline) and it holds most of the object's pixels. Seed 5's scenes see more floor than
+/// table, so the dominant plane is the floor there.
+#[test]
+fn isolation_finds_the_object_not_the_floor_or_the_table() {
+    use perception::isolate::{IsolationParams, IsolationScratch, isolate};
+    let mut scratch = IsolationScratch::default();
+    for index in 0..4 {
+        let direction = Direction::RightToLeft;
+        let ((frame, cloud), instance_gt) = generated(5, index, direction);
+        let points: Vec<glam::Vec3> = cloud
+            .data
+            .iter()
+            .map(|p| glam::Vec3::new(p.x, p.y, p.z))
+            .collect();
+        let t = frame.meta.camera_to_torso.translation;
+        let viewpoint = glam::Vec3::new(t[0] as f32, t[1] as f32, t[2] as f32);
+        let iso = isolate(
+            &points,
+            640,
+            480,
+            viewpoint,
+            &IsolationParams::default(),
+            &mut scratch,
+        )
+        .unwrap_or_else(|e| panic!("scene {index}: {e}"));
+        let near_object = |i: u32| {
+            let (x, y) = ((i % 640) as i64, (i / 640) as i64);
+            (-2..=2).any(|dy| {
+                (-2..=2).any(|dx| {
+                    let (xx, yy) = ((x + dx).clamp(0, 639), (y + dy).clamp(0, 479));
+                    instance_gt[(yy * 640 + xx) as usize] == instance::OBJECT
+                })
+            })
+        };
+        let on = iso.object.pixels.iter().filter(|&&i| near_object(i)).count();
+        let precision = on as f64 / iso.object.pixels.len() as f64;
+        let object_with_depth = (0..640 * 480)
+            .filter(|&i| instance_gt[i] == instance::OBJECT && points[i].is_finite())
+            .count();
+        let inside = iso
+            .object
+            .pixels
+            .iter()
+            .filter(|&&i| instance_gt[i as usize] == instance::OBJECT)
+            .count();
+        let recall = inside as f64 / object_with_depth.max(1) as f64;
+        assert!(
+            precision > 0.9 && recall > 0.5,
+            "scene {index}: precision {precision:.3}, recall {recall:.3} ({} points)",
+            iso.object.points.len()
+        );
+    }
 }
 
 #[test]
