@@ -8,7 +8,9 @@
 //!
 //! Where C^G comes from is a parameter ([`CloudSource`]): [`GroundTruthCloud`] builds it from
 //! the renderer's ground truth (depth and object mask, Gaussian depth noise growing with depth
-//! so it resembles stereo); the stereo isolation of the perception stage plugs in here later.
+//! so it resembles stereo); [`StereoCloud`] (the default) runs the stereo stage and the
+//! perception stage's isolation on the rendered pair, so the models learn, and the held-out
+//! figures measure, the clouds the deployed stage sees.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -98,6 +100,49 @@ impl DepthNoise {
 pub struct GroundTruthCloud {
     /// Depth noise.
     pub noise: DepthNoise,
+}
+
+/// C^G as the perception stage builds it: the stereo stage on the pair, then isolation. What
+/// the deployed models meet, so held-out figures measured with it are the honest ones.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StereoCloud {
+    /// Table removal and clustering.
+    pub isolation: perception::isolate::IsolationParams,
+}
+
+impl CloudSource for StereoCloud {
+    fn object_cloud(
+        &self,
+        world: &World,
+        scene: &Scene,
+        pair: &RenderedPair,
+    ) -> anyhow::Result<Option<ObjectCloud>> {
+        use perception::isolate::{IsolationScratch, isolate};
+        let camera = world.camera_for(scene.direction);
+        // A matcher per call: sources run on several threads at once.
+        let mut stereo = crate::scenes::stereo_stage()?;
+        let cloud = crate::scenes::stereo_cloud(&mut stereo, pair, &camera.calibration)?;
+        Ok(isolate(
+            &cloud,
+            pair.width,
+            pair.height,
+            crate::scenes::viewpoint(pair),
+            &self.isolation,
+            &mut IsolationScratch::default(),
+        )
+        .ok()
+        .map(|i| i.object))
+    }
+}
+
+/// Where the training and held-out clouds come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CloudChoice {
+    /// Stereo and isolation, as deployed ([`StereoCloud`]).
+    #[default]
+    Stereo,
+    /// The renderer's depth and object mask with stereo-like noise ([`GroundTruthCloud`]).
+    GroundTruth,
 }
 
 /// SplitMix64 step.
@@ -617,6 +662,8 @@ pub struct TrainGraspsOptions {
     pub threads: usize,
     /// SVM hyper-parameters.
     pub svm: SvmParams,
+    /// Where C^G comes from.
+    pub clouds: CloudChoice,
     /// No progress bars.
     pub quiet: bool,
 }
@@ -638,6 +685,7 @@ impl Default for TrainGraspsOptions {
             output: PathBuf::from(DEFAULT_GRASPS_PATH),
             threads: 0,
             svm: SvmParams::default(),
+            clouds: CloudChoice::default(),
             quiet: false,
         }
     }
@@ -698,7 +746,11 @@ pub fn run_train(opts: &TrainGraspsOptions) -> anyhow::Result<TrainGraspsReport>
     let pool = crate::support::thread_pool(opts.threads)?;
     let start = Instant::now();
     let (world, lib) = load_world(&opts.objects, &opts.data_root, opts.scale)?;
-    let source = GroundTruthCloud::default();
+    let (stereo, truth) = (StereoCloud::default(), GroundTruthCloud::default());
+    let source: &dyn CloudSource = match opts.clouds {
+        CloudChoice::Stereo => &stereo,
+        CloudChoice::GroundTruth => &truth,
+    };
     let train = SceneSet {
         seed: opts.seed,
         scenes: opts.scenes,
@@ -722,7 +774,7 @@ pub fn run_train(opts: &TrainGraspsOptions) -> anyhow::Result<TrainGraspsReport>
             &world,
             &lib,
             &train,
-            &source,
+            source,
             opts.svm,
             SynthesisParams::default(),
             &|| pb.inc(1),
@@ -730,7 +782,7 @@ pub fn run_train(opts: &TrainGraspsOptions) -> anyhow::Result<TrainGraspsReport>
     })?;
     pb.finish_and_clear();
     let pb = bar(opts.test_scenes, "held-out scenes");
-    let eval = pool.install(|| evaluate(&model, &world, &lib, &test, &source, &|| pb.inc(1)))?;
+    let eval = pool.install(|| evaluate(&model, &world, &lib, &test, source, &|| pb.inc(1)))?;
     pb.finish_and_clear();
 
     let unseen = match load_world(&opts.unseen_objects, &opts.data_root, opts.scale) {
@@ -741,7 +793,7 @@ pub fn run_train(opts: &TrainGraspsOptions) -> anyhow::Result<TrainGraspsReport>
                 points_per_scene: opts.test_points_per_scene,
             };
             let pb = bar(opts.unseen_scenes, "unseen objects");
-            let e = pool.install(|| evaluate(&model, &w, &l, &set, &source, &|| pb.inc(1)))?;
+            let e = pool.install(|| evaluate(&model, &w, &l, &set, source, &|| pb.inc(1)))?;
             pb.finish_and_clear();
             Some(e)
         }
@@ -759,10 +811,18 @@ pub fn run_train(opts: &TrainGraspsOptions) -> anyhow::Result<TrainGraspsReport>
     m.class_accuracy = eval.accuracy();
     m.median_orientation_error_deg = eval.median_error_deg() as f64;
     m.per_class = eval.per_class(&lib.classes);
+    let clouds = match opts.clouds {
+        CloudChoice::Stereo => {
+            "C^G from the stereo stage and the perception stage's isolation".to_string()
+        }
+        CloudChoice::GroundTruth => format!(
+            "C^G from ground-truth depth + object mask with depth noise sigma(z) = {} m + {} m/m^2 z^2",
+            DepthNoise::default().sigma0_m,
+            DepthNoise::default().sigma_per_m2
+        ),
+    };
     m.notes = format!(
-        "C^G from ground-truth depth + object mask with depth noise sigma(z) = {} m + {} m/m^2 z^2; render scale {}; {} grasp points per training scene, {} per held-out scene; scenes alternate right-to-left / left-to-right{}",
-        DepthNoise::default().sigma0_m,
-        DepthNoise::default().sigma_per_m2,
+        "{clouds}; render scale {}; {} grasp points per training scene, {} per held-out scene; scenes alternate right-to-left / left-to-right{}",
         opts.scale,
         opts.points_per_scene,
         opts.test_points_per_scene,

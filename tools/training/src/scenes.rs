@@ -40,13 +40,7 @@ pub struct SceneMaker<'a> {
 impl<'a> SceneMaker<'a> {
     /// A maker for the world and objects; the stereo stage as `config/pipeline.toml` runs it.
     pub fn new(world: &'a World, lib: &'a ObjectLibrary, augment: bool) -> Result<Self> {
-        let stereo = StereoStage::new(StereoSettings {
-            num_disparities: 96,
-            frame: CloudFrame::Torso,
-            threads: 1,
-            ..StereoSettings::default()
-        })
-        .context("starting the stereo matcher")?;
+        let stereo = stereo_stage()?;
         Ok(SceneMaker {
             world,
             lib,
@@ -106,11 +100,14 @@ impl<'a> SceneMaker<'a> {
         }
         let cloud = self.cloud(&pair, &camera.calibration)?;
         let (w, h) = (pair.width, pair.height);
-        let viewpoint = {
-            let t = pair.camera_to_torso.translation.vector;
-            Vec3::new(t.x as f32, t.y as f32, t.z as f32)
-        };
-        let isolation = isolate(&cloud, w, h, viewpoint, &self.isolation, &mut self.scratch);
+        let isolation = isolate(
+            &cloud,
+            w,
+            h,
+            viewpoint(&pair),
+            &self.isolation,
+            &mut self.scratch,
+        );
         Ok(SceneView {
             scene,
             pair,
@@ -120,6 +117,28 @@ impl<'a> SceneMaker<'a> {
     }
 
     fn cloud(&mut self, pair: &RenderedPair, calibration: &StereoCalibration) -> Result<Vec<Vec3>> {
+        stereo_cloud(&mut self.stereo, pair, calibration)
+    }
+}
+
+/// The stereo matcher as `config/pipeline.toml` runs it (torso-frame cloud, one thread).
+pub fn stereo_stage() -> Result<StereoStage> {
+    StereoStage::new(StereoSettings {
+        num_disparities: 96,
+        frame: CloudFrame::Torso,
+        threads: 1,
+        ..StereoSettings::default()
+    })
+    .context("starting the stereo matcher")
+}
+
+/// The torso-frame cloud of a rendered pair, one point per left pixel (NaN = none).
+pub fn stereo_cloud(
+    stereo: &mut StereoStage,
+    pair: &RenderedPair,
+    calibration: &StereoCalibration,
+) -> Result<Vec<Vec3>> {
+    {
         let meta = StereoFrameMeta {
             header: Header::new(0, 0),
             width: pair.width as u32,
@@ -133,9 +152,15 @@ impl<'a> SceneMaker<'a> {
         data.extend_from_slice(&pair.left);
         data.extend_from_slice(&pair.right);
         let mut out = vec![[f32::NAN; 3]; pair.width * pair.height];
-        self.stereo
+        stereo
             .run(&meta, &data, &mut out)
             .context("stereo on a generated pair")?;
         Ok(out.into_iter().map(Vec3::from_array).collect())
     }
+}
+
+/// The camera's position in the torso frame.
+pub fn viewpoint(pair: &RenderedPair) -> Vec3 {
+    let t = pair.camera_to_torso.translation.vector;
+    Vec3::new(t.x as f32, t.y as f32, t.z as f32)
 }

@@ -155,12 +155,25 @@ pub struct GraspsArgs {
     /// RBF kernel width (exp(-|x-y|^2 / eps) on standardised descriptors).
     #[arg(long, default_value_t = 8.0)]
     pub kernel_eps: f64,
+    /// Where C^G comes from: `stereo` (the stereo stage and isolation, as deployed) or
+    /// `ground-truth` (the renderer's depth and mask with stereo-like noise).
+    #[arg(long, value_enum, default_value_t = Clouds::Stereo)]
+    pub clouds: Clouds,
     /// Output file.
     #[arg(short, long, default_value = DEFAULT_GRASPS_PATH)]
     pub output: PathBuf,
     /// No progress bars.
     #[arg(long, short = 'q')]
     pub quiet: bool,
+}
+
+/// `--clouds` of `regrasp train grasps`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Clouds {
+    /// The stereo stage and isolation.
+    Stereo,
+    /// Rendered depth and mask with noise.
+    GroundTruth,
 }
 
 impl From<GraspsArgs> for TrainGraspsOptions {
@@ -178,6 +191,10 @@ impl From<GraspsArgs> for TrainGraspsOptions {
             svm: training::grasps::SvmParams {
                 c: a.svm_c,
                 kernel_eps: a.kernel_eps,
+            },
+            clouds: match a.clouds {
+                Clouds::Stereo => training::grasps::CloudChoice::Stereo,
+                Clouds::GroundTruth => training::grasps::CloudChoice::GroundTruth,
             },
             output: a.output,
             quiet: a.quiet,
