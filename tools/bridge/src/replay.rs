@@ -9,7 +9,7 @@ use recording::{FrameSource, StereoPair};
 use runtime::config::PipelineConfig;
 use runtime::{Ipc, Sender};
 use shared_types::clock::monotonic_ns;
-use shared_types::{Component, Header, ServiceNames, StereoFrame, StereoFrameMeta};
+use shared_types::{Component, Header, Pose, ServiceNames, StereoFrame, StereoFrameMeta};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -30,6 +30,9 @@ pub struct ReplayOptions {
     /// Stop after this many frames.
     pub max_frames: Option<u64>,
     pub progress: bool,
+    /// `torso <- camera` for sources that carry no pose (Middlebury, a bare `calib.txt`): the
+    /// camera's mounted pose, so the clouds downstream really are in the torso frame.
+    pub mounted_pose: Pose,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -159,7 +162,7 @@ fn check_size(pair: &StereoPair, cfg: &PipelineConfig, source: &str) -> Result<(
     Ok(())
 }
 
-fn publish(tx: &Sender<StereoFrame>, pair: &StereoPair, seq: u64) -> Result<()> {
+fn publish(tx: &Sender<StereoFrame>, pair: &StereoPair, seq: u64, mounted: &Pose) -> Result<()> {
     let n = pair.image_len();
     let capture_ns = monotonic_ns();
     tx.publish(2 * n, |meta: &mut StereoFrameMeta, data: &mut [u8]| {
@@ -175,7 +178,7 @@ fn publish(tx: &Sender<StereoFrame>, pair: &StereoPair, seq: u64) -> Result<()> 
             encoding: pair.encoding as u32,
             source_index: pair.index as u32,
             calibration: pair.calibration,
-            camera_to_torso: pair.camera_to_torso,
+            camera_to_torso: pair.camera_to_torso.unwrap_or(*mounted),
         };
         Ok::<(), std::convert::Infallible>(())
     })?
@@ -278,6 +281,7 @@ pub fn replay(
     let t0 = monotonic_ns();
     let mut pair = StereoPair::default();
     let mut seq: u64 = 0;
+    let mut told_pose = false;
     let mut pacer: Option<Pacer> = None;
     // Recording time of the source's first frame, and the offset that keeps time increasing
     // across loops.
@@ -321,7 +325,13 @@ pub fn replay(
             // Clear stale acknowledgements, publish, and (rate 0) wait for this frame's.
             let _ = tx.consumed_listener().try_wait(|_| {});
             seq += 1;
-            publish(&tx, &pair, seq)?;
+            if pair.camera_to_torso.is_none() && !told_pose {
+                told_pose = true;
+                tracing::info!(
+                    "the source has no camera pose: frames are placed at the camera's mounted pose"
+                );
+            }
+            publish(&tx, &pair, seq, &opts.mounted_pose)?;
             if let Some(b) = &bar {
                 b.inc(1);
             }

@@ -27,8 +27,8 @@ struct PoseToml {
     translation: [f64; 3],
 }
 
-/// Reads `calibration.toml`.
-pub fn read_toml(path: &Path) -> Result<(StereoCalibration, Pose)> {
+/// Reads `calibration.toml`; the pose is `None` when the file has no `camera_to_torso`.
+pub fn read_toml(path: &Path) -> Result<(StereoCalibration, Option<Pose>)> {
     let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
     let bad = |m: String| RecordingError::Calibration {
         path: path.display().to_string(),
@@ -44,11 +44,11 @@ pub fn read_toml(path: &Path) -> Result<(StereoCalibration, Pose)> {
         baseline_m: c.baseline_m,
     };
     calibration.validate().map_err(|e| bad(e.to_string()))?;
-    let pose = c.camera_to_torso.map_or(Pose::IDENTITY, |p| Pose {
+    let pose = c.camera_to_torso.map(|p| Pose {
         rotation: p.rotation,
         translation: p.translation,
     });
-    if !pose.is_finite() {
+    if pose.is_some_and(|p| !p.is_finite()) {
         return Err(bad("camera_to_torso has a non-finite value".into()));
     }
     Ok((calibration, pose))

@@ -18,7 +18,8 @@ pub struct PairFiles {
     pub left: PathBuf,
     pub right: PathBuf,
     pub calibration: StereoCalibration,
-    pub camera_to_torso: Pose,
+    /// `torso <- camera`, when the calibration file gives it.
+    pub camera_to_torso: Option<Pose>,
 }
 
 fn is_middlebury_scene(dir: &Path) -> bool {
@@ -47,17 +48,17 @@ fn middlebury_scene(dir: &Path) -> Result<PairFiles> {
         left: dir.join("im0.png"),
         right: dir.join("im1.png"),
         calibration: c.calibration(),
-        camera_to_torso: Pose::IDENTITY,
+        camera_to_torso: None,
     })
 }
 
-fn folder_calibration(dir: &Path) -> Result<(StereoCalibration, Pose)> {
+fn folder_calibration(dir: &Path) -> Result<(StereoCalibration, Option<Pose>)> {
     let txt = dir.join("calib.txt");
     let toml = dir.join("calibration.toml");
     if toml.is_file() {
         calib::read_toml(&toml)
     } else if txt.is_file() {
-        Ok((Calib::load(&txt)?.calibration(), Pose::IDENTITY))
+        Ok((Calib::load(&txt)?.calibration(), None))
     } else {
         Err(RecordingError::Calibration {
             path: dir.display().to_string(),

@@ -45,7 +45,7 @@ struct ReaderState {
     stream: Option<String>,
     left: Pending,
     right: Pending,
-    metadata_calibration: Option<(StereoCalibration, Pose)>,
+    metadata_calibration: Option<(StereoCalibration, Option<Pose>)>,
     left_info: Option<cdr::CameraInfo>,
     right_info: Option<cdr::CameraInfo>,
     pairs: u64,
@@ -54,7 +54,7 @@ struct ReaderState {
 
 fn parse_calibration(
     m: &BTreeMap<String, String>,
-) -> std::result::Result<(StereoCalibration, Pose), String> {
+) -> std::result::Result<(StereoCalibration, Option<Pose>), String> {
     let num = |k: &str| -> std::result::Result<f64, String> {
         m.get(k)
             .ok_or(format!("metadata `{CALIBRATION_METADATA}` lacks `{k}`"))?
@@ -70,16 +70,23 @@ fn parse_calibration(
         baseline_m: num("baseline_m")?,
     };
     c.validate().map_err(|e| e.to_string())?;
+    let (r, t) = (
+        m.get("camera_to_torso.rotation"),
+        m.get("camera_to_torso.translation"),
+    );
+    if r.is_none() && t.is_none() {
+        return Ok((c, None));
+    }
     let mut pose = Pose::IDENTITY;
-    if let Some(r) = m.get("camera_to_torso.rotation") {
+    if let Some(r) = r {
         pose.rotation =
             serde_json::from_str(r).map_err(|e| format!("camera_to_torso.rotation: {e}"))?;
     }
-    if let Some(t) = m.get("camera_to_torso.translation") {
+    if let Some(t) = t {
         pose.translation =
             serde_json::from_str(t).map_err(|e| format!("camera_to_torso.translation: {e}"))?;
     }
-    Ok((c, pose))
+    Ok((c, Some(pose)))
 }
 
 /// Calibration from the two camera infos of a rectified pair.
@@ -338,13 +345,13 @@ impl ReaderState {
         }
     }
 
-    fn calibration(&self) -> Result<(StereoCalibration, Pose)> {
+    fn calibration(&self) -> Result<(StereoCalibration, Option<Pose>)> {
         if let Some(c) = self.metadata_calibration {
             return Ok(c);
         }
         match (&self.left_info, &self.right_info) {
             (Some(l), Some(r)) => calibration_from_infos(l, r)
-                .map(|c| (c, Pose::IDENTITY))
+                .map(|c| (c, None))
                 .map_err(|message| RecordingError::Calibration {
                     path: self.path.display().to_string(),
                     message,

@@ -14,8 +14,9 @@ pub struct StereoPair {
     pub left: Vec<u8>,
     pub right: Vec<u8>,
     pub calibration: StereoCalibration,
-    /// `torso <- camera`.
-    pub camera_to_torso: Pose,
+    /// `torso <- camera`, when the source knows it (a Middlebury folder or a bare `calib.txt`
+    /// does not; the consumer then decides, e.g. the camera's mounted pose).
+    pub camera_to_torso: Option<Pose>,
 }
 
 impl StereoPair {

@@ -213,7 +213,7 @@ pub fn render(spec: &SampleSpec, i: u32, pair: &mut StereoPair) {
     pair.height = spec.height;
     pair.encoding = ImageEncoding::Rgb8;
     pair.calibration = calib;
-    pair.camera_to_torso = camera_to_torso();
+    pair.camera_to_torso = Some(camera_to_torso());
 }
 
 /// Writes the sample recording to `path`, calling `progress` after each frame.
@@ -232,7 +232,7 @@ pub fn write(path: &Path, spec: &SampleSpec, mut progress: impl FnMut(u32)) -> R
             &pair.left,
             &pair.right,
             &pair.calibration,
-            &pair.camera_to_torso,
+            &camera_to_torso(),
         )?;
         progress(i + 1);
     }

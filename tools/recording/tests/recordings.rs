@@ -45,7 +45,7 @@ fn mcap_round_trip_keeps_content_timing_and_calibration() {
         assert_eq!(p.checksum(), sums[i]);
         assert_eq!(p.time_ns, (i as f64 * 1e9 / 20.0) as u64);
         assert_eq!(p.calibration, sample::calibration(96, 64));
-        assert_eq!(p.camera_to_torso, sample::camera_to_torso());
+        assert_eq!(p.camera_to_torso, Some(sample::camera_to_torso()));
     }
 }
 
@@ -174,6 +174,8 @@ fn numbered_folder_with_calibration_toml() {
     let pairs = read_all(dir.path()).unwrap();
     assert_eq!(pairs.len(), 3);
     assert_eq!(pairs[2].time_ns, 200_000_000);
+    // No pose in the file: the pairs say so rather than claim the identity.
+    assert!(pairs.iter().all(|p| p.camera_to_torso.is_none()));
     sample::render(&spec, 1, &mut p);
     assert_eq!(pairs[1].checksum(), p.checksum());
     // A typo in the calibration names the key.
@@ -204,6 +206,7 @@ fn middlebury_folders_from_shared_data() {
     assert_eq!(teddy.len(), 1);
     assert_eq!((teddy[0].width, teddy[0].height), (450, 375));
     assert_eq!(teddy[0].calibration.doffs(), 52.0);
+    assert_eq!(teddy[0].camera_to_torso, None);
     let all = read_all(&root).unwrap();
     assert!(
         all.len() >= 6,

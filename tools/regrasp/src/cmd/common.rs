@@ -1,11 +1,11 @@
 //! What several verbs share: the pipeline config, the prefix, a node.
 
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use iceoryx2::prelude::*;
 use runtime::Ipc;
 use runtime::config::PipelineConfig;
 use shared_types::ServiceNames;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct PipelineArgs {
@@ -102,4 +102,27 @@ pub fn pick_service(
 pub fn stderr_is_tty() -> bool {
     use std::io::IsTerminal;
     std::io::stderr().is_terminal()
+}
+
+/// The camera's mounted pose (`torso <- camera`) for sources that carry none: from `camera`,
+/// else `camera.toml` beside the pipeline config, else the built-in camera (said in the log).
+pub fn mounted_pose(pipeline_config: &Path, camera: Option<&Path>) -> Result<shared_types::Pose> {
+    let beside = pipeline_config
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join("camera.toml");
+    let path = match camera {
+        Some(p) => p.to_path_buf(),
+        None if beside.is_file() => beside,
+        None => {
+            tracing::info!(
+                "no {}: sources without a camera pose take the built-in camera's",
+                beside.display()
+            );
+            return Ok(synth::StereoCamera::default_bumblebee().pose());
+        }
+    };
+    let camera = synth::StereoCamera::load(&path)
+        .with_context(|| format!("camera file {}", path.display()))?;
+    Ok(camera.pose())
 }

@@ -108,6 +108,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
         wait_subscribers: Some(1),
         max_frames: Some(frames_per_loop.0 * a.loops as u64),
         progress: false,
+        mounted_pose: super::common::mounted_pose(&a.pipeline.config, None)?,
     };
     let (cfg, names) = (p.config.clone(), p.names.clone());
     let service_for_replay = service.clone();

@@ -34,6 +34,10 @@ pub struct Args {
     /// StereoFrame service to publish on (default: the config's).
     #[arg(long)]
     pub service: Option<String>,
+    /// Camera file whose mounted pose places sources that carry no pose (Middlebury folders, a
+    /// bare calib.txt) [default: camera.toml beside the pipeline config, or the built-in camera].
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
     #[command(flatten)]
     pub pipeline: PipelineArgs,
 }
@@ -57,6 +61,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
         wait_subscribers: a.wait_subscribers,
         max_frames: a.frames,
         progress: common::stderr_is_tty() && !a.paused,
+        mounted_pose: common::mounted_pose(&a.pipeline.config, a.camera.as_deref())?,
     };
     let report = replay(&p.node, &p.config, &p.names, &service, &opts, || {
         Ok(runtime::readiness::notify_ready()?)
