@@ -2,9 +2,11 @@
 //! crates so a stage crate holds only its stage.
 //!
 //! * [`stereo`]: the matcher on Middlebury and generated scenes, `regrasp eval stereo`.
+//! * [`grasp`]: perception on recordings with ground truth, `regrasp eval grasp`.
 //! * [`optimizer`]: the optimisers side by side (paper Fig. 5), `regrasp eval optimizer`.
 //! * [`ik`]: the IK against the `k` crate's solver (TRAC-IK's protocol), `regrasp eval ik`.
 
+pub mod grasp;
 pub mod ik;
 pub mod optimizer;
 pub mod stereo;

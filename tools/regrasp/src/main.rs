@@ -1,6 +1,7 @@
 //! `regrasp`: the one command users type. A thin dispatcher over the libraries.
 
 mod cmd;
+mod fig2;
 mod plot;
 
 use clap::{Parser, Subcommand};
@@ -34,6 +35,8 @@ enum Command {
     Stereo(cmd::stereo::StereoArgs),
     /// Stereo and perception on one rectified pair: the grasp hypothesis and each component's time.
     Perceive(cmd::perceive::Args),
+    /// Stereo and perception on one frame of a recording, drawn as the paper's Fig. 2 (PNG).
+    Inspect(cmd::inspect::Args),
     /// Write the bundled sample recording (a procedural stereo scene).
     Sample(cmd::sample::Args),
     /// The main job on bundled data: generated scenes of the paper objects, pipeline, replay and monitor.
@@ -67,6 +70,7 @@ fn main() -> ExitCode {
         Command::Stereo(a) => cmd::stereo::run_stereo(&a).map(|()| ExitCode::SUCCESS),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Perceive(a) => cmd::perceive::run(a),
+        Command::Inspect(a) => cmd::inspect::run(a),
         Command::Bench(b) => cmd::bench::run(b),
         Command::Eval(e) => cmd::eval::run(e),
         Command::Train(t) => cmd::train::run(t),

@@ -182,13 +182,10 @@ pub fn orientation_entries(
 ) -> anyhow::Result<Vec<OrientationEntry>> {
     let obj = world.scene_object(lib, scene)?;
     let camera = world.camera_for(scene.direction);
-    let c = &camera.calibration;
     let g = &pair.gt;
-    let w = g.width;
     let Some(cam_obj) = pair.object_to_camera else {
         return Ok(Vec::new());
     };
-    let obj_cam = cam_obj.inverse();
     let labelled: Vec<usize> = (0..g.width * g.height)
         .filter(|&k| g.grasp[k] > 0 && g.depth[k].is_finite())
         .collect();
@@ -196,40 +193,79 @@ pub fn orientation_entries(
     let mut out = Vec::with_capacity(take);
     for s in 0..take {
         let k = labelled[s * labelled.len() / take];
-        let z = g.depth[k] as f64;
-        let (x, y) = ((k % w) as f64, (k / w) as f64);
-        let pc = [(x - c.cx_left) / c.fx * z, (y - c.cy) / c.fy * z, z];
-        let po = obj_cam * Point3::from(pc);
-        let Some(region) = obj.grasps.get((g.grasp[k] - 1) as usize) else {
-            continue;
-        };
-        let orientations = region
-            .orientations
-            .iter()
-            .map(|o| {
-                let r = cam_obj.rotation.to_rotation_matrix()
-                    * region.hand_rotation(o, po.coords.into());
-                let m = r.matrix();
-                OrientationLabel {
-                    approach: (r * Vector3::z()).into(),
-                    rotation: std::array::from_fn(|j| m[(j / 3, j % 3)]),
-                    roll: o.roll,
-                }
-            })
-            .collect();
-        out.push(OrientationEntry {
-            scene: scene.index,
-            object: scene.object.clone(),
-            class: scene.class.clone(),
-            region: region.name.clone(),
-            pixel: [(k % w) as u32, (k / w) as u32],
-            point_camera: pc,
-            point_object: po.coords.into(),
-            normal_camera: g.normal[k],
-            orientations,
-        });
+        if let Some(e) = orientation_entry(obj, scene, &camera.calibration, &cam_obj, g, k) {
+            out.push(e);
+        }
     }
     Ok(out)
+}
+
+/// The annotated orientations (camera frame) at left-image pixel `k` (row-major index) of a
+/// rendering of `scene`: the grasp region the ground truth labels there, at the surface point
+/// of the true depth. `None` when the pixel is not graspable (label 0, no depth, or a label
+/// `obj` has no region for). `cam_obj` is `camera <- object`.
+pub fn orientation_entry(
+    obj: &synth::ObjectModel,
+    scene: &Scene,
+    calibration: &shared_types::StereoCalibration,
+    cam_obj: &nalgebra::Isometry3<f64>,
+    gt: &synth::GroundTruth,
+    k: usize,
+) -> Option<OrientationEntry> {
+    let c = calibration;
+    let w = gt.width;
+    let label = *gt.grasp.get(k)?;
+    let z = *gt.depth.get(k)? as f64;
+    if label == 0 || !z.is_finite() {
+        return None;
+    }
+    let (x, y) = ((k % w) as f64, (k / w) as f64);
+    let pc = [(x - c.cx_left) / c.fx * z, (y - c.cy) / c.fy * z, z];
+    let po = cam_obj.inverse() * Point3::from(pc);
+    let region = obj.grasps.get((label - 1) as usize)?;
+    let orientations = region
+        .orientations
+        .iter()
+        .map(|o| {
+            let r =
+                cam_obj.rotation.to_rotation_matrix() * region.hand_rotation(o, po.coords.into());
+            let m = r.matrix();
+            OrientationLabel {
+                approach: (r * Vector3::z()).into(),
+                rotation: std::array::from_fn(|j| m[(j / 3, j % 3)]),
+                roll: o.roll,
+            }
+        })
+        .collect();
+    Some(OrientationEntry {
+        scene: scene.index,
+        object: scene.object.clone(),
+        class: scene.class.clone(),
+        region: region.name.clone(),
+        pixel: [(k % w) as u32, (k / w) as u32],
+        point_camera: pc,
+        point_object: po.coords.into(),
+        normal_camera: gt.normal.get(k).copied().unwrap_or_default(),
+        orientations,
+    })
+}
+
+/// An entry's annotated hand rotations in the torso frame (`torso <- hand`), given the
+/// camera's rotation `torso <- camera`.
+pub fn annotated_in_torso(
+    entry: &OrientationEntry,
+    torso_cam: &nalgebra::UnitQuaternion<f64>,
+) -> Vec<Quat> {
+    entry
+        .orientations
+        .iter()
+        .map(|o| {
+            let m = nalgebra::Matrix3::from_row_slice(&o.rotation);
+            let r = torso_cam.to_rotation_matrix() * nalgebra::Rotation3::from_matrix_unchecked(m);
+            let q = nalgebra::UnitQuaternion::from_rotation_matrix(&r);
+            Quat::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize()
+        })
+        .collect()
 }
 
 /// The grasp labels of a scene in the torso frame, each at the C^G point of its pixel (pixels
@@ -251,21 +287,10 @@ pub fn grasp_labels(
             } else {
                 cloud.pixels.iter().position(|&p| p == pixel)
             }?;
-            let annotated = e
-                .orientations
-                .iter()
-                .map(|o| {
-                    let m = nalgebra::Matrix3::from_row_slice(&o.rotation);
-                    let r = torso_cam.to_rotation_matrix()
-                        * nalgebra::Rotation3::from_matrix_unchecked(m);
-                    let q = nalgebra::UnitQuaternion::from_rotation_matrix(&r);
-                    Quat::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize()
-                })
-                .collect();
             Some(GraspLabel {
                 point: cloud.points[at],
                 region: e.region.clone(),
-                annotated,
+                annotated: annotated_in_torso(e, &torso_cam),
             })
         })
         .collect()

@@ -13,6 +13,37 @@ pub enum Eval {
     /// Handover optimisers (paper Fig. 5): quality against the best solution, time, and how
     /// often each beats brute force, on 10 configurations of each of 4 objects.
     Optimizer(OptimizerArgs),
+    /// Perception on a recording with ground truth (`regrasp synth -o rec.mcap`): both grasp
+    /// points in graspable regions, class accuracy, hand-orientation error, isolation quality,
+    /// search space and component times against the budgets.
+    Grasp(GraspArgs),
+}
+
+/// `regrasp eval grasp`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct GraspArgs {
+    /// A recording with ground truth, written by `regrasp synth`.
+    pub recording: PathBuf,
+    /// Print the report (with every scene) as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Pipeline config whose stereo and perception settings and models are used.
+    #[arg(long, default_value = "config/pipeline.toml", env = "REGRASP_CONFIG")]
+    pub config: PathBuf,
+    /// Only the first N frames.
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Object files or folders with the grasp annotations of the recording's objects
+    /// (folders that fail to load, e.g. YCB without its meshes, are skipped with a warning).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "config/objects,config/objects/ycb"
+    )]
+    pub objects: Vec<PathBuf>,
+    /// Root that mesh paths of object files are relative to.
+    #[arg(long, default_value = "../shared/data")]
+    pub data_root: PathBuf,
 }
 
 #[derive(Debug, clap::Args)]
@@ -204,7 +235,50 @@ pub fn run(e: Eval) -> Result<ExitCode> {
             eval::optimizer::run_eval_optimizer(&a.into())?;
             Ok(ExitCode::SUCCESS)
         }
+        Eval::Grasp(a) => grasp(a),
     }
+}
+
+fn grasp(a: GraspArgs) -> Result<ExitCode> {
+    anyhow::ensure!(
+        a.recording.is_file(),
+        "{}: no such recording file",
+        a.recording.display()
+    );
+    let libraries: Vec<synth::ObjectLibrary> = a
+        .objects
+        .iter()
+        .filter_map(|p| {
+            synth::ObjectLibrary::load(std::slice::from_ref(p), Some(a.data_root.as_path()))
+                .map_err(|e| eprintln!("warning: object files {} skipped: {e}", p.display()))
+                .ok()
+        })
+        .collect();
+    let (stereo, perception, models) = super::perceive::load_stages(&a.config)?;
+    let mut pipeline = eval::grasp::FramePipeline::new(stereo, perception, models)?;
+    let bar = indicatif::ProgressBar::new(0);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "perceiving [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    let report = eval::grasp::evaluate_recording(
+        &a.recording,
+        &mut pipeline,
+        &libraries,
+        eval::grasp::GraspEvalOptions { limit: a.limit },
+        &mut |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+    )?;
+    bar.finish_and_clear();
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{report}");
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn ik(a: IkArgs) -> Result<ExitCode> {

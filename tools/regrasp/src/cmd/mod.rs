@@ -4,6 +4,7 @@ pub mod bench;
 pub mod common;
 pub mod demo;
 pub mod eval;
+pub mod inspect;
 pub mod launch;
 pub mod monitor;
 pub mod perceive;

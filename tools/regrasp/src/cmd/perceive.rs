@@ -3,18 +3,17 @@
 //! search-space sizes) and each component's time.
 
 use anyhow::{Context, Result};
+use eval::grasp::FramePipeline;
 use eval::stereo::imgio;
-use glam::Vec3;
-use perception::crop::Channels;
-use perception::perceive::FrameInput;
-use perception::{Models, Perceiver, PerceptionSettings};
+use perception::{Models, PerceptionSettings};
+use recording::StereoPair;
 use recording::middlebury::Calib;
 use serde::Deserialize;
 use serde_json::json;
-use shared_types::{Header, ImageEncoding, Pose, StereoFrameMeta};
+use shared_types::{ImageEncoding, Pose};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use stereo::stage::{CloudFrame, StereoSettings, StereoStage};
+use stereo::stage::StereoSettings;
 
 /// `regrasp perceive`.
 #[derive(Debug, Clone, clap::Args)]
@@ -38,6 +37,10 @@ pub struct Args {
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Also draw the paper's Fig. 2 (image, C^G, crop, edges with the grasp points and hand
+    /// frames) to this PNG.
+    #[arg(short = 'o', long, value_name = "PNG")]
+    pub output: Option<PathBuf>,
 }
 
 fn settings<T: for<'de> Deserialize<'de> + Default>(
@@ -55,12 +58,24 @@ fn pose_json(p: &Pose) -> serde_json::Value {
     json!({"rotation_row_major": p.rotation, "translation_m": p.translation})
 }
 
-pub fn run(a: Args) -> Result<ExitCode> {
-    let cfg = runtime::PipelineConfig::load(&a.config)?;
-    let base = a.config.parent().unwrap_or(Path::new(".")).to_path_buf();
+/// The stereo and perception settings of a pipeline config's processes (`stereo`,
+/// `perception`; defaults when absent) and the perception models it names.
+pub fn load_stages(config: &Path) -> Result<(StereoSettings, PerceptionSettings, Models)> {
+    let cfg = runtime::PipelineConfig::load(config)?;
+    let base = config.parent().unwrap_or(Path::new(".")).to_path_buf();
     let stereo_settings: StereoSettings = settings(&cfg, "stereo")?;
     let perception_settings: PerceptionSettings =
         settings::<PerceptionSettings>(&cfg, "perception")?.resolve_paths(&base);
+    let models = Models::load(
+        &perception_settings.grasp_point_model,
+        &perception_settings.grasp_model,
+    )
+    .with_context(|| format!("{}: the perception models", config.display()))?;
+    Ok((stereo_settings, perception_settings, models))
+}
+
+pub fn run(a: Args) -> Result<ExitCode> {
+    let (stereo_settings, perception_settings, models) = load_stages(&a.config)?;
     let camera = synth::StereoCamera::load(&a.camera)
         .with_context(|| format!("camera file {}", a.camera.display()))?;
     let left = imgio::load_rgb(&a.left).with_context(|| format!("{}", a.left.display()))?;
@@ -85,41 +100,28 @@ pub fn run(a: Args) -> Result<ExitCode> {
         "perceive: the pair has no camera pose; using the mounted pose of {}",
         a.camera.display()
     );
-    let meta = StereoFrameMeta {
-        header: Header::new(0, 0),
+    let stereo_pair = StereoPair {
+        index: 0,
+        time_ns: 0,
         width: left.width as u32,
         height: left.height as u32,
-        encoding: ImageEncoding::Rgb8.into(),
-        source_index: 0,
+        encoding: ImageEncoding::Rgb8,
+        left: left.data,
+        right: right.data,
         calibration,
         camera_to_torso: pose,
     };
-    let mut data = left.data.clone();
-    data.extend_from_slice(&right.data);
-    let mut stereo = StereoStage::new(StereoSettings {
-        frame: CloudFrame::Torso,
-        ..stereo_settings
-    })?;
-    let (w, h) = (left.width, left.height);
-    let mut pts = vec![[f32::NAN; 3]; w * h];
-    let t0 = std::time::Instant::now();
-    stereo.run(&meta, &data, &mut pts)?;
-    let stereo_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let cloud: Vec<Vec3> = pts.into_iter().map(Vec3::from_array).collect();
-    let models = Models::load(
-        &perception_settings.grasp_point_model,
-        &perception_settings.grasp_model,
-    )?;
-    let mut perceiver = Perceiver::new(perception_settings, models);
-    let viewpoint = Vec3::from_array(pose.translation.map(|v| v as f32));
-    let p = perceiver.perceive(FrameInput {
-        image: &left.data,
-        channels: Channels::Rgb,
-        width: w,
-        height: h,
-        cloud: &cloud,
-        viewpoint,
-    });
+    let mut pipeline = FramePipeline::new(stereo_settings, perception_settings, models)?;
+    let out = pipeline.run(&stereo_pair)?;
+    let (p, stereo_ms) = (out.perception, out.stereo_ms);
+    if let Some(path) = &a.output {
+        crate::fig2::write(
+            path,
+            &crate::fig2::Frame::of(&stereo_pair, &p, pipeline.perceiver(), pipeline.cloud()),
+        )?;
+        eprintln!("wrote {}", path.display());
+    }
+    let perceiver = pipeline.perceiver();
     let (hyp, pair) = perception::stage::hypothesis(&p, perceiver.object().points.len() as u32);
     let times: serde_json::Map<String, serde_json::Value> = p
         .timings
