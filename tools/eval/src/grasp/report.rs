@@ -241,7 +241,7 @@ impl fmt::Display for GraspReport {
         writeln!(f)?;
         writeln!(
             f,
-            "{:<18} {:>6} {:>6} {:>8} {:>8} {:>7} {:>9} {:>9} {:>6} {:>6} {:>6} {:>5}",
+            "{:<22} {:>6} {:>6} {:>8} {:>8} {:>7} {:>9} {:>9} {:>6} {:>6} {:>6} {:>5}",
             "object",
             "scenes",
             "pairs",
@@ -258,7 +258,7 @@ impl fmt::Display for GraspReport {
         let row = |f: &mut fmt::Formatter<'_>, name: &str, s: &Summary| {
             writeln!(
                 f,
-                "{:<18} {:>6} {:>6} {:>8} {:>8} {:>7} {:>9} {:>9} {:>6} {:>6} {:>6} {:>5}",
+                "{:<22} {:>6} {:>6} {:>8} {:>8} {:>7} {:>9} {:>9} {:>6} {:>6} {:>6} {:>5}",
                 name,
                 s.scenes,
                 s.pairs,
