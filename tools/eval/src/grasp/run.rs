@@ -215,8 +215,8 @@ pub fn evaluate_recording(
     opts: GraspEvalOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<GraspReport> {
-    let frames = synth::gt::read_ground_truth(path)
-        .with_context(|| format!("{}: reading the ground truth", path.display()))?;
+    // Its errors name the file.
+    let frames = synth::gt::read_ground_truth(path)?;
     if frames.is_empty() {
         bail!(
             "{}: no ground truth (`/synth/ground_truth` messages): not a recording written by `regrasp synth`",
