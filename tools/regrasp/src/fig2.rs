@@ -263,8 +263,10 @@ pub fn render(f: &Frame<'_>) -> Result<RgbImage> {
     let mut buf = img.into_raw();
     {
         let root = BitMapBackend::with_buffer(&mut buf, (cw, ch)).into_drawing_area();
-        let font = ("sans-serif", 18).into_font().color(&BLACK);
-        let red = ("sans-serif", 20).into_font().color(&RED);
+        // Titles shrink with small images so they stay within their panel.
+        let size = (w as f64 / 36.0).clamp(10.0, 18.0);
+        let font = ("sans-serif", size).into_font().color(&BLACK);
+        let red = ("sans-serif", size + 2.0).into_font().color(&RED);
         let draw = || -> Result<(), Box<dyn std::error::Error>> {
             for (k, t) in titles.iter().enumerate() {
                 let (ox, oy) = origin(k as u32);
