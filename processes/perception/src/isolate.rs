@@ -72,7 +72,7 @@ impl Default for IsolationParams {
             ransac_sample: 2048,
             max_planes: 3,
             min_support_ratio: 0.2,
-            refine_sample: 16384,
+            refine_sample: 4096,
             plane_tolerance_m: 0.01,
             up: Some([0.0, 0.0, 1.0]),
             max_tilt_deg: 35.0,
