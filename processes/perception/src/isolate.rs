@@ -498,7 +498,10 @@ fn fit_table(
         .min_by(|a, b| a.1.height(viewpoint).total_cmp(&b.1.height(viewpoint)));
     let Some(&(support, mut plane)) = chosen else {
         let inliers = estimate(dominant);
-        return Err(Box::new(move |valid| IsolationFailure::NoTable { inliers, valid }));
+        return Err(Box::new(move |valid| IsolationFailure::NoTable {
+            inliers,
+            valid,
+        }));
     };
 
     // Every k-th row (whole rows: a pixel stride would still touch every cache line), about
@@ -530,7 +533,10 @@ fn fit_table(
     }
     if up.is_some_and(|u| plane.normal.dot(u) < min_cos) {
         let inliers = estimate(support);
-        return Err(Box::new(move |valid| IsolationFailure::NoTable { inliers, valid }));
+        return Err(Box::new(move |valid| IsolationFailure::NoTable {
+            inliers,
+            valid,
+        }));
     }
     let mut frame = TableFrame::new(plane);
     for &p in rows() {

@@ -288,20 +288,9 @@ impl Perceiver {
             .push((Component::PixelSelection, t1, monotonic_ns()));
         let pair = sel.pair;
         out.selection = Some(sel);
-        let (right, left, score) = match pair {
-            Ok(p) => p,
-            Err(e) => {
-                let status = match e {
-                    PixelFailure::EmptyObject => PerceptionStatus::NoObject,
-                    PixelFailure::NoEdges { .. } => PerceptionStatus::NoEdges,
-                    PixelFailure::TooFewGoodPoints { .. } => PerceptionStatus::NoGoodPoints,
-                };
-                fail(&mut out, status, e.to_string());
-                return out;
-            }
-        };
 
-        // Grasp synthesis, split so each paper component gets its own stamp.
+        // Grasp synthesis, split so each paper component gets its own stamp. The object's class
+        // and box come from C^G alone, so a frame without a pair still reports them.
         let g = &self.models.grasps;
         let t2 = monotonic_ns();
         let prepared = match PreparedCloud::new(&self.object, g.params.max_points) {
@@ -332,6 +321,18 @@ impl Perceiver {
             classification.votes.clone(),
         ));
         out.object_box = Some(object_box);
+        let (right, left, score) = match pair {
+            Ok(p) => p,
+            Err(e) => {
+                let status = match e {
+                    PixelFailure::EmptyObject => PerceptionStatus::NoObject,
+                    PixelFailure::NoEdges { .. } => PerceptionStatus::NoEdges,
+                    PixelFailure::TooFewGoodPoints { .. } => PerceptionStatus::NoGoodPoints,
+                };
+                fail(&mut out, status, e.to_string());
+                return out;
+            }
+        };
         let analysis = crate::synthesis::Analysis {
             class_name: g.classes()[class].clone(),
             classification,

@@ -216,7 +216,12 @@ fn isolation_finds_the_object_not_the_floor_or_the_table() {
                 })
             })
         };
-        let on = iso.object.pixels.iter().filter(|&&i| near_object(i)).count();
+        let on = iso
+            .object
+            .pixels
+            .iter()
+            .filter(|&&i| near_object(i))
+            .count();
         let precision = on as f64 / iso.object.pixels.len() as f64;
         let object_with_depth = (0..640 * 480)
             .filter(|&i| instance_gt[i] == instance::OBJECT && points[i].is_finite())

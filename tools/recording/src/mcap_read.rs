@@ -350,12 +350,14 @@ impl ReaderState {
             return Ok(c);
         }
         match (&self.left_info, &self.right_info) {
-            (Some(l), Some(r)) => calibration_from_infos(l, r)
-                .map(|c| (c, None))
-                .map_err(|message| RecordingError::Calibration {
-                    path: self.path.display().to_string(),
-                    message,
-                }),
+            (Some(l), Some(r)) => {
+                calibration_from_infos(l, r)
+                    .map(|c| (c, None))
+                    .map_err(|message| RecordingError::Calibration {
+                        path: self.path.display().to_string(),
+                        message,
+                    })
+            }
             _ => Err(RecordingError::Calibration {
                 path: self.path.display().to_string(),
                 message: format!(

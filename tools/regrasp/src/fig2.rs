@@ -37,7 +37,7 @@ impl<'a> Frame<'a> {
         pair: &StereoPair,
         perception: &'a Perception,
         perceiver: &'a Perceiver,
-        _cloud: &[Vec3],
+        camera_to_torso: shared_types::Pose,
     ) -> Self {
         let image = match pair.encoding {
             ImageEncoding::Rgb8 => pair.left.clone(),
@@ -49,7 +49,7 @@ impl<'a> Frame<'a> {
             height: pair.height as usize,
             image,
             calibration: pair.calibration,
-            camera_to_torso: pair.camera_to_torso,
+            camera_to_torso,
             perception,
             object_pixels: &o.pixels,
             object_points: &o.points,

@@ -22,6 +22,7 @@ pub struct FramePipeline {
     perceiver: Perceiver,
     points: Vec<[f32; 3]>,
     cloud: Vec<Vec3>,
+    mounted_pose: shared_types::Pose,
 }
 
 /// What one frame gave.
@@ -48,7 +49,19 @@ impl FramePipeline {
             perceiver: Perceiver::new(perception, models),
             points: Vec::new(),
             cloud: Vec::new(),
+            mounted_pose: synth::StereoCamera::default_bumblebee().pose(),
         })
+    }
+
+    /// The pose `pair` is placed at: its own, or the mounted pose.
+    pub fn pose_of(&self, pair: &StereoPair) -> shared_types::Pose {
+        pair.camera_to_torso.unwrap_or(self.mounted_pose)
+    }
+
+    /// `torso <- camera` for pairs that carry no pose (default: the built-in camera's mount).
+    pub fn with_mounted_pose(mut self, pose: shared_types::Pose) -> Self {
+        self.mounted_pose = pose;
+        self
     }
 
     /// Stereo then perception on `pair`.
@@ -65,7 +78,7 @@ impl FramePipeline {
             encoding: pair.encoding.into(),
             source_index: pair.index as u32,
             calibration: pair.calibration,
-            camera_to_torso: pair.camera_to_torso,
+            camera_to_torso: self.pose_of(pair),
         };
         let (w, h) = (pair.width as usize, pair.height as usize);
         let mut data = Vec::with_capacity(2 * pair.left.len());
@@ -79,7 +92,7 @@ impl FramePipeline {
         self.cloud.clear();
         self.cloud
             .extend(self.points.iter().map(|&p| Vec3::from_array(p)));
-        let viewpoint = Vec3::from_array(pair.camera_to_torso.translation.map(|v| v as f32));
+        let viewpoint = Vec3::from_array(meta.camera_to_torso.translation.map(|v| v as f32));
         let perception = self.perceiver.perceive(FrameInput {
             image: &pair.left,
             channels,

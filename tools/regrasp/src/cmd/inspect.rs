@@ -53,7 +53,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
     let p = &out.perception;
     crate::fig2::write(
         &a.output,
-        &crate::fig2::Frame::of(&pair, p, pipeline.perceiver(), pipeline.cloud()),
+        &crate::fig2::Frame::of(&pair, p, pipeline.perceiver(), pipeline.pose_of(&pair)),
     )?;
     let class = p.class.as_ref().map_or("-", |c| c.1.as_str());
     println!(

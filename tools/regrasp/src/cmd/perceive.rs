@@ -109,7 +109,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
         left: left.data,
         right: right.data,
         calibration,
-        camera_to_torso: pose,
+        camera_to_torso: Some(pose),
     };
     let mut pipeline = FramePipeline::new(stereo_settings, perception_settings, models)?;
     let out = pipeline.run(&stereo_pair)?;
@@ -117,7 +117,12 @@ pub fn run(a: Args) -> Result<ExitCode> {
     if let Some(path) = &a.output {
         crate::fig2::write(
             path,
-            &crate::fig2::Frame::of(&stereo_pair, &p, pipeline.perceiver(), pipeline.cloud()),
+            &crate::fig2::Frame::of(
+                &stereo_pair,
+                &p,
+                pipeline.perceiver(),
+                pipeline.pose_of(&stereo_pair),
+            ),
         )?;
         eprintln!("wrote {}", path.display());
     }
