@@ -170,9 +170,7 @@ pub fn isolate(
     scratch: &mut IsolationScratch,
 ) -> Result<Isolation, IsolationFailure> {
     debug_assert_eq!(points.len(), width * height);
-    let count_valid = || points.iter().filter(|p| p.is_finite()).count();
-    let (table, frame) =
-        fit_table(points, width, viewpoint, params, scratch).map_err(|e| e(count_valid()))?;
+    let (table, frame) = fit_table(points, width, viewpoint, params, scratch)?;
 
     // One pass: valid points, table points and candidates (above the table, under the height
     // limit).
@@ -432,8 +430,10 @@ impl Sample {
     }
 }
 
-/// A failure that is told the number of valid points (counted only when it happens).
-type Failure = Box<dyn FnOnce(usize) -> IsolationFailure>;
+/// Points with depth: counted only for a failure's message, the main pass counts them anyway.
+fn count_valid(points: &[Vec3]) -> usize {
+    points.iter().filter(|p| p.is_finite()).count()
+}
 
 /// The table plane: RANSAC planes on a random subsample of the valid points (each plane on what
 /// the previous ones left), the highest near-horizontal one with enough support, refined twice
@@ -445,7 +445,7 @@ fn fit_table(
     viewpoint: Vec3,
     params: &IsolationParams,
     scratch: &mut IsolationScratch,
-) -> Result<(Plane, TableFrame), Failure> {
+) -> Result<(Plane, TableFrame), IsolationFailure> {
     let n = points.len();
     let mut rng = SplitMix::new(params.seed);
     // Rejection sampling of pixels, bounded: a cloud with under 1/64 of its pixels valid gives
@@ -463,7 +463,9 @@ fn fit_table(
     }
     let sampled = rest.len();
     if sampled < params.min_object_points.max(3) * 2 {
-        return Err(Box::new(|valid| IsolationFailure::NoPoints { valid }));
+        return Err(IsolationFailure::NoPoints {
+            valid: count_valid(points),
+        });
     }
     // Sample counts scaled to the cloud: each sample point stands for n / draws pixels.
     let drawn = want * 64 - draws;
@@ -498,10 +500,10 @@ fn fit_table(
         .min_by(|a, b| a.1.height(viewpoint).total_cmp(&b.1.height(viewpoint)));
     let Some(&(support, mut plane)) = chosen else {
         let inliers = estimate(dominant);
-        return Err(Box::new(move |valid| IsolationFailure::NoTable {
+        return Err(IsolationFailure::NoTable {
             inliers,
-            valid,
-        }));
+            valid: count_valid(points),
+        });
     };
 
     // Every k-th row (whole rows: a pixel stride would still touch every cache line), about
@@ -533,10 +535,10 @@ fn fit_table(
     }
     if up.is_some_and(|u| plane.normal.dot(u) < min_cos) {
         let inliers = estimate(support);
-        return Err(Box::new(move |valid| IsolationFailure::NoTable {
+        return Err(IsolationFailure::NoTable {
             inliers,
-            valid,
-        }));
+            valid: count_valid(points),
+        });
     }
     let mut frame = TableFrame::new(plane);
     for &p in rows() {

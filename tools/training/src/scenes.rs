@@ -138,25 +138,23 @@ pub fn stereo_cloud(
     pair: &RenderedPair,
     calibration: &StereoCalibration,
 ) -> Result<Vec<Vec3>> {
-    {
-        let meta = StereoFrameMeta {
-            header: Header::new(0, 0),
-            width: pair.width as u32,
-            height: pair.height as u32,
-            encoding: ImageEncoding::Rgb8.into(),
-            source_index: 0,
-            calibration: *calibration,
-            camera_to_torso: synth::camera::iso_to_pose(&pair.camera_to_torso),
-        };
-        let mut data = Vec::with_capacity(pair.left.len() * 2);
-        data.extend_from_slice(&pair.left);
-        data.extend_from_slice(&pair.right);
-        let mut out = vec![[f32::NAN; 3]; pair.width * pair.height];
-        stereo
-            .run(&meta, &data, &mut out)
-            .context("stereo on a generated pair")?;
-        Ok(out.into_iter().map(Vec3::from_array).collect())
-    }
+    let meta = StereoFrameMeta {
+        header: Header::new(0, 0),
+        width: pair.width as u32,
+        height: pair.height as u32,
+        encoding: ImageEncoding::Rgb8.into(),
+        source_index: 0,
+        calibration: *calibration,
+        camera_to_torso: synth::camera::iso_to_pose(&pair.camera_to_torso),
+    };
+    let mut data = Vec::with_capacity(pair.left.len() * 2);
+    data.extend_from_slice(&pair.left);
+    data.extend_from_slice(&pair.right);
+    let mut out = vec![[f32::NAN; 3]; pair.width * pair.height];
+    stereo
+        .run(&meta, &data, &mut out)
+        .context("stereo on a generated pair")?;
+    Ok(out.into_iter().map(Vec3::from_array).collect())
 }
 
 /// The camera's position in the torso frame.
