@@ -1,0 +1,2 @@
+//! Rectification bench (placeholder until the rectifier lands).
+fn main() {}

@@ -1,0 +1,1 @@
+//! Stereo calibration files (ROS camera_info pairs, OpenCV stereo files).

@@ -1,0 +1,19 @@
+//! The `camera` process's library: live stereo from a USB camera, rectified, as StereoFrames.
+//!
+//! The pieces, each a pure function or a small state machine that tests drive with frames in
+//! memory:
+//! - [`config`]: the `[capture]` section of `camera.toml` (device, layout, format, size, rate,
+//!   calibration files);
+//! - [`calib`]: the calibrations labs already have (ROS `camera_info` YAML pairs, OpenCV stereo
+//!   files) and the rectified intrinsics they publish;
+//! - [`rectify`]: OpenCV's `initUndistortRectifyMap` + bilinear `remap`, maps built once;
+//! - [`decode`]: YUYV and MJPEG into the pipeline's rgb8 / mono8, side-by-side frames split;
+//! - [`pairing`]: two devices paired by buffer timestamp;
+//! - [`source`]: the frame-source trait, an in-memory source, and the V4L2 devices ([`v4l2`]);
+//! - [`capture`]: the capture thread (latest frame only, stale and corrupt frames dropped,
+//!   re-open with back-off) and the frame assembly that rectifies straight into shared memory.
+
+#![warn(missing_docs)]
+
+pub mod calib;
+pub mod rectify;

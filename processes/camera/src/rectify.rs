@@ -1,0 +1,1 @@
+//! Rectification maps and bilinear remap.
