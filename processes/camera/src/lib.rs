@@ -16,4 +16,10 @@
 #![warn(missing_docs)]
 
 pub mod calib;
+pub mod capture;
+pub mod config;
+pub mod decode;
+pub mod pairing;
 pub mod rectify;
+pub mod source;
+pub mod v4l2;

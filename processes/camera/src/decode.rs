@@ -1,0 +1,307 @@
+//! Device pixels into the pipeline's: YUYV and MJPEG frames into one rgb8 or mono8 image per
+//! eye, a side-by-side frame split down the middle on the way.
+//!
+//! YUYV is converted with BT.601 limited-range coefficients in 20-bit fixed point, the ones
+//! OpenCV's `cvtColor(COLOR_YUV2RGB_YUYV)` uses (UVC cameras send BT.601), so a frame decoded here
+//! and there gives the same bytes. Mono8 is the Y plane as it is (OpenCV's `COLOR_YUV2GRAY_YUYV`).
+
+use crate::config::PixelFormat;
+use shared_types::ImageEncoding;
+use zune_jpeg::JpegDecoder;
+use zune_jpeg::zune_core::bytestream::ZCursor;
+use zune_jpeg::zune_core::colorspace::ColorSpace;
+use zune_jpeg::zune_core::options::DecoderOptions;
+
+/// Why a frame was dropped instead of published.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    /// The buffer holds fewer bytes than the format needs (a half-written buffer).
+    #[error("{format} frame of {got} bytes, expected {expected} for {width}x{height}")]
+    Short {
+        /// The format.
+        format: PixelFormat,
+        /// Bytes received.
+        got: usize,
+        /// Bytes a whole frame has.
+        expected: usize,
+        /// Frame width.
+        width: u32,
+        /// Frame height.
+        height: u32,
+    },
+    /// Not a whole JPEG (no SOI or EOI marker): a truncated transfer.
+    #[error("MJPEG frame of {len} bytes is truncated (no {marker} marker)")]
+    Truncated {
+        /// Bytes received.
+        len: usize,
+        /// The missing marker.
+        marker: &'static str,
+    },
+    /// The JPEG decoder refused it.
+    #[error("MJPEG frame does not decode: {0}")]
+    Jpeg(String),
+    /// A JPEG of another size than the configured one.
+    #[error("MJPEG frame is {got_w}x{got_h}, the camera is configured for {width}x{height}")]
+    Size {
+        /// Decoded width.
+        got_w: u32,
+        /// Decoded height.
+        got_h: u32,
+        /// Configured width.
+        width: u32,
+        /// Configured height.
+        height: u32,
+    },
+}
+
+// BT.601 limited range, 2^20 fixed point (OpenCV's ITUR_BT_601_* constants).
+const SHIFT: i32 = 20;
+const CY: i32 = 1_220_542; // 1.164 * 2^20
+const CVR: i32 = 1_673_527; // 1.596
+const CVG: i32 = -852_492; // -0.813
+const CUG: i32 = -409_993; // -0.391
+const CUB: i32 = 2_116_026; // 2.018
+const HALF: i32 = 1 << (SHIFT - 1);
+
+#[inline(always)]
+fn clamp_u8(v: i32) -> u8 {
+    v.clamp(0, 255) as u8
+}
+
+/// Converts columns `x0 .. x0 + w` of a packed YUYV image (`stride` bytes per row, `h` rows) to
+/// `encoding` in `dst` (`w * h * channels` bytes). `x0` and `w` must be even.
+pub fn yuyv_window(
+    src: &[u8],
+    stride: usize,
+    x0: usize,
+    w: usize,
+    h: usize,
+    encoding: ImageEncoding,
+    dst: &mut [u8],
+) {
+    debug_assert!(x0.is_multiple_of(2) && w.is_multiple_of(2));
+    let ch = encoding.channels();
+    for (row, out) in dst.chunks_exact_mut(w * ch).take(h).enumerate() {
+        let line = &src[row * stride + 2 * x0..row * stride + 2 * (x0 + w)];
+        match encoding {
+            ImageEncoding::Mono8 => {
+                for (o, q) in out.chunks_exact_mut(2).zip(line.chunks_exact(4)) {
+                    o[0] = q[0];
+                    o[1] = q[2];
+                }
+            }
+            ImageEncoding::Rgb8 => {
+                for (o, q) in out.chunks_exact_mut(6).zip(line.chunks_exact(4)) {
+                    let u = i32::from(q[1]) - 128;
+                    let v = i32::from(q[3]) - 128;
+                    let r = HALF + CVR * v;
+                    let g = HALF + CVG * v + CUG * u;
+                    let b = HALF + CUB * u;
+                    for (k, y) in [q[0], q[2]].into_iter().enumerate() {
+                        let y = (i32::from(y) - 16).max(0) * CY;
+                        o[3 * k] = clamp_u8((y + r) >> SHIFT);
+                        o[3 * k + 1] = clamp_u8((y + g) >> SHIFT);
+                        o[3 * k + 2] = clamp_u8((y + b) >> SHIFT);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Copies columns `x0 .. x0 + w` of an interleaved image with `ch` bytes per pixel.
+fn copy_window(src: &[u8], stride: usize, x0: usize, w: usize, ch: usize, dst: &mut [u8]) {
+    for (row, out) in dst.chunks_exact_mut(w * ch).enumerate() {
+        let start = row * stride + x0 * ch;
+        out.copy_from_slice(&src[start..start + w * ch]);
+    }
+}
+
+/// Decodes device frames of one size and format into per-eye images, reusing its buffers.
+#[derive(Debug)]
+pub struct Decoder {
+    format: PixelFormat,
+    width: u32,
+    height: u32,
+    encoding: ImageEncoding,
+    /// A whole decoded MJPEG frame, before the split.
+    jpeg: Vec<u8>,
+}
+
+impl Decoder {
+    /// A decoder of `width x height` frames of `format` into `encoding`.
+    pub fn new(format: PixelFormat, width: u32, height: u32, encoding: ImageEncoding) -> Decoder {
+        Decoder {
+            format,
+            width,
+            height,
+            encoding,
+            jpeg: Vec::new(),
+        }
+    }
+
+    /// Bytes of one eye's image of `w x h` pixels.
+    pub fn eye_len(&self, w: u32, h: u32) -> usize {
+        w as usize * h as usize * self.encoding.channels()
+    }
+
+    /// Decodes a whole frame into one image (two-devices layout): `out` holds
+    /// `width * height * channels` bytes.
+    pub fn decode(&mut self, frame: &[u8], out: &mut [u8]) -> Result<(), DecodeError> {
+        let w = self.width as usize;
+        self.decode_windows(frame, &mut [(0, w, out)])
+    }
+
+    /// Decodes a side-by-side frame into its two halves, the left half into `left`.
+    pub fn decode_split(
+        &mut self,
+        frame: &[u8],
+        left: &mut [u8],
+        right: &mut [u8],
+    ) -> Result<(), DecodeError> {
+        let half = self.width as usize / 2;
+        self.decode_windows(frame, &mut [(0, half, left), (half, half, right)])
+    }
+
+    fn decode_windows(
+        &mut self,
+        frame: &[u8],
+        windows: &mut [(usize, usize, &mut [u8])],
+    ) -> Result<(), DecodeError> {
+        let (w, h) = (self.width as usize, self.height as usize);
+        match self.format {
+            PixelFormat::Yuyv => {
+                let expected = w * h * 2;
+                if frame.len() < expected {
+                    return Err(DecodeError::Short {
+                        format: self.format,
+                        got: frame.len(),
+                        expected,
+                        width: self.width,
+                        height: self.height,
+                    });
+                }
+                for (x0, ww, out) in windows.iter_mut() {
+                    yuyv_window(frame, 2 * w, *x0, *ww, h, self.encoding, out);
+                }
+            }
+            PixelFormat::Mjpg => {
+                self.decode_jpeg(frame)?;
+                let ch = self.encoding.channels();
+                for (x0, ww, out) in windows.iter_mut() {
+                    copy_window(&self.jpeg, w * ch, *x0, *ww, ch, out);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// One JPEG into `self.jpeg`; every failure is an error, never a panic.
+    fn decode_jpeg(&mut self, frame: &[u8]) -> Result<(), DecodeError> {
+        if !frame.starts_with(&[0xFF, 0xD8]) {
+            return Err(DecodeError::Truncated {
+                len: frame.len(),
+                marker: "SOI",
+            });
+        }
+        // Drivers pad the buffer after EOI; a transfer cut short has none.
+        let tail = &frame[frame.len().saturating_sub(4096)..];
+        if !tail.windows(2).any(|p| p == [0xFF, 0xD9]) {
+            return Err(DecodeError::Truncated {
+                len: frame.len(),
+                marker: "EOI",
+            });
+        }
+        let space = match self.encoding {
+            ImageEncoding::Rgb8 => ColorSpace::RGB,
+            ImageEncoding::Mono8 => ColorSpace::Luma,
+        };
+        let options = DecoderOptions::default()
+            .jpeg_set_out_colorspace(space)
+            .set_strict_mode(true);
+        let (width, height) = (self.width, self.height);
+        let out = &mut self.jpeg;
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            let mut d = JpegDecoder::new_with_options(ZCursor::new(frame), options);
+            d.decode_headers()
+                .map_err(|e| DecodeError::Jpeg(format!("{e:?}")))?;
+            let info = d
+                .info()
+                .ok_or_else(|| DecodeError::Jpeg("no header".into()))?;
+            if u32::from(info.width) != width || u32::from(info.height) != height {
+                return Err(DecodeError::Size {
+                    got_w: info.width.into(),
+                    got_h: info.height.into(),
+                    width,
+                    height,
+                });
+            }
+            let n = d
+                .output_buffer_size()
+                .ok_or_else(|| DecodeError::Jpeg("no size".into()))?;
+            out.resize(n, 0);
+            d.decode_into(out)
+                .map_err(|e| DecodeError::Jpeg(format!("{e:?}")))
+        }));
+        match result {
+            Ok(r) => r,
+            Err(_) => Err(DecodeError::Jpeg("the decoder failed on this frame".into())),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yuyv_greys_and_primaries() {
+        // Y 16 = black, 235 = white; U = V = 128: grey.
+        let src = [16, 128, 235, 128, 82, 90, 82, 240];
+        let mut rgb = [0u8; 12];
+        yuyv_window(&src, 8, 0, 4, 1, ImageEncoding::Rgb8, &mut rgb);
+        assert_eq!(&rgb[..6], &[0, 0, 0, 255, 255, 255]);
+        // BT.601 red: Y 82, U 90, V 240.
+        assert!(
+            rgb[6] >= 250 && rgb[7] <= 3 && rgb[8] <= 3,
+            "{:?}",
+            &rgb[6..9]
+        );
+        let mut grey = [0u8; 4];
+        yuyv_window(&src, 8, 0, 4, 1, ImageEncoding::Mono8, &mut grey);
+        assert_eq!(grey, [16, 235, 82, 82]);
+    }
+
+    #[test]
+    fn side_by_side_split() {
+        // 8x2 YUYV, grey levels = column index * 10 + row.
+        let (w, h) = (8usize, 2usize);
+        let mut src = vec![128u8; w * h * 2];
+        for r in 0..h {
+            for c in 0..w {
+                src[r * 2 * w + 2 * c] = (c * 10 + r) as u8 + 16;
+            }
+        }
+        let mut d = Decoder::new(PixelFormat::Yuyv, 8, 2, ImageEncoding::Mono8);
+        let (mut l, mut rt) = (vec![0u8; 8], vec![0u8; 8]);
+        d.decode_split(&src, &mut l, &mut rt).unwrap();
+        assert_eq!(l, [16, 26, 36, 46, 17, 27, 37, 47]);
+        assert_eq!(rt, [56, 66, 76, 86, 57, 67, 77, 87]);
+        let e = d.decode_split(&src[..20], &mut l, &mut rt).unwrap_err();
+        assert!(matches!(e, DecodeError::Short { got: 20, .. }), "{e}");
+    }
+
+    #[test]
+    fn broken_jpegs_are_errors() {
+        let mut d = Decoder::new(PixelFormat::Mjpg, 8, 8, ImageEncoding::Rgb8);
+        let mut out = vec![0u8; 8 * 8 * 3];
+        for bad in [
+            &[][..],
+            &[0xFF, 0xD8, 0, 1, 2][..],
+            &[1, 2, 3, 0xFF, 0xD9][..],
+            &[0xFF, 0xD8, 0xFF, 0xDB, 0, 3, 0xFF, 0xD9][..],
+        ] {
+            assert!(d.decode(bad, &mut out).is_err(), "{bad:?}");
+        }
+    }
+}
