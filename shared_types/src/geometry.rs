@@ -71,6 +71,32 @@ impl Pose {
         ]
     }
 
+    /// The pose of a camera at `position` looking at `target` (both in the parent frame, z up),
+    /// camera axes x right, y down, z forward, the image's up along the parent's +z. `None` when
+    /// the view is vertical, zero-length or not finite.
+    pub fn look_at(position: [f64; 3], target: [f64; 3]) -> Option<Pose> {
+        let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        let cross = |a: [f64; 3], b: [f64; 3]| {
+            [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ]
+        };
+        let unit = |a: [f64; 3], eps: f64| {
+            let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+            (n.is_finite() && n > eps).then(|| [a[0] / n, a[1] / n, a[2] / n])
+        };
+        let z = unit(sub(target, position), 1e-9)?;
+        let x = unit(cross(z, [0.0, 0.0, 1.0]), 1e-6)?;
+        let y = cross(z, x);
+        position.iter().all(|v| v.is_finite()).then_some(Pose {
+            // Columns x, y, z: parent <- camera.
+            rotation: [x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2]],
+            translation: position,
+        })
+    }
+
     /// Whether every value is finite.
     pub fn is_finite(&self) -> bool {
         self.rotation
@@ -83,6 +109,19 @@ impl Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn look_at_points_the_optical_axis_at_the_target() {
+        let p = Pose::look_at([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]).unwrap();
+        // The optical axis (camera z) through the target, image down (camera y) towards -z.
+        let on_axis = p.apply([0.0, 0.0, 2f64.sqrt()]);
+        for (a, b) in on_axis.iter().zip([1.0, 0.0, 0.0]) {
+            assert!((a - b).abs() < 1e-12, "{on_axis:?}");
+        }
+        assert!(p.apply([0.0, 1.0, 0.0])[2] < 1.0);
+        assert!(Pose::look_at([0.0; 3], [0.0, 0.0, -1.0]).is_none());
+        assert!(Pose::look_at([0.0; 3], [f64::NAN, 0.0, 0.0]).is_none());
+    }
 
     #[test]
     fn identity_and_translation() {

@@ -1,5 +1,5 @@
-//! The six pipeline messages: StereoFrame, PointCloud, GraspHypothesis, HandoverPlan, ArmCommand,
-//! JointState. Each is a [`Topic`]: a meta block (user header) plus a slice of elements.
+//! The pipeline messages: StereoFrame, PointCloud, GraspHypothesis, HandoverPlan, ArmCommand,
+//! JointState, and the camera's CameraStatus. Each is a [`Topic`]: a meta block (user header) plus a slice of elements.
 
 use crate::geometry::{FrameId, Pose};
 use crate::header::Header;
@@ -648,7 +648,94 @@ impl Topic for JointState {
     const KIND: TopicKind = TopicKind::JointState;
 }
 
+// ---------------------------------------------------------------------------------------------
+// CameraStatus
+
+wire_enum! {
+    /// What a camera's devices are doing.
+    #[derive(Default)]
+    pub enum CameraState {
+        /// Frames are coming.
+        #[default]
+        Streaming = 0,
+        /// No frame for longer than the stall timeout, or the stream failed.
+        Stalled = 1,
+        /// Waiting to re-open, or re-opening, the device.
+        Reopening = 2,
+        /// Stopped on request.
+        Stopped = 3,
+    }
+}
+
+impl CameraState {
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            CameraState::Streaming => "streaming",
+            CameraState::Stalled => "stalled",
+            CameraState::Reopening => "reopening",
+            CameraState::Stopped => "stopped",
+        }
+    }
+}
+
+/// Meta block of a camera's status, published about once a second and at every change of
+/// state; elements: the last error's text (UTF-8, empty when none).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("regrasp::CameraStatusMeta")]
+pub struct CameraStatusMeta {
+    /// The common header (`seq`: status count, `capture_ns`: when it was taken).
+    pub header: Header,
+    /// [`CameraState`] of the left device as u32 (read it with [`CameraStatusMeta::state`]).
+    pub left_state: u32,
+    /// The right device's (the left one's again for a side-by-side camera).
+    pub right_state: u32,
+    /// Frames published since the start.
+    pub published: u64,
+    /// Good frames the devices delivered.
+    pub captured: u64,
+    /// Frames replaced by a newer one before they were published (a slow pipeline).
+    pub overwritten: u64,
+    /// Frames older than the age limit when taken.
+    pub stale: u64,
+    /// Frames flagged by the driver or that did not decode.
+    pub corrupt: u64,
+    /// Two devices: frames without a partner.
+    pub unpaired: u64,
+    /// Frames the driver skipped (sequence gaps).
+    pub driver_dropped: u64,
+    /// Stalls and stream failures.
+    pub failures: u64,
+    /// Successful re-opens.
+    pub reopens: u64,
+    /// Capture (buffer timestamp) to publish over the last frames, p50 and p99 (ns).
+    pub latency_p50_ns: u64,
+    /// See `latency_p50_ns`.
+    pub latency_p99_ns: u64,
+    /// Frames published per second since the last status.
+    pub fps: f64,
+}
+
+impl CameraStatusMeta {
+    /// The worse of the two devices' states.
+    pub fn state(&self) -> Result<CameraState, UnknownValue> {
+        let l = CameraState::try_from(self.left_state)?;
+        let r = CameraState::try_from(self.right_state)?;
+        Ok(if (l as u32) >= (r as u32) { l } else { r })
+    }
+}
+
+/// Topic marker: the camera's status.
+pub struct CameraStatus;
+impl Topic for CameraStatus {
+    type Meta = CameraStatusMeta;
+    type Elem = u8;
+    const KIND: TopicKind = TopicKind::CameraStatus;
+}
+
 impl_meta!(
+    CameraStatusMeta,
     StereoFrameMeta,
     PointCloudMeta,
     GraspHypothesisMeta,
@@ -676,6 +763,7 @@ const _: () = {
     assert!(size_of::<ArmCommandMeta>() == 152);
     assert!(size_of::<ArmJointState>() == 184);
     assert!(size_of::<JointStateMeta>() == 144);
+    assert!(size_of::<CameraStatusMeta>() == 144 + 8 + 8 * 11 + 8);
 };
 
 #[cfg(test)]

@@ -46,17 +46,20 @@ pub enum TopicKind {
     ArmCommand,
     /// The joint state of both arms.
     JointState,
+    /// The live camera's state and counters.
+    CameraStatus,
 }
 
 impl TopicKind {
     /// Every topic kind.
-    pub const ALL: [TopicKind; 6] = [
+    pub const ALL: [TopicKind; 7] = [
         TopicKind::StereoFrame,
         TopicKind::PointCloud,
         TopicKind::GraspHypothesis,
         TopicKind::HandoverPlan,
         TopicKind::ArmCommand,
         TopicKind::JointState,
+        TopicKind::CameraStatus,
     ];
 
     /// The type name used in `pipeline.toml` (`type = "StereoFrame"`).
@@ -68,6 +71,7 @@ impl TopicKind {
             TopicKind::HandoverPlan => "HandoverPlan",
             TopicKind::ArmCommand => "ArmCommand",
             TopicKind::JointState => "JointState",
+            TopicKind::CameraStatus => "CameraStatus",
         }
     }
 

@@ -19,7 +19,7 @@
 //! Every error names the file and the key (`[capture].fps`).
 
 use serde::Deserialize;
-use shared_types::ImageEncoding;
+use shared_types::{ImageEncoding, Pose};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -166,6 +166,14 @@ fn default_buffers() -> u32 {
 #[derive(Debug, Deserialize)]
 struct FileWithCapture {
     capture: Option<toml::Value>,
+    pose: Option<PoseSection>,
+}
+
+/// `[pose]`, the mounting of the camera on the torso (shared with the scene generator).
+#[derive(Debug, Deserialize)]
+struct PoseSection {
+    position: [f64; 3],
+    look_at: [f64; 3],
 }
 
 /// The validated `[capture]` section.
@@ -205,6 +213,8 @@ pub struct CaptureConfig {
     pub buffers: u32,
     /// The calibration, with paths resolved against the camera file's folder.
     pub calibration: CalibrationFiles,
+    /// `torso <- camera` (left eye), from `[pose]`.
+    pub pose: Pose,
 }
 
 /// A camera file the process cannot use; names the file and the key.
@@ -225,6 +235,14 @@ pub enum ConfigError {
         /// The file.
         path: PathBuf,
         /// The parser's message.
+        message: String,
+    },
+    /// `[pose]` is missing or does not define a camera pose.
+    #[error("{}: [pose] {message}", path.display())]
+    Pose {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
         message: String,
     },
     /// The file has no `[capture]` section.
@@ -271,10 +289,20 @@ impl CaptureConfig {
         })?;
         let s = CaptureSection::deserialize(section)
             .map_err(|e| parse(format!("[capture]: {}", e.to_string().trim())))?;
-        Self::validate(s, path)
+        let pose_error = |message: &str| ConfigError::Pose {
+            path: path.to_path_buf(),
+            message: message.to_string(),
+        };
+        let p = whole.pose.ok_or_else(|| {
+            pose_error("is missing: position and look_at (torso frame, m) place the camera")
+        })?;
+        let pose = Pose::look_at(p.position, p.look_at).ok_or_else(|| {
+            pose_error("look_at must be finite, differ from position and not be straight above or below it")
+        })?;
+        Self::validate(s, pose, path)
     }
 
-    fn validate(s: CaptureSection, path: &Path) -> Result<CaptureConfig, ConfigError> {
+    fn validate(s: CaptureSection, pose: Pose, path: &Path) -> Result<CaptureConfig, ConfigError> {
         let invalid = |key: &'static str, message: String| ConfigError::Invalid {
             path: path.to_path_buf(),
             key,
@@ -403,6 +431,7 @@ impl CaptureConfig {
             reopen_backoff_max,
             buffers: s.buffers,
             calibration,
+            pose,
         })
     }
 
@@ -430,6 +459,9 @@ mod tests {
 
     const GOOD: &str = r#"
 width = 640
+[pose]
+position = [0.2, -0.15, 1.3]
+look_at = [0.85, -0.45, 0.55]
 [capture]
 layout = "side-by-side"
 device = "/dev/video0"
@@ -476,6 +508,8 @@ files = ["calib/left.yaml", "calib/right.yaml"]
         assert!(e.to_string().contains("fpss"), "{e}");
         let e = load("width = 640\n").unwrap_err();
         assert!(matches!(e, ConfigError::NoCapture { .. }), "{e}");
+        let e = load(&GOOD.replace("[0.85, -0.45, 0.55]", "[0.2, -0.15, 0.55]")).unwrap_err();
+        assert!(e.to_string().contains("[pose]"), "{e}");
     }
 
     #[test]

@@ -23,3 +23,7 @@ pub mod pairing;
 pub mod rectify;
 pub mod source;
 pub mod v4l2;
+pub mod assemble;
+pub mod check;
+pub mod live;
+pub mod process;

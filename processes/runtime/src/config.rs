@@ -199,6 +199,10 @@ pub struct ProcessConfig {
     /// A required process that cannot start makes `launch` fail.
     #[serde(default = "yes")]
     pub required: bool,
+    /// `false`: `launch` skips it unless asked (`--with NAME`), e.g. the live camera on a PC
+    /// that replays recordings.
+    #[serde(default = "yes")]
+    pub enabled: bool,
     /// Whether the process reports readiness (stages do; a plain tool may not).
     #[serde(default = "yes")]
     pub notify_ready: bool,

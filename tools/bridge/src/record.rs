@@ -173,6 +173,18 @@ fn write_joints(
     )
 }
 
+fn write_camera_status(
+    service: &str,
+    s: &Sample<CameraStatus>,
+    w: &mut RecordingWriter,
+) -> recording::Result<()> {
+    w.write_json(
+        &format!("/{service}"),
+        unix_ns(),
+        &to_json::camera_status(s.user_header(), s.payload()),
+    )
+}
+
 fn tap(
     node: &Node<Ipc>,
     cfg: &PipelineConfig,
@@ -211,6 +223,10 @@ fn tap(
         TopicKind::JointState => Box::new(TapOf::<JointState> {
             rx: Receiver::open(node, cfg, names, service)?,
             write: write_joints,
+        }),
+        TopicKind::CameraStatus => Box::new(TapOf::<CameraStatus> {
+            rx: Receiver::open(node, cfg, names, service)?,
+            write: write_camera_status,
         }),
     })
 }

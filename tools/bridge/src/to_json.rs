@@ -69,3 +69,15 @@ pub fn joint_state(m: &JointStateMeta, arms: &[ArmJointState]) -> Value {
         "arms": arms.iter().map(|a| json!({"arm": a.arm, "q": a.q, "qd": a.qd, "effort": a.effort, "hand": a.hand})).collect::<Vec<_>>(),
     })
 }
+
+pub fn camera_status(m: &CameraStatusMeta, error: &[u8]) -> Value {
+    json!({
+        "header": header(&m.header),
+        "state": m.state().map(|s| s.name()).unwrap_or("unknown"),
+        "published": m.published, "captured": m.captured, "overwritten": m.overwritten,
+        "stale": m.stale, "corrupt": m.corrupt, "unpaired": m.unpaired,
+        "driver_dropped": m.driver_dropped, "failures": m.failures, "reopens": m.reopens,
+        "latency_p50_ns": m.latency_p50_ns, "latency_p99_ns": m.latency_p99_ns, "fps": m.fps,
+        "last_error": String::from_utf8_lossy(error),
+    })
+}

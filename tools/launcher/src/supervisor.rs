@@ -28,6 +28,8 @@ pub struct LaunchOptions {
     pub bin_dir: PathBuf,
     /// Stop the whole set when this process exits, and exit with its status.
     pub exit_with: Option<String>,
+    /// Processes to start although their entry says `enabled = false`.
+    pub with: Vec<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -417,10 +419,20 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
     if let Some(name) = &opts.exit_with {
         cfg.process(name)?;
     }
+    for name in &opts.with {
+        cfg.process(name)?;
+    }
     let config_abs = std::fs::canonicalize(&opts.config_path)
         .with_context(|| format!("{}", opts.config_path.display()))?;
     let mut procs = Vec::new();
     for p in &cfg.processes {
+        if !p.enabled && !opts.with.contains(&p.name) {
+            println!(
+                "regrasp launch: skipping `{}` (enabled = false; `--with {}` starts it)",
+                p.name, p.name
+            );
+            continue;
+        }
         let binary = resolve(&p.command, &opts.bin_dir).ok_or_else(|| {
             anyhow::anyhow!(
                 "{}: process `{}`: command `{}` not found beside {} or on PATH",

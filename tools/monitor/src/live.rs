@@ -1,6 +1,6 @@
 //! The live loop: one WaitSet over every service's listener plus a refresh interval.
 
-use crate::report::{MonitorReport, Tracker};
+use crate::report::{DeviceStatus, MonitorReport, Tracker};
 use anyhow::Result;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
@@ -30,6 +30,36 @@ trait Probe {
     fn service(&self) -> &str;
     fn listener(&self) -> &Listener<Ipc>;
     fn drain(&self, out: &mut dyn FnMut(&Header)) -> Result<()>;
+    /// The newest device status the last drain saw (status topics only).
+    fn status(&self) -> Option<DeviceStatus> {
+        None
+    }
+}
+
+/// A camera status service: headers like any other, plus the newest status.
+struct CameraProbe(Receiver<CameraStatus>, std::cell::RefCell<Option<DeviceStatus>>);
+
+impl Probe for CameraProbe {
+    fn service(&self) -> &str {
+        self.0.service()
+    }
+    fn listener(&self) -> &Listener<Ipc> {
+        self.0.listener()
+    }
+    fn drain(&self, out: &mut dyn FnMut(&Header)) -> Result<()> {
+        self.0.clear_events();
+        while let Some(s) = self.0.receive()? {
+            let m = s.user_header();
+            out(m.header());
+            let mut st = DeviceStatus::of_camera(m, s.payload());
+            st.service = self.0.service().to_string();
+            *self.1.borrow_mut() = Some(st);
+        }
+        Ok(())
+    }
+    fn status(&self) -> Option<DeviceStatus> {
+        self.1.borrow_mut().take()
+    }
 }
 
 struct ProbeOf<T: Topic>(Receiver<T>);
@@ -83,6 +113,10 @@ fn probe(
         TopicKind::JointState => Box::new(ProbeOf::<JointState>(Receiver::open(
             node, cfg, names, service,
         )?)),
+        TopicKind::CameraStatus => Box::new(CameraProbe(
+            Receiver::open(node, cfg, names, service)?,
+            Default::default(),
+        )),
     })
 }
 
@@ -154,6 +188,9 @@ pub fn monitor(
                 if let Err(e) = p.drain(&mut |h| tracker.observe(&service, h, now)) {
                     failure = Some(e);
                     return CallbackProgression::Stop;
+                }
+                if let Some(st) = p.status() {
+                    tracker.device_status(st, now);
                 }
             }
         }

@@ -25,6 +25,45 @@ pub struct BudgetRow {
     pub over_budget: bool,
 }
 
+/// The newest status a device process published (the camera today).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct DeviceStatus {
+    pub service: String,
+    pub state: String,
+    pub fps: f64,
+    pub published: u64,
+    /// Frames dropped: overwritten by newer ones, stale, corrupt, unpaired, by the driver.
+    pub dropped: [u64; 5],
+    pub failures: u64,
+    pub reopens: u64,
+    /// Capture to publish, p50 (ms).
+    pub latency_p50_ms: f64,
+    pub last_error: String,
+    /// Seconds since this status arrived (filled in by the report).
+    pub age_s: f64,
+}
+
+impl DeviceStatus {
+    /// The row of a camera status message.
+    pub fn of_camera(m: &shared_types::CameraStatusMeta, error: &[u8]) -> DeviceStatus {
+        DeviceStatus {
+            service: "camera".into(),
+            state: m.state().map_or("unknown", |s| s.name()).to_string(),
+            fps: m.fps,
+            published: m.published,
+            dropped: [m.overwritten, m.stale, m.corrupt, m.unpaired, m.driver_dropped],
+            failures: m.failures,
+            reopens: m.reopens,
+            latency_p50_ms: m.latency_p50_ns as f64 / 1e6,
+            last_error: String::from_utf8_lossy(error).into_owned(),
+            age_s: 0.0,
+        }
+    }
+}
+
+/// A status older than this is shown as `silent`: its process stopped publishing.
+const SILENT_AFTER_S: f64 = 3.0;
+
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct MonitorReport {
     pub window_s: f64,
@@ -34,6 +73,8 @@ pub struct MonitorReport {
     pub components: Vec<BudgetRow>,
     /// Capture to the last stamped end, per frame.
     pub total: BudgetRow,
+    /// Device processes' statuses (the camera).
+    pub devices: Vec<DeviceStatus>,
 }
 
 /// Accumulates headers as they arrive.
@@ -44,6 +85,9 @@ pub struct Tracker {
     total: (Window, u64),
     /// (process name, its components, budget target and paper sums).
     stages: Vec<(String, Vec<Component>, Window, u64)>,
+    /// The newest status of each device, and when it arrived.
+    devices: Vec<(DeviceStatus, u64)>,
+    now_ns: u64,
 }
 
 /// Adds `value` for frame `seq`, or raises the frame's value when `seq` was the last one added.
@@ -96,6 +140,8 @@ impl Tracker {
                 .collect(),
             total: (Window::new(span_ns), 0),
             stages,
+            devices: Vec::new(),
+            now_ns: 0,
         }
     }
 
@@ -136,7 +182,16 @@ impl Tracker {
         }
     }
 
+    /// Keeps the newest status of its service.
+    pub fn device_status(&mut self, status: DeviceStatus, now_ns: u64) {
+        match self.devices.iter_mut().find(|(d, _)| d.service == status.service) {
+            Some(slot) => *slot = (status, now_ns),
+            None => self.devices.push((status, now_ns)),
+        }
+    }
+
     pub fn prune(&mut self, now_ns: u64) {
+        self.now_ns = now_ns;
         for (_, a, b) in self.services.values_mut() {
             a.prune(now_ns);
             b.prune(now_ns);
@@ -196,6 +251,19 @@ impl Tracker {
                 .map(|c| row(c.name(), &self.components[c].0, budget(c.name())))
                 .collect(),
             total: row("total", &self.total.0, budget("total")),
+            devices: self
+                .devices
+                .iter()
+                .map(|(d, at)| {
+                    let age_s = self.now_ns.saturating_sub(*at) as f64 / 1e9;
+                    let mut d = d.clone();
+                    d.age_s = age_s;
+                    if age_s > SILENT_AFTER_S {
+                        d.state = "silent".into();
+                    }
+                    d
+                })
+                .collect(),
         }
     }
 }
@@ -253,6 +321,29 @@ impl MonitorReport {
         }
         table(&mut s, "paper component", &self.components);
         table(&mut s, "end to end", std::slice::from_ref(&self.total));
+        for d in &self.devices {
+            let _ = writeln!(
+                s,
+                "\n{}: {}  {:.1} fps, {} published, capture to publish p50 {:.2} ms; dropped {} newer, {} stale, {} corrupt, {} unpaired, {} by the driver; {} failure(s), {} re-open(s){}",
+                d.service,
+                d.state.to_uppercase(),
+                d.fps,
+                d.published,
+                d.latency_p50_ms,
+                d.dropped[0],
+                d.dropped[1],
+                d.dropped[2],
+                d.dropped[3],
+                d.dropped[4],
+                d.failures,
+                d.reopens,
+                if d.last_error.is_empty() {
+                    String::new()
+                } else {
+                    format!("\n  last error: {}", d.last_error)
+                }
+            );
+        }
         s
     }
 }

@@ -33,6 +33,9 @@ enum Command {
     Step(cmd::step::Args),
     /// Left disparity of a rectified pair as a Middlebury PFM (the stereo stage's matcher).
     Stereo(cmd::stereo::StereoArgs),
+    /// The live stereo camera: list the V4L2 devices, check the configured one.
+    #[command(subcommand)]
+    Camera(cmd::camera::Camera),
     /// Stereo and perception on one rectified pair: the grasp hypothesis and each component's time.
     Perceive(cmd::perceive::Args),
     /// Stereo and perception on one frame of a recording, drawn as the paper's Fig. 2 (PNG).
@@ -70,6 +73,7 @@ fn main() -> ExitCode {
         Command::Stereo(a) => cmd::stereo::run_stereo(&a).map(|()| ExitCode::SUCCESS),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Perceive(a) => cmd::perceive::run(a),
+        Command::Camera(c) => cmd::camera::run(c),
         Command::Inspect(a) => cmd::inspect::run(a),
         Command::Bench(b) => cmd::bench::run(b),
         Command::Eval(e) => cmd::eval::run(e),

@@ -51,6 +51,10 @@ pub struct CameraFile {
     pub pose: CameraPoseSpec,
     #[serde(default)]
     pub sensor: SensorSpec,
+    /// The live camera's device, format and calibration files, read by the `camera` process
+    /// (`camera::config::CaptureConfig`); the renderer ignores it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capture: Option<toml::Value>,
 }
 
 /// A validated stereo camera.
@@ -68,12 +72,10 @@ pub struct StereoCamera {
 /// Rotation `torso <- camera` of a camera at `position` looking at `target` with the image's up
 /// along torso +z. `None` when the view direction is vertical or zero.
 pub fn look_at(position: [f64; 3], target: [f64; 3]) -> Option<Rotation3<f64>> {
-    let z = (Vector3::from(target) - Vector3::from(position)).try_normalize(1e-9)?;
-    let x = z.cross(&Vector3::z()).try_normalize(1e-6)?;
-    let y = z.cross(&x);
-    Some(Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
-        x, y, z,
-    ])))
+    let p = Pose::look_at(position, target)?;
+    Some(Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(
+        &p.rotation,
+    )))
 }
 
 impl StereoCamera {
@@ -95,6 +97,7 @@ impl StereoCamera {
                 look_at: [0.85, -0.45, 0.55],
             },
             sensor: SensorSpec::default(),
+            capture: None,
         };
         // The built-in values are valid by construction.
         Self::from_file(file, Path::new("<built-in camera>"))

@@ -75,7 +75,7 @@ pub fn run(b: Bench) -> Result<ExitCode> {
                 eprintln!("wrote {}", path.display());
             }
             if a.json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                super::common::print_json(&report)?;
             } else {
                 print!("{}", report.render());
                 println!(

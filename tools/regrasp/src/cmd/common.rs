@@ -126,3 +126,18 @@ pub fn mounted_pose(pipeline_config: &Path, camera: Option<&Path>) -> Result<sha
         .with_context(|| format!("camera file {}", path.display()))?;
     Ok(camera.pose())
 }
+
+/// Writes `text` to stdout; a closed pipe (`| head`) ends the output, not the process with a
+/// panic as `println!` would.
+pub fn print_text(text: &str) -> Result<()> {
+    use std::io::Write as _;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
+}
+
+/// `value` as pretty JSON on stdout, through [`print_text`].
+pub fn print_json<T: serde::Serialize + ?Sized>(value: &T) -> Result<()> {
+    print_text(&format!("{}\n", serde_json::to_string_pretty(value)?))
+}

@@ -145,7 +145,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
     let report = report?;
     let replayed = replayed?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        super::common::print_json(&report)?;
     } else {
         println!(
             "--- demo: {} frame(s) replayed in {:.1} s\n{}",

@@ -278,12 +278,8 @@ fn grasp(a: GraspArgs) -> Result<ExitCode> {
     } else {
         report.to_string()
     };
-    // A closed pipe (`| head`) ends the output, not the process with a panic.
-    use std::io::Write as _;
-    match std::io::stdout().lock().write_all(text.as_bytes()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
-        _ => Ok(ExitCode::SUCCESS),
-    }
+    super::common::print_text(&text)?;
+    Ok(ExitCode::SUCCESS)
 }
 
 fn ik(a: IkArgs) -> Result<ExitCode> {
@@ -334,7 +330,7 @@ fn ik(a: IkArgs) -> Result<ExitCode> {
         eprintln!("wrote {}", path.display());
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        super::common::print_json(&report)?;
     } else {
         println!("{report}");
     }

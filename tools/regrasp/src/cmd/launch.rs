@@ -19,6 +19,10 @@ pub struct Args {
     /// Stop everything when this process exits, and exit with its status (e.g. `replay`).
     #[arg(long)]
     pub exit_with: Option<String>,
+    /// Also start this process although its entry says `enabled = false` (repeatable; e.g.
+    /// `--with camera` on the robot PC).
+    #[arg(long, value_name = "NAME")]
+    pub with: Vec<String>,
 }
 
 pub fn run(a: Args) -> Result<ExitCode> {
@@ -36,6 +40,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
         ready_timeout: a.ready_timeout.map(Duration::from_secs_f64),
         bin_dir: exe.parent().map(PathBuf::from).unwrap_or_default(),
         exit_with: a.exit_with,
+        with: a.with,
     };
     let outcome = launcher::launch(&cfg, &opts)?;
     let code = outcome.exit_code();

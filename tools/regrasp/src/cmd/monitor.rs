@@ -38,7 +38,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
     let _ = common::stderr_is_tty();
     let report = monitor::monitor(&p.node, &p.config, &p.names, &opts)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        super::common::print_json(&report)?;
     } else {
         println!("--- final\n{}", report.render());
     }

@@ -150,7 +150,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
             "times_ms": times,
             "stereo_ms": stereo_ms,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        super::common::print_json(&out)?;
         return Ok(ExitCode::SUCCESS);
     }
     println!("status          {}", p.status.name());

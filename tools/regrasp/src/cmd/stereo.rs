@@ -304,7 +304,7 @@ pub fn evaluate_with(args: &EvalArgs, loaded: Vec<Scene>) -> anyhow::Result<Repo
 pub fn run_eval_with(args: &EvalArgs, loaded: Vec<Scene>) -> anyhow::Result<Report> {
     let r = evaluate_with(args, loaded)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+        super::common::print_json(&r)?;
     } else {
         print!("{}", format_report(&r));
     }
