@@ -1,1 +1,423 @@
 //! Rectification maps and bilinear remap.
+//!
+//! [`undistort_rectify_map`] is OpenCV's `initUndistortRectifyMap(K, D, R, P, size, CV_32FC1)`
+//! (same formula, same order of operations, in f64, stored f32): for each rectified pixel the
+//! distorted source position. [`RectifyMap`] turns such a map, once at start-up, into what
+//! `cv2.remap(src, mapx, mapy, INTER_LINEAR, BORDER_CONSTANT, 0)` needs per output pixel: the
+//! source offset of the 2x2 neighbourhood and its four weights in OpenCV's fixed point
+//! (`INTER_REMAP_COEF_BITS` = 15: weights summing to 32768, result `(Σ p·w + 2^14) >> 15`).
+//! Per frame [`RectifyMap::remap`] is then only loads, four multiply-adds per channel and a
+//! rounding shift, with no branch: the constant border is folded into the weights at build
+//! time (see [`RectifyMap`]).
+//!
+//! Two weight sets ([`Weights`]), because OpenCV has two bilinear remaps for 8-bit images:
+//! - [`Weights::PerPixel`] (the default): OpenCV ≥ 4.11 (and 5.x) interpolates float maps
+//!   (`CV_32FC1`) in f32 from the exact fractional position. The weights here are that
+//!   position's, rounded to 2^-15, which reproduces its output up to rare ±1 where the f32
+//!   result is within ~1e-4 of a half level (measured on the fixtures: mean absolute
+//!   difference ~1e-4, see `tests/rectify.rs`).
+//! - [`Weights::InterTab`]: OpenCV's classic fixed-point remap, used for `CV_16SC2` maps
+//!   (`cv2.convertMaps`, OpenCV's fastest path) and, before 4.11, for float maps too: the
+//!   position is quantised to 1/32 pixel (`INTER_BITS` = 5) and the weights come from the
+//!   same 32x32 table as OpenCV's `initInterTab2D`, so the output is bit-identical to that
+//!   path.
+
+use crate::calib::EyeCalibration;
+
+/// OpenCV's `INTER_BITS`: sub-pixel positions in 1/32 pixel for [`Weights::InterTab`].
+pub const INTER_BITS: u32 = 5;
+/// OpenCV's `INTER_REMAP_COEF_BITS`: the weights are fixed point with 15 fractional bits.
+pub const INTER_REMAP_COEF_BITS: u32 = 15;
+const TAB: i64 = 1 << INTER_BITS;
+const ONE: u32 = 1 << INTER_REMAP_COEF_BITS;
+
+/// `initUndistortRectifyMap(K, D, R, P, (out_width, out_height), CV_32FC1)`: for each output
+/// pixel (row-major) the source `(x, y)` in the distorted image.
+///
+/// As OpenCV: the inverse of `P[:, 0..3] · R` takes the rectified pixel to a ray, then the
+/// distortion `k1 k2 p1 p2 k3 k4 k5 k6` (missing ones 0) and K's `fx fy cx cy` (its skew is
+/// ignored, as OpenCV does) give the source pixel; all in f64, the result stored as f32. A
+/// singular `P[:, 0..3] · R` gives NaN maps (which [`RectifyMap`] treats as outside).
+pub fn undistort_rectify_map(
+    eye: &EyeCalibration,
+    out_width: u32,
+    out_height: u32,
+) -> (Vec<f32>, Vec<f32>) {
+    let (w, h) = (out_width as usize, out_height as usize);
+    let mut mx = Vec::with_capacity(w * h);
+    let mut my = Vec::with_capacity(w * h);
+    let mut ar = [[0.0f64; 3]; 3];
+    for (i, row) in ar.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = (0..3).map(|c| eye.p[i][c] * eye.r[c][j]).sum();
+        }
+    }
+    let ir = inverse3(&ar).unwrap_or([f64::NAN; 9]);
+    let d = |i: usize| eye.distortion.get(i).copied().unwrap_or(0.0);
+    let (k1, k2, p1, p2, k3, k4, k5, k6) = (d(0), d(1), d(2), d(3), d(4), d(5), d(6), d(7));
+    let (fx, fy, u0, v0) = (eye.k[0][0], eye.k[1][1], eye.k[0][2], eye.k[1][2]);
+    for i in 0..h {
+        let fi = i as f64;
+        let (mut x_, mut y_, mut w_) = (fi * ir[1] + ir[2], fi * ir[4] + ir[5], fi * ir[7] + ir[8]);
+        for _ in 0..w {
+            let ww = 1.0 / w_;
+            let (x, y) = (x_ * ww, y_ * ww);
+            let (x2, y2) = (x * x, y * y);
+            let r2 = x2 + y2;
+            let xy2 = 2.0 * x * y;
+            let kr =
+                (1.0 + ((k3 * r2 + k2) * r2 + k1) * r2) / (1.0 + ((k6 * r2 + k5) * r2 + k4) * r2);
+            let xd = x * kr + p1 * xy2 + p2 * (r2 + 2.0 * x2);
+            let yd = y * kr + p1 * (r2 + 2.0 * y2) + p2 * xy2;
+            mx.push((fx * xd + u0) as f32);
+            my.push((fy * yd + v0) as f32);
+            x_ += ir[0];
+            y_ += ir[3];
+            w_ += ir[6];
+        }
+    }
+    (mx, my)
+}
+
+/// Row-major inverse of a 3x3 matrix (adjugate / determinant), `None` when singular.
+fn inverse3(m: &[[f64; 3]; 3]) -> Option<[f64; 9]> {
+    let c =
+        |r0: usize, c0: usize, r1: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
+    let a = [
+        c(1, 1, 2, 2),
+        -c(0, 1, 2, 2),
+        c(0, 1, 1, 2),
+        -c(1, 0, 2, 2),
+        c(0, 0, 2, 2),
+        -c(0, 0, 1, 2),
+        c(1, 0, 2, 1),
+        -c(0, 0, 2, 1),
+        c(0, 0, 1, 1),
+    ];
+    let det = m[0][0] * a[0] + m[0][1] * a[3] + m[0][2] * a[6];
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let inv = 1.0 / det;
+    Some(a.map(|v| v * inv))
+}
+
+/// Which of OpenCV's bilinear remaps [`RectifyMap::remap`] reproduces (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Weights {
+    /// `cv2.remap` with `CV_32FC1` maps in OpenCV ≥ 4.11: weights from the exact fractional
+    /// position, rounded to 2^-15 (near-exact: rare ±1).
+    #[default]
+    PerPixel,
+    /// `cv2.remap` with `CV_16SC2` maps (and float maps before OpenCV 4.11): position
+    /// quantised to 1/32 pixel, weights from OpenCV's `initInterTab2D` table (exact).
+    InterTab,
+}
+
+/// One output pixel: the source pixel index of the top-left of its 2x2 neighbourhood and the
+/// weights of (x, y), (x+1, y), (x, y+1), (x+1, y+1), summing to at most 32768.
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C)]
+struct Tap {
+    off: u32,
+    w: [u16; 4],
+}
+
+/// A rectification map built once (at start-up) for one eye: per output pixel the source
+/// offset and the fixed-point weights of its 2x2 neighbourhood.
+///
+/// The border (`BORDER_CONSTANT`, 0) costs nothing per frame: a pixel whose neighbourhood is
+/// entirely outside the source gets zero weights; one that straddles the edge gets its
+/// neighbourhood moved inside (the 2x2 window clamped to the image) with each inside sample's
+/// weight moved along and the outside samples' weights dropped, which is OpenCV's constant
+/// border (outside samples are 0) with every pixel on the same branch-free path. Every stored
+/// offset is such that the whole 2x2 window lies in a `src_width` x `src_height` image, which
+/// is what makes the unchecked loads in [`RectifyMap::remap`] sound.
+#[derive(Debug, Clone)]
+pub struct RectifyMap {
+    out_width: u32,
+    out_height: u32,
+    src_width: u32,
+    src_height: u32,
+    weights: Weights,
+    taps: Vec<Tap>,
+}
+
+impl RectifyMap {
+    /// The map of `eye` ([`undistort_rectify_map`]) for `out_width` x `out_height` rectified
+    /// images from `src_width` x `src_height` camera images, [`Weights::PerPixel`].
+    pub fn new(
+        eye: &EyeCalibration,
+        out_width: u32,
+        out_height: u32,
+        src_width: u32,
+        src_height: u32,
+    ) -> RectifyMap {
+        Self::with_weights(
+            eye,
+            out_width,
+            out_height,
+            src_width,
+            src_height,
+            Weights::PerPixel,
+        )
+    }
+
+    /// [`RectifyMap::new`] with the chosen [`Weights`].
+    pub fn with_weights(
+        eye: &EyeCalibration,
+        out_width: u32,
+        out_height: u32,
+        src_width: u32,
+        src_height: u32,
+        weights: Weights,
+    ) -> RectifyMap {
+        let (mx, my) = undistort_rectify_map(eye, out_width, out_height);
+        Self::from_maps(
+            &mx, &my, out_width, out_height, src_width, src_height, weights,
+        )
+    }
+
+    /// From `CV_32FC1` maps (row-major, `out_width * out_height` each), e.g. OpenCV's own.
+    /// Non-finite positions are outside (black). A source smaller than 2x2 gives black images.
+    ///
+    /// # Panics
+    /// When a map is not `out_width * out_height` long, or the source has more than 2^32
+    /// pixels.
+    pub fn from_maps(
+        mapx: &[f32],
+        mapy: &[f32],
+        out_width: u32,
+        out_height: u32,
+        src_width: u32,
+        src_height: u32,
+        weights: Weights,
+    ) -> RectifyMap {
+        let n = out_width as usize * out_height as usize;
+        assert_eq!(mapx.len(), n, "mapx length");
+        assert_eq!(mapy.len(), n, "mapy length");
+        assert!(
+            u64::from(src_width) * u64::from(src_height) <= u64::from(u32::MAX),
+            "source {src_width}x{src_height} too large"
+        );
+        let tab = inter_tab();
+        let (sw, sh) = (src_width as i64, src_height as i64);
+        let taps = mapx
+            .iter()
+            .zip(mapy)
+            .map(|(&sx, &sy)| {
+                if !(sx.is_finite() && sy.is_finite()) || sw < 2 || sh < 2 {
+                    return Tap::default();
+                }
+                let (ix, iy, w) = match weights {
+                    Weights::PerPixel => {
+                        let (fx, fy) = (sx.floor(), sy.floor());
+                        // exact in f32, as OpenCV's `sx -= ix`
+                        let (a, b) = ((sx - fx) as f64, (sy - fy) as f64);
+                        (fx as i64, fy as i64, per_pixel_weights(a, b))
+                    }
+                    Weights::InterTab => {
+                        // OpenCV: X = cvRound(sx * INTER_TAB_SIZE) (f32 product, exact; ties
+                        // to even), cell X >> INTER_BITS, table index from the low bits
+                        let qx =
+                            ((sx * TAB as f32).round_ties_even() as f64).clamp(-2e9, 2e9) as i64;
+                        let qy =
+                            ((sy * TAB as f32).round_ties_even() as f64).clamp(-2e9, 2e9) as i64;
+                        let idx = ((qy & (TAB - 1)) * TAB + (qx & (TAB - 1))) as usize;
+                        (qx >> INTER_BITS, qy >> INTER_BITS, tab[idx])
+                    }
+                };
+                fold_border(ix, iy, w, sw, sh)
+            })
+            .collect();
+        RectifyMap {
+            out_width,
+            out_height,
+            src_width,
+            src_height,
+            weights,
+            taps,
+        }
+    }
+
+    /// Rectified image width.
+    pub fn out_width(&self) -> u32 {
+        self.out_width
+    }
+
+    /// Rectified image height.
+    pub fn out_height(&self) -> u32 {
+        self.out_height
+    }
+
+    /// Camera image width the map reads.
+    pub fn src_width(&self) -> u32 {
+        self.src_width
+    }
+
+    /// Camera image height the map reads.
+    pub fn src_height(&self) -> u32 {
+        self.src_height
+    }
+
+    /// The weight set the map was built with.
+    pub fn weights(&self) -> Weights {
+        self.weights
+    }
+
+    /// Rectifies one image: `src` is `src_width * src_height * channels` bytes (channels
+    /// interleaved, rows packed), `dst` `out_width * out_height * channels`. Any channel count
+    /// from 1 to 4 (rgb8 = 3, mono8 = 1); each output sample is
+    /// `(p00·w0 + p01·w1 + p10·w2 + p11·w3 + 2^14) >> 15`, OpenCV's fixed-point form.
+    ///
+    /// # Panics
+    /// When `channels` is not 1..=4 or a buffer has the wrong length (checked once per call;
+    /// the loop itself then reads without bounds checks).
+    pub fn remap(&self, src: &[u8], channels: usize, dst: &mut [u8]) {
+        assert!(
+            (1..=4).contains(&channels),
+            "channels {channels}: expected 1 to 4"
+        );
+        let src_len = self.src_width as usize * self.src_height as usize * channels;
+        assert_eq!(
+            src.len(),
+            src_len,
+            "src length for {}x{}x{channels}",
+            self.src_width,
+            self.src_height
+        );
+        assert_eq!(
+            dst.len(),
+            self.taps.len() * channels,
+            "dst length for {}x{}x{channels}",
+            self.out_width,
+            self.out_height
+        );
+        if self.src_width < 2 || self.src_height < 2 {
+            // no 2x2 window fits: every tap is zero-weight (black), and the loop's loads
+            // would not be in bounds
+            dst.fill(0);
+            return;
+        }
+        let stride = self.src_width as usize * channels;
+        match channels {
+            1 => remap_cn::<1>(&self.taps, src, stride, dst),
+            2 => remap_cn::<2>(&self.taps, src, stride, dst),
+            3 => remap_cn::<3>(&self.taps, src, stride, dst),
+            _ => remap_cn::<4>(&self.taps, src, stride, dst),
+        }
+    }
+}
+
+/// The hot loop. Precondition (checked by [`RectifyMap::remap`]): `src` is exactly
+/// `src_width * src_height * CN` bytes with `src_width, src_height >= 2` and
+/// `stride = src_width * CN`, for the `src_width` x `src_height` the taps were built for (each
+/// tap's 2x2 window lies inside, see [`fold_border`]).
+#[inline(never)]
+fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+    for (t, d) in taps.iter().zip(dst.chunks_exact_mut(CN)) {
+        let o = t.off as usize * CN;
+        let [w0, w1, w2, w3] = t.w.map(u32::from);
+        // `fold_border` only stores offsets `y * src_width + x` with x <= src_width - 2 and
+        // y <= src_height - 2 (zero-weight taps store 0, which is such an offset because
+        // `remap` does not get here for sources under 2x2), so the largest index read, o + stride + 2 * CN - 1 =
+        // ((y + 1) * src_width + x + 1) * CN + CN - 1, is at most
+        // src_width * src_height * CN - 1 < src.len(), which `remap` asserted.
+        debug_assert!(o + stride + 2 * CN <= src.len());
+        for c in 0..CN {
+            // SAFETY: o + c, o + CN + c, o + stride + c and o + stride + CN + c are all at most
+            // o + stride + 2 * CN - 1 < src.len() (see above).
+            let (p00, p01, p10, p11) = unsafe {
+                (
+                    *src.get_unchecked(o + c),
+                    *src.get_unchecked(o + CN + c),
+                    *src.get_unchecked(o + stride + c),
+                    *src.get_unchecked(o + stride + CN + c),
+                )
+            };
+            let acc = u32::from(p00) * w0
+                + u32::from(p01) * w1
+                + u32::from(p10) * w2
+                + u32::from(p11) * w3
+                + (ONE >> 1);
+            // weights sum to at most 2^15, so acc >> 15 <= 255
+            d[c] = (acc >> INTER_REMAP_COEF_BITS) as u8;
+        }
+    }
+}
+
+/// Weights of the fractional position (a, b) in [0, 1)², rounded to 2^-15 with the largest
+/// corrected so that they sum to exactly 32768 (a flat image stays flat).
+fn per_pixel_weights(a: f64, b: f64) -> [u16; 4] {
+    let s = f64::from(ONE);
+    let f = [(1.0 - a) * (1.0 - b), a * (1.0 - b), (1.0 - a) * b, a * b];
+    let mut w = f.map(|v| (v * s).round() as i32);
+    fix_sum(&mut w);
+    w.map(|v| v as u16)
+}
+
+fn fix_sum(w: &mut [i32; 4]) {
+    let sum: i32 = w.iter().sum();
+    if sum != ONE as i32 {
+        let mut big = 0;
+        for i in 1..4 {
+            if w[i] > w[big] {
+                big = i;
+            }
+        }
+        w[big] -= sum - ONE as i32;
+    }
+}
+
+/// OpenCV's `initInterTab2D(INTER_LINEAR, fixpt = true)`: for each 1/32 position (fy, fx)
+/// the products of the 1-D weights `[1 - f, f]` computed in f32, times 32768, rounded
+/// (`saturate_cast<short>`), and the sum corrected to 32768 at the largest weight if needed.
+fn inter_tab() -> Vec<[u16; 4]> {
+    let scale = 1.0f32 / TAB as f32;
+    let mut tab = Vec::with_capacity((TAB * TAB) as usize);
+    for i in 0..TAB {
+        for j in 0..TAB {
+            let fy = scale * i as f32;
+            let fx = scale * j as f32;
+            let vy = [1.0 - fy, fy];
+            let vx = [1.0 - fx, fx];
+            let mut w = [0i32; 4];
+            for k1 in 0..2 {
+                for k2 in 0..2 {
+                    w[k1 * 2 + k2] = (vy[k1] * vx[k2] * ONE as f32).round_ties_even() as i32;
+                }
+            }
+            fix_sum(&mut w);
+            tab.push(w.map(|v| v as u16));
+        }
+    }
+    tab
+}
+
+/// The tap of a 2x2 neighbourhood at (ix, iy) with weights `w` in a `sw` x `sh` (>= 2x2)
+/// image with a constant 0 border: entirely outside (OpenCV's `ix < -1 || ix >= w || …`)
+/// gives zero weights; otherwise the window is clamped inside and each inside sample's weight
+/// moves to its position in the clamped window (outside samples contribute 0 = the border).
+fn fold_border(ix: i64, iy: i64, w: [u16; 4], sw: i64, sh: i64) -> Tap {
+    if ix < -1 || ix >= sw || iy < -1 || iy >= sh {
+        return Tap::default();
+    }
+    let (cx, cy) = (ix.clamp(0, sw - 2), iy.clamp(0, sh - 2));
+    let mut nw = [0u16; 4];
+    if cx == ix && cy == iy {
+        nw = w;
+    } else {
+        for dy in 0..2 {
+            for dx in 0..2 {
+                let (x, y) = (ix + dx, iy + dy);
+                if (0..sw).contains(&x) && (0..sh).contains(&y) {
+                    nw[((y - cy) * 2 + (x - cx)) as usize] += w[(dy * 2 + dx) as usize];
+                }
+            }
+        }
+    }
+    Tap {
+        off: (cy * sw + cx) as u32,
+        w: nw,
+    }
+}

@@ -1,0 +1,256 @@
+//! Rectification against OpenCV: maps and `cv2.remap` outputs made by
+//! `tests/fixtures/make_rectify_fixture.py` (a 640x480 rig, maps and images at 160x120 with K
+//! and P scaled by 0.25).
+
+use camera::calib::{EyeCalibration, StereoRig};
+use camera::rectify::{RectifyMap, Weights, undistort_rectify_map};
+use std::path::{Path, PathBuf};
+
+const W: u32 = 160;
+const H: u32 = 120;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/rectify")
+        .join(name)
+}
+
+fn f32s(name: &str) -> Vec<f32> {
+    std::fs::read(fixture(name))
+        .expect("fixture")
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect()
+}
+
+fn png(name: &str, channels: usize) -> Vec<u8> {
+    let img = image::open(fixture(name)).expect("png");
+    assert_eq!((img.width(), img.height()), (W, H), "{name}");
+    if channels == 3 {
+        img.to_rgb8().into_raw()
+    } else {
+        img.to_luma8().into_raw()
+    }
+}
+
+/// The fixture rig scaled to 160x120 as the Python side did (rows 0 and 1 of K and P times
+/// 0.25, exact in binary).
+fn small(e: &EyeCalibration) -> EyeCalibration {
+    let mut e = e.clone();
+    for r in 0..2 {
+        for v in &mut e.k[r] {
+            *v *= 0.25;
+        }
+        for v in &mut e.p[r] {
+            *v *= 0.25;
+        }
+    }
+    e.width = W;
+    e.height = H;
+    e
+}
+
+fn rig() -> StereoRig {
+    StereoRig::from_opencv_files(&[fixture("stereo_opencv.yml")]).expect("rig")
+}
+
+fn eyes() -> [(&'static str, EyeCalibration); 2] {
+    let r = rig();
+    [("left", small(&r.left)), ("right", small(&r.right))]
+}
+
+#[test]
+fn maps_match_opencv() {
+    for (name, eye) in eyes() {
+        let (mx, my) = undistort_rectify_map(&eye, W, H);
+        let (cx, cy) = (
+            f32s(&format!("{name}_mapx.f32")),
+            f32s(&format!("{name}_mapy.f32")),
+        );
+        assert_eq!(mx.len(), cx.len());
+        let mut max = 0.0f32;
+        let mut same = 0;
+        for i in 0..mx.len() {
+            for (a, b) in [(mx[i], cx[i]), (my[i], cy[i])] {
+                if a.is_finite() && b.is_finite() {
+                    max = max.max((a - b).abs());
+                    same += usize::from(a == b);
+                } else {
+                    assert_eq!(a.is_finite(), b.is_finite(), "{name} {i}");
+                }
+            }
+        }
+        println!(
+            "{name}: map max |ours - OpenCV| {max:e} px, {same} of {} values identical",
+            2 * mx.len()
+        );
+        assert!(max <= 1e-3, "{name}: {max}");
+    }
+}
+
+struct Diff {
+    mad: f64,
+    max: u8,
+    differing: usize,
+}
+
+fn diff(a: &[u8], b: &[u8]) -> Diff {
+    assert_eq!(a.len(), b.len());
+    let mut sum = 0u64;
+    let (mut max, mut differing) = (0u8, 0);
+    for (x, y) in a.iter().zip(b) {
+        let d = x.abs_diff(*y);
+        sum += u64::from(d);
+        max = max.max(d);
+        differing += usize::from(d != 0);
+    }
+    Diff {
+        mad: sum as f64 / a.len() as f64,
+        max,
+        differing,
+    }
+}
+
+fn check_remap(weights: Weights, tag: &str, use_cv_maps: bool) -> Vec<Diff> {
+    let mut out = Vec::new();
+    for (name, eye) in eyes() {
+        let map = if use_cv_maps {
+            RectifyMap::from_maps(
+                &f32s(&format!("{name}_mapx.f32")),
+                &f32s(&format!("{name}_mapy.f32")),
+                W,
+                H,
+                W,
+                H,
+                weights,
+            )
+        } else {
+            RectifyMap::with_weights(&eye, W, H, W, H, weights)
+        };
+        assert_eq!((map.out_width(), map.out_height()), (W, H));
+        for (kind, cn) in [("rgb", 3usize), ("grey", 1)] {
+            let src = png(
+                &if cn == 3 {
+                    format!("{name}_src.png")
+                } else {
+                    format!("{name}_src_grey.png")
+                },
+                cn,
+            );
+            let want = png(&format!("{name}_{tag}_{kind}.png"), cn);
+            let mut dst = vec![0u8; (W * H) as usize * cn];
+            map.remap(&src, cn, &mut dst);
+            let d = diff(&dst, &want);
+            println!(
+                "{name} {kind} {weights:?} ({} maps) vs cv2.remap {tag}: MAD {:.6}, max {}, {} of {} samples differ",
+                if use_cv_maps { "OpenCV" } else { "our" },
+                d.mad,
+                d.max,
+                d.differing,
+                dst.len()
+            );
+            out.push(d);
+        }
+    }
+    out
+}
+
+#[test]
+fn remap_matches_opencv_float_maps() {
+    // OpenCV >= 4.11 interpolates CV_32FC1 maps in f32: near-exact
+    for use_cv_maps in [true, false] {
+        for d in check_remap(Weights::PerPixel, "remap", use_cv_maps) {
+            assert!(d.mad <= 0.01, "MAD {}", d.mad);
+            assert!(d.max <= 1, "max {}", d.max);
+        }
+    }
+}
+
+#[test]
+fn remap_inter_tab_matches_opencv_16sc2() {
+    // OpenCV's fixed-point path (CV_16SC2 maps from cv2.convertMaps): exact with OpenCV's maps
+    for d in check_remap(Weights::InterTab, "remap16", true) {
+        assert_eq!(d.differing, 0, "MAD {} max {}", d.mad, d.max);
+    }
+    for d in check_remap(Weights::InterTab, "remap16", false) {
+        assert!(d.mad <= 0.01 && d.max <= 1, "MAD {} max {}", d.mad, d.max);
+    }
+    // and within 0.5 of the float path
+    for d in check_remap(Weights::InterTab, "remap", true) {
+        assert!(d.mad <= 0.5, "MAD {}", d.mad);
+    }
+}
+
+#[test]
+fn both_formats_same_rig_same_maps() {
+    let ros = StereoRig::from_ros_files(&fixture("ros_left.yaml"), &fixture("ros_right.yaml"))
+        .expect("ros");
+    let cv = rig();
+    assert_eq!(ros, cv);
+    let e: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("expected.json")).expect("json"))
+            .expect("json");
+    let c = ros.rectified();
+    assert_eq!(c.fx, e["rectified"]["fx"].as_f64().expect("fx"));
+    assert_eq!(c.cy, e["rectified"]["cy"].as_f64().expect("cy"));
+    assert!((c.baseline_m - e["rectified"]["baseline_m"].as_f64().expect("b")).abs() < 1e-15);
+    let a = undistort_rectify_map(&small(&ros.left), W, H);
+    let b = undistort_rectify_map(&small(&cv.left), W, H);
+    assert_eq!(a, b);
+}
+
+#[test]
+fn border_and_degenerate_inputs() {
+    // identity map shifted by half the image: the left half samples outside
+    let (w, h) = (8u32, 6u32);
+    let src: Vec<u8> = (0..w * h).map(|i| (i * 5) as u8).collect();
+    let mut mx = Vec::new();
+    let mut my = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            mx.push(x as f32 - 4.5);
+            my.push(y as f32 + 0.25);
+        }
+    }
+    mx[0] = f32::NAN;
+    my[1] = f32::INFINITY;
+    mx[2] = 1e30;
+    for weights in [Weights::PerPixel, Weights::InterTab] {
+        let m = RectifyMap::from_maps(&mx, &my, w, h, w, h, weights);
+        let mut dst = vec![7u8; (w * h) as usize];
+        m.remap(&src, 1, &mut dst);
+        assert_eq!(&dst[..3], &[0, 0, 0]);
+        // x = 3 samples -1.5: outside; x = 4 samples -0.5: half of column 0 blended with 0
+        assert_eq!(dst[3], 0);
+        let (p0, p1) = (f64::from(src[0]), f64::from(src[(w) as usize]));
+        let want = 0.5 * (0.75 * p0 + 0.25 * p1);
+        assert!(
+            (f64::from(dst[4]) - want).abs() <= 1.0,
+            "{} vs {want}",
+            dst[4]
+        );
+        // last row samples y = h - 1 + 0.25: the row below is outside
+        let i = ((h - 1) * w + 6) as usize;
+        let want = 0.75
+            * (0.5 * f64::from(src[((h - 1) * w + 1) as usize])
+                + 0.5 * f64::from(src[((h - 1) * w + 2) as usize]));
+        assert!(
+            (f64::from(dst[i]) - want).abs() <= 1.0,
+            "{} vs {want}",
+            dst[i]
+        );
+    }
+    // a 1x1 source: black, no panic
+    let m = RectifyMap::from_maps(&[0.0; 4], &[0.0; 4], 2, 2, 1, 1, Weights::PerPixel);
+    let mut d = [9u8; 12];
+    m.remap(&[200, 100, 50], 3, &mut d);
+    assert_eq!(d, [0; 12]);
+}
+
+#[test]
+#[should_panic(expected = "src length")]
+fn wrong_src_size_panics() {
+    let m = RectifyMap::from_maps(&[0.0; 4], &[0.0; 4], 2, 2, 2, 2, Weights::PerPixel);
+    let mut d = [0u8; 4];
+    m.remap(&[0u8; 3], 1, &mut d);
+}
