@@ -6,9 +6,7 @@ use crate::capture::Frames;
 use crate::config::{CalibrationFormat, CaptureConfig, Layout};
 use crate::decode::{DecodeError, Decoder};
 use crate::rectify::RectifyMap;
-use shared_types::{
-    Component, Header, ImageEncoding, Pose, StereoCalibration, StereoFrameMeta,
-};
+use shared_types::{Component, Header, ImageEncoding, Pose, StereoCalibration, StereoFrameMeta};
 
 /// Loads and checks the rig of `cfg`'s `[capture.calibration]` against the eye size.
 pub fn load_rig(cfg: &CaptureConfig) -> Result<StereoRig, CalibrationError> {

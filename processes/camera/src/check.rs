@@ -103,7 +103,9 @@ fn capture_one(
                 }
                 if let Err(e) = decoder.decode(&frame.data, &mut out) {
                     check.decode_failures += 1;
-                    check.first_decode_error.get_or_insert_with(|| e.to_string());
+                    check
+                        .first_decode_error
+                        .get_or_insert_with(|| e.to_string());
                 }
                 timestamps.push(frame.timestamp_ns);
                 delivery.push(now.saturating_sub(frame.timestamp_ns) as f64 / 1e6);

@@ -126,7 +126,31 @@ pub struct Decoder {
     encoding: ImageEncoding,
     /// A whole decoded MJPEG frame, before the split.
     jpeg: Vec<u8>,
+    /// A table-less MJPEG frame with the AVI1 marker added.
+    marked: Vec<u8>,
 }
+
+/// Whether the JPEG `frame` has no Huffman table (DHT) before its scan and no AVI1 marker:
+/// UVC cameras often send such frames, meaning the standard tables of ITU-T T.81 Annex K.
+fn lacks_huffman_tables(frame: &[u8]) -> bool {
+    let mut i = 2;
+    while i + 4 <= frame.len() && frame[i] == 0xFF {
+        let marker = frame[i + 1];
+        let len = u16::from_be_bytes([frame[i + 2], frame[i + 3]]) as usize;
+        match marker {
+            0xC4 => return false,
+            0xDA => return true,
+            0xE0 if frame[i + 4..].starts_with(b"AVI1") => return false,
+            _ => {}
+        }
+        i += 2 + len;
+    }
+    false
+}
+
+/// APP0 "AVI1": the Motion-JPEG-in-AVI marker that tells the decoder to use the standard
+/// Huffman tables for a frame that carries none.
+const AVI1_APP0: [u8; 9] = [0xFF, 0xE0, 0x00, 0x07, b'A', b'V', b'I', b'1', 0x00];
 
 impl Decoder {
     /// A decoder of `width x height` frames of `format` into `encoding`.
@@ -137,6 +161,7 @@ impl Decoder {
             height,
             encoding,
             jpeg: Vec::new(),
+            marked: Vec::new(),
         }
     }
 
@@ -219,6 +244,15 @@ impl Decoder {
         let options = DecoderOptions::default()
             .jpeg_set_out_colorspace(space)
             .set_strict_mode(true);
+        let frame = if lacks_huffman_tables(frame) {
+            self.marked.clear();
+            self.marked.extend_from_slice(&frame[..2]);
+            self.marked.extend_from_slice(&AVI1_APP0);
+            self.marked.extend_from_slice(&frame[2..]);
+            &self.marked[..]
+        } else {
+            frame
+        };
         let (width, height) = (self.width, self.height);
         let out = &mut self.jpeg;
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

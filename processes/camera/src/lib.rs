@@ -15,15 +15,15 @@
 
 #![warn(missing_docs)]
 
+pub mod assemble;
 pub mod calib;
 pub mod capture;
+pub mod check;
 pub mod config;
 pub mod decode;
+pub mod live;
 pub mod pairing;
+pub mod process;
 pub mod rectify;
 pub mod source;
 pub mod v4l2;
-pub mod assemble;
-pub mod check;
-pub mod live;
-pub mod process;

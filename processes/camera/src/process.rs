@@ -113,7 +113,12 @@ pub fn run(ctx: &Context) -> Result<(), BoxError> {
     ctx.notify_ready()?;
     let mut publisher = Publisher::new();
     while ctx.node.wait(Duration::ZERO).is_ok() {
-        publisher.step(&mut capture, &mut assembler, &tx, Duration::from_millis(100))?;
+        publisher.step(
+            &mut capture,
+            &mut assembler,
+            &tx,
+            Duration::from_millis(100),
+        )?;
         if let Some(st) = &status {
             publisher.status(&capture, st);
         }

@@ -37,7 +37,10 @@ trait Probe {
 }
 
 /// A camera status service: headers like any other, plus the newest status.
-struct CameraProbe(Receiver<CameraStatus>, std::cell::RefCell<Option<DeviceStatus>>);
+struct CameraProbe(
+    Receiver<CameraStatus>,
+    std::cell::RefCell<Option<DeviceStatus>>,
+);
 
 impl Probe for CameraProbe {
     fn service(&self) -> &str {

@@ -51,7 +51,13 @@ impl DeviceStatus {
             state: m.state().map_or("unknown", |s| s.name()).to_string(),
             fps: m.fps,
             published: m.published,
-            dropped: [m.overwritten, m.stale, m.corrupt, m.unpaired, m.driver_dropped],
+            dropped: [
+                m.overwritten,
+                m.stale,
+                m.corrupt,
+                m.unpaired,
+                m.driver_dropped,
+            ],
             failures: m.failures,
             reopens: m.reopens,
             latency_p50_ms: m.latency_p50_ns as f64 / 1e6,
@@ -184,7 +190,11 @@ impl Tracker {
 
     /// Keeps the newest status of its service.
     pub fn device_status(&mut self, status: DeviceStatus, now_ns: u64) {
-        match self.devices.iter_mut().find(|(d, _)| d.service == status.service) {
+        match self
+            .devices
+            .iter_mut()
+            .find(|(d, _)| d.service == status.service)
+        {
             Some(slot) => *slot = (status, now_ns),
             None => self.devices.push((status, now_ns)),
         }

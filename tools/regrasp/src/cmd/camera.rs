@@ -173,7 +173,10 @@ fn run_check(a: &CheckArgs) -> Result<ExitCode> {
     } else {
         print_report(&report);
     }
-    let healthy = report.devices.iter().all(|d| d.frames > 0 && d.errors.is_empty());
+    let healthy = report
+        .devices
+        .iter()
+        .all(|d| d.frames > 0 && d.errors.is_empty());
     Ok(if healthy {
         ExitCode::SUCCESS
     } else {
