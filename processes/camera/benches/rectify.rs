@@ -248,7 +248,8 @@ fn main() {
     let tmp = std::env::temp_dir().join(format!("rectify-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).expect("temp dir");
 
-    let rig = StereoRig::from_opencv_files(&[calib.clone()]).expect("fixture calibration");
+    let rig =
+        StereoRig::from_opencv_files(std::slice::from_ref(&calib)).expect("fixture calibration");
     rig.validate(W, H).expect("valid calibration");
 
     // start-up: both eyes' maps

@@ -324,7 +324,7 @@ fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut 
         // ((y + 1) * src_width + x + 1) * CN + CN - 1, is at most
         // src_width * src_height * CN - 1 < src.len(), which `remap` asserted.
         debug_assert!(o + stride + 2 * CN <= src.len());
-        for c in 0..CN {
+        for (c, out) in d.iter_mut().enumerate() {
             // SAFETY: o + c, o + CN + c, o + stride + c and o + stride + CN + c are all at most
             // o + stride + 2 * CN - 1 < src.len() (see above).
             let (p00, p01, p10, p11) = unsafe {
@@ -341,7 +341,7 @@ fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut 
                 + u32::from(p11) * w3
                 + (ONE >> 1);
             // weights sum to at most 2^15, so acc >> 15 <= 255
-            d[c] = (acc >> INTER_REMAP_COEF_BITS) as u8;
+            *out = (acc >> INTER_REMAP_COEF_BITS) as u8;
         }
     }
 }

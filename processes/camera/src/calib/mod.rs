@@ -32,7 +32,7 @@ pub struct EyeCalibration {
     pub height: u32,
     /// Camera matrix K (row-major).
     pub k: [[f64; 3]; 3],
-    /// Plumb-bob distortion k1 k2 p1 p2 [k3], or the rational model's k1 k2 p1 p2 k3 k4 k5 k6
+    /// Plumb-bob distortion `k1 k2 p1 p2 [k3]`, or the rational model's k1 k2 p1 p2 k3 k4 k5 k6
     /// (4, 5 or 8 coefficients, as OpenCV accepts them).
     pub distortion: Vec<f64>,
     /// Rectification rotation R (rectified camera <- camera).

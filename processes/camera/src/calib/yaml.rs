@@ -148,8 +148,8 @@ pub(crate) fn matrix(
     }
     let (rows, cols) = match (rows, cols) {
         (Some(r), Some(c)) => (r, c),
-        (Some(r), None) => (r, if r == 0 { 0 } else { v.len() / r }),
-        (None, Some(c)) => (if c == 0 { 0 } else { v.len() / c }, c),
+        (Some(r), None) => (r, v.len().checked_div(r).unwrap_or(0)),
+        (None, Some(c)) => (v.len().checked_div(c).unwrap_or(0), c),
         (None, None) => (1, v.len()),
     };
     if rows.checked_mul(cols) != Some(v.len()) {
