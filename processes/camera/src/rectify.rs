@@ -303,7 +303,7 @@ impl RectifyMap {
         match channels {
             1 => remap_cn::<1>(&self.taps, src, stride, dst),
             2 => remap_cn::<2>(&self.taps, src, stride, dst),
-            3 => remap_cn::<3>(&self.taps, src, stride, dst),
+            3 => remap_rgb(&self.taps, src, stride, dst),
             _ => remap_cn::<4>(&self.taps, src, stride, dst),
         }
     }
@@ -343,6 +343,87 @@ fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut 
             // weights sum to at most 2^15, so acc >> 15 <= 255
             *out = (acc >> INTER_REMAP_COEF_BITS) as u8;
         }
+    }
+}
+
+/// [`remap_cn`] for 3 channels. On x86_64 each pixel is one SSE2 `pmaddwd` pair (baseline on
+/// x86_64, so no run-time detection): the two source rows' 6 bytes widened to 16 bits and
+/// interleaved (top, bottom) so that each 32-bit lane sums `p_top * w_top + p_bottom *
+/// w_bottom`, then the left and right columns added, the same fixed-point sum and rounding
+/// shift as the scalar loop (so bit-identical output). Taps whose 8-byte loads would pass the
+/// end of the source (the last row's last window) take the scalar path. Same precondition as
+/// [`remap_cn`].
+#[cfg(target_arch = "x86_64")]
+fn remap_rgb(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+    // SAFETY: SSE2 is part of the x86_64 baseline: every x86_64 CPU has it (and the target
+    // enables it), which is all `remap_rgb_sse2`'s `#[target_feature]` asks for.
+    unsafe { remap_rgb_sse2(taps, src, stride, dst) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse2")]
+fn remap_rgb_sse2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+    use std::arch::x86_64::*;
+    const CN: usize = 3;
+    let zero = _mm_setzero_si128();
+    let round = _mm_set1_epi32((ONE >> 1) as i32);
+    for (t, d) in taps.iter().zip(dst.chunks_exact_mut(CN)) {
+        let o = t.off as usize * CN;
+        if o + stride + 8 > src.len() {
+            scalar_pixel::<CN>(t, src, stride, d);
+            continue;
+        }
+        // SAFETY: o + stride + 8 <= src.len() (checked just above), so both 8-byte reads, at
+        // o and o + stride, are inside `src`; `read_unaligned` has no alignment requirement.
+        let (top, bot) = unsafe {
+            let p = src.as_ptr();
+            (
+                (p.add(o) as *const u64).read_unaligned(),
+                (p.add(o + stride) as *const u64).read_unaligned(),
+            )
+        };
+        let w = u64::from(t.w[0])
+            | (u64::from(t.w[1]) << 16)
+            | (u64::from(t.w[2]) << 32)
+            | (u64::from(t.w[3]) << 48);
+        // [w00 w10 w01 w11] as i16: lane 0 pairs (top-left, bottom-left), lane 1 the right column
+        let wv = _mm_shufflelo_epi16::<0b11_01_10_00>(_mm_cvtsi64_si128(w as i64));
+        let w_left = _mm_shuffle_epi32::<0b01_00_00_00>(wv); // [L L L R]
+        let w_right = _mm_shuffle_epi32::<0b01_01_01_01>(wv); // [R R R R]
+        let t16 = _mm_unpacklo_epi8(_mm_cvtsi64_si128(top as i64), zero); // R0 G0 B0 R1 G1 B1 . .
+        let b16 = _mm_unpacklo_epi8(_mm_cvtsi64_si128(bot as i64), zero);
+        let lo = _mm_unpacklo_epi16(t16, b16); // R0 R0' G0 G0' B0 B0' R1 R1'
+        let hi = _mm_unpackhi_epi16(t16, b16); // G1 G1' B1 B1' . . . .
+        let m1 = _mm_madd_epi16(lo, w_left); // [R0, G0, B0, R1] column sums
+        let m2 = _mm_madd_epi16(hi, w_right); // [G1, B1, ., .]
+        let sum = _mm_add_epi32(
+            _mm_add_epi32(m1, _mm_srli_si128::<12>(m1)), // R0 + R1 in lane 0
+            _mm_slli_si128::<4>(m2),                     // G1, B1 into lanes 1, 2
+        );
+        let v = _mm_srli_epi32::<15>(_mm_add_epi32(sum, round));
+        let px = _mm_cvtsi128_si32(_mm_packus_epi16(_mm_packs_epi32(v, v), zero)) as u32;
+        d.copy_from_slice(&px.to_le_bytes()[..CN]);
+    }
+}
+
+/// [`remap_cn`] for 3 channels (no SIMD path on this architecture).
+#[cfg(not(target_arch = "x86_64"))]
+fn remap_rgb(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+    remap_cn::<3>(taps, src, stride, dst)
+}
+
+/// One pixel of [`remap_cn`] (same precondition).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+fn scalar_pixel<const CN: usize>(t: &Tap, src: &[u8], stride: usize, d: &mut [u8]) {
+    let o = t.off as usize * CN;
+    let [w0, w1, w2, w3] = t.w.map(u32::from);
+    for (c, out) in d.iter_mut().enumerate() {
+        let acc = u32::from(src[o + c]) * w0
+            + u32::from(src[o + CN + c]) * w1
+            + u32::from(src[o + stride + c]) * w2
+            + u32::from(src[o + stride + CN + c]) * w3
+            + (ONE >> 1);
+        *out = (acc >> INTER_REMAP_COEF_BITS) as u8;
     }
 }
 
@@ -418,6 +499,9 @@ fn fold_border(ix: i64, iy: i64, w: [u16; 4], sw: i64, sh: i64) -> Tap {
     }
     Tap {
         off: (cy * sw + cx) as u32,
-        w: nw,
+        // A weight of 32768 is alone (they sum to at most 32768), and then 32767 gives the
+        // same result for any 8-bit sample, (p * 32767 + 2^14) >> 15 = p, while fitting the
+        // signed 16-bit lanes of the SSE2 path's `pmaddwd`.
+        w: nw.map(|v| v.min(i16::MAX as u16)),
     }
 }
