@@ -211,7 +211,7 @@ impl RectifyMap {
                 }
                 let (ix, iy, w) = match weights {
                     Weights::PerPixel => {
-                        let (fx, fy) = (sx.floor(), sy.floor());
+                        let (fx, fy) = (floor_f32(sx), floor_f32(sy));
                         // exact in f32, as OpenCV's `sx -= ix`
                         let (a, b) = ((sx - fx) as f64, (sy - fy) as f64);
                         (fx as i64, fy as i64, per_pixel_weights(a, b))
@@ -219,10 +219,8 @@ impl RectifyMap {
                     Weights::InterTab => {
                         // OpenCV: X = cvRound(sx * INTER_TAB_SIZE) (f32 product, exact; ties
                         // to even), cell X >> INTER_BITS, table index from the low bits
-                        let qx =
-                            ((sx * TAB as f32).round_ties_even() as f64).clamp(-2e9, 2e9) as i64;
-                        let qy =
-                            ((sy * TAB as f32).round_ties_even() as f64).clamp(-2e9, 2e9) as i64;
+                        let qx = (round_even_f32(sx * TAB as f32) as f64).clamp(-2e9, 2e9) as i64;
+                        let qy = (round_even_f32(sy * TAB as f32) as f64).clamp(-2e9, 2e9) as i64;
                         let idx = ((qy & (TAB - 1)) * TAB + (qx & (TAB - 1))) as usize;
                         (qx >> INTER_BITS, qy >> INTER_BITS, tab[idx])
                     }
@@ -427,12 +425,34 @@ fn scalar_pixel<const CN: usize>(t: &Tap, src: &[u8], stride: usize, d: &mut [u8
     }
 }
 
+/// `x.floor()` without the libm call baseline x86_64 makes of it (map building is per pixel).
+/// Exact for every finite x: from 2^23 up every f32 is an integer already.
+fn floor_f32(x: f32) -> f32 {
+    if x.abs() >= 8_388_608.0 {
+        return x;
+    }
+    let t = x as i32 as f32; // truncation toward zero, exact below 2^23
+    if t > x { t - 1.0 } else { t }
+}
+
+/// `x.round_ties_even()` (OpenCV's `cvRound`) without a libm call: adding and removing
+/// 1.5 * 2^23 rounds to an integer in the current (nearest-even) mode for |x| < 2^22.
+fn round_even_f32(x: f32) -> f32 {
+    const MAGIC: f32 = 12_582_912.0;
+    if x.abs() < 4_194_304.0 {
+        (x + MAGIC) - MAGIC
+    } else {
+        x.round_ties_even()
+    }
+}
+
 /// Weights of the fractional position (a, b) in [0, 1)², rounded to 2^-15 with the largest
 /// corrected so that they sum to exactly 32768 (a flat image stays flat).
 fn per_pixel_weights(a: f64, b: f64) -> [u16; 4] {
     let s = f64::from(ONE);
     let f = [(1.0 - a) * (1.0 - b), a * (1.0 - b), (1.0 - a) * b, a * b];
-    let mut w = f.map(|v| (v * s).round() as i32);
+    // v * s is in [0, 32768]: + 0.5 and truncation is `round` (without a libm call)
+    let mut w = f.map(|v| (v * s + 0.5) as i32);
     fix_sum(&mut w);
     w.map(|v| v as u16)
 }

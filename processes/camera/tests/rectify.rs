@@ -254,3 +254,31 @@ fn wrong_src_size_panics() {
     let mut d = [0u8; 4];
     m.remap(&[0u8; 3], 1, &mut d);
 }
+
+#[test]
+fn map_building_on_exact_and_half_positions() {
+    // integer and half-pixel positions, negative ones: the fast floor / round-to-even agree
+    // with the reference (exact copies at integer positions, OpenCV's ties-to-even at 1/64)
+    let (w, h) = (6u32, 4u32);
+    let src: Vec<u8> = (0..w * h).map(|i| (i * 11) as u8).collect();
+    let pos = [0.0f32, 1.0, 2.5, -0.5, 3.0 + 1.0 / 64.0, 4.0 - 1.0 / 64.0];
+    let mx: Vec<f32> = (0..w * h).map(|i| pos[(i % w) as usize]).collect();
+    let my: Vec<f32> = (0..w * h).map(|i| (i / w) as f32).collect();
+    for weights in [Weights::PerPixel, Weights::InterTab] {
+        let m = RectifyMap::from_maps(&mx, &my, w, h, w, h, weights);
+        let mut d = vec![0u8; (w * h) as usize];
+        m.remap(&src, 1, &mut d);
+        for y in 0..h as usize {
+            let row = &src[y * w as usize..];
+            assert_eq!(d[y * w as usize], row[0], "{weights:?}");
+            assert_eq!(d[y * w as usize + 1], row[1]);
+            let half = (u32::from(row[2]) + u32::from(row[3]) + 1) / 2;
+            assert_eq!(u32::from(d[y * w as usize + 2]), half);
+        }
+        // 3 + 1/64 is X = 96.5 in 1/32 pixel, which OpenCV rounds to even (96): position 3
+        // exactly for InterTab
+        if weights == Weights::InterTab {
+            assert_eq!(d[4], src[3]);
+        }
+    }
+}
