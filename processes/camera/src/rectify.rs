@@ -1,18 +1,26 @@
 //! Rectification maps and bilinear remap.
 //!
 //! [`undistort_rectify_map`] is OpenCV's `initUndistortRectifyMap(K, D, R, P, size, CV_32FC1)`
-//! (same formula, same order of operations, in f64, stored f32): for each rectified pixel the
-//! distorted source position. [`RectifyMap`] turns such a map, once at start-up, into what
+//! (the formula and order of operations of its scalar loop, in f64, stored f32; OpenCV's SIMD
+//! loop differs by fused multiply-adds, ~1e-13 px, so the f32 maps agree to the last bit
+//! almost everywhere): for each rectified pixel the distorted source position. [`RectifyMap`] turns such a map, once at start-up, into what
 //! `cv2.remap(src, mapx, mapy, INTER_LINEAR, BORDER_CONSTANT, 0)` needs per output pixel: the
 //! source offset of the 2x2 neighbourhood and its four weights in OpenCV's fixed point
 //! (`INTER_REMAP_COEF_BITS` = 15: weights summing to 32768, result `(Σ p·w + 2^14) >> 15`).
 //! Per frame [`RectifyMap::remap`] is then only loads, four multiply-adds per channel and a
 //! rounding shift, with no branch: the constant border is folded into the weights at build
-//! time (see [`RectifyMap`]).
+//! time (see [`RectifyMap`]). rgb8 on x86_64 does each pixel with one SSE2 `pmaddwd` pair
+//! (bit-identical to the scalar loop, which the other channel counts and architectures use).
+//!
+//! Why fixed point at all when OpenCV ≥ 4.11 interpolates float maps in f32: the 8-bit sum of
+//! four 16-bit products is exact integer arithmetic, a quarter of the per-frame work of four
+//! int-to-float conversions and three f32 lerps, and with weights rounded from the exact
+//! positions it lands on the same integer as the f32 lerp except within ~1e-4 of a tie.
 //!
 //! Two weight sets ([`Weights`]), because OpenCV has two bilinear remaps for 8-bit images:
-//! - [`Weights::PerPixel`] (the default): OpenCV ≥ 4.11 (and 5.x) interpolates float maps
-//!   (`CV_32FC1`) in f32 from the exact fractional position. The weights here are that
+//! - [`Weights::PerPixel`] (the default): OpenCV ≥ 4.11 (and 5.x; checked against 5.1)
+//!   interpolates float maps (`CV_32FC1`) in f32 from the exact fractional position, without
+//!   the 1/32 quantisation. The weights here are that
 //!   position's, rounded to 2^-15, which reproduces its output up to rare ±1 where the f32
 //!   result is within ~1e-4 of a half level (measured on the fixtures: mean absolute
 //!   difference ~1e-4, see `tests/rectify.rs`).
