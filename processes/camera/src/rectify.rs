@@ -352,13 +352,13 @@ fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut 
     }
 }
 
-/// [`remap_cn`] for 3 channels. On x86_64 each pixel is one SSE2 `pmaddwd` pair (baseline on
-/// x86_64, so no run-time detection): the two source rows' 6 bytes widened to 16 bits and
-/// interleaved (top, bottom) so that each 32-bit lane sums `p_top * w_top + p_bottom *
-/// w_bottom`, then the left and right columns added, the same fixed-point sum and rounding
-/// shift as the scalar loop (so bit-identical output). Taps whose 8-byte loads would pass the
-/// end of the source (the last row's last window) take the scalar path. Same precondition as
-/// [`remap_cn`].
+/// [`remap_cn`] for 3 channels. On x86_64 each pixel is one SSE2 `pmaddwd` per column of its
+/// 2x2 window (SSE2 is baseline on x86_64, so no run-time detection): the column's top and
+/// bottom pixel bytes interleaved and widened to 16 bits, so that each 32-bit lane of the
+/// product sums `p_top * w_top + p_bottom * w_bottom` for one channel; the two columns added,
+/// then the same rounding shift as the scalar loop (so bit-identical output). Taps whose
+/// 8-byte loads would pass the end of the source (the last row's last windows) take the
+/// scalar path. Same precondition as [`remap_cn`].
 #[cfg(target_arch = "x86_64")]
 fn remap_rgb(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
     // SAFETY: SSE2 is part of the x86_64 baseline: every x86_64 CPU has it (and the target
@@ -373,39 +373,38 @@ fn remap_rgb_sse2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
     const CN: usize = 3;
     let zero = _mm_setzero_si128();
     let round = _mm_set1_epi32((ONE >> 1) as i32);
+    let p = src.as_ptr();
     for (t, d) in taps.iter().zip(dst.chunks_exact_mut(CN)) {
         let o = t.off as usize * CN;
-        if o + stride + 8 > src.len() {
+        // the furthest read is 8 bytes from o + stride + CN
+        if o + stride + CN + 8 > src.len() {
             scalar_pixel::<CN>(t, src, stride, d);
             continue;
         }
-        // SAFETY: o + stride + 8 <= src.len() (checked just above), so both 8-byte reads, at
-        // o and o + stride, are inside `src`; `read_unaligned` has no alignment requirement.
-        let (top, bot) = unsafe {
-            let p = src.as_ptr();
+        // SAFETY: o + stride + CN + 8 <= src.len() (checked just above), so the four 8-byte
+        // reads at o, o + CN, o + stride and o + stride + CN are inside `src`;
+        // `_mm_loadl_epi64` reads exactly 8 bytes and has no alignment requirement.
+        let (tl, tr, bl, br) = unsafe {
             (
-                (p.add(o) as *const u64).read_unaligned(),
-                (p.add(o + stride) as *const u64).read_unaligned(),
+                _mm_loadl_epi64(p.add(o) as *const __m128i),
+                _mm_loadl_epi64(p.add(o + CN) as *const __m128i),
+                _mm_loadl_epi64(p.add(o + stride) as *const __m128i),
+                _mm_loadl_epi64(p.add(o + stride + CN) as *const __m128i),
             )
         };
         let w = u64::from(t.w[0])
             | (u64::from(t.w[1]) << 16)
             | (u64::from(t.w[2]) << 32)
             | (u64::from(t.w[3]) << 48);
-        // [w00 w10 w01 w11] as i16: lane 0 pairs (top-left, bottom-left), lane 1 the right column
+        // [w00 w10 w01 w11] as i16 (weights are at most 32767): lane 0 the left column's
+        // (top, bottom) pair, lane 1 the right column's
         let wv = _mm_shufflelo_epi16::<0b11_01_10_00>(_mm_cvtsi64_si128(w as i64));
-        let w_left = _mm_shuffle_epi32::<0b01_00_00_00>(wv); // [L L L R]
-        let w_right = _mm_shuffle_epi32::<0b01_01_01_01>(wv); // [R R R R]
-        let t16 = _mm_unpacklo_epi8(_mm_cvtsi64_si128(top as i64), zero); // R0 G0 B0 R1 G1 B1 . .
-        let b16 = _mm_unpacklo_epi8(_mm_cvtsi64_si128(bot as i64), zero);
-        let lo = _mm_unpacklo_epi16(t16, b16); // R0 R0' G0 G0' B0 B0' R1 R1'
-        let hi = _mm_unpackhi_epi16(t16, b16); // G1 G1' B1 B1' . . . .
-        let m1 = _mm_madd_epi16(lo, w_left); // [R0, G0, B0, R1] column sums
-        let m2 = _mm_madd_epi16(hi, w_right); // [G1, B1, ., .]
-        let sum = _mm_add_epi32(
-            _mm_add_epi32(m1, _mm_srli_si128::<12>(m1)), // R0 + R1 in lane 0
-            _mm_slli_si128::<4>(m2),                     // G1, B1 into lanes 1, 2
-        );
+        let w_left = _mm_shuffle_epi32::<0b00_00_00_00>(wv);
+        let w_right = _mm_shuffle_epi32::<0b01_01_01_01>(wv);
+        // R0 R0' G0 G0' B0 B0' . . as i16 (top, bottom of the left column), same for the right
+        let left = _mm_unpacklo_epi8(_mm_unpacklo_epi8(tl, bl), zero);
+        let right = _mm_unpacklo_epi8(_mm_unpacklo_epi8(tr, br), zero);
+        let sum = _mm_add_epi32(_mm_madd_epi16(left, w_left), _mm_madd_epi16(right, w_right));
         let v = _mm_srli_epi32::<15>(_mm_add_epi32(sum, round));
         let px = _mm_cvtsi128_si32(_mm_packus_epi16(_mm_packs_epi32(v, v), zero)) as u32;
         d.copy_from_slice(&px.to_le_bytes()[..CN]);

@@ -282,3 +282,39 @@ fn map_building_on_exact_and_half_positions() {
         }
     }
 }
+
+#[test]
+fn rgb_equals_three_grey_planes() {
+    // the rgb kernel (SSE2 on x86_64) against the scalar one-channel kernel, plane by plane, on
+    // a map that leaves the image on every side, with NaNs and random sub-pixel positions
+    let (sw, sh, w, h) = (37u32, 23u32, 41u32, 29u32);
+    let mut state = 12345u64;
+    let mut rnd = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let src: Vec<u8> = (0..sw * sh * 3).map(|_| (rnd() * 256.0) as u8).collect();
+    let mut mx = Vec::new();
+    let mut my = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            mx.push(x as f32 * 1.05 - 3.0 + rnd());
+            my.push(y as f32 * 1.1 - 2.5 + rnd());
+        }
+    }
+    mx[7] = f32::NAN;
+    for weights in [Weights::PerPixel, Weights::InterTab] {
+        let m = RectifyMap::from_maps(&mx, &my, w, h, sw, sh, weights);
+        let mut rgb = vec![0u8; (w * h * 3) as usize];
+        m.remap(&src, 3, &mut rgb);
+        for c in 0..3 {
+            let plane: Vec<u8> = src.iter().skip(c).step_by(3).copied().collect();
+            let mut grey = vec![0u8; (w * h) as usize];
+            m.remap(&plane, 1, &mut grey);
+            let got: Vec<u8> = rgb.iter().skip(c).step_by(3).copied().collect();
+            assert_eq!(got, grey, "{weights:?} channel {c}");
+        }
+    }
+}
