@@ -272,7 +272,7 @@ fn map_building_on_exact_and_half_positions() {
             let row = &src[y * w as usize..];
             assert_eq!(d[y * w as usize], row[0], "{weights:?}");
             assert_eq!(d[y * w as usize + 1], row[1]);
-            let half = (u32::from(row[2]) + u32::from(row[3]) + 1) / 2;
+            let half = (u32::from(row[2]) + u32::from(row[3])).div_ceil(2);
             assert_eq!(u32::from(d[y * w as usize + 2]), half);
         }
         // 3 + 1/64 is X = 96.5 in 1/32 pixel, which OpenCV rounds to even (96): position 3
