@@ -123,7 +123,8 @@ pub enum Weights {
 }
 
 /// One output pixel: the source pixel index of the top-left of its 2x2 neighbourhood and the
-/// weights of (x, y), (x+1, y), (x, y+1), (x+1, y+1), summing to at most 32768.
+/// weights of (x, y), (x, y+1), (x+1, y), (x+1, y+1) (column-major, the order the SSE2 kernel
+/// pairs them in), each at most 32767 and summing to at most 32768.
 #[derive(Debug, Clone, Copy, Default)]
 #[repr(C)]
 struct Tap {
@@ -323,7 +324,8 @@ impl RectifyMap {
 fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
     for (t, d) in taps.iter().zip(dst.chunks_exact_mut(CN)) {
         let o = t.off as usize * CN;
-        let [w0, w1, w2, w3] = t.w.map(u32::from);
+        // column-major: (x, y), (x, y+1), (x+1, y), (x+1, y+1)
+        let [w0, w2, w1, w3] = t.w.map(u32::from);
         // `fold_border` only stores offsets `y * src_width + x` with x <= src_width - 2 and
         // y <= src_height - 2 (zero-weight taps store 0, which is such an offset because
         // `remap` does not get here for sources under 2x2), so the largest index read, o + stride + 2 * CN - 1 =
@@ -398,7 +400,7 @@ fn remap_rgb_sse2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
             | (u64::from(t.w[3]) << 48);
         // [w00 w10 w01 w11] as i16 (weights are at most 32767): lane 0 the left column's
         // (top, bottom) pair, lane 1 the right column's
-        let wv = _mm_shufflelo_epi16::<0b11_01_10_00>(_mm_cvtsi64_si128(w as i64));
+        let wv = _mm_cvtsi64_si128(w as i64);
         let w_left = _mm_shuffle_epi32::<0b00_00_00_00>(wv);
         let w_right = _mm_shuffle_epi32::<0b01_01_01_01>(wv);
         // R0 R0' G0 G0' B0 B0' . . as i16 (top, bottom of the left column), same for the right
@@ -421,7 +423,7 @@ fn remap_rgb(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 fn scalar_pixel<const CN: usize>(t: &Tap, src: &[u8], stride: usize, d: &mut [u8]) {
     let o = t.off as usize * CN;
-    let [w0, w1, w2, w3] = t.w.map(u32::from);
+    let [w0, w2, w1, w3] = t.w.map(u32::from);
     for (c, out) in d.iter_mut().enumerate() {
         let acc = u32::from(src[o + c]) * w0
             + u32::from(src[o + CN + c]) * w1
@@ -529,6 +531,6 @@ fn fold_border(ix: i64, iy: i64, w: [u16; 4], sw: i64, sh: i64) -> Tap {
         // A weight of 32768 is alone (they sum to at most 32768), and then 32767 gives the
         // same result for any 8-bit sample, (p * 32767 + 2^14) >> 15 = p, while fitting the
         // signed 16-bit lanes of the SSE2 path's `pmaddwd`.
-        w: nw.map(|v| v.min(i16::MAX as u16)),
+        w: [nw[0], nw[2], nw[1], nw[3]].map(|v| v.min(i16::MAX as u16)),
     }
 }
