@@ -29,6 +29,25 @@
 //!   position is quantised to 1/32 pixel (`INTER_BITS` = 5) and the weights come from the
 //!   same 32x32 table as OpenCV's `initInterTab2D`, so the output is bit-identical to that
 //!   path.
+//!
+//! ```no_run
+//! use camera::calib::StereoRig;
+//! use camera::rectify::RectifyMap;
+//! use std::path::Path;
+//!
+//! let rig = StereoRig::from_ros_files(Path::new("calib/left.yaml"), Path::new("calib/right.yaml"))?;
+//! rig.validate(640, 480)?;
+//! // once at start-up
+//! let maps = [&rig.left, &rig.right].map(|eye| RectifyMap::new(eye, 640, 480, 640, 480));
+//! let calibration = rig.rectified(); // published with each pair
+//! // per frame: rgb8 in, rgb8 out
+//! let (left_in, right_in) = (vec![0u8; 640 * 480 * 3], vec![0u8; 640 * 480 * 3]);
+//! let (mut left_out, mut right_out) = (vec![0u8; 640 * 480 * 3], vec![0u8; 640 * 480 * 3]);
+//! maps[0].remap(&left_in, 3, &mut left_out);
+//! maps[1].remap(&right_in, 3, &mut right_out);
+//! # let _ = calibration;
+//! # Ok::<(), camera::calib::CalibrationError>(())
+//! ```
 
 use crate::calib::EyeCalibration;
 
