@@ -1,18 +1,26 @@
 //! Rectification maps and bilinear remap.
 //!
 //! [`undistort_rectify_map`] is OpenCV's `initUndistortRectifyMap(K, D, R, P, size, CV_32FC1)`
-//! (same formula, same order of operations, in f64, stored f32): for each rectified pixel the
-//! distorted source position. [`RectifyMap`] turns such a map, once at start-up, into what
+//! (the formula and order of operations of its scalar loop, in f64, stored f32; OpenCV's SIMD
+//! loop differs by fused multiply-adds, ~1e-13 px, so the f32 maps agree to the last bit
+//! almost everywhere): for each rectified pixel the distorted source position. [`RectifyMap`] turns such a map, once at start-up, into what
 //! `cv2.remap(src, mapx, mapy, INTER_LINEAR, BORDER_CONSTANT, 0)` needs per output pixel: the
 //! source offset of the 2x2 neighbourhood and its four weights in OpenCV's fixed point
 //! (`INTER_REMAP_COEF_BITS` = 15: weights summing to 32768, result `(Σ p·w + 2^14) >> 15`).
 //! Per frame [`RectifyMap::remap`] is then only loads, four multiply-adds per channel and a
 //! rounding shift, with no branch: the constant border is folded into the weights at build
-//! time (see [`RectifyMap`]).
+//! time (see [`RectifyMap`]). rgb8 on x86_64 does each pixel with one SSE2 `pmaddwd` pair
+//! (bit-identical to the scalar loop, which the other channel counts and architectures use).
+//!
+//! Why fixed point at all when OpenCV ≥ 4.11 interpolates float maps in f32: the 8-bit sum of
+//! four 16-bit products is exact integer arithmetic, a quarter of the per-frame work of four
+//! int-to-float conversions and three f32 lerps, and with weights rounded from the exact
+//! positions it lands on the same integer as the f32 lerp except within ~1e-4 of a tie.
 //!
 //! Two weight sets ([`Weights`]), because OpenCV has two bilinear remaps for 8-bit images:
-//! - [`Weights::PerPixel`] (the default): OpenCV ≥ 4.11 (and 5.x) interpolates float maps
-//!   (`CV_32FC1`) in f32 from the exact fractional position. The weights here are that
+//! - [`Weights::PerPixel`] (the default): OpenCV ≥ 4.11 (and 5.x; checked against 5.1)
+//!   interpolates float maps (`CV_32FC1`) in f32 from the exact fractional position, without
+//!   the 1/32 quantisation. The weights here are that
 //!   position's, rounded to 2^-15, which reproduces its output up to rare ±1 where the f32
 //!   result is within ~1e-4 of a half level (measured on the fixtures: mean absolute
 //!   difference ~1e-4, see `tests/rectify.rs`).
@@ -21,6 +29,25 @@
 //!   position is quantised to 1/32 pixel (`INTER_BITS` = 5) and the weights come from the
 //!   same 32x32 table as OpenCV's `initInterTab2D`, so the output is bit-identical to that
 //!   path.
+//!
+//! ```no_run
+//! use camera::calib::StereoRig;
+//! use camera::rectify::RectifyMap;
+//! use std::path::Path;
+//!
+//! let rig = StereoRig::from_ros_files(Path::new("calib/left.yaml"), Path::new("calib/right.yaml"))?;
+//! rig.validate(640, 480)?;
+//! // once at start-up
+//! let maps = [&rig.left, &rig.right].map(|eye| RectifyMap::new(eye, 640, 480, 640, 480));
+//! let calibration = rig.rectified(); // published with each pair
+//! // per frame: rgb8 in, rgb8 out
+//! let (left_in, right_in) = (vec![0u8; 640 * 480 * 3], vec![0u8; 640 * 480 * 3]);
+//! let (mut left_out, mut right_out) = (vec![0u8; 640 * 480 * 3], vec![0u8; 640 * 480 * 3]);
+//! maps[0].remap(&left_in, 3, &mut left_out);
+//! maps[1].remap(&right_in, 3, &mut right_out);
+//! # let _ = calibration;
+//! # Ok::<(), camera::calib::CalibrationError>(())
+//! ```
 
 use crate::calib::EyeCalibration;
 
@@ -115,7 +142,8 @@ pub enum Weights {
 }
 
 /// One output pixel: the source pixel index of the top-left of its 2x2 neighbourhood and the
-/// weights of (x, y), (x+1, y), (x, y+1), (x+1, y+1), summing to at most 32768.
+/// weights of (x, y), (x, y+1), (x+1, y), (x+1, y+1) (column-major, the order the SSE2 kernel
+/// pairs them in), each at most 32767 and summing to at most 32768.
 #[derive(Debug, Clone, Copy, Default)]
 #[repr(C)]
 struct Tap {
@@ -211,7 +239,7 @@ impl RectifyMap {
                 }
                 let (ix, iy, w) = match weights {
                     Weights::PerPixel => {
-                        let (fx, fy) = (sx.floor(), sy.floor());
+                        let (fx, fy) = (floor_f32(sx), floor_f32(sy));
                         // exact in f32, as OpenCV's `sx -= ix`
                         let (a, b) = ((sx - fx) as f64, (sy - fy) as f64);
                         (fx as i64, fy as i64, per_pixel_weights(a, b))
@@ -219,10 +247,8 @@ impl RectifyMap {
                     Weights::InterTab => {
                         // OpenCV: X = cvRound(sx * INTER_TAB_SIZE) (f32 product, exact; ties
                         // to even), cell X >> INTER_BITS, table index from the low bits
-                        let qx =
-                            ((sx * TAB as f32).round_ties_even() as f64).clamp(-2e9, 2e9) as i64;
-                        let qy =
-                            ((sy * TAB as f32).round_ties_even() as f64).clamp(-2e9, 2e9) as i64;
+                        let qx = (round_even_f32(sx * TAB as f32) as f64).clamp(-2e9, 2e9) as i64;
+                        let qy = (round_even_f32(sy * TAB as f32) as f64).clamp(-2e9, 2e9) as i64;
                         let idx = ((qy & (TAB - 1)) * TAB + (qx & (TAB - 1))) as usize;
                         (qx >> INTER_BITS, qy >> INTER_BITS, tab[idx])
                     }
@@ -303,7 +329,7 @@ impl RectifyMap {
         match channels {
             1 => remap_cn::<1>(&self.taps, src, stride, dst),
             2 => remap_cn::<2>(&self.taps, src, stride, dst),
-            3 => remap_cn::<3>(&self.taps, src, stride, dst),
+            3 => remap_rgb(&self.taps, src, stride, dst),
             _ => remap_cn::<4>(&self.taps, src, stride, dst),
         }
     }
@@ -317,14 +343,15 @@ impl RectifyMap {
 fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
     for (t, d) in taps.iter().zip(dst.chunks_exact_mut(CN)) {
         let o = t.off as usize * CN;
-        let [w0, w1, w2, w3] = t.w.map(u32::from);
+        // column-major: (x, y), (x, y+1), (x+1, y), (x+1, y+1)
+        let [w0, w2, w1, w3] = t.w.map(u32::from);
         // `fold_border` only stores offsets `y * src_width + x` with x <= src_width - 2 and
         // y <= src_height - 2 (zero-weight taps store 0, which is such an offset because
         // `remap` does not get here for sources under 2x2), so the largest index read, o + stride + 2 * CN - 1 =
         // ((y + 1) * src_width + x + 1) * CN + CN - 1, is at most
         // src_width * src_height * CN - 1 < src.len(), which `remap` asserted.
         debug_assert!(o + stride + 2 * CN <= src.len());
-        for c in 0..CN {
+        for (c, out) in d.iter_mut().enumerate() {
             // SAFETY: o + c, o + CN + c, o + stride + c and o + stride + CN + c are all at most
             // o + stride + 2 * CN - 1 < src.len() (see above).
             let (p00, p01, p10, p11) = unsafe {
@@ -341,8 +368,109 @@ fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut 
                 + u32::from(p11) * w3
                 + (ONE >> 1);
             // weights sum to at most 2^15, so acc >> 15 <= 255
-            d[c] = (acc >> INTER_REMAP_COEF_BITS) as u8;
+            *out = (acc >> INTER_REMAP_COEF_BITS) as u8;
         }
+    }
+}
+
+/// [`remap_cn`] for 3 channels. On x86_64 each pixel is one SSE2 `pmaddwd` per column of its
+/// 2x2 window (SSE2 is baseline on x86_64, so no run-time detection): the column's top and
+/// bottom pixel bytes interleaved and widened to 16 bits, so that each 32-bit lane of the
+/// product sums `p_top * w_top + p_bottom * w_bottom` for one channel; the two columns added,
+/// then the same rounding shift as the scalar loop (so bit-identical output). Taps whose
+/// 8-byte loads would pass the end of the source (the last row's last windows) take the
+/// scalar path. Same precondition as [`remap_cn`].
+#[cfg(target_arch = "x86_64")]
+fn remap_rgb(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+    // SAFETY: SSE2 is part of the x86_64 baseline: every x86_64 CPU has it (and the target
+    // enables it), which is all `remap_rgb_sse2`'s `#[target_feature]` asks for.
+    unsafe { remap_rgb_sse2(taps, src, stride, dst) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse2")]
+fn remap_rgb_sse2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+    use std::arch::x86_64::*;
+    const CN: usize = 3;
+    let zero = _mm_setzero_si128();
+    let round = _mm_set1_epi32((ONE >> 1) as i32);
+    let p = src.as_ptr();
+    for (t, d) in taps.iter().zip(dst.chunks_exact_mut(CN)) {
+        let o = t.off as usize * CN;
+        // the furthest read is 8 bytes from o + stride + CN
+        if o + stride + CN + 8 > src.len() {
+            scalar_pixel::<CN>(t, src, stride, d);
+            continue;
+        }
+        // SAFETY: o + stride + CN + 8 <= src.len() (checked just above), so the four 8-byte
+        // reads at o, o + CN, o + stride and o + stride + CN are inside `src`;
+        // `_mm_loadl_epi64` reads exactly 8 bytes and has no alignment requirement.
+        let (tl, tr, bl, br) = unsafe {
+            (
+                _mm_loadl_epi64(p.add(o) as *const __m128i),
+                _mm_loadl_epi64(p.add(o + CN) as *const __m128i),
+                _mm_loadl_epi64(p.add(o + stride) as *const __m128i),
+                _mm_loadl_epi64(p.add(o + stride + CN) as *const __m128i),
+            )
+        };
+        let w = u64::from(t.w[0])
+            | (u64::from(t.w[1]) << 16)
+            | (u64::from(t.w[2]) << 32)
+            | (u64::from(t.w[3]) << 48);
+        // [w00 w10 w01 w11] as i16 (weights are at most 32767): lane 0 the left column's
+        // (top, bottom) pair, lane 1 the right column's
+        let wv = _mm_cvtsi64_si128(w as i64);
+        let w_left = _mm_shuffle_epi32::<0b00_00_00_00>(wv);
+        let w_right = _mm_shuffle_epi32::<0b01_01_01_01>(wv);
+        // R0 R0' G0 G0' B0 B0' . . as i16 (top, bottom of the left column), same for the right
+        let left = _mm_unpacklo_epi8(_mm_unpacklo_epi8(tl, bl), zero);
+        let right = _mm_unpacklo_epi8(_mm_unpacklo_epi8(tr, br), zero);
+        let sum = _mm_add_epi32(_mm_madd_epi16(left, w_left), _mm_madd_epi16(right, w_right));
+        let v = _mm_srli_epi32::<15>(_mm_add_epi32(sum, round));
+        let px = _mm_cvtsi128_si32(_mm_packus_epi16(_mm_packs_epi32(v, v), zero)) as u32;
+        d.copy_from_slice(&px.to_le_bytes()[..CN]);
+    }
+}
+
+/// [`remap_cn`] for 3 channels (no SIMD path on this architecture).
+#[cfg(not(target_arch = "x86_64"))]
+fn remap_rgb(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+    remap_cn::<3>(taps, src, stride, dst)
+}
+
+/// One pixel of [`remap_cn`] (same precondition).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+fn scalar_pixel<const CN: usize>(t: &Tap, src: &[u8], stride: usize, d: &mut [u8]) {
+    let o = t.off as usize * CN;
+    let [w0, w2, w1, w3] = t.w.map(u32::from);
+    for (c, out) in d.iter_mut().enumerate() {
+        let acc = u32::from(src[o + c]) * w0
+            + u32::from(src[o + CN + c]) * w1
+            + u32::from(src[o + stride + c]) * w2
+            + u32::from(src[o + stride + CN + c]) * w3
+            + (ONE >> 1);
+        *out = (acc >> INTER_REMAP_COEF_BITS) as u8;
+    }
+}
+
+/// `x.floor()` without the libm call baseline x86_64 makes of it (map building is per pixel).
+/// Exact for every finite x: from 2^23 up every f32 is an integer already.
+fn floor_f32(x: f32) -> f32 {
+    if x.abs() >= 8_388_608.0 {
+        return x;
+    }
+    let t = x as i32 as f32; // truncation toward zero, exact below 2^23
+    if t > x { t - 1.0 } else { t }
+}
+
+/// `x.round_ties_even()` (OpenCV's `cvRound`) without a libm call: adding and removing
+/// 1.5 * 2^23 rounds to an integer in the current (nearest-even) mode for |x| < 2^22.
+fn round_even_f32(x: f32) -> f32 {
+    const MAGIC: f32 = 12_582_912.0;
+    if x.abs() < 4_194_304.0 {
+        (x + MAGIC) - MAGIC
+    } else {
+        x.round_ties_even()
     }
 }
 
@@ -351,7 +479,8 @@ fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut 
 fn per_pixel_weights(a: f64, b: f64) -> [u16; 4] {
     let s = f64::from(ONE);
     let f = [(1.0 - a) * (1.0 - b), a * (1.0 - b), (1.0 - a) * b, a * b];
-    let mut w = f.map(|v| (v * s).round() as i32);
+    // v * s is in [0, 32768]: + 0.5 and truncation is `round` (without a libm call)
+    let mut w = f.map(|v| (v * s + 0.5) as i32);
     fix_sum(&mut w);
     w.map(|v| v as u16)
 }
@@ -418,6 +547,9 @@ fn fold_border(ix: i64, iy: i64, w: [u16; 4], sw: i64, sh: i64) -> Tap {
     }
     Tap {
         off: (cy * sw + cx) as u32,
-        w: nw,
+        // A weight of 32768 is alone (they sum to at most 32768), and then 32767 gives the
+        // same result for any 8-bit sample, (p * 32767 + 2^14) >> 15 = p, while fitting the
+        // signed 16-bit lanes of the SSE2 path's `pmaddwd`.
+        w: [nw[0], nw[2], nw[1], nw[3]].map(|v| v.min(i16::MAX as u16)),
     }
 }
