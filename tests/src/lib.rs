@@ -34,6 +34,10 @@ pub fn regrasp_bin() -> PathBuf {
                 "planner",
                 "--bin",
                 "regrasp-planner",
+                "-p",
+                "camera",
+                "--bin",
+                "regrasp-camera",
             ]);
             if profile_release {
                 cmd.arg("--release");

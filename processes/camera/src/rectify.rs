@@ -382,9 +382,93 @@ fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut 
 /// scalar path. Same precondition as [`remap_cn`].
 #[cfg(target_arch = "x86_64")]
 fn remap_rgb(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (detected just above), all `remap_rgb_avx2` asks for.
+        return unsafe { remap_rgb_avx2(taps, src, stride, dst) };
+    }
     // SAFETY: SSE2 is part of the x86_64 baseline: every x86_64 CPU has it (and the target
     // enables it), which is all `remap_rgb_sse2`'s `#[target_feature]` asks for.
     unsafe { remap_rgb_sse2(taps, src, stride, dst) }
+}
+
+/// [`remap_rgb_sse2`] two pixels at a time: each pixel's 2x2 window in one 128-bit lane of a
+/// 256-bit `vpmaddwd`, the same products, sums and rounding, so bit-identical output. Pairs
+/// with a tap whose 8-byte loads would pass the end of the source take the scalar path.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn remap_rgb_avx2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+    use std::arch::x86_64::*;
+    const CN: usize = 3;
+    let round = _mm256_set1_epi32((ONE >> 1) as i32);
+    // Lane i of the permutes: the left (or right) column's weight pair of pixel A (low
+    // 128 bits) or B (high 128 bits).
+    let pick_left = _mm256_setr_epi32(0, 0, 0, 0, 2, 2, 2, 2);
+    let pick_right = _mm256_setr_epi32(1, 1, 1, 1, 3, 3, 3, 3);
+    let p = src.as_ptr();
+    let end = src.len();
+    let mut pairs = taps.chunks_exact(2);
+    let mut out = dst.chunks_exact_mut(2 * CN);
+    for (t, d) in (&mut pairs).zip(&mut out) {
+        let (a, b) = (t[0].off as usize * CN, t[1].off as usize * CN);
+        // the furthest read of each is 8 bytes from o + stride + CN
+        if a.max(b) + stride + CN + 8 > end {
+            let (da, db) = d.split_at_mut(CN);
+            scalar_pixel::<CN>(&t[0], src, stride, da);
+            scalar_pixel::<CN>(&t[1], src, stride, db);
+            continue;
+        }
+        // SAFETY: a + stride + CN + 8 <= src.len() and the same for b (checked just above), so
+        // every 8-byte read below, at a, a + CN, a + stride, a + stride + CN (and b's), is
+        // inside `src`; `_mm_loadl_epi64` reads exactly 8 bytes, unaligned. The weight loads
+        // read the 8 bytes of each tap's `w: [u16; 4]`.
+        let (tla, tra, bla, bra, tlb, trb, blb, brb, wa, wb) = unsafe {
+            let l = |o: usize| _mm_loadl_epi64(p.add(o) as *const __m128i);
+            (
+                l(a),
+                l(a + CN),
+                l(a + stride),
+                l(a + stride + CN),
+                l(b),
+                l(b + CN),
+                l(b + stride),
+                l(b + stride + CN),
+                _mm_loadl_epi64(t[0].w.as_ptr() as *const __m128i),
+                _mm_loadl_epi64(t[1].w.as_ptr() as *const __m128i),
+            )
+        };
+        // (top, bottom) byte pairs of each column, A in the low 8 bytes and B in the high,
+        // widened to i16: R R' G G' B B' . . per pixel and 128-bit lane
+        let left = _mm256_cvtepu8_epi16(_mm_unpacklo_epi64(
+            _mm_unpacklo_epi8(tla, bla),
+            _mm_unpacklo_epi8(tlb, blb),
+        ));
+        let right = _mm256_cvtepu8_epi16(_mm_unpacklo_epi64(
+            _mm_unpacklo_epi8(tra, bra),
+            _mm_unpacklo_epi8(trb, brb),
+        ));
+        // [w00 w10 | w01 w11] of A then B as i32 lanes 0..3
+        let w = _mm256_castsi128_si256(_mm_unpacklo_epi64(wa, wb));
+        let w_left = _mm256_permutevar8x32_epi32(w, pick_left);
+        let w_right = _mm256_permutevar8x32_epi32(w, pick_right);
+        let sum = _mm256_add_epi32(
+            _mm256_madd_epi16(left, w_left),
+            _mm256_madd_epi16(right, w_right),
+        );
+        let v = _mm256_srli_epi32::<15>(_mm256_add_epi32(sum, round));
+        // per 128-bit lane: the low 4 bytes are R G B x of its pixel
+        let packed = _mm256_packus_epi16(_mm256_packs_epi32(v, v), v);
+        let pa = _mm256_cvtsi256_si32(packed) as u32;
+        let pb = _mm_cvtsi128_si32(_mm256_extracti128_si256::<1>(packed)) as u32;
+        d[..CN].copy_from_slice(&pa.to_le_bytes()[..CN]);
+        d[CN..].copy_from_slice(&pb.to_le_bytes()[..CN]);
+    }
+    for (t, d) in pairs
+        .remainder()
+        .iter()
+        .zip(out.into_remainder().chunks_exact_mut(CN))
+    {
+        scalar_pixel::<CN>(t, src, stride, d);
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
