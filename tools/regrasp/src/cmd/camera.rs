@@ -28,7 +28,7 @@ pub struct ListArgs {
 
 #[derive(Debug, clap::Args)]
 pub struct CheckArgs {
-    /// Camera file with a [capture] section.
+    /// Camera file with a `[capture]` section.
     #[arg(long, default_value = "config/camera.toml")]
     pub camera: PathBuf,
     /// Seconds to capture.
