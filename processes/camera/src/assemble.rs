@@ -3,7 +3,7 @@
 
 use crate::calib::{CalibrationError, StereoRig};
 use crate::capture::Frames;
-use crate::config::{CalibrationFormat, CaptureConfig, Layout};
+use crate::config::{CalibrationFormat, CaptureConfig, PixelFormat};
 use crate::decode::{DecodeError, Decoder};
 use crate::rectify::RectifyMap;
 use shared_types::{Component, Header, ImageEncoding, Pose, StereoCalibration, StereoFrameMeta};
@@ -22,9 +22,12 @@ pub fn load_rig(cfg: &CaptureConfig) -> Result<StereoRig, CalibrationError> {
 
 /// Decodes and rectifies frames of one camera configuration; built once at start-up (the maps).
 pub struct Assembler {
-    layout: Layout,
+    format: PixelFormat,
     swap_eyes: bool,
-    decoder: Decoder,
+    /// One per eye, so the eyes decode in parallel.
+    decoders: [Decoder; 2],
+    /// 2: the right eye is decoded and rectified on a second thread.
+    threads: usize,
     encoding: ImageEncoding,
     width: u32,
     height: u32,
@@ -39,12 +42,13 @@ impl Assembler {
     /// An assembler for `cfg`'s frames rectified by `rig`, placed at `pose` (`torso <- camera`).
     pub fn new(cfg: &CaptureConfig, rig: &StereoRig, pose: Pose) -> Assembler {
         let (w, h) = cfg.eye_size();
-        let decoder = Decoder::new(cfg.format, cfg.width, cfg.height, cfg.encoding);
-        let n = decoder.eye_len(w, h);
+        let decoder = || Decoder::new(cfg.format, cfg.width, cfg.height, cfg.encoding);
+        let n = decoder().eye_len(w, h);
         Assembler {
-            layout: cfg.layout,
+            format: cfg.format,
             swap_eyes: cfg.swap_eyes,
-            decoder,
+            decoders: [decoder(), decoder()],
+            threads: cfg.threads,
             encoding: cfg.encoding,
             width: w,
             height: h,
@@ -70,21 +74,62 @@ impl Assembler {
 
     /// Decodes `frames` and writes both rectified images into `out` (left, then right).
     pub fn assemble(&mut self, frames: &Frames, out: &mut [u8]) -> Result<(), DecodeError> {
-        let [a, b] = &mut self.raw;
-        let (left, right) = if self.swap_eyes { (b, a) } else { (a, b) };
-        match (frames, self.layout) {
-            (Frames::One(f), _) => self.decoder.decode_split(&f.data, left, right)?,
-            (Frames::Two(l, r), _) => {
-                self.decoder.decode(&l.data, left)?;
-                self.decoder.decode(&r.data, right)?;
-            }
-        }
         let n = self.raw[0].len();
         let ch = self.encoding.channels();
         let (lo, ro) = out[..2 * n].split_at_mut(n);
-        self.maps[0].remap(&self.raw[0], ch, lo);
-        self.maps[1].remap(&self.raw[1], ch, ro);
-        Ok(())
+        let [d0, d1] = &mut self.decoders;
+        let [r0, r1] = &mut self.raw;
+        let [m0, m1] = &self.maps;
+        let threads = self.threads;
+        // Which part of the device frame(s) each eye is.
+        let (first, second) = if self.swap_eyes { (1, 0) } else { (0, 1) };
+        match frames {
+            // One JPEG holds both eyes: decode it once, then rectify the eyes side by side.
+            Frames::One(f) if self.format == PixelFormat::Mjpg => {
+                if self.swap_eyes {
+                    d0.decode_split(&f.data, r1, r0)?;
+                } else {
+                    d0.decode_split(&f.data, r0, r1)?;
+                }
+                both(threads, || m0.remap(r0, ch, lo), || m1.remap(r1, ch, ro));
+                Ok(())
+            }
+            // Each eye decodes its own half (or its own device's frame) and rectifies it.
+            Frames::One(f) => {
+                let half = self.width as usize;
+                let (ra, rb) = both(
+                    threads,
+                    || {
+                        d0.decode_window(&f.data, first * half, half, r0)?;
+                        m0.remap(r0, ch, lo);
+                        Ok(())
+                    },
+                    || {
+                        d1.decode_window(&f.data, second * half, half, r1)?;
+                        m1.remap(r1, ch, ro);
+                        Ok(())
+                    },
+                );
+                ra.and(rb)
+            }
+            Frames::Two(l, r) => {
+                let (fa, fb) = if self.swap_eyes { (r, l) } else { (l, r) };
+                let (ra, rb) = both(
+                    threads,
+                    || {
+                        d0.decode(&fa.data, r0)?;
+                        m0.remap(r0, ch, lo);
+                        Ok(())
+                    },
+                    || {
+                        d1.decode(&fb.data, r1)?;
+                        m1.remap(r1, ch, ro);
+                        Ok(())
+                    },
+                );
+                ra.and(rb)
+            }
+        }
     }
 
     /// The meta block of frame `seq` captured at `capture_ns`, acquisition stamped from the
@@ -102,4 +147,21 @@ impl Assembler {
             camera_to_torso: self.pose,
         }
     }
+}
+
+/// Runs `a` and `b`, on two threads when `threads >= 2` (`a` on a scoped thread, `b` here).
+fn both<A: Send, B: Send>(
+    threads: usize,
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if threads < 2 {
+        return (a(), b());
+    }
+    std::thread::scope(|s| {
+        let h = s.spawn(a);
+        let rb = b();
+        let ra = h.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
+        (ra, rb)
+    })
 }

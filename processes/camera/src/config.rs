@@ -141,6 +141,8 @@ struct CaptureSection {
     reopen_backoff_max_ms: f64,
     #[serde(default = "default_buffers")]
     buffers: u32,
+    #[serde(default = "default_threads")]
+    threads: usize,
     calibration: CalibrationFiles,
 }
 
@@ -161,6 +163,9 @@ fn default_backoff_max_ms() -> f64 {
 }
 fn default_buffers() -> u32 {
     4
+}
+fn default_threads() -> usize {
+    2
 }
 
 #[derive(Debug, Deserialize)]
@@ -211,6 +216,8 @@ pub struct CaptureConfig {
     pub reopen_backoff_max: Duration,
     /// V4L2 buffers to queue per device.
     pub buffers: u32,
+    /// 1: decode and rectify both eyes on one core; 2: the eyes in parallel (half the latency).
+    pub threads: usize,
     /// The calibration, with paths resolved against the camera file's folder.
     pub calibration: CalibrationFiles,
     /// `torso <- camera` (left eye), from `[pose]`.
@@ -386,6 +393,12 @@ impl CaptureConfig {
                 format!("is {}; expected 2..=32", s.buffers),
             ));
         }
+        if !(1..=2).contains(&s.threads) {
+            return Err(invalid(
+                "threads",
+                format!("is {}; expected 1 or 2", s.threads),
+            ));
+        }
         let n = s.calibration.files.len();
         let files_ok = match s.calibration.format {
             CalibrationFormat::Ros => n == 2,
@@ -430,6 +443,7 @@ impl CaptureConfig {
             reopen_backoff,
             reopen_backoff_max,
             buffers: s.buffers,
+            threads: s.threads,
             calibration,
             pose,
         })

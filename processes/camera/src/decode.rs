@@ -90,21 +90,66 @@ pub fn yuyv_window(
                     o[1] = q[2];
                 }
             }
-            ImageEncoding::Rgb8 => {
-                for (o, q) in out.chunks_exact_mut(6).zip(line.chunks_exact(4)) {
-                    let u = i32::from(q[1]) - 128;
-                    let v = i32::from(q[3]) - 128;
-                    let r = HALF + CVR * v;
-                    let g = HALF + CVG * v + CUG * u;
-                    let b = HALF + CUB * u;
-                    for (k, y) in [q[0], q[2]].into_iter().enumerate() {
-                        let y = (i32::from(y) - 16).max(0) * CY;
-                        o[3 * k] = clamp_u8((y + r) >> SHIFT);
-                        o[3 * k + 1] = clamp_u8((y + g) >> SHIFT);
-                        o[3 * k + 2] = clamp_u8((y + b) >> SHIFT);
-                    }
-                }
-            }
+            ImageEncoding::Rgb8 => yuyv_row_to_rgb(line, out),
+        }
+    }
+}
+
+/// One row of YUYV (`4 * n` bytes) into `6 * n` bytes of RGB, with AVX2 where the CPU has it.
+fn yuyv_row_to_rgb(line: &[u8], out: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (detected just above), all the function asks for.
+        return unsafe { yuyv_row_to_rgb_avx2(line, out) };
+    }
+    yuyv_row_to_rgb_any(line, out)
+}
+
+/// [`yuyv_row_to_rgb_any`] compiled for AVX2 (the same code, vectorised 8 lanes wide).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn yuyv_row_to_rgb_avx2(line: &[u8], out: &mut [u8]) {
+    yuyv_row_to_rgb_any(line, out)
+}
+
+/// Pairs of pixels this many at a time: the components are first gathered into arrays so the
+/// arithmetic runs over whole lanes, then interleaved on the way out.
+const BLOCK: usize = 8;
+
+#[inline(always)]
+fn yuyv_row_to_rgb_any(line: &[u8], out: &mut [u8]) {
+    let mut blocks_in = line.chunks_exact(4 * BLOCK);
+    let mut blocks_out = out.chunks_exact_mut(6 * BLOCK);
+    for (q, o) in (&mut blocks_in).zip(&mut blocks_out) {
+        let (mut y, mut u, mut v) = ([0i32; 2 * BLOCK], [0i32; BLOCK], [0i32; BLOCK]);
+        for i in 0..BLOCK {
+            y[2 * i] = i32::from(q[4 * i]);
+            u[i] = i32::from(q[4 * i + 1]) - 128;
+            y[2 * i + 1] = i32::from(q[4 * i + 2]);
+            v[i] = i32::from(q[4 * i + 3]) - 128;
+        }
+        let mut rgb = [0u8; 6 * BLOCK];
+        for k in 0..2 * BLOCK {
+            let (u, v) = (u[k / 2], v[k / 2]);
+            let y = (y[k] - 16).max(0) * CY;
+            rgb[3 * k] = clamp_u8((y + HALF + CVR * v) >> SHIFT);
+            rgb[3 * k + 1] = clamp_u8((y + HALF + CVG * v + CUG * u) >> SHIFT);
+            rgb[3 * k + 2] = clamp_u8((y + HALF + CUB * u) >> SHIFT);
+        }
+        o.copy_from_slice(&rgb);
+    }
+    for (q, o) in blocks_in
+        .remainder()
+        .chunks_exact(4)
+        .zip(blocks_out.into_remainder().chunks_exact_mut(6))
+    {
+        let u = i32::from(q[1]) - 128;
+        let v = i32::from(q[3]) - 128;
+        for (k, y) in [q[0], q[2]].into_iter().enumerate() {
+            let y = (i32::from(y) - 16).max(0) * CY;
+            o[3 * k] = clamp_u8((y + HALF + CVR * v) >> SHIFT);
+            o[3 * k + 1] = clamp_u8((y + HALF + CVG * v + CUG * u) >> SHIFT);
+            o[3 * k + 2] = clamp_u8((y + HALF + CUB * u) >> SHIFT);
         }
     }
 }
@@ -175,6 +220,17 @@ impl Decoder {
     pub fn decode(&mut self, frame: &[u8], out: &mut [u8]) -> Result<(), DecodeError> {
         let w = self.width as usize;
         self.decode_windows(frame, &mut [(0, w, out)])
+    }
+
+    /// Decodes columns `x0 .. x0 + w` of a frame into `out` (one eye of a side-by-side frame).
+    pub fn decode_window(
+        &mut self,
+        frame: &[u8],
+        x0: usize,
+        w: usize,
+        out: &mut [u8],
+    ) -> Result<(), DecodeError> {
+        self.decode_windows(frame, &mut [(x0, w, out)])
     }
 
     /// Decodes a side-by-side frame into its two halves, the left half into `left`.

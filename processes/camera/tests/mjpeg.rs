@@ -133,3 +133,22 @@ fn truncated_corrupt_and_wrong_size_frames_are_errors() {
         assert!(d.decode(&noise, &mut out).is_err());
     }
 }
+
+/// YUYV against OpenCV's `cvtColor(COLOR_YUV2RGB_YUYV)` and `COLOR_YUV2GRAY_YUYV` on a fixture
+/// of random bytes (`tests/fixtures/yuyv/make_yuyv_fixture.py`): the same bytes, on whichever
+/// path this CPU takes (AVX2 or not; 22 columns also exercise the tail of the blocked loop).
+#[test]
+fn yuyv_matches_opencv() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/yuyv");
+    let read = |f: &str| std::fs::read(dir.join(f)).unwrap();
+    let (yuyv, rgb, grey) = (read("yuyv.bin"), read("rgb.bin"), read("grey.bin"));
+    let (w, h) = (22u32, 6u32);
+    let mut d = Decoder::new(PixelFormat::Yuyv, w, h, ImageEncoding::Rgb8);
+    let mut out = vec![0u8; (w * h * 3) as usize];
+    d.decode(&yuyv, &mut out).unwrap();
+    assert_eq!(out, rgb);
+    let mut d = Decoder::new(PixelFormat::Yuyv, w, h, ImageEncoding::Mono8);
+    let mut out = vec![0u8; (w * h) as usize];
+    d.decode(&yuyv, &mut out).unwrap();
+    assert_eq!(out, grey);
+}
