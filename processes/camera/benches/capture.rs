@@ -70,8 +70,8 @@ fn to_mjpeg(rgb: &[u8]) -> Vec<u8> {
     out
 }
 
-fn camera_file(dir: &Path, format: &str, fixtures: &Path) -> CaptureConfig {
-    let p = dir.join(format!("camera-{format}.toml"));
+fn camera_file(dir: &Path, format: &str, threads: usize, fixtures: &Path) -> CaptureConfig {
+    let p = dir.join(format!("camera-{format}-{threads}.toml"));
     std::fs::write(
         &p,
         format!(
@@ -86,6 +86,7 @@ format = "{format}"
 width = {W}
 height = {H}
 fps = 30
+threads = {threads}
 [capture.calibration]
 format = "ros"
 files = [{:?}, {:?}]
@@ -155,10 +156,9 @@ fn main() {
     );
     let mut summary = Vec::new();
     for (fmt, data) in [("YUYV", to_yuyv(&rgb)), ("MJPG", to_mjpeg(&rgb))] {
-        let cfg = camera_file(dir.path(), fmt, &fixtures);
+        let cfg = camera_file(dir.path(), fmt, 2, &fixtures);
         let rig = StereoRig::from_ros_files(&cfg.calibration.files[0], &cfg.calibration.files[1])
             .expect("fixture rig");
-        let mut assembler = Assembler::new(&cfg, &rig, cfg.pose);
 
         // The parts, alone, on the same frame.
         let format = if fmt == "YUYV" {
@@ -193,42 +193,64 @@ fn main() {
             while rx.receive().expect("receive").is_some() {}
         }
 
-        // The whole path through the capture thread.
-        let src =
-            MemorySource::new("memory", []).repeating(data.clone(), Duration::from_millis(33));
-        let mut capture = Capture::start(
-            vec![Box::new(MemoryOpener::new("memory", [Some(src)]))],
-            camera::process::timing(&cfg),
-        )
-        .expect("capture");
-        let mut publisher = Publisher::new();
-        let mut arrival = Vec::new();
-        while (publisher.seq() as usize) < frames {
-            publisher
-                .step(
-                    &mut capture,
-                    &mut assembler,
-                    &tx,
-                    Duration::from_millis(200),
-                )
-                .expect("step");
-            while let Some(s) = rx.receive().expect("receive") {
-                arrival.push(monotonic_ns().saturating_sub(s.user_header().header.capture_ns));
+        // The whole path through the capture thread, eyes in parallel (2) and on one core (1).
+        let mut whole_runs = Vec::new();
+        for threads in [2, 1] {
+            let cfg = camera_file(dir.path(), fmt, threads, &fixtures);
+            let mut assembler = Assembler::new(&cfg, &rig, cfg.pose);
+            let src =
+                MemorySource::new("memory", []).repeating(data.clone(), Duration::from_millis(33));
+            let mut capture = Capture::start(
+                vec![Box::new(MemoryOpener::new("memory", [Some(src)]))],
+                camera::process::timing(&cfg),
+            )
+            .expect("capture");
+            let mut publisher = Publisher::new();
+            let mut arrival = Vec::new();
+            while (publisher.seq() as usize) < frames {
+                publisher
+                    .step(
+                        &mut capture,
+                        &mut assembler,
+                        &tx,
+                        Duration::from_millis(200),
+                    )
+                    .expect("step");
+                while let Some(s) = rx.receive().expect("receive") {
+                    arrival.push(monotonic_ns().saturating_sub(s.user_header().header.capture_ns));
+                }
+            }
+            let report = publisher.report(&capture);
+            capture.stop();
+            whole_runs.push((threads, report, arrival));
+        }
+        println!("{fmt}:");
+        let mut whole = [0.0; 3];
+        for (threads, report, arrival) in &whole_runs {
+            let r = row(
+                &format!("  buffer timestamp -> published, {threads} thread(s)"),
+                &report.latency_ns,
+            );
+            row(
+                &format!("  ... -> received by a subscriber, {threads}"),
+                arrival,
+            );
+            if *threads == 2 {
+                whole = r;
+            }
+            if report.counters.overwritten + report.counters.stale > 0 {
+                println!(
+                    "  ({} overwritten, {} stale)",
+                    report.counters.overwritten, report.counters.stale
+                );
             }
         }
-        let report = publisher.report(&capture);
-        capture.stop();
-        println!("{fmt}:");
-        let whole = row("  buffer timestamp -> published", &report.latency_ns);
-        row("  buffer timestamp -> received by a subscriber", &arrival);
-        let d = row("  decode + split alone", &t_dec);
-        let rr = row("  rectify both eyes alone", &t_rect);
+        let d = row("  decode + split alone (one thread)", &t_dec);
+        let rr = row("  rectify both eyes alone (one thread)", &t_rect);
         let b = row("  bare: copy both eyes into a sample + publish", &t_bare);
         println!(
-            "  ratio capture->publish p50 / bare publish p50: {:.1}x; dropped {} overwritten, {} stale",
-            whole[0] / b[0].max(1e-9),
-            report.counters.overwritten,
-            report.counters.stale
+            "  ratio capture->publish p50 (2 threads) / bare publish p50: {:.1}x",
+            whole[0] / b[0].max(1e-9)
         );
         summary.push(serde_json::json!({
             "format": fmt, "capture_to_publish_ms": whole, "decode_ms": d, "rectify_ms": rr,

@@ -26,7 +26,7 @@ pub struct Assembler {
     swap_eyes: bool,
     /// One per eye, so the eyes decode in parallel.
     decoders: [Decoder; 2],
-    /// 2: the right eye is decoded and rectified on a second thread.
+    /// 2: the left eye is decoded and rectified on a second thread.
     threads: usize,
     encoding: ImageEncoding,
     width: u32,
