@@ -10,8 +10,12 @@
 //! - [`decode`]: YUYV and MJPEG into the pipeline's rgb8 / mono8, side-by-side frames split;
 //! - [`pairing`]: two devices paired by buffer timestamp;
 //! - [`source`]: the frame-source trait, an in-memory source, and the V4L2 devices ([`v4l2`]);
-//! - [`capture`]: the capture thread (latest frame only, stale and corrupt frames dropped,
-//!   re-open with back-off) and the frame assembly that rectifies straight into shared memory.
+//! - [`capture`]: the capture threads (latest frame only, stale and corrupt frames dropped,
+//!   re-open with back-off);
+//! - [`assemble`]: decode and rectify straight into the loaned shared-memory sample;
+//! - [`live`]: the publishing loop and its `CameraStatus`;
+//! - [`check`]: `regrasp camera check`;
+//! - [`process`]: the process itself, a thin shell over the above (bin `regrasp-camera`).
 
 #![warn(missing_docs)]
 
