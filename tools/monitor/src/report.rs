@@ -417,4 +417,35 @@ components = ["acquisition"]
         assert!(r.render().contains("OVER BUDGET"));
         assert!(!r.components[Component::Optimization as usize].over_budget);
     }
+
+    #[test]
+    fn a_camera_status_is_shown_and_goes_silent() {
+        let c = cfg();
+        let mut t = Tracker::new(&c, &["frames".into()], 10.0);
+        let meta = shared_types::CameraStatusMeta {
+            left_state: shared_types::CameraState::Reopening as u32,
+            right_state: shared_types::CameraState::Streaming as u32,
+            published: 120,
+            reopens: 2,
+            stale: 3,
+            latency_p50_ns: 2_500_000,
+            fps: 29.5,
+            ..Default::default()
+        };
+        let mut st = DeviceStatus::of_camera(&meta, b"/dev/video0: no frame for 1000 ms");
+        st.service = "camera_status".into();
+        t.device_status(st, 1_000_000_000);
+        t.prune(2_000_000_000);
+        let text = t.report(&c).render();
+        // The worse of the two devices' states, the counters and the last error.
+        assert!(text.contains("camera_status: REOPENING"), "{text}");
+        assert!(
+            text.contains("29.5 fps") && text.contains("3 stale") && text.contains("2 re-open"),
+            "{text}"
+        );
+        assert!(text.contains("last error: /dev/video0: no frame"), "{text}");
+        // No status for longer than 3 s: the camera process stopped publishing.
+        t.prune(5_000_000_000);
+        assert!(t.report(&c).render().contains("camera_status: SILENT"));
+    }
 }
