@@ -28,6 +28,9 @@ use crate::atan2x8::atan2x8;
 use crate::error::JointError;
 use crate::math::{Frame, frame_error, pose_is_valid, wrap_pi};
 
+mod bound;
+pub use bound::{BoundOrientation, BoundReference};
+
 /// Options of the IK search.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IkOptions {

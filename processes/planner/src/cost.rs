@@ -12,7 +12,8 @@
 use robot::collision::{Body, CollisionError, CollisionModel, PosedArm, SceneState};
 use robot::math::Frame;
 use robot::timing::max_displacement;
-use robot::{IkError, JointVector, Side};
+use nalgebra::Isometry3;
+use robot::{IkError, IkSolution, JointVector, Side};
 
 use crate::pose::{PoseVector, isometry_of, position_of, rotation_of};
 use crate::problem::{CostMetric, Problem, ReachShell};
@@ -84,6 +85,54 @@ pub fn taker_pose(problem: &Problem<'_>, giver: &Frame) -> Frame {
     }
 }
 
+/// The two hand poses of a vertex, as the IK receives them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Vertex {
+    /// The giver's hand.
+    pub giver: Frame,
+    /// The taker's hand (eqs. 2–4).
+    pub taker: Frame,
+    /// `giver` as the giver's IK target.
+    pub giver_target: Isometry3<f64>,
+    /// `taker` as the taker's IK target.
+    pub taker_target: Isometry3<f64>,
+}
+
+impl Vertex {
+    /// The poses of the (finite) vertex `x`.
+    pub fn of(problem: &Problem<'_>, x: &PoseVector) -> Self {
+        let giver = Frame {
+            r: rotation_of(x),
+            p: position_of(x),
+        };
+        let taker = taker_pose(problem, &giver);
+        Self {
+            giver,
+            taker,
+            giver_target: isometry_of(x),
+            taker_target: taker.to_isometry(),
+        }
+    }
+
+    /// The giver's IK, from its configuration before the handover.
+    pub fn solve_giver(&self, problem: &Problem<'_>) -> Result<IkSolution, IkError> {
+        problem.giver_ik().solve(
+            &self.giver_target,
+            &problem.spec().q_giver,
+            &problem.options().ik,
+        )
+    }
+
+    /// The taker's IK, from its configuration before the handover.
+    pub fn solve_taker(&self, problem: &Problem<'_>) -> Result<IkSolution, IkError> {
+        problem.taker_ik().solve(
+            &self.taker_target,
+            &problem.spec().q_taker,
+            &problem.options().ik,
+        )
+    }
+}
+
 /// Evaluate the cost of the giver hand pose `x` (never panics, never NaN).
 pub fn evaluate(problem: &Problem<'_>, x: &PoseVector) -> Evaluation {
     if !x.iter().all(|v| v.is_finite()) {
@@ -95,28 +144,16 @@ pub fn evaluate(problem: &Problem<'_>, x: &PoseVector) -> Evaluation {
             reason: Some(Infeasibility::InvalidVertex),
         };
     }
-    let spec = problem.spec();
-    let opts = problem.options();
-    let giver = Frame {
-        r: rotation_of(x),
-        p: position_of(x),
-    };
-    let taker = taker_pose(problem, &giver);
-    let giver_sol = problem
-        .giver_ik()
-        .solve(&isometry_of(x), &spec.q_giver, &opts.ik);
-    let taker_sol = problem
-        .taker_ik()
-        .solve(&taker.to_isometry(), &spec.q_taker, &opts.ik);
-    let (qg, qt) = match (giver_sol, taker_sol) {
+    let v = Vertex::of(problem, x);
+    let (qg, qt) = match (v.solve_giver(problem), v.solve_taker(problem)) {
         (Ok(g), Ok(t)) => (g.q, t.q),
         (g, t) => {
             let mut cost = 0.0;
             if g.is_err() {
-                cost += unreachable_cost(problem.giver_shell(), &giver);
+                cost += unreachable_cost(problem.giver_shell(), &v.giver);
             }
             if t.is_err() {
-                cost += unreachable_cost(problem.taker_shell(), &taker);
+                cost += unreachable_cost(problem.taker_shell(), &v.taker);
             }
             return Evaluation {
                 cost,
@@ -131,6 +168,18 @@ pub fn evaluate(problem: &Problem<'_>, x: &PoseVector) -> Evaluation {
         }
     };
     let motion = motion_cost(problem, &qg, &qt);
+    with_contacts(problem, qg, qt, motion)
+}
+
+/// The evaluation of two reaching configurations whose motion costs `motion`: feasible unless
+/// something is closer than the clearance.
+pub fn with_contacts(
+    problem: &Problem<'_>,
+    qg: JointVector,
+    qt: JointVector,
+    motion: f64,
+) -> Evaluation {
+    let clearance = problem.options().clearance;
     match closest_contact(problem, &qg, &qt) {
         Err(e) => Evaluation {
             cost: UNREACHABLE_PENALTY,
@@ -139,8 +188,8 @@ pub fn evaluate(problem: &Problem<'_>, x: &PoseVector) -> Evaluation {
             feasible: false,
             reason: Some(Infeasibility::Configuration(e)),
         },
-        Ok(Some((a, b, distance))) if distance < opts.clearance => Evaluation {
-            cost: COLLISION_PENALTY + PENETRATION_WEIGHT * (opts.clearance - distance) + motion,
+        Ok(Some((a, b, distance))) if distance < clearance => Evaluation {
+            cost: COLLISION_PENALTY + PENETRATION_WEIGHT * (clearance - distance) + motion,
             q_giver: Some(qg),
             q_taker: Some(qt),
             feasible: false,
@@ -173,7 +222,7 @@ fn unreachable_cost(shell: &ReachShell, hand: &Frame) -> f64 {
 }
 
 /// Eq. 5, or the dual move time, from the configurations before to those at the handover.
-fn motion_cost(problem: &Problem<'_>, qg: &JointVector, qt: &JointVector) -> f64 {
+pub fn motion_cost(problem: &Problem<'_>, qg: &JointVector, qt: &JointVector) -> f64 {
     let spec = problem.spec();
     match problem.options().metric {
         CostMetric::MaxDisplacement => {

@@ -12,6 +12,7 @@
 //! * [`nelder_mead`]: Algorithm 1 over any cost closure.
 //! * [`grid`]: the search grid (10°, 5 cm) over a box both arms reach.
 //! * [`baselines`]: brute force, random grid search, hierarchical search;
+//!   [`exact`]: the brute force's optimum by branch and bound (the paper's grid in minutes);
 //!   [`reachability`]: cells ranked by how many arm configurations reach them.
 //! * [`seeds`]: the guess from the nearest trained regrasping phase (kiddo k-d tree);
 //!   [`seed_file`]: the trained database on disk.
@@ -23,6 +24,7 @@
 pub mod baselines;
 pub mod cmaes;
 pub mod cost;
+pub mod exact;
 pub mod grid;
 pub mod nelder_mead;
 pub mod plan;
