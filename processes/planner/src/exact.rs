@@ -50,7 +50,8 @@ const CHUNK: usize = 64;
 pub struct ExactStats {
     /// Cells of the grid.
     pub cells: u64,
-    /// Cells where an arm has no solution at all (dropped by the bounds).
+    /// Cells where an arm has no solution at all (dropped by the bounds; a cell whose giver
+    /// bound alone exceeds the incumbent is not checked for the taker and counts as bounded).
     pub unreachable: u64,
     /// Reachable cells never evaluated: their bound exceeded the incumbent.
     pub bounded: u64,
@@ -263,19 +264,20 @@ impl<'a, 'm> Search<'a, 'm> {
                             }
                             visited += 1;
                             let pos = Vector3::new(a[3].value(ix), a[4].value(iy), a[5].value(iz));
-                            let giver = self.problem.giver_ik().displacement_bound_at(&bo_g, &pos, &self.rg);
-                            let bound = giver.and_then(|bg| {
-                                let pt = pos + o.taker_offset;
-                                self.problem
-                                    .taker_ik()
-                                    .displacement_bound_at(&bo_t, &pt, &self.rt)
-                                    .map(|bt| bg + bt)
-                            });
-                            let Some(b) = bound else {
+                            let ik = (self.problem.giver_ik(), self.problem.taker_ik());
+                            let Some(bg) = ik.0.displacement_bound_at(&bo_g, &pos, &self.rg) else {
                                 lost += 1;
                                 continue;
                             };
-                            let b = if self.max_disp { b } else { 0.0 };
+                            if self.max_disp && bg > cutoff + BOUND_SLACK {
+                                continue; // reachable perhaps, but it cannot win
+                            }
+                            let pt = pos + o.taker_offset;
+                            let Some(bt) = ik.1.displacement_bound_at(&bo_t, &pt, &self.rt) else {
+                                lost += 1;
+                                continue;
+                            };
+                            let b = if self.max_disp { bg + bt } else { 0.0 };
                             if b <= cutoff + BOUND_SLACK {
                                 let cell = ((base + ix as u64) * n(4) + iy as u64) * n(5) + iz as u64;
                                 out.push((b, cell));

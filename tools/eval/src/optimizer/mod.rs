@@ -15,12 +15,11 @@ pub mod plot;
 pub mod report;
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use anyhow::Context as _;
-use planner::baselines::{HierarchicalOptions, SearchResult, brute_force_with_progress};
-use planner::cost::cost;
+use planner::baselines::{HierarchicalOptions, SearchResult};
+use planner::exact::{ExactProgress, exact_brute_force};
 use planner::grid::{Grid, GridError, Workspace};
 use planner::nelder_mead::NelderMeadOptions;
 use planner::problem::{CostOptions, Problem, ProblemError};
@@ -29,7 +28,7 @@ use planner::seeds::SeedDatabase;
 use robot::{IkOptions, RobotModel};
 use training::examples::{ObjectKind, PhaseRegion, sample_phases};
 use training::seeds::DEFAULT_SEED_PATH;
-use training::support::{load_robot, progress_bar, thread_pool};
+use training::support::{load_robot, progress_bar, progress_bar_with_message, thread_pool};
 
 pub use algorithms::{Algorithm, Run, RunSizes};
 pub use cache::BruteForceCache;
@@ -38,9 +37,10 @@ pub use report::{AlgorithmSummary, EvalReport, ProblemRuns};
 /// The brute-force grid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EvalGrid {
-    /// 45° and 15 cm (~0.3 M cells, about 6 s a problem on 2 cores).
+    /// 45° and 15 cm (~0.3 M cells, about a second a problem on 2 cores).
     Coarse,
-    /// The paper's 10° and 5 cm (~10⁸ cells: hours a problem; a bench-only option).
+    /// The paper's 10° and 5 cm (~5·10⁸ cells; minutes a problem by branch and bound, the
+    /// reference optima of the shipped problems are in [`DEFAULT_REFERENCE_DIR`]).
     Paper,
 }
 
@@ -59,6 +59,9 @@ impl EvalGrid {
 
 /// Where brute-force results are cached by default, relative to the working directory.
 pub const DEFAULT_CACHE_DIR: &str = "target/regrasp-cache/eval-optimizer";
+/// The committed brute-force optima (read before the cache; `--write-reference` stores there),
+/// relative to the working directory (the workspace root).
+pub const DEFAULT_REFERENCE_DIR: &str = "config/eval/brute_force";
 
 /// What `regrasp eval optimizer` runs and prints.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,6 +80,10 @@ pub struct OptimizerEvalOptions {
     pub seeds: PathBuf,
     /// Directory of cached brute-force results.
     pub cache: PathBuf,
+    /// Directory of committed brute-force optima, read first.
+    pub reference: PathBuf,
+    /// Store new brute-force results in `reference` too (to recompute the committed optima).
+    pub write_reference: bool,
     /// Recompute brute force even when cached (the new results are still stored).
     pub no_cache: bool,
     /// Worker threads of the grid searches (0: one per core).
@@ -88,17 +95,19 @@ pub struct OptimizerEvalOptions {
 }
 
 impl Default for OptimizerEvalOptions {
-    /// The experiment as in the paper on the coarse grid: a table, 10 configurations per
-    /// object, the shipped seeds, the cache under [`DEFAULT_CACHE_DIR`].
+    /// The experiment as in the paper, on its grid: a table, 10 configurations per object, the
+    /// shipped seeds, the committed optima, the cache under [`DEFAULT_CACHE_DIR`].
     fn default() -> Self {
         Self {
             json: false,
             plot: None,
-            grid: EvalGrid::Coarse,
+            grid: EvalGrid::Paper,
             quick: false,
             configs: 10,
             seeds: PathBuf::from(DEFAULT_SEED_PATH),
             cache: PathBuf::from(DEFAULT_CACHE_DIR),
+            reference: PathBuf::from(DEFAULT_REFERENCE_DIR),
+            write_reference: false,
             no_cache: false,
             threads: 0,
             seed: 1000,
@@ -188,6 +197,9 @@ pub enum EvalError {
         /// Why.
         source: ProblemError,
     },
+    /// The committed optima cannot be written.
+    #[error("writing the reference optima to {0}: {1}")]
+    Reference(PathBuf, std::io::Error),
     /// Fewer configurations than asked could be sampled.
     #[error("{object:?}: only {found} of {asked} configurations are reachable")]
     TooFewPhases {
@@ -202,21 +214,25 @@ pub enum EvalError {
 
 /// Progress callbacks of [`evaluate_optimizers`].
 pub struct Progress<'a> {
-    /// Brute force is about to search this many cells (uncached problems only).
-    pub brute_force_total: &'a dyn Fn(u64),
-    /// Cells searched.
-    pub brute_force_cells: &'a (dyn Fn(u64) + Sync),
+    /// Brute force of problem `index` (of `count` uncached ones) enters a phase of `units`
+    /// (see [`planner::exact`]).
+    pub brute_force_phase: &'a (dyn Fn(usize, usize, &'static str, u64) + Sync),
+    /// Units of the phase done (from any thread).
+    pub brute_force_advance: &'a (dyn Fn(u64) + Sync),
     /// One problem's other algorithms are done.
     pub problem_done: &'a dyn Fn(),
 }
 
-/// Run every algorithm on every configuration (brute force first, cached when `cache` is
-/// given; `refresh` recomputes cached results).
+/// Run every algorithm on every configuration (brute force first, from the committed
+/// `reference` optima or the `cache` when they hold it; `refresh` recomputes; new results go
+/// to `cache` and, with `store_reference`, to `reference` too).
 pub fn evaluate_optimizers(
     model: &RobotModel,
     seeds: &SeedDatabase,
     cfg: &EvalConfig,
     cache: Option<&BruteForceCache>,
+    reference: Option<&BruteForceCache>,
+    store_reference: bool,
     refresh: bool,
     progress: &Progress<'_>,
 ) -> Result<EvalReport, EvalError> {
@@ -256,21 +272,32 @@ pub fn evaluate_optimizers(
     let mut bf: Vec<Option<Run>> = problems
         .iter()
         .map(|p| {
-            cache
+            [reference, cache]
+                .into_iter()
+                .flatten()
                 .filter(|_| !refresh)
-                .and_then(|c| c.load(p, &bf_grid))
+                .find_map(|c| c.load(p, &bf_grid))
                 .map(|r| r.0)
         })
         .collect();
-    let missing = bf.iter().filter(|r| r.is_none()).count() as u64;
-    (progress.brute_force_total)(missing * bf_grid.len());
+    let missing = bf.iter().filter(|r| r.is_none()).count();
+    let mut done = 0;
     for (p, slot) in problems.iter().zip(bf.iter_mut()) {
         if slot.is_some() {
             continue;
         }
         let t = Instant::now();
-        let SearchResult { x, f, evaluations } =
-            brute_force_with_progress(&bf_grid, |x| cost(p, x), progress.brute_force_cells);
+        let phase = |name, units| (progress.brute_force_phase)(done, missing, name, units);
+        let r = exact_brute_force(
+            p,
+            &bf_grid,
+            &ExactProgress {
+                phase: &phase,
+                advance: progress.brute_force_advance,
+            },
+        );
+        done += 1;
+        let SearchResult { x, f, evaluations } = r.best;
         let run = Run {
             x,
             cost: f,
@@ -278,9 +305,13 @@ pub fn evaluate_optimizers(
             evaluations,
             trace: Vec::new(),
         };
+        // a cache that cannot be written only costs time next run
         if let Some(c) = cache {
-            // a cache that cannot be written only costs time next run
             let _ = c.store(p, &bf_grid, &run, threads);
+        }
+        if let (true, Some(c)) = (store_reference, reference) {
+            c.store(p, &bf_grid, &run, threads)
+                .map_err(|e| EvalError::Reference(c.dir().to_path_buf(), e))?;
         }
         *slot = Some(run);
     }
@@ -339,9 +370,9 @@ pub fn run_eval_optimizer(args: &OptimizerEvalOptions) -> anyhow::Result<()> {
         EvalConfig::paper(args.grid, args.configs, args.seed)
     };
     let cache = BruteForceCache::new(&args.cache);
+    let reference = BruteForceCache::new(&args.reference);
     let pool = thread_pool(args.threads)?;
-    let bf_bar = progress_bar(0, "brute force ");
-    let bf_done = AtomicU64::new(0);
+    let bf_bar = progress_bar_with_message(0, "brute force");
     let problems = (cfg.objects.len() * cfg.configs_per_object) as u64;
     let opt_bar = progress_bar(problems, "optimisers  ");
     opt_bar.set_position(0);
@@ -352,13 +383,16 @@ pub fn run_eval_optimizer(args: &OptimizerEvalOptions) -> anyhow::Result<()> {
                 &seeds,
                 &cfg,
                 Some(&cache),
+                Some(&reference),
+                args.write_reference,
                 args.no_cache,
                 &Progress {
-                    brute_force_total: &|n| bf_bar.set_length(n),
-                    brute_force_cells: &|n| {
-                        let before = bf_done.fetch_add(n, Ordering::Relaxed);
-                        bf_bar.set_position(before + n);
+                    brute_force_phase: &|i, n, name, units| {
+                        bf_bar.set_message(format!("{}/{n} {name}", i + 1));
+                        bf_bar.set_length(units);
+                        bf_bar.set_position(0);
                     },
+                    brute_force_advance: &|n| bf_bar.inc(n),
                     problem_done: &|| opt_bar.inc(1),
                 },
             )
@@ -384,6 +418,7 @@ pub fn run_eval_optimizer(args: &OptimizerEvalOptions) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::atomic::{AtomicU64, Ordering};
 
     fn shipped_seeds() -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/models/seeds.json")
@@ -396,17 +431,21 @@ mod tests {
         let model = RobotModel::default_herb();
         let db = load_seed_database(&shipped_seeds(), &model).unwrap();
         let cfg = EvalConfig::quick(1000);
-        let total = AtomicU64::new(0);
-        let cells = AtomicU64::new(0);
+        let phases = AtomicU64::new(0);
+        let units = AtomicU64::new(0);
         let progress = Progress {
-            brute_force_total: &|n| total.store(n, Ordering::Relaxed),
-            brute_force_cells: &|n| {
-                cells.fetch_add(n, Ordering::Relaxed);
+            brute_force_phase: &|_, n, _, _| {
+                assert_eq!(n, 4);
+                phases.fetch_add(1, Ordering::Relaxed);
+            },
+            brute_force_advance: &|n| {
+                units.fetch_add(n, Ordering::Relaxed);
             },
             problem_done: &|| {},
         };
-        let r = evaluate_optimizers(&model, &db, &cfg, Some(&cache), false, &progress).unwrap();
-        assert_eq!(total.into_inner(), cells.into_inner());
+        let r = evaluate_optimizers(&model, &db, &cfg, Some(&cache), None, false, false, &progress)
+            .unwrap();
+        assert!(phases.into_inner() >= 8 && units.into_inner() > 0);
         assert_eq!(r.problems, 4);
         assert_eq!(r.grid_cells, 144);
         assert_eq!(r.algorithms.len(), Algorithm::ALL.len());

@@ -55,6 +55,9 @@ pub struct AlgorithmSummary {
     pub time_p99_s: f64,
     /// Runs strictly better than brute force (%).
     pub beats_brute_force_pct: f64,
+    /// Runs at least as good as brute force (%, within 1e-9 relative; the paper's 84.61% for
+    /// Nelder–Mead from the trained seed).
+    pub as_good_as_brute_force_pct: f64,
     /// Mean excess cost over brute force of the other runs (%).
     pub behind_brute_force_pct: f64,
     /// Runs ending at a feasible handover (%).
@@ -182,7 +185,7 @@ pub fn summarise(all: &[ProblemRuns], a: Algorithm) -> AlgorithmSummary {
         None
     };
     let (mut qualities, mut times, mut evals) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut runs, mut beats, mut feasible) = (0usize, 0usize, 0usize);
+    let (mut runs, mut beats, mut feasible, mut as_good) = (0usize, 0usize, 0usize, 0usize);
     let mut behind = Vec::new();
     for p in problems {
         let best = p.best_cost();
@@ -196,6 +199,9 @@ pub fn summarise(all: &[ProblemRuns], a: Algorithm) -> AlgorithmSummary {
             runs += 1;
             feasible += usize::from(f < COLLISION_PENALTY);
             if let Some(bf) = bf.filter(|_| a != Algorithm::BruteForce) {
+                if f <= bf + 1e-9 * bf.abs() {
+                    as_good += 1;
+                }
                 if f < bf - 1e-9 * bf.abs() {
                     beats += 1;
                 } else if bf.is_finite() && bf > 0.0 && f.is_finite() {
@@ -222,6 +228,7 @@ pub fn summarise(all: &[ProblemRuns], a: Algorithm) -> AlgorithmSummary {
         time_median_s: median(&times),
         time_p99_s: percentile(&times, 99.0),
         beats_brute_force_pct: pct(beats),
+        as_good_as_brute_force_pct: pct(as_good),
         behind_brute_force_pct: mean(&behind),
         feasible_pct: pct(feasible),
         evaluations_median: median(&evals),
@@ -253,12 +260,13 @@ impl EvalReport {
         );
         let _ = writeln!(
             out,
-            "{:<26} {:>8} {:>8} {:>11} {:>11} {:>8} {:>8} {:>8} {:>9}",
+            "{:<26} {:>8} {:>8} {:>11} {:>11} {:>8} {:>8} {:>8} {:>8} {:>9}",
             "algorithm",
             "quality",
             "worst",
             "time med",
             "time p99",
+            ">=BF",
             "beatsBF",
             "behind",
             "feasible",
@@ -269,22 +277,24 @@ impl EvalReport {
                 Some(n) => format!("{} @{n}", s.name),
                 None => s.name.clone(),
             };
-            let (beats, behind) = if s.algorithm == Algorithm::BruteForce {
-                ("-".to_string(), "-".to_string())
+            let (as_good, beats, behind) = if s.algorithm == Algorithm::BruteForce {
+                ("-".to_string(), "-".to_string(), "-".to_string())
             } else {
                 (
+                    format!("{:.0}%", s.as_good_as_brute_force_pct),
                     format!("{:.0}%", s.beats_brute_force_pct),
                     format!("{:.1}%", s.behind_brute_force_pct),
                 )
             };
             let _ = writeln!(
                 out,
-                "{:<26} {:>7.1}% {:>7.1}% {:>11} {:>11} {:>8} {:>8} {:>7.0}% {:>9.0}",
+                "{:<26} {:>7.1}% {:>7.1}% {:>11} {:>11} {:>8} {:>8} {:>8} {:>7.0}% {:>9.0}",
                 name,
                 s.quality_mean_pct,
                 s.quality_min_pct,
                 time(s.time_median_s),
                 time(s.time_p99_s),
+                as_good,
                 beats,
                 behind,
                 s.feasible_pct,
@@ -348,6 +358,7 @@ mod tests {
         assert!((nm.quality_mean_pct - 90.0).abs() < 1e-9, "{nm:?}"); // (100 + 80) / 2
         assert_eq!(nm.quality_min_pct, 80.0);
         assert_eq!(nm.beats_brute_force_pct, 50.0);
+        assert_eq!(nm.as_good_as_brute_force_pct, 50.0);
         assert!((nm.behind_brute_force_pct - 25.0).abs() < 1e-9);
         assert_eq!(nm.feasible_pct, 100.0);
         let bf = summarise(&problems, Algorithm::BruteForce);

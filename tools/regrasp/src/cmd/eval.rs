@@ -158,8 +158,8 @@ pub struct OptimizerArgs {
     /// Also draw Fig. 5 (quality and time bars) to this PNG.
     #[arg(long, value_name = "PNG")]
     pub plot: Option<PathBuf>,
-    /// Brute-force grid.
-    #[arg(long, value_enum, default_value_t = OptimizerGrid::Coarse)]
+    /// Brute-force grid (also searched by the random-grid and reachability baselines).
+    #[arg(long, value_enum, default_value_t = OptimizerGrid::Paper)]
     pub grid: OptimizerGrid,
     /// A smoke run: one configuration per object, tiny grids, short anytime runs.
     #[arg(long)]
@@ -173,7 +173,14 @@ pub struct OptimizerArgs {
     /// Directory of cached brute-force results.
     #[arg(long, default_value = eval::optimizer::DEFAULT_CACHE_DIR)]
     pub cache: PathBuf,
-    /// Recompute brute force even when cached (the new results are still stored).
+    /// Directory of the committed brute-force optima, read before the cache.
+    #[arg(long, value_name = "DIR", default_value = eval::optimizer::DEFAULT_REFERENCE_DIR)]
+    pub reference: PathBuf,
+    /// Also store new brute-force results in the reference directory (to recompute the
+    /// committed optima: `--no-cache --write-reference`).
+    #[arg(long)]
+    pub write_reference: bool,
+    /// Recompute brute force even when cached or committed (the new results are still stored).
     #[arg(long)]
     pub no_cache: bool,
     /// Worker threads of the grid searches (0: one per core).
@@ -190,9 +197,10 @@ pub struct OptimizerArgs {
 /// The brute-force grid ([`eval::optimizer::EvalGrid`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum OptimizerGrid {
-    /// 45° and 15 cm (~0.3 M cells, about 6 s a problem on 2 cores).
+    /// 45° and 15 cm (~0.3 M cells, about a second a problem on 2 cores).
     Coarse,
-    /// The paper's 10° and 5 cm (~10⁸ cells: hours a problem; a bench-only option).
+    /// The paper's 10° and 5 cm (~5·10⁸ cells, minutes a problem; optima of the shipped
+    /// problems committed).
     Paper,
 }
 
@@ -215,6 +223,8 @@ impl From<OptimizerArgs> for eval::optimizer::OptimizerEvalOptions {
             configs: a.configs,
             seeds: a.seeds,
             cache: a.cache,
+            reference: a.reference,
+            write_reference: a.write_reference,
             no_cache: a.no_cache,
             threads: a.threads,
             seed: a.seed,
@@ -356,12 +366,15 @@ mod tests {
             OptimizerEvalOptions::from(a),
             OptimizerEvalOptions::default()
         );
+        // the paper's grid is the reference unless asked otherwise
+        assert_eq!(OptimizerEvalOptions::default().grid, EvalGrid::Paper);
         let a = Cli::parse_from([
-            "x", "--quick", "--json", "--plot", "f.png", "--grid", "paper",
+            "x", "--quick", "--json", "--plot", "f.png", "--grid", "coarse", "--write-reference",
         ]);
         let o = OptimizerEvalOptions::from(a.optimizer);
         assert_eq!(o.plot, Some(PathBuf::from("f.png")));
-        assert_eq!((o.grid, o.quick, o.json), (EvalGrid::Paper, true, true));
+        assert_eq!((o.grid, o.quick, o.json), (EvalGrid::Coarse, true, true));
+        assert!(o.write_reference);
         assert!(Cli::try_parse_from(["x", "--grid", "fine"]).is_err());
     }
 }
