@@ -364,7 +364,7 @@ impl<'a, 'm> Search<'a, 'm> {
 
 /// Grids with more cells than this first search every [`COARSE_STRIDE`]-th value of each axis,
 /// for an incumbent that prunes most cells before their bounds are even stored.
-const COARSE_ABOVE: u64 = 2_000_000;
+const COARSE_ABOVE: u64 = 1_000_000;
 /// See [`COARSE_ABOVE`].
 const COARSE_STRIDE: usize = 3;
 
