@@ -131,6 +131,18 @@ pub fn segment_segment_params(
     (s, t)
 }
 
+/// Distance from a point to the segment of a capsule (m), ignoring its radius.
+pub fn point_segment_distance(p: &Vector3<f64>, c: &Capsule) -> f64 {
+    let d = c.b - c.a;
+    let len2 = d.norm_squared();
+    let t = if len2 > 0.0 {
+        ((p - c.a).dot(&d) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (c.a + d * t - p).norm()
+}
+
 /// Signed distance between two capsules (m).
 pub fn capsule_capsule_distance(x: &Capsule, y: &Capsule) -> f64 {
     let (s, t) = segment_segment_params(&x.a, &x.b, &y.a, &y.b);
@@ -328,9 +340,21 @@ impl HeldObject {
 #[derive(Debug, Clone)]
 pub struct CollisionModel {
     arm_shapes: Vec<LinkShape>,
+    /// Indices of the hand shapes (on the hand frame), and whether each is a grip shape.
+    hand_shapes: Vec<(usize, bool)>,
     self_pairs: Vec<(usize, usize)>,
     torso: Vec<(String, Capsule)>,
     table: Option<OrientedBox>,
+}
+
+/// The hand shapes of one hand in the torso frame (from [`CollisionModel::pose_hand`] or
+/// [`CollisionModel::hand_of`]).
+#[derive(Debug, Clone)]
+pub struct PosedHand {
+    /// Arm.
+    pub side: Side,
+    /// `(index into the arm shapes, capsule in the torso frame, grip shape)` of each hand shape.
+    pub shapes: Vec<(usize, Capsule, bool)>,
 }
 
 /// The arm capsules of one arm in the torso frame.
@@ -442,6 +466,18 @@ impl CollisionModel {
                 },
             });
         }
+        // a grip shape holds the grasp centre (the hand frame's origin): the finger envelope
+        let hand_shapes = arm_shapes
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.frame == HAND_FRAME)
+            .map(|(i, s)| {
+                (
+                    i,
+                    point_segment_distance(&Vector3::zeros(), &s.capsule) < s.capsule.radius,
+                )
+            })
+            .collect();
         let allowed = &cfg.arm_collision.allowed_self_contacts;
         let mut self_pairs = Vec::new();
         for i in 0..arm_shapes.len() {
@@ -482,6 +518,7 @@ impl CollisionModel {
         });
         Ok(Self {
             arm_shapes,
+            hand_shapes,
             self_pairs,
             torso,
             table,
@@ -496,6 +533,75 @@ impl CollisionModel {
     /// The table box, if enabled.
     pub fn table(&self) -> Option<&OrientedBox> {
         self.table.as_ref()
+    }
+
+    /// The torso capsules, by name, in the order of the config.
+    pub fn torso(&self) -> &[(String, Capsule)] {
+        &self.torso
+    }
+
+    /// Whether arm shape `i` is a *grip shape*: a hand shape whose envelope holds the grasp
+    /// centre (the hand frame's origin), i.e. the envelope of the fingers that close on the
+    /// object there. The default hand has one, `fingers`; its `palm` is not.
+    pub fn is_grip_shape(&self, i: usize) -> bool {
+        self.hand_shapes.iter().any(|&(k, grip)| k == i && grip)
+    }
+
+    /// The hand shapes of `side` for the hand pose `hand` (torso frame), without the arm.
+    pub fn pose_hand(&self, side: Side, hand: &Isometry3<f64>) -> PosedHand {
+        PosedHand {
+            side,
+            shapes: self
+                .hand_shapes
+                .iter()
+                .map(|&(i, grip)| (i, self.arm_shapes[i].capsule.transformed(hand), grip))
+                .collect(),
+        }
+    }
+
+    /// The hand shapes of a posed arm.
+    pub fn hand_of(&self, p: &PosedArm) -> PosedHand {
+        PosedHand {
+            side: p.side,
+            shapes: self
+                .hand_shapes
+                .iter()
+                .map(|&(i, grip)| (i, p.capsules[i], grip))
+                .collect(),
+        }
+    }
+
+    /// Closest pair between two hands, every hand shape of one against every hand shape of
+    /// the other (fingers included: two hands on one object must not touch each other).
+    pub fn hand_hand(&self, a: &PosedHand, b: &PosedHand) -> Option<Proximity> {
+        let mut best = None;
+        for (i, ca, _) in &a.shapes {
+            for (j, cb, _) in &b.shapes {
+                let d = capsule_capsule_distance(ca, cb);
+                keep_min(
+                    &mut best,
+                    || self.arm_body(a.side, *i),
+                    || self.arm_body(b.side, *j),
+                    d,
+                );
+            }
+        }
+        best
+    }
+
+    /// Closest pair between a hand that holds the object and the object envelope (torso
+    /// frame): its grip shapes wrap the object and are left out; the others (the palm) may
+    /// touch it but not enter it. `None` when the hand has no other shape.
+    pub fn holding_hand_object(&self, h: &PosedHand, object: &Capsule) -> Option<Proximity> {
+        let mut best = None;
+        for (i, c, grip) in &h.shapes {
+            if *grip {
+                continue;
+            }
+            let d = capsule_capsule_distance(c, object);
+            keep_min(&mut best, || self.arm_body(h.side, *i), || Body::Object, d);
+        }
+        best
     }
 
     /// Pose the arm capsules for configuration `q` (checked against the limits).
@@ -1051,6 +1157,62 @@ mod tests {
         let rep = m.collision().distances(&m, &state).unwrap();
         let p = rep.arm_object.unwrap();
         assert!(p.distance > 0.0, "{p:?}");
+    }
+
+    #[test]
+    fn the_finger_envelope_is_the_grip_shape_and_hands_pose_without_the_arm() {
+        let m = RobotModel::default_herb();
+        let cm = m.collision();
+        let name = |i: usize| cm.arm_shapes()[i].name.as_str();
+        let grips: Vec<&str> = (0..cm.arm_shapes().len())
+            .filter(|&i| cm.is_grip_shape(i))
+            .map(name)
+            .collect();
+        assert_eq!(grips, ["fingers"]);
+        let q = m.arm(Side::Left).home;
+        let posed = cm.pose_arm(m.arm(Side::Left), &q).unwrap();
+        let (a, b) = (cm.hand_of(&posed), cm.pose_hand(Side::Left, &posed.hand));
+        assert_eq!(a.shapes.len(), 2);
+        for ((i, ca, ga), (j, cb, gb)) in a.shapes.iter().zip(&b.shapes) {
+            assert_eq!((i, ga), (j, gb));
+            assert!((ca.a - cb.a).norm() < 1e-12 && (ca.b - cb.b).norm() < 1e-12);
+        }
+        assert!(
+            (point_segment_distance(&v(0.0, 0.0, 1.0), &cm.arm_shapes()[0].capsule) - 1.14).abs()
+                < 1e-12
+        );
+    }
+
+    #[test]
+    fn two_hands_and_a_holding_palm_are_checked_shape_by_shape() {
+        let m = RobotModel::default_herb();
+        let cm = m.collision();
+        let hand = |x: f64, y: f64, z: f64, about_x: f64| {
+            Isometry3::from_parts(
+                nalgebra::Translation3::new(x, y, z),
+                nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), about_x),
+            )
+        };
+        // palms facing across y (right approaches +y, left −y), grasp centres 10 cm apart
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        let r = cm.pose_hand(Side::Right, &hand(0.7, -0.05, 0.9, -half_pi));
+        let l = cm.pose_hand(Side::Left, &hand(0.7, 0.05, 0.9, half_pi));
+        let p = cm.hand_hand(&r, &l).unwrap();
+        // finger segments end 0.02 apart, radii 0.06 each
+        assert!((p.distance - (0.02 - 0.12)).abs() < 1e-12, "{p:?}");
+        assert!(matches!(&p.a, Body::Arm { side: Side::Right, name } if name == "fingers"));
+        // 0.35 m higher instead
+        let l_far = cm.pose_hand(Side::Left, &hand(0.7, 0.05, 1.25, half_pi));
+        let d = 0.02f64.hypot(0.35) - 0.12;
+        assert!((cm.hand_hand(&r, &l_far).unwrap().distance - d).abs() < 1e-12);
+        // an object whose near side is on the grasp centre: the palm ends 2.5 cm before it
+        let object = Capsule::sphere(Vector3::new(0.7, -0.05 + 0.05, 0.9), 0.05);
+        let d = cm.holding_hand_object(&r, &object).unwrap();
+        assert!(matches!(&d.a, Body::Arm { name, .. } if name == "palm") && d.b == Body::Object);
+        assert!((d.distance - 0.025).abs() < 1e-12, "{d:?}");
+        // pushed 4 cm onto the hand, the palm is 1.5 cm inside
+        let deeper = Capsule::sphere(Vector3::new(0.7, -0.05 + 0.01, 0.9), 0.05);
+        assert!((cm.holding_hand_object(&r, &deeper).unwrap().distance + 0.015).abs() < 1e-12);
     }
 
     #[test]
