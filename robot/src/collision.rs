@@ -88,6 +88,17 @@ pub struct OrientedBox {
     pub half_extents: Vector3<f64>,
 }
 
+impl OrientedBox {
+    /// Transformed by a rigid motion.
+    pub fn transformed(&self, t: &Isometry3<f64>) -> Self {
+        Self {
+            center: t.transform_point(&Point3::from(self.center)).coords,
+            rotation: *t.rotation.to_rotation_matrix().matrix() * self.rotation,
+            half_extents: self.half_extents,
+        }
+    }
+}
+
 /// Closest points of segments `p1 q1` and `p2 q2`: parameters `(s, t)` in [0, 1].
 /// After Ericson, *Real-Time Collision Detection*, §5.1.9.
 pub fn segment_segment_params(
@@ -589,16 +600,18 @@ impl CollisionModel {
         best
     }
 
-    /// Closest pair between a hand that holds the object and the object envelope (torso
-    /// frame): its grip shapes wrap the object and are left out; the others (the palm) may
-    /// touch it but not enter it. `None` when the hand has no other shape.
-    pub fn holding_hand_object(&self, h: &PosedHand, object: &Capsule) -> Option<Proximity> {
+    /// Closest pair between a hand that holds the object and the object's bounding box
+    /// (torso frame): its grip shapes wrap the object and are left out; the others (the palm)
+    /// may touch the box but not enter it. The box, not the looser capsule around it: the
+    /// palm rests on the object by design, and the capsule bulges past the box's faces (by
+    /// the whole radius at its ends). `None` when the hand has no other shape.
+    pub fn holding_hand_object(&self, h: &PosedHand, object: &OrientedBox) -> Option<Proximity> {
         let mut best = None;
         for (i, c, grip) in &h.shapes {
             if *grip {
                 continue;
             }
-            let d = capsule_capsule_distance(c, object);
+            let d = capsule_box_distance(c, object);
             keep_min(&mut best, || self.arm_body(h.side, *i), || Body::Object, d);
         }
         best
@@ -1205,14 +1218,27 @@ mod tests {
         let l_far = cm.pose_hand(Side::Left, &hand(0.7, 0.05, 1.25, half_pi));
         let d = 0.02f64.hypot(0.35) - 0.12;
         assert!((cm.hand_hand(&r, &l_far).unwrap().distance - d).abs() < 1e-12);
-        // an object whose near side is on the grasp centre: the palm ends 2.5 cm before it
-        let object = Capsule::sphere(Vector3::new(0.7, -0.05 + 0.05, 0.9), 0.05);
-        let d = cm.holding_hand_object(&r, &object).unwrap();
+        // a 10 cm cube whose near face is on the grasp centre: the palm ends 2.5 cm before it
+        let cube = |y: f64| OrientedBox {
+            center: Vector3::new(0.7, y, 0.9),
+            rotation: Matrix3::identity(),
+            half_extents: v(0.05, 0.05, 0.05),
+        };
+        let d = cm.holding_hand_object(&r, &cube(0.0)).unwrap();
         assert!(matches!(&d.a, Body::Arm { name, .. } if name == "palm") && d.b == Body::Object);
-        assert!((d.distance - 0.025).abs() < 1e-12, "{d:?}");
+        assert!((d.distance - 0.025).abs() < 1e-6, "{d:?}");
         // pushed 4 cm onto the hand, the palm is 1.5 cm inside
-        let deeper = Capsule::sphere(Vector3::new(0.7, -0.05 + 0.01, 0.9), 0.05);
-        assert!((cm.holding_hand_object(&r, &deeper).unwrap().distance + 0.015).abs() < 1e-12);
+        let deeper = cm.holding_hand_object(&r, &cube(-0.04)).unwrap();
+        assert!((deeper.distance + 0.015).abs() < 1e-6, "{deeper:?}");
+        // a box moves like a capsule
+        let t = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.1, 0.2, 0.3),
+            nalgebra::UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+        );
+        let moved = cube(0.0).transformed(&t);
+        let c = Capsule::sphere(v(0.7, 0.0, 0.9 + 0.08), 0.01);
+        let d0 = capsule_box_distance(&c, &cube(0.0));
+        assert!((capsule_box_distance(&c.transformed(&t), &moved) - d0).abs() < 1e-6);
     }
 
     #[test]
