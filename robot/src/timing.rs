@@ -247,7 +247,8 @@ impl Trajectory {
         unreachable!("a trajectory has at least one segment")
     }
 
-    /// Samples every `period` seconds from 0, the last one exactly at the end.
+    /// Samples every `period` seconds from 0, the last one exactly at the end: at rest on the
+    /// last goal, bit for bit (`start + 1·(goal − start)` may round off it).
     pub fn sample(&self, period: f64) -> Result<Vec<TrajectoryPoint>, TimingError> {
         if !(period.is_finite() && period > 0.0) {
             return Err(TimingError::BadPeriod(period));
@@ -258,6 +259,14 @@ impl Trajectory {
             (0..=n).map(|k| self.sample_at(k as f64 * period)).collect();
         if out.last().is_none_or(|p| p.t < total - 1e-12) {
             out.push(self.sample_at(total));
+        }
+        if let (Some(last), Some(seg)) = (out.last_mut(), self.segments.last()) {
+            *last = TrajectoryPoint {
+                t: last.t,
+                q: seg.goal,
+                qd: [0.0; DOF],
+                qdd: [0.0; DOF],
+            };
         }
         Ok(out)
     }
