@@ -9,7 +9,9 @@
 //! centre's distance outside the arm's reach shell (or, when the wrist is within the shell but
 //! the joint limits block, `LIMIT_WEIGHT ·` its distance from the middle of the shell).
 
-use robot::collision::{Body, CollisionError, CollisionModel, PosedArm, SceneState};
+use robot::collision::{
+    Body, CollisionError, CollisionModel, OrientedBox, PosedHand, Proximity, SceneState,
+};
 use robot::math::Frame;
 use robot::timing::max_displacement;
 use robot::{IkError, JointVector, Side};
@@ -48,7 +50,7 @@ pub enum Infeasibility {
     /// The collision model rejected a configuration (not expected: IK solutions are within
     /// the limits).
     Configuration(CollisionError),
-    /// Two envelopes are closer than the clearance.
+    /// Two envelopes are closer than they may be ([`closest_contact`]).
     Collision {
         /// First body.
         a: Body,
@@ -56,7 +58,48 @@ pub enum Infeasibility {
         b: Body,
         /// Signed distance (m), negative when overlapping.
         distance: f64,
+        /// The distance the pair must keep (m): the clearance, or 0 for a holding hand's palm
+        /// on the object.
+        required: f64,
     },
+}
+
+/// A pair of envelopes and the distance they must keep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Contact {
+    /// First body.
+    pub a: Body,
+    /// Second body.
+    pub b: Body,
+    /// Signed distance (m), negative when overlapping.
+    pub distance: f64,
+    /// The distance the pair must keep (m).
+    pub required: f64,
+}
+
+impl Contact {
+    /// `distance − required`: negative when the pair collides.
+    pub fn slack(&self) -> f64 {
+        self.distance - self.required
+    }
+
+    fn of(p: Proximity, required: f64) -> Self {
+        Contact {
+            a: p.a,
+            b: p.b,
+            distance: p.distance,
+            required,
+        }
+    }
+}
+
+/// Keeps in `best` the contact of least slack.
+fn keep_tightest(best: &mut Option<Contact>, c: Option<Contact>) {
+    if let Some(c) = c
+        && best.as_ref().is_none_or(|b| c.slack() < b.slack())
+    {
+        *best = Some(c);
+    }
 }
 
 /// Result of one evaluation.
@@ -139,12 +182,17 @@ pub fn evaluate(problem: &Problem<'_>, x: &PoseVector) -> Evaluation {
             feasible: false,
             reason: Some(Infeasibility::Configuration(e)),
         },
-        Ok(Some((a, b, distance))) if distance < opts.clearance => Evaluation {
-            cost: COLLISION_PENALTY + PENETRATION_WEIGHT * (opts.clearance - distance) + motion,
+        Ok(Some(c)) if c.slack() < 0.0 => Evaluation {
+            cost: COLLISION_PENALTY + PENETRATION_WEIGHT * -c.slack() + motion,
             q_giver: Some(qg),
             q_taker: Some(qt),
             feasible: false,
-            reason: Some(Infeasibility::Collision { a, b, distance }),
+            reason: Some(Infeasibility::Collision {
+                a: c.a,
+                b: c.b,
+                distance: c.distance,
+                required: c.required,
+            }),
         },
         _ => Evaluation {
             cost: motion,
@@ -196,17 +244,37 @@ fn motion_cost(problem: &Problem<'_>, qg: &JointVector, qt: &JointVector) -> f64
     }
 }
 
-/// The closest pair of envelopes at the handover: arms vs. each other, torso, table, object,
-/// themselves; object vs. torso and table. The two hands are not checked against each other
-/// nor against the object: both hold it, and their relative pose is fixed by the grasps (the
-/// same for every vertex).
+/// The tightest pair of envelopes at the handover: the pair of least slack (distance less
+/// the distance it must keep), or `None` when no pair applies.
+///
+/// The rule, for the capsules of `robot::collision` (arm links on DH frames 0–7, hand shapes
+/// on the hand frame, the torso, the table, the held object's capsule):
+///
+/// * Every arm link keeps the clearance from the torso, the table, the non-adjacent links of
+///   its own arm, the other arm (links and hand) and the object.
+/// * Every hand shape keeps the clearance from the torso, the table, its own arm's
+///   non-adjacent links and the other arm's links; the two hands keep it from each other,
+///   every shape against every shape, fingers included: two hands on one object must not
+///   touch each other.
+/// * A hand and the object: both hands hold it. A hand's *grip shapes*, the shapes whose
+///   envelope holds its grasp centre (the finger envelope, [`CollisionModel::is_grip_shape`]),
+///   close on the object at that hand's grasp and are not checked against it. Its other shapes
+///   (the palm) may touch the object but not enter it: they must keep 0, not the clearance,
+///   from the object's bounding box ([`Problem::object_box`]; the capsule around the box
+///   bulges past its faces, by its whole radius at its ends, where a palm rests by design).
+/// * The object keeps the clearance from the torso and the table.
+///
+/// The hand–hand and hand–object pairs are the same at every vertex: the grasps fix the
+/// hands' and the object's relative pose. A grasp pair that fails them fails everywhere;
+/// [`Problem::grasp_contact`] gives them without IK.
 pub fn closest_contact(
     problem: &Problem<'_>,
     qg: &JointVector,
     qt: &JointVector,
-) -> Result<Option<(Body, Body, f64)>, CollisionError> {
+) -> Result<Option<Contact>, CollisionError> {
     let m = problem.model();
     let col = m.collision();
+    let clearance = problem.options().clearance;
     let (g, t) = (
         Side::from(problem.spec().direction.giver()),
         Side::from(problem.spec().direction.taker()),
@@ -226,7 +294,7 @@ pub fn closest_contact(
     // the giver with the object it holds: arm–torso, –table, –object (hand excluded), self,
     // object–torso and –table
     let report = col.distances(m, &giver_only)?;
-    let mut best = report.min().map(|p| (p.a.clone(), p.b.clone(), p.distance));
+    let mut best = report.min().map(|p| Contact::of(p.clone(), clearance));
     let posed_g = col.pose_arm(m.arm(g), qg)?;
     let posed_t = col.pose_arm(m.arm(t), qt)?;
     let object = problem.object().capsule.transformed(&posed_g.hand);
@@ -235,34 +303,55 @@ pub fn closest_contact(
         col.arm_table(&posed_t),
         col.self_collision(&posed_t),
         col.arm_object(&posed_t, &object, true),
-    ]
-    .into_iter()
-    .flatten()
-    {
-        if best.as_ref().is_none_or(|b| p.distance < b.2) {
-            best = Some((p.a, p.b, p.distance));
-        }
+        // links and hands of both arms, the two hands included
+        col.arm_arm(&posed_g, &posed_t),
+    ] {
+        keep_tightest(&mut best, p.map(|p| Contact::of(p, clearance)));
     }
-    if let Some(p) = arm_arm_without_hands(col, &posed_g, &posed_t)
-        && best.as_ref().is_none_or(|b| p.2 < b.2)
-    {
-        best = Some(p);
-    }
+    let hands = [col.hand_of(&posed_g), col.hand_of(&posed_t)];
+    let object_box = problem.object_box().transformed(&posed_g.hand);
+    keep_tightest(&mut best, hand_object(col, &hands, &object_box));
     Ok(best)
 }
 
-/// Index of the hand frame among the frames capsules attach to (DH frames 0..=7, then hand).
-const HAND_FRAME: usize = robot::DOF + 1;
-
-fn arm_arm_without_hands(
+/// The palm of each holding hand against the object's box: it must not enter it (required 0).
+fn hand_object(
     col: &CollisionModel,
-    a: &PosedArm,
-    b: &PosedArm,
-) -> Option<(Body, Body, f64)> {
-    let shapes = col.arm_shapes();
-    let hand = |k: usize| shapes[k].frame == HAND_FRAME;
-    col.arm_arm_except(a, b, |i, j| hand(i) && hand(j))
-        .map(|p| (p.a, p.b, p.distance))
+    hands: &[PosedHand; 2],
+    object: &OrientedBox,
+) -> Option<Contact> {
+    let mut best = None;
+    for h in hands {
+        keep_tightest(
+            &mut best,
+            col.holding_hand_object(h, object)
+                .map(|p| Contact::of(p, 0.0)),
+        );
+    }
+    best
+}
+
+/// The pairs of [`closest_contact`] fixed by the grasps, for hands posed at `giver` and
+/// `taker` (torso frame) with the object held by the giver: hand vs. hand (the clearance)
+/// and each hand's non-grip shapes vs. the object's box (0).
+pub fn grasp_contact(problem: &Problem<'_>, giver: &Frame, taker: &Frame) -> Option<Contact> {
+    let col = problem.model().collision();
+    let spec = problem.spec();
+    let (g, t) = (
+        Side::from(spec.direction.giver()),
+        Side::from(spec.direction.taker()),
+    );
+    let gi = giver.to_isometry();
+    let hands = [
+        col.pose_hand(g, &gi),
+        col.pose_hand(t, &taker.to_isometry()),
+    ];
+    let object = problem.object_box().transformed(&gi);
+    let mut best = col
+        .hand_hand(&hands[0], &hands[1])
+        .map(|p| Contact::of(p, problem.options().clearance));
+    keep_tightest(&mut best, hand_object(col, &hands, &object));
+    best
 }
 
 #[cfg(test)]
@@ -358,10 +447,18 @@ mod tests {
         x[3] -= 1.0;
         let nearer = evaluate(&p, &x);
         assert!(!nearer.feasible && nearer.cost < far.cost);
-        let mut huge = p.default_guess();
-        huge[4] = 1e300;
-        let e = evaluate(&p, &huge);
-        assert!(e.cost.is_finite() && e.cost < INVALID_VERTEX_COST && !e.feasible);
+        for k in [0, 2, 4] {
+            // far away, or angles whose rotation must still come out orthonormal
+            let mut huge = p.default_guess();
+            huge[k] = 1e300;
+            let e = evaluate(&p, &huge);
+            assert!(
+                e.cost.is_finite() && e.cost < INVALID_VERTEX_COST,
+                "{k}: {e:?}"
+            );
+            let (dev, det) = crate::problem::rotation_deviation(&rotation_of(&huge));
+            assert!(dev < 1e-9 && (det - 1.0).abs() < 1e-9);
+        }
         for bad in [f64::NAN, f64::INFINITY] {
             let mut x = p.default_guess();
             x[1] = bad;
@@ -376,20 +473,29 @@ mod tests {
         let m = RobotModel::default_herb();
         let p = Problem::example(&m).unwrap();
         // pull the hands back toward the torso until something collides (the taker's elbow
-        // folds onto its wrist first, then the torso)
+        // folds onto its wrist first)
         let mut x = p.default_guess();
+        let x0 = x[3];
         let mut found = None;
         for k in 0..40 {
-            x[3] = 0.6 - 0.02 * k as f64;
+            x[3] = x0 - 0.02 * k as f64;
             let e = evaluate(&p, &x);
-            if let Some(Infeasibility::Collision { distance, .. }) = e.reason {
-                found = Some((e, distance));
+            if let Some(Infeasibility::Collision {
+                distance, required, ..
+            }) = e.reason
+            {
+                found = Some((e, distance, required));
                 break;
             }
         }
-        let (e, distance) = found.expect("moving the hands back into the torso collides");
+        let (e, distance, required) = found.expect("moving the hands back into the torso collides");
         assert!(e.cost >= COLLISION_PENALTY && e.cost < UNREACHABLE_PENALTY);
-        assert!(distance < p.options().clearance);
+        assert_eq!(
+            required,
+            p.options().clearance,
+            "an arm link, not a palm on the object"
+        );
+        assert!(distance < required);
         let motion = {
             let s = p.spec();
             max_displacement(&s.q_giver, &e.q_giver.unwrap())
@@ -397,6 +503,120 @@ mod tests {
         };
         let expect = COLLISION_PENALTY + PENETRATION_WEIGHT * (p.options().clearance - distance);
         assert!((e.cost - expect - motion).abs() < 1e-9);
+    }
+
+    /// The example with the taker's grasp moved by `dp` (torso frame).
+    fn with_taker_moved(m: &RobotModel, dp: nalgebra::Vector3<f64>) -> Problem<'_> {
+        let mut s = Problem::example(m).unwrap().spec().clone();
+        s.taker_grasp.position += dp;
+        Problem::new(m, s).unwrap()
+    }
+
+    #[test]
+    fn the_example_hands_keep_clear_of_each_other_and_their_palms_out_of_the_object() {
+        let m = RobotModel::default_herb();
+        let p = Problem::example(&m).unwrap();
+        let clearance = p.options().clearance;
+        let c = p.grasp_contact().unwrap();
+        assert!(c.slack() >= 0.0, "{c:?}");
+        // at a feasible vertex the posed hands give the same pairs as the grasps
+        let e = evaluate(&p, &p.default_guess());
+        assert!(e.feasible, "{:?}", e.reason);
+        let (qg, qt) = (e.q_giver.unwrap(), e.q_taker.unwrap());
+        let col = m.collision();
+        let hg = m.arm(Side::Right).hand_frame_unchecked(&qg);
+        let ht = m.arm(Side::Left).hand_frame_unchecked(&qt);
+        let at_vertex = grasp_contact(&p, &hg, &ht).unwrap();
+        assert!(
+            (at_vertex.slack() - c.slack()).abs() < 1e-5,
+            "{at_vertex:?} {c:?}"
+        );
+        // every hand shape of one hand against every one of the other: the fingers
+        let (pg, pt) = (
+            col.pose_arm(m.arm(Side::Right), &qg).unwrap(),
+            col.pose_arm(m.arm(Side::Left), &qt).unwrap(),
+        );
+        let hh = col.hand_hand(&col.hand_of(&pg), &col.hand_of(&pt)).unwrap();
+        assert!(hh.distance >= clearance, "{hh:?}");
+        assert!(closest_contact(&p, &qg, &qt).unwrap().unwrap().slack() >= 0.0);
+    }
+
+    #[test]
+    fn hands_too_close_on_the_object_collide_at_every_vertex() {
+        let m = RobotModel::default_herb();
+        // the taker's grasp 8 cm lower: both finger envelopes around the same part of the can
+        let p = with_taker_moved(&m, nalgebra::Vector3::new(0.0, 0.0, -0.08));
+        let c = p.grasp_contact().unwrap();
+        assert!(c.slack() < 0.0, "{c:?}");
+        let fingers = |b: &Body, side| matches!(b, Body::Arm { side: s, name } if *s == side && name == "fingers");
+        assert!(
+            fingers(&c.a, Side::Right) && fingers(&c.b, Side::Left),
+            "{c:?}"
+        );
+        assert_eq!(c.required, p.options().clearance);
+        let mut x = p.default_guess();
+        for k in 0..5 {
+            x[3] += 0.02 * k as f64;
+            let e = evaluate(&p, &x);
+            assert!(!e.feasible);
+            if let Some(Infeasibility::Collision {
+                a,
+                b,
+                distance,
+                required,
+            }) = &e.reason
+            {
+                // the constant pair, unless an arm collides deeper
+                assert!(distance - required <= c.slack() + 1e-5, "{a} {b}");
+            } else {
+                assert!(matches!(e.reason, Some(Infeasibility::Unreachable { .. })));
+            }
+        }
+        let e = evaluate(&p, &p.default_guess());
+        let Some(Infeasibility::Collision { a, b, .. }) = e.reason else {
+            panic!("{:?}", e.reason);
+        };
+        assert!(fingers(&a, Side::Right) && fingers(&b, Side::Left));
+    }
+
+    #[test]
+    fn a_palm_may_touch_the_object_but_not_enter_it() {
+        let m = RobotModel::default_herb();
+        let p = Problem::example(&m).unwrap();
+        let col = m.collision();
+        let s = p.spec();
+        let object = p
+            .object_box()
+            .transformed(&s.giver_grasp.frame().to_isometry());
+        let palm = |g: &crate::problem::Grasp, side| {
+            col.holding_hand_object(&col.pose_hand(side, &g.frame().to_isometry()), &object)
+                .unwrap()
+        };
+        // the example's palms end 2.5 cm before the can's box (the grasp points are on it)
+        for (g, side) in [(&s.giver_grasp, Side::Right), (&s.taker_grasp, Side::Left)] {
+            let d = palm(g, side);
+            assert!(
+                matches!(&d.a, Body::Arm { name, .. } if name == "palm") && d.b == Body::Object,
+                "{d:?}"
+            );
+            assert!((d.distance - 0.025).abs() < 1e-6, "{d:?}");
+        }
+        // the taker's grasp 3 cm deeper into the can: its palm enters the object
+        let p = with_taker_moved(&m, nalgebra::Vector3::new(0.0, -0.03, 0.0));
+        let c = p.grasp_contact().unwrap();
+        assert!(c.slack() < 0.0 && c.required == 0.0, "{c:?}");
+        assert_eq!(c.b, Body::Object);
+        assert!(matches!(&c.a, Body::Arm { side: Side::Left, name } if name == "palm"));
+        // where the example is feasible, this one is not: the palm, or an arm deeper in
+        let e = evaluate(&p, &Problem::example(&m).unwrap().default_guess());
+        let Some(Infeasibility::Collision {
+            distance, required, ..
+        }) = e.reason
+        else {
+            panic!("{:?}", e.reason);
+        };
+        assert!(distance - required <= c.slack() + 1e-5);
+        assert!(e.cost >= COLLISION_PENALTY + PENETRATION_WEIGHT * -c.slack() - 1e-2);
     }
 
     #[test]

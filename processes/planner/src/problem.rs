@@ -3,11 +3,12 @@
 //! the cost is measured.
 
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
-use robot::collision::{HeldObject, ObjectPlacement};
+use robot::collision::{HeldObject, ObjectPlacement, OrientedBox};
 use robot::ik::IkSolver;
 use robot::math::{Frame, frame_error};
 use robot::{IkError, IkOptions, JointError, JointVector, ModelError, RobotModel, Side};
 
+use crate::cost::Contact;
 use crate::pose::{PoseVector, pose_vector};
 
 /// Which arm hands the object to which (the wire type: one definition for every crate).
@@ -207,6 +208,9 @@ impl ReachShell {
     }
 }
 
+/// Height of the example's grasps below (giver) and above (taker) the can's middle (m).
+const EXAMPLE_GRASP_OFFSET: f64 = 0.08;
+
 /// A validated handover problem, ready for [`crate::cost::evaluate`].
 #[derive(Debug, Clone)]
 pub struct Problem<'m> {
@@ -220,6 +224,7 @@ pub struct Problem<'m> {
     /// Eq. 1 and the bracket of eq. 4: the taker's grasp in the giver's hand frame.
     taker_in_giver: Frame,
     object: HeldObject,
+    object_box: OrientedBox,
 }
 
 fn check_finite(field: &'static str, v: &[f64]) -> Result<(), ProblemError> {
@@ -230,11 +235,24 @@ fn check_finite(field: &'static str, v: &[f64]) -> Result<(), ProblemError> {
     }
 }
 
-fn check_rotation(field: &'static str, r: &Matrix3<f64>) -> Result<(), ProblemError> {
+/// Largest `|RᵀR − I|` (Frobenius) and `|det R − 1|` of a grasp rotation.
+pub const ROTATION_TOLERANCE: f64 = 1e-6;
+
+/// `|RᵀR − I|` (Frobenius norm) and `det R`.
+pub fn rotation_deviation(r: &Matrix3<f64>) -> (f64, f64) {
+    (
+        (r.transpose() * r - Matrix3::identity()).norm(),
+        r.determinant(),
+    )
+}
+
+/// Checks that `r` is finite and a proper rotation (orthonormal, det +1) within
+/// [`ROTATION_TOLERANCE`]; `field` names it in the error.
+pub fn check_rotation(field: &'static str, r: &Matrix3<f64>) -> Result<(), ProblemError> {
     check_finite(field, r.as_slice())?;
-    let deviation = (r.transpose() * r - Matrix3::identity()).norm();
-    let det = r.determinant();
-    if deviation > 1e-6 || (det - 1.0).abs() > 1e-6 {
+    let (deviation, det) = rotation_deviation(r);
+    // written so that a NaN deviation fails too
+    if !(deviation <= ROTATION_TOLERANCE && (det - 1.0).abs() <= ROTATION_TOLERANCE) {
         return Err(ProblemError::NotRotation {
             field,
             deviation,
@@ -317,6 +335,16 @@ impl<'m> Problem<'m> {
             taker_shell,
             taker_in_giver,
             object,
+            object_box: OrientedBox {
+                center: spec.object.pose_in_giver_hand.translation.vector,
+                rotation: *spec
+                    .object
+                    .pose_in_giver_hand
+                    .rotation
+                    .to_rotation_matrix()
+                    .matrix(),
+                half_extents: spec.object.half_extents,
+            },
             spec,
             options,
         })
@@ -368,9 +396,27 @@ impl<'m> Problem<'m> {
         &self.taker_in_giver
     }
 
-    /// The object envelope (in the giver's hand frame, both hands excluded).
+    /// The object envelope (in the giver's hand frame; both hands hold it, so neither is in
+    /// its arm checks: [`crate::cost::closest_contact`] checks them by its hand rule).
     pub fn object(&self) -> &HeldObject {
         &self.object
+    }
+
+    /// The object's bounding box in the giver's hand frame (what a holding hand's palm may
+    /// touch but not enter).
+    pub fn object_box(&self) -> &OrientedBox {
+        &self.object_box
+    }
+
+    /// The pairs fixed by the grasps, the same at every handover pose: the two hands vs. each
+    /// other and each hand's palm vs. the object, at the initial grasps (no IK). A negative
+    /// [`Contact::slack`] means no handover of this grasp pair is feasible.
+    pub fn grasp_contact(&self) -> Option<Contact> {
+        crate::cost::grasp_contact(
+            self,
+            &self.spec.giver_grasp.frame(),
+            &self.spec.taker_grasp.frame(),
+        )
     }
 
     /// `x` of the giver's current grasp (no giver motion).
@@ -392,23 +438,25 @@ impl<'m> Problem<'m> {
         pose_vector(&r, &(target - half))
     }
 
-    /// The example problem of the tests and benches: a coffee can (YCB 002: 10.2 cm diameter,
-    /// 14 cm high), upright, held by the right hand 0.35 m in front of and 0.35 m to the right
+    /// The example problem of the tests and benches: a chips can (YCB 001: 7.5 cm diameter,
+    /// 25 cm high), upright, held by the right hand 0.35 m in front of and 0.35 m to the right
     /// of the right shoulder. The hands grasp it on opposite sides (right from the −y side,
-    /// left from the +y side, palms facing, 3 cm below and above its middle). `q_giver` is the
-    /// IK solution nearest the right arm's home; the left arm starts at its home.
+    /// left from the +y side, palms facing, 8 cm below and above its middle: the hands' finger
+    /// envelopes keep the clearance from each other, which a shorter can would not allow).
+    /// `q_giver` is the IK solution nearest the right arm's home; the left arm starts at its
+    /// home.
     pub fn example(model: &'m RobotModel) -> Result<Self, ProblemError> {
-        let (radius, half_height) = (0.051, 0.07);
+        let (radius, half_height, offset) = (0.0375, 0.125, EXAMPLE_GRASP_OFFSET);
         let centre = Vector3::new(0.70, -0.54, 0.85);
         // hand z along the approach, x up
         let right_r = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0);
         let left_r = Matrix3::new(0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0);
         let giver = Grasp {
-            position: centre + Vector3::new(0.0, -radius, -0.03),
+            position: centre + Vector3::new(0.0, -radius, -offset),
             rotation: right_r,
         };
         let taker = Grasp {
-            position: centre + Vector3::new(0.0, radius, 0.03),
+            position: centre + Vector3::new(0.0, radius, offset),
             rotation: left_r,
         };
         let hand_pose = Isometry3::from_parts(
@@ -559,6 +607,51 @@ mod tests {
                 ..
             }
         ));
+    }
+
+    #[test]
+    fn a_grasp_rotation_must_be_orthonormal_within_the_tolerance() {
+        let m = RobotModel::default_herb();
+        let shear = Matrix3::new(1.0, 1e-3, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0); // det 1
+        let scaled = Matrix3::identity() * 1.001; // orthogonal axes, not unit
+        for (which, r, det_ok) in [("giver", shear, true), ("taker", scaled, false)] {
+            let mut s = example_spec(&m);
+            let g = if which == "giver" {
+                &mut s.giver_grasp
+            } else {
+                &mut s.taker_grasp
+            };
+            g.rotation *= r;
+            let expect = rotation_deviation(&g.rotation);
+            let e = Problem::new(&m, s).unwrap_err();
+            let ProblemError::NotRotation {
+                field,
+                deviation,
+                det,
+            } = e
+            else {
+                panic!("{e:?}");
+            };
+            assert_eq!(field, format!("{which}_grasp.rotation"));
+            assert_eq!((deviation, det), expect);
+            assert!(deviation > ROTATION_TOLERANCE);
+            assert_eq!((det - 1.0).abs() < 1e-9, det_ok, "{det}");
+            assert!(e.to_string().contains(which) && e.to_string().contains("det"));
+        }
+        // within the tolerance: accepted (a rotation written out to ~9 digits)
+        let mut s = example_spec(&m);
+        s.taker_grasp.rotation *= Matrix3::new(1.0, 1e-9, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert!(Problem::new(&m, s).is_ok());
+        // NaN entries are not finite, not a NaN deviation that passes
+        let mut s = example_spec(&m);
+        s.giver_grasp.rotation[(1, 2)] = f64::NAN;
+        assert!(matches!(
+            Problem::new(&m, s).unwrap_err(),
+            ProblemError::NotFinite {
+                field: "giver_grasp.rotation"
+            }
+        ));
+        assert!(check_rotation("r", &Matrix3::from_element(f64::NAN)).is_err());
     }
 
     #[test]
