@@ -466,7 +466,7 @@ pub type JointVector = [f64; ARM_DOF];
 /// plan's `direction`): the giver at its grasp on the object (q_Rini) and at the handover
 /// (q_Ropt), the taker where it started (q_Lstr) and at the handover (q_Lopt).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("regrasp::HandoverPlanBody")]
 pub struct HandoverPlanBody {
     /// q_Rini: the giver at its grasp on the object.
@@ -488,8 +488,359 @@ pub struct HandoverPlanBody {
 // pattern is a valid value.
 unsafe impl Pod for HandoverPlanBody {}
 
+impl HandoverPlanBody {
+    /// Every field 0 (the pose's rotation too): the body of a plan that is not feasible.
+    pub const ZERO: HandoverPlanBody = HandoverPlanBody {
+        q_giver_initial: [0.0; ARM_DOF],
+        q_giver_optimal: [0.0; ARM_DOF],
+        q_taker_start: [0.0; ARM_DOF],
+        q_taker_optimal: [0.0; ARM_DOF],
+        giver_hand_pose: Pose {
+            rotation: [0.0; 9],
+            translation: [0.0; 3],
+        },
+        cost: 0.0,
+        move_time_s: 0.0,
+    };
+
+    /// Whether every field is 0.
+    pub fn is_zero(&self) -> bool {
+        *self == Self::ZERO
+    }
+}
+
+impl Default for HandoverPlanBody {
+    /// [`HandoverPlanBody::ZERO`].
+    fn default() -> Self {
+        Self::ZERO
+    }
+}
+
+wire_enum! {
+    /// What made a plan infeasible, for a consumer to act on (0: nothing, the plan is
+    /// feasible). [`PlanStatus`] is the coarse class; [`PlanFailureReason`] carries this with
+    /// the arm, the grasp and the bodies it is about.
+    #[derive(Default)]
+    pub enum FailureKind {
+        /// No failure: the plan is feasible.
+        #[default]
+        None = 0,
+        /// The hypothesis, the joint state, the object box or a grasp pose is malformed (NaN,
+        /// unknown enum value, out of the joint limits): `role` names the arm of a bad joint
+        /// state or the grasp of a non-finite pose (`pair` its pair), else `None`.
+        InvalidInput = 1,
+        /// A rotation is not orthonormal (checked before any IK): `role` and `pair` name the
+        /// grasp (`role` `None` and no pair: the object's pose), `values` = [|RᵀR − I|
+        /// (Frobenius), det R].
+        NotRotation = 2,
+        /// The hypothesis carried no grasp pair.
+        NoPairs = 3,
+        /// The giver cannot reach its grasp on the object of pair `pair`; `reach[0]` says why.
+        GraspUnreachable = 4,
+        /// At the best handover found an arm cannot reach its hand pose: `role` says which
+        /// (or both), `reach` (giver, taker) why.
+        HandoverUnreachable = 5,
+        /// At the best handover found two bodies are closer than allowed: `bodies`,
+        /// `values` = [signed distance (m), the distance required (m)], `role` the arm(s)
+        /// of the bodies.
+        Collision = 6,
+        /// The handover is feasible but the regrasp sequence could not be built.
+        Sequence = 7,
+    }
+}
+
+impl FailureKind {
+    /// The snake_case name, for logs and records.
+    pub fn name(self) -> &'static str {
+        match self {
+            FailureKind::None => "none",
+            FailureKind::InvalidInput => "invalid_input",
+            FailureKind::NotRotation => "not_rotation",
+            FailureKind::NoPairs => "no_pairs",
+            FailureKind::GraspUnreachable => "grasp_unreachable",
+            FailureKind::HandoverUnreachable => "handover_unreachable",
+            FailureKind::Collision => "collision",
+            FailureKind::Sequence => "sequence",
+        }
+    }
+}
+
+wire_enum! {
+    /// Which arm of the handover (and so which grasp of the pair) a failure is about.
+    #[derive(Default)]
+    pub enum FailureRole {
+        /// Neither in particular (e.g. a malformed hypothesis).
+        #[default]
+        None = 0,
+        /// The giver (the paper's R), or its grasp.
+        Giver = 1,
+        /// The taker (the paper's L), or its grasp.
+        Taker = 2,
+        /// Both arms.
+        Both = 3,
+    }
+}
+
+impl FailureRole {
+    /// The snake_case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            FailureRole::None => "none",
+            FailureRole::Giver => "giver",
+            FailureRole::Taker => "taker",
+            FailureRole::Both => "both",
+        }
+    }
+
+    /// The arm of this role when the plan goes in `direction` (`None` for `None` and `Both`).
+    pub fn arm(self, direction: Direction) -> Option<ArmId> {
+        match self {
+            FailureRole::Giver => Some(direction.giver()),
+            FailureRole::Taker => Some(direction.taker()),
+            FailureRole::None | FailureRole::Both => None,
+        }
+    }
+}
+
+wire_enum! {
+    /// Why an arm cannot reach a hand pose (0: it reaches, or was not asked).
+    #[derive(Default)]
+    pub enum ReachCode {
+        /// Reached, or not part of the failure.
+        #[default]
+        None = 0,
+        /// The wrist centre is beyond the arm's reach: `values` = [shoulder–wrist distance,
+        /// largest reachable] (m).
+        TooFar = 1,
+        /// The wrist centre is closer to the shoulder than the folded arm allows: `values` =
+        /// [distance, smallest reachable] (m).
+        TooClose = 2,
+        /// The elbow angle needed is outside joint 4's limits: `joint` = 4, `values` =
+        /// [lower, upper] (rad).
+        ElbowLimit = 3,
+        /// Every sampled arm angle violates a joint limit: `joint` is the joint (1..=7) that
+        /// rejected the most samples, `values` = [samples it rejected, samples in total].
+        JointLimits = 4,
+        /// The best solution misses the pose (near a singularity): `values` = [position
+        /// error (m), rotation error (rad)].
+        Inaccurate = 5,
+        /// The target pose is not finite or not a rotation.
+        InvalidPose = 6,
+        /// The IK could not run (reference configuration, options or kinematics unusable).
+        Other = 7,
+    }
+}
+
+impl ReachCode {
+    /// The snake_case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ReachCode::None => "none",
+            ReachCode::TooFar => "too_far",
+            ReachCode::TooClose => "too_close",
+            ReachCode::ElbowLimit => "elbow_limit",
+            ReachCode::JointLimits => "joint_limits",
+            ReachCode::Inaccurate => "inaccurate",
+            ReachCode::InvalidPose => "invalid_pose",
+            ReachCode::Other => "other",
+        }
+    }
+}
+
+/// Why one arm cannot reach its pose.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("regrasp::ReachFailure")]
+pub struct ReachFailure {
+    /// [`ReachCode`] as u32 (read it with [`ReachFailure::code`]).
+    pub code: u32,
+    /// The joint (1..=7) that blocks, 0 when none in particular.
+    pub joint: u32,
+    /// Numbers of the code (see [`ReachCode`]), 0 otherwise.
+    pub values: [f64; 2],
+}
+
+impl ReachFailure {
+    /// Why the arm does not reach.
+    pub fn code(&self) -> Result<ReachCode, UnknownValue> {
+        ReachCode::try_from(self.code)
+    }
+}
+
+wire_enum! {
+    /// What a [`CollisionBody`] is.
+    #[derive(Default)]
+    pub enum BodyKind {
+        /// No body.
+        #[default]
+        None = 0,
+        /// A capsule of an arm or its hand (`index` into the robot description's
+        /// `arm_collision.capsules`).
+        Arm = 1,
+        /// A torso capsule (`index` into `torso.capsules`).
+        Torso = 2,
+        /// The table.
+        Table = 3,
+        /// The held object.
+        Object = 4,
+    }
+}
+
+impl BodyKind {
+    /// The snake_case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            BodyKind::None => "none",
+            BodyKind::Arm => "arm",
+            BodyKind::Torso => "torso",
+            BodyKind::Table => "table",
+            BodyKind::Object => "object",
+        }
+    }
+}
+
+/// Bytes of [`CollisionBody::name`].
+pub const BODY_NAME_LEN: usize = 16;
+
+/// One body of a collision: what it is, whose, which capsule.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("regrasp::CollisionBody")]
+pub struct CollisionBody {
+    /// [`BodyKind`] as u32 (read it with [`CollisionBody::kind`]).
+    pub kind: u32,
+    /// [`ArmId`] as u32 of an arm body, 0 otherwise.
+    pub arm: u32,
+    /// Index of the capsule in the robot description's list of its kind, 0 otherwise.
+    pub index: u32,
+    /// Padding, 0.
+    pub _reserved: u32,
+    /// The capsule's name from the robot description (e.g. `fingers`, `column`), UTF-8,
+    /// NUL-padded, cut to [`BODY_NAME_LEN`] bytes at a character boundary.
+    pub name: [u8; BODY_NAME_LEN],
+}
+
+impl CollisionBody {
+    /// A body; `name` is cut to [`BODY_NAME_LEN`] bytes at a character boundary.
+    pub fn new(kind: BodyKind, arm: ArmId, index: u32, name: &str) -> Self {
+        let mut end = name.len().min(BODY_NAME_LEN);
+        while !name.is_char_boundary(end) {
+            end -= 1;
+        }
+        let mut bytes = [0u8; BODY_NAME_LEN];
+        bytes[..end].copy_from_slice(&name.as_bytes()[..end]);
+        CollisionBody {
+            kind: kind.into(),
+            arm: if kind == BodyKind::Arm { arm.into() } else { 0 },
+            index,
+            _reserved: 0,
+            name: bytes,
+        }
+    }
+
+    /// What the body is.
+    pub fn kind(&self) -> Result<BodyKind, UnknownValue> {
+        BodyKind::try_from(self.kind)
+    }
+
+    /// The arm of an arm body.
+    pub fn arm(&self) -> Result<ArmId, UnknownValue> {
+        ArmId::try_from(self.arm)
+    }
+
+    /// The capsule's name (up to the first NUL; empty when it is not UTF-8).
+    pub fn name(&self) -> &str {
+        let end = self
+            .name
+            .iter()
+            .position(|b| *b == 0)
+            .unwrap_or(BODY_NAME_LEN);
+        core::str::from_utf8(&self.name[..end]).unwrap_or("")
+    }
+}
+
+/// Why a plan is infeasible, machine-readable: all zero (with `pair` = [`NO_PAIR`]) when the
+/// plan is feasible. The fields a [`FailureKind`] does not use are 0.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("regrasp::PlanFailureReason")]
+pub struct PlanFailureReason {
+    /// [`FailureKind`] as u32 (read it with [`PlanFailureReason::kind`]).
+    pub kind: u32,
+    /// [`FailureRole`] as u32 (read it with [`PlanFailureReason::role`]): the arm, and so the
+    /// grasp of the pair, the failure is about.
+    pub role: u32,
+    /// Index of the grasp pair in the hypothesis the failure is about, [`NO_PAIR`] when none.
+    pub pair: u32,
+    /// Padding, 0.
+    pub _reserved: u32,
+    /// Numbers of the kind (see [`FailureKind`]).
+    pub values: [f64; 2],
+    /// Why the giver (`[0]`) and the taker (`[1]`) do not reach, for the unreachable kinds.
+    pub reach: [ReachFailure; 2],
+    /// The two bodies of a collision.
+    pub bodies: [CollisionBody; 2],
+}
+
+/// [`PlanFailureReason::pair`] of a failure not about one pair.
+pub const NO_PAIR: u32 = u32::MAX;
+
+impl PlanFailureReason {
+    /// No failure.
+    pub const NONE: PlanFailureReason = PlanFailureReason {
+        kind: 0,
+        role: 0,
+        pair: NO_PAIR,
+        _reserved: 0,
+        values: [0.0; 2],
+        reach: [ReachFailure {
+            code: 0,
+            joint: 0,
+            values: [0.0; 2],
+        }; 2],
+        bodies: [CollisionBody {
+            kind: 0,
+            arm: 0,
+            index: 0,
+            _reserved: 0,
+            name: [0; BODY_NAME_LEN],
+        }; 2],
+    };
+
+    /// A failure of `kind` about `role` (the other fields empty).
+    pub fn new(kind: FailureKind, role: FailureRole, pair: Option<u32>) -> Self {
+        PlanFailureReason {
+            kind: kind.into(),
+            role: role.into(),
+            pair: pair.unwrap_or(NO_PAIR),
+            ..Self::NONE
+        }
+    }
+
+    /// What failed.
+    pub fn kind(&self) -> Result<FailureKind, UnknownValue> {
+        FailureKind::try_from(self.kind)
+    }
+
+    /// Which arm (grasp) it is about.
+    pub fn role(&self) -> Result<FailureRole, UnknownValue> {
+        FailureRole::try_from(self.role)
+    }
+
+    /// The pair index, `None` when the failure is not about one pair.
+    pub fn pair(&self) -> Option<u32> {
+        (self.pair != NO_PAIR).then_some(self.pair)
+    }
+}
+
+impl Default for PlanFailureReason {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
 /// Meta block of a plan; one [`HandoverPlanBody`] element (all zero unless `status` is
-/// [`PlanStatus::Feasible`]).
+/// [`PlanStatus::Feasible`]; `failure` then says why).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("regrasp::HandoverPlanMeta")]
@@ -504,6 +855,8 @@ pub struct HandoverPlanMeta {
     pub evaluations: u32,
     /// Padding, 0.
     pub _reserved: u32,
+    /// Why the plan is infeasible ([`PlanFailureReason::NONE`] when it is feasible).
+    pub failure: PlanFailureReason,
 }
 
 impl HandoverPlanMeta {
@@ -758,7 +1111,10 @@ const _: () = {
     assert!(size_of::<GraspPair>() == 232);
     assert!(size_of::<GraspHypothesisMeta>() == 296);
     assert!(size_of::<HandoverPlanBody>() == 336);
-    assert!(size_of::<HandoverPlanMeta>() == 160);
+    assert!(size_of::<ReachFailure>() == 24);
+    assert!(size_of::<CollisionBody>() == 32);
+    assert!(size_of::<PlanFailureReason>() == 16 + 16 + 2 * 24 + 2 * 32);
+    assert!(size_of::<HandoverPlanMeta>() == 160 + 144);
     assert!(size_of::<JointWaypoint>() == 128);
     assert!(size_of::<ArmCommandMeta>() == 152);
     assert!(size_of::<ArmJointState>() == 184);
@@ -778,6 +1134,45 @@ mod tests {
         assert_eq!(size_of::<Point3f>(), 12);
         assert_eq!(align_of::<StereoFrameMeta>(), 8);
         assert_eq!(size_of::<StereoFrameMeta>() % 8, 0);
+    }
+
+    #[test]
+    fn a_plan_failure_reason_names_its_arm_grasp_and_bodies() {
+        // feasible: no failure, no pair
+        let m = HandoverPlanMeta::default();
+        assert_eq!(m.failure, PlanFailureReason::NONE);
+        assert_eq!(m.failure.kind(), Ok(FailureKind::None));
+        assert_eq!(m.failure.pair(), None);
+        let mut f = PlanFailureReason::new(FailureKind::Collision, FailureRole::Taker, Some(2));
+        f.bodies[0] = CollisionBody::new(BodyKind::Arm, ArmId::Left, 8, "fingers");
+        f.bodies[1] = CollisionBody::new(BodyKind::Object, ArmId::Left, 0, "object");
+        assert_eq!(f.kind(), Ok(FailureKind::Collision));
+        assert_eq!(f.pair(), Some(2));
+        assert_eq!(
+            f.role().unwrap().arm(Direction::RightToLeft),
+            Some(ArmId::Left)
+        );
+        assert_eq!(
+            f.role().unwrap().arm(Direction::LeftToRight),
+            Some(ArmId::Right)
+        );
+        assert_eq!(FailureRole::Both.arm(Direction::RightToLeft), None);
+        let b = &f.bodies[0];
+        assert_eq!(
+            (b.kind(), b.arm(), b.index, b.name()),
+            (Ok(BodyKind::Arm), Ok(ArmId::Left), 8, "fingers")
+        );
+        // only arm bodies carry an arm
+        assert_eq!(f.bodies[1].arm, 0);
+        // long names are cut at a character boundary
+        let long = CollisionBody::new(BodyKind::Torso, ArmId::Right, 1, "a_very_long_namé_indeed");
+        assert_eq!(long.name(), "a_very_long_nam");
+        let exact = CollisionBody::new(BodyKind::Torso, ArmId::Right, 1, "sixteen_bytes_ab");
+        assert_eq!(exact.name(), "sixteen_bytes_ab");
+        assert_eq!(FailureKind::try_from(99).unwrap_err().value, 99);
+        for k in FailureKind::ALL {
+            assert!(!k.name().is_empty());
+        }
     }
 
     #[test]

@@ -2,31 +2,38 @@
 //! handover plan (and, when executing, the regrasp sequence's arm commands) out. No IPC here;
 //! the `regrasp-planner` binary moves the data.
 //!
-//! For each hypothesis the best grasp pair whose giving grasp the giver reaches is planned:
-//! `q_Rini` is the IK solution nearest the giver's current configuration, `q_Lstr` is the
-//! taker's current configuration (the arms' home before the first joint state arrives).
+//! For each hypothesis the best grasp pair whose grasp rotations are orthonormal, whose giving
+//! grasp the giver reaches and whose hands keep clear of each other and of the object is
+//! planned: `q_Rini` is the IK solution nearest the giver's current configuration, `q_Lstr` is
+//! the taker's current configuration (the arms' home before the first joint state arrives).
+//! The plan message's body is all zero unless the plan is feasible; its meta's `failure` then
+//! says which arm, which grasp pair and why ([`failure_reason`]).
 
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use robot::collision::{Body, CollisionModel};
+use robot::ik::Unreachable;
 use robot::math::Frame;
 use robot::{IkError, IkOptions, JointError, JointVector, RobotModel, Side};
 use runtime::{Msg, Out, Port, Stage, StepContext, WithState, Writer};
 use shared_types::topic::Meta as _;
 use shared_types::{
-    ArmCommand, ArmCommandMeta, ArmJointState, GraspHypothesis, GraspHypothesisMeta, GraspPair,
-    HandGrasp, HandoverPlan, HandoverPlanBody, HandoverPlanMeta, Header, JointState, JointWaypoint,
-    PlanStatus, Pose, UnknownValue,
+    ArmCommand, ArmCommandMeta, ArmId, ArmJointState, BodyKind, CollisionBody, FailureKind,
+    FailureRole, GraspHypothesis, GraspHypothesisMeta, GraspPair, HandGrasp, HandoverPlan,
+    HandoverPlanBody, HandoverPlanMeta, Header, JointState, JointWaypoint, PlanFailureReason,
+    PlanStatus, Pose, ReachCode, ReachFailure, UnknownValue,
 };
 
 use crate::PlanOptions;
 use crate::cmaes::CmaesOptions;
-use crate::cost::Infeasibility;
+use crate::cost::{Contact, Infeasibility};
 use crate::nelder_mead::NelderMeadOptions;
 use crate::plan::{Optimizer, optimize};
 use crate::pose::isometry_of;
 use crate::problem::{
     CostMetric, CostOptions, Direction, Grasp, ObjectBox, Problem, ProblemError, ProblemSpec,
+    ROTATION_TOLERANCE, rotation_deviation,
 };
 use crate::seed_file::SeedFileError;
 use crate::seeds::SeedDatabase;
@@ -65,7 +72,8 @@ pub struct PlannerSettings {
     pub restarts: usize,
     /// Cost evaluations per plan, over all runs.
     pub max_evaluations: usize,
-    /// Grasp pairs tried, best first, until one is reachable by the giver.
+    /// Grasp pairs tried, best first, until one is reachable by the giver and its two hands
+    /// keep clear of each other and of the object at their grasps.
     pub max_pairs: usize,
     /// Publish the regrasp sequence's arm commands with each feasible plan.
     pub execute: bool,
@@ -122,10 +130,39 @@ pub enum PlanFailure {
         source: JointError,
     },
     /// A grasp of the pair has a NaN or infinite pose.
-    #[error("pair {pair}: grasp pose is not finite")]
+    #[error("pair {pair}: {} grasp pose is not finite", role.name())]
     GraspNotFinite {
         /// Index of the pair in the hypothesis.
         pair: usize,
+        /// Whose grasp.
+        role: FailureRole,
+    },
+    /// A grasp rotation of the pair is not orthonormal (found before any IK runs).
+    #[error(
+        "pair {pair}: {} grasp rotation is not a rotation (|RᵀR − I| = {deviation:.2e}, det = {det:.6})",
+        role.name()
+    )]
+    GraspNotRotation {
+        /// Index of the pair in the hypothesis.
+        pair: usize,
+        /// Whose grasp.
+        role: FailureRole,
+        /// `|RᵀR − I|` (Frobenius).
+        deviation: f64,
+        /// `det R`.
+        det: f64,
+    },
+    /// The two hands at their grasps collide with each other, or a palm enters the object:
+    /// no handover of the pair is feasible (on the last pair tried).
+    #[error(
+        "pair {pair}: at the grasps {} and {} are {:.4} m apart (must keep {:.4} m)",
+        contact.a, contact.b, contact.distance, contact.required
+    )]
+    GraspsCollide {
+        /// Index of the pair in the hypothesis.
+        pair: usize,
+        /// The tightest pair.
+        contact: Contact,
     },
     /// The giver cannot reach its grasp on any of the pairs tried (the last one's reason).
     #[error("pair {pair}: giver grasp unreachable: {source}")]
@@ -138,12 +175,30 @@ pub enum PlanFailure {
     /// The hypothesis's object box is not usable.
     #[error("object box is invalid: half extents {0:?}")]
     ObjectBox([f64; 3]),
+    /// The hypothesis's object pose has a rotation that is not orthonormal.
+    #[error("object pose is not a rotation (|RᵀR − I| = {deviation:.2e}, det = {det:.6})")]
+    ObjectNotRotation {
+        /// `|RᵀR − I|` (Frobenius).
+        deviation: f64,
+        /// `det R`.
+        det: f64,
+    },
     /// The inputs do not make a valid problem.
-    #[error(transparent)]
-    Problem(ProblemError),
+    #[error("pair {pair}: {source}")]
+    Problem {
+        /// Index of the pair in the hypothesis.
+        pair: usize,
+        /// Why.
+        source: ProblemError,
+    },
     /// The best handover found is unreachable or collides.
-    #[error("best handover infeasible: {0:?}")]
-    Infeasible(Option<Infeasibility>),
+    #[error("pair {pair}: best handover infeasible: {reason:?}")]
+    Infeasible {
+        /// Index of the pair in the hypothesis.
+        pair: usize,
+        /// Why, from the cost function.
+        reason: Option<Infeasibility>,
+    },
     /// The regrasp sequence could not be built for a feasible handover.
     #[error("sequence: {0}")]
     Sequence(SequenceError),
@@ -155,14 +210,20 @@ impl PlanFailure {
         match self {
             PlanFailure::NoPairs => PlanStatus::NoHypothesis,
             PlanFailure::GiverUnreachable { .. } => PlanStatus::Unreachable,
-            PlanFailure::Infeasible(Some(Infeasibility::Collision { .. })) => PlanStatus::Collision,
-            PlanFailure::Infeasible(_) => PlanStatus::Unreachable,
+            PlanFailure::GraspsCollide { .. }
+            | PlanFailure::Infeasible {
+                reason: Some(Infeasibility::Collision { .. }),
+                ..
+            } => PlanStatus::Collision,
+            PlanFailure::Infeasible { .. } => PlanStatus::Unreachable,
             PlanFailure::Direction(_)
             | PlanFailure::UnknownArm(_)
             | PlanFailure::JointState { .. }
             | PlanFailure::GraspNotFinite { .. }
+            | PlanFailure::GraspNotRotation { .. }
             | PlanFailure::ObjectBox(_)
-            | PlanFailure::Problem(_)
+            | PlanFailure::ObjectNotRotation { .. }
+            | PlanFailure::Problem { .. }
             | PlanFailure::Sequence(_) => PlanStatus::InvalidInput,
         }
     }
@@ -183,6 +244,8 @@ pub struct Planned {
     pub commands: Vec<ArmStep>,
     /// Why the plan is not feasible.
     pub reason: Option<PlanFailure>,
+    /// `reason` as the plan message carries it ([`PlanFailureReason::NONE`] when feasible).
+    pub failure: PlanFailureReason,
 }
 
 impl Planned {
@@ -194,6 +257,15 @@ impl Planned {
             body: None,
             commands: Vec::new(),
             reason: Some(reason),
+            failure: PlanFailureReason::NONE,
+        }
+    }
+
+    /// The plan message's body: the handover when feasible, all zero otherwise.
+    pub fn wire_body(&self) -> HandoverPlanBody {
+        match (self.status, self.body) {
+            (PlanStatus::Feasible, Some(b)) => b,
+            _ => HandoverPlanBody::ZERO,
         }
     }
 }
@@ -295,6 +367,19 @@ impl PlannerStage {
         pairs: &[GraspPair],
         joints: Option<&[ArmJointState]>,
     ) -> Planned {
+        let mut planned = self.plan_hypothesis(meta, pairs, joints);
+        if let Some(why) = &planned.reason {
+            planned.failure = failure_reason(self.model.collision(), planned.direction, why);
+        }
+        planned
+    }
+
+    fn plan_hypothesis(
+        &self,
+        meta: &GraspHypothesisMeta,
+        pairs: &[GraspPair],
+        joints: Option<&[ArmJointState]>,
+    ) -> Planned {
         let direction = match meta.direction() {
             Ok(d) => d,
             Err(e) => return Planned::failed(Direction::RightToLeft, PlanFailure::Direction(e)),
@@ -310,7 +395,13 @@ impl PlannerStage {
         };
         let (q_giver_now, q_taker_now) = (now[g.index()], now[t.index()]);
 
-        // The best pair whose giving grasp is reachable.
+        let options = CostOptions {
+            metric: self.settings.metric,
+            ..CostOptions::default()
+        };
+        // The best pair whose grasps are rotations, whose giving grasp the giver reaches, and
+        // whose hands keep clear of each other and of the object (the same at every handover
+        // pose, so a pair that fails this is not optimised).
         let mut last_err = PlanFailure::NoPairs;
         let mut chosen = None;
         for (i, pair) in pairs.iter().take(self.settings.max_pairs).enumerate() {
@@ -318,45 +409,54 @@ impl PlannerStage {
                 Direction::RightToLeft => (&pair.right, &pair.left),
                 Direction::LeftToRight => (&pair.left, &pair.right),
             };
-            let (Some(giver), Some(taker)) = (grasp_of(giver), grasp_of(taker)) else {
-                last_err = PlanFailure::GraspNotFinite { pair: i };
-                continue;
+            let grasps = grasp_of(giver, i, FailureRole::Giver)
+                .and_then(|g| Ok((g, grasp_of(taker, i, FailureRole::Taker)?)));
+            let (giver, taker) = match grasps {
+                Ok(g) => g,
+                Err(why) => {
+                    last_err = why;
+                    continue;
+                }
             };
-            match self.model.solve_ik(
+            let q_giver = match self.model.solve_ik(
                 g,
                 &giver.frame().to_isometry(),
                 &q_giver_now,
                 &IkOptions::default(),
             ) {
-                Ok(s) => {
-                    chosen = Some((giver, taker, s.q));
-                    break;
+                Ok(s) => s.q,
+                Err(source) => {
+                    last_err = PlanFailure::GiverUnreachable { pair: i, source };
+                    continue;
                 }
-                Err(source) => last_err = PlanFailure::GiverUnreachable { pair: i, source },
+            };
+            let object = match object_box(meta, &giver, &taker) {
+                Ok(o) => o,
+                Err(why) => return fail(why),
+            };
+            let spec = ProblemSpec {
+                direction,
+                giver_grasp: giver,
+                taker_grasp: taker,
+                q_giver,
+                q_taker: q_taker_now,
+                object,
+            };
+            let problem = match Problem::with_options(&self.model, spec, options.clone()) {
+                Ok(p) => p,
+                Err(source) => return fail(PlanFailure::Problem { pair: i, source }),
+            };
+            if let Some(contact) = problem.grasp_contact()
+                && contact.slack() < 0.0
+            {
+                last_err = PlanFailure::GraspsCollide { pair: i, contact };
+                continue;
             }
+            chosen = Some((i, q_giver, problem));
+            break;
         }
-        let Some((giver, taker, q_giver)) = chosen else {
+        let Some((pair, q_giver, problem)) = chosen else {
             return fail(last_err);
-        };
-        let object = match object_box(meta, &giver, &taker) {
-            Ok(o) => o,
-            Err(why) => return fail(why),
-        };
-        let options = CostOptions {
-            metric: self.settings.metric,
-            ..CostOptions::default()
-        };
-        let spec = ProblemSpec {
-            direction,
-            giver_grasp: giver,
-            taker_grasp: taker,
-            q_giver,
-            q_taker: q_taker_now,
-            object,
-        };
-        let problem = match Problem::with_options(&self.model, spec, options) {
-            Ok(p) => p,
-            Err(e) => return fail(PlanFailure::Problem(e)),
         };
         let guess = match &self.seeds {
             Some(db) => db.guess(&problem),
@@ -387,7 +487,10 @@ impl PlannerStage {
         else {
             return Planned {
                 evaluations,
-                ..fail(PlanFailure::Infeasible(e.reason.clone()))
+                ..fail(PlanFailure::Infeasible {
+                    pair,
+                    reason: e.reason.clone(),
+                })
             };
         };
         let (right, left) = match g {
@@ -433,6 +536,7 @@ impl PlannerStage {
             body: Some(body),
             commands,
             reason: None,
+            failure: PlanFailureReason::NONE,
         }
     }
 }
@@ -470,11 +574,25 @@ fn pose_of(iso: &Isometry3<f64>) -> Pose {
     }
 }
 
-/// The grasp of a hand, `None` when its pose is not finite.
-fn grasp_of(h: &HandGrasp) -> Option<Grasp> {
-    h.pose.is_finite().then(|| Grasp {
+/// The grasp of a hand (pair `pair`, `role`'s): its pose must be finite, its rotation
+/// orthonormal within [`ROTATION_TOLERANCE`] (checked before any IK sees it).
+fn grasp_of(h: &HandGrasp, pair: usize, role: FailureRole) -> Result<Grasp, PlanFailure> {
+    if !h.pose.is_finite() {
+        return Err(PlanFailure::GraspNotFinite { pair, role });
+    }
+    let rotation = rotation_of(&h.pose);
+    let (deviation, det) = rotation_deviation(&rotation);
+    if !(deviation <= ROTATION_TOLERANCE && (det - 1.0).abs() <= ROTATION_TOLERANCE) {
+        return Err(PlanFailure::GraspNotRotation {
+            pair,
+            role,
+            deviation,
+            det,
+        });
+    }
+    Ok(Grasp {
         position: Vector3::from(h.pose.translation),
-        rotation: rotation_of(&h.pose),
+        rotation,
     })
 }
 
@@ -492,6 +610,10 @@ fn object_box(
             return Err(PlanFailure::ObjectBox(he));
         }
         let r = rotation_of(&meta.object_pose);
+        let (deviation, det) = rotation_deviation(&r);
+        if !(deviation <= ROTATION_TOLERANCE && (det - 1.0).abs() <= ROTATION_TOLERANCE) {
+            return Err(PlanFailure::ObjectNotRotation { deviation, det });
+        }
         let in_hand = giver_inv.mul(&Frame {
             r,
             p: Vector3::from(meta.object_pose.translation),
@@ -527,6 +649,221 @@ pub fn plan_meta(header: Header, planned: &Planned) -> HandoverPlanMeta {
         direction: planned.direction.into(),
         evaluations: planned.evaluations,
         _reserved: 0,
+        failure: planned.failure,
+    }
+}
+
+/// The plan message's failure reason of `why` (the plan going in `direction`; `col` names the
+/// capsules of a collision by their index in the robot description).
+pub fn failure_reason(
+    col: &CollisionModel,
+    direction: Direction,
+    why: &PlanFailure,
+) -> PlanFailureReason {
+    use FailureKind as K;
+    use FailureRole as R;
+    let giver = Side::from(direction.giver());
+    let role_of = |side: Side| if side == giver { R::Giver } else { R::Taker };
+    let new = |kind, role, pair: Option<usize>| {
+        PlanFailureReason::new(
+            kind,
+            role,
+            pair.map(|p| p.min(u32::MAX as usize - 1) as u32),
+        )
+    };
+    let rotation = |role, pair, deviation: f64, det: f64| PlanFailureReason {
+        values: [deviation, det],
+        ..new(K::NotRotation, role, pair)
+    };
+    match why {
+        PlanFailure::Direction(_) | PlanFailure::UnknownArm(_) | PlanFailure::ObjectBox(_) => {
+            new(K::InvalidInput, R::None, None)
+        }
+        PlanFailure::NoPairs => new(K::NoPairs, R::None, None),
+        PlanFailure::JointState { side, .. } => new(K::InvalidInput, role_of(*side), None),
+        PlanFailure::GraspNotFinite { pair, role } => new(K::InvalidInput, *role, Some(*pair)),
+        PlanFailure::GraspNotRotation {
+            pair,
+            role,
+            deviation,
+            det,
+        } => rotation(*role, Some(*pair), *deviation, *det),
+        PlanFailure::ObjectNotRotation { deviation, det } => {
+            rotation(R::None, None, *deviation, *det)
+        }
+        PlanFailure::GiverUnreachable { pair, source } => {
+            let mut f = new(K::GraspUnreachable, R::Giver, Some(*pair));
+            f.reach[0] = reach_failure(source);
+            f
+        }
+        PlanFailure::GraspsCollide { pair, contact } => collision(
+            col,
+            role_of,
+            new(K::Collision, R::None, Some(*pair)),
+            (&contact.a, &contact.b),
+            [contact.distance, contact.required],
+        ),
+        PlanFailure::Problem { pair, source } => match source {
+            ProblemError::NotRotation {
+                field,
+                deviation,
+                det,
+            } => {
+                let role = if field.starts_with("taker") {
+                    R::Taker
+                } else {
+                    R::Giver
+                };
+                rotation(role, Some(*pair), *deviation, *det)
+            }
+            _ => new(K::InvalidInput, R::None, Some(*pair)),
+        },
+        PlanFailure::Infeasible { pair, reason } => {
+            let pair = Some(*pair);
+            let unreachable = |role| new(K::HandoverUnreachable, role, pair);
+            match reason {
+                Some(Infeasibility::Collision {
+                    a,
+                    b,
+                    distance,
+                    required,
+                }) => collision(
+                    col,
+                    role_of,
+                    new(K::Collision, R::None, pair),
+                    (a, b),
+                    [*distance, *required],
+                ),
+                Some(Infeasibility::Unreachable { giver, taker }) => {
+                    let role = match (giver, taker) {
+                        (Some(_), Some(_)) => R::Both,
+                        (None, Some(_)) => R::Taker,
+                        _ => R::Giver,
+                    };
+                    let mut f = unreachable(role);
+                    for (slot, e) in f.reach.iter_mut().zip([giver, taker]) {
+                        if let Some(e) = e {
+                            *slot = reach_failure(e);
+                        }
+                    }
+                    f
+                }
+                Some(Infeasibility::Configuration(robot::collision::CollisionError::Joint(e))) => {
+                    let (side, joint) = match e {
+                        JointError::NotFinite { side, joint, .. }
+                        | JointError::OutOfLimits { side, joint, .. } => (*side, *joint),
+                    };
+                    let role = role_of(side);
+                    let mut f = unreachable(role);
+                    f.reach[usize::from(role == R::Taker)] = ReachFailure {
+                        code: ReachCode::Other.into(),
+                        joint: joint as u32,
+                        values: [0.0; 2],
+                    };
+                    f
+                }
+                Some(Infeasibility::InvalidVertex) | None => {
+                    let mut f = unreachable(R::Both);
+                    f.reach = [ReachFailure {
+                        code: ReachCode::InvalidPose.into(),
+                        ..Default::default()
+                    }; 2];
+                    f
+                }
+                Some(Infeasibility::Configuration(_)) => unreachable(R::Giver),
+            }
+        }
+        PlanFailure::Sequence(_) => new(K::Sequence, R::None, None),
+    }
+}
+
+/// A collision of bodies `a` and `b`: the bodies, `values` = [distance, required], and the
+/// role of the arm(s) they belong to.
+fn collision(
+    col: &CollisionModel,
+    role_of: impl Fn(Side) -> FailureRole,
+    mut f: PlanFailureReason,
+    (a, b): (&Body, &Body),
+    values: [f64; 2],
+) -> PlanFailureReason {
+    let roles: Vec<FailureRole> = [a, b]
+        .into_iter()
+        .filter_map(|b| match b {
+            Body::Arm { side, .. } => Some(role_of(*side)),
+            _ => None,
+        })
+        .collect();
+    let role = match roles.as_slice() {
+        [] => FailureRole::None,
+        [r] => *r,
+        [r, s] if r == s => *r,
+        _ => FailureRole::Both,
+    };
+    f.role = role.into();
+    f.values = values;
+    f.bodies = [wire_body(col, a), wire_body(col, b)];
+    f
+}
+
+/// A body of the collision model as the wire names it.
+fn wire_body(col: &CollisionModel, b: &Body) -> CollisionBody {
+    let index = |i: Option<usize>| i.unwrap_or(0) as u32;
+    match b {
+        Body::Arm { side, name } => CollisionBody::new(
+            BodyKind::Arm,
+            ArmId::from(*side),
+            index(col.arm_shapes().iter().position(|s| &s.name == name)),
+            name,
+        ),
+        Body::Torso { name } => CollisionBody::new(
+            BodyKind::Torso,
+            ArmId::Right,
+            index(col.torso().iter().position(|(n, _)| n == name)),
+            name,
+        ),
+        Body::Table => CollisionBody::new(BodyKind::Table, ArmId::Right, 0, "table"),
+        Body::Object => CollisionBody::new(BodyKind::Object, ArmId::Right, 0, "object"),
+    }
+}
+
+/// Why an arm's IK failed, as the wire says it.
+fn reach_failure(e: &IkError) -> ReachFailure {
+    let (code, joint, values) = match e {
+        IkError::InvalidPose(_) => (ReachCode::InvalidPose, 0, [0.0; 2]),
+        IkError::InvalidReference(_)
+        | IkError::InvalidOptions(_)
+        | IkError::UnsupportedKinematics(_) => (ReachCode::Other, 0, [0.0; 2]),
+        IkError::Unreachable { reason, .. } => match reason {
+            Unreachable::TooFar { distance, max } => (ReachCode::TooFar, 0, [*distance, *max]),
+            Unreachable::TooClose { distance, min } => (ReachCode::TooClose, 0, [*distance, *min]),
+            Unreachable::ElbowLimit { lower, upper, .. } => {
+                (ReachCode::ElbowLimit, 4, [*lower, *upper])
+            }
+            Unreachable::Inaccurate {
+                position_error,
+                rotation_error,
+            } => (ReachCode::Inaccurate, 0, [*position_error, *rotation_error]),
+            Unreachable::JointLimits {
+                rejected_by_joint,
+                sampled,
+            } => {
+                // the joint that rejected the most samples (the first of equals)
+                let (k, n) = rejected_by_joint
+                    .iter()
+                    .enumerate()
+                    .fold((0, 0), |b, (k, &n)| if n > b.1 { (k, n) } else { b });
+                (
+                    ReachCode::JointLimits,
+                    if n > 0 { k as u32 + 1 } else { 0 },
+                    [n as f64, *sampled as f64],
+                )
+            }
+        },
+    };
+    ReachFailure {
+        code: code.into(),
+        joint,
+        values,
     }
 }
 
@@ -576,8 +913,8 @@ impl Stage for PlannerStage {
         }
         plan.publish(1, |m| {
             *m.meta = plan_meta(*m.meta.header(), &planned);
-            // An infeasible plan still carries the inputs it had.
-            m.data[0] = planned.body.unwrap_or_default();
+            // all zero unless feasible; the meta's `failure` says why not
+            m.data[0] = planned.wire_body();
         });
         for step in &planned.commands {
             commands.publish(step.waypoints.len(), |m| {
@@ -708,7 +1045,19 @@ mod tests {
         assert!(out.reason.unwrap().to_string().contains("not finite"));
         let mut far = pair;
         far.right.pose.translation[0] += 3.0;
-        assert_eq!(s.plan(&meta, &[far], None).status, PlanStatus::Unreachable);
+        let out = s.plan(&meta, &[far], None);
+        assert_eq!(out.status, PlanStatus::Unreachable);
+        // the consumer learns which arm, which grasp, and why
+        let f = out.failure;
+        assert_eq!(f.kind(), Ok(FailureKind::GraspUnreachable));
+        assert_eq!((f.role(), f.pair()), (Ok(FailureRole::Giver), Some(0)));
+        let r = f.reach[0];
+        assert_eq!(r.code(), Ok(ReachCode::TooFar));
+        assert!(
+            r.values[0] > r.values[1],
+            "wrist distance beyond the reach: {r:?}"
+        );
+        assert_eq!(f.reach[1], ReachFailure::default());
         // the reachable second pair is used when the first is not
         assert_eq!(
             s.plan(&meta, &[far, pair], None).status,
@@ -734,6 +1083,126 @@ mod tests {
             out.reason.unwrap().to_string().contains("left arm"),
             "names the arm"
         );
+    }
+
+    #[test]
+    fn a_rotation_that_is_not_orthonormal_is_rejected_before_any_ik() {
+        let s = stage(false);
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        // the taker's rotation scaled by 1.001: IK on its orthonormalised quaternion would
+        // plan for a grasp perception never gave
+        let mut bad = pair;
+        for v in &mut bad.left.pose.rotation {
+            *v *= 1.001;
+        }
+        let out = s.plan(&meta, &[bad], None);
+        assert_eq!(out.status, PlanStatus::InvalidInput, "{:?}", out.reason);
+        assert_eq!(out.evaluations, 0);
+        assert!(matches!(
+            out.reason,
+            Some(PlanFailure::GraspNotRotation {
+                pair: 0,
+                role: FailureRole::Taker,
+                ..
+            })
+        ));
+        let f = out.failure;
+        assert_eq!(f.kind(), Ok(FailureKind::NotRotation));
+        assert_eq!((f.role(), f.pair()), (Ok(FailureRole::Taker), Some(0)));
+        let r = Matrix3::from_row_slice(&bad.left.pose.rotation);
+        assert_eq!(f.values, <[f64; 2]>::from(rotation_deviation(&r)));
+        assert!(f.values[0] > ROTATION_TOLERANCE && (f.values[1] - 1.003).abs() < 1e-5);
+        assert!(out.wire_body().is_zero());
+        // a sheared giver rotation (det 1) on the first pair: the second pair is planned
+        let mut sheared = pair;
+        sheared.right.pose.rotation[1] += 1e-4;
+        let out = s.plan(&meta, &[sheared], None);
+        assert_eq!(out.failure.kind(), Ok(FailureKind::NotRotation));
+        assert_eq!(out.failure.role(), Ok(FailureRole::Giver));
+        assert_eq!(
+            s.plan(&meta, &[sheared, pair], None).status,
+            PlanStatus::Feasible
+        );
+        // the object's pose too
+        let mut skew = meta;
+        skew.object_pose.rotation[0] = 0.9;
+        let out = s.plan(&skew, &[pair], None);
+        assert_eq!(out.failure.kind(), Ok(FailureKind::NotRotation));
+        assert_eq!(
+            (out.failure.role(), out.failure.pair()),
+            (Ok(FailureRole::None), None)
+        );
+    }
+
+    #[test]
+    fn an_infeasible_plan_is_published_all_zero_with_its_reason() {
+        use runtime::OwnedMsg;
+        use runtime::harness::Harness;
+        let s = stage(true);
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        let fingers = s
+            .model()
+            .collision()
+            .arm_shapes()
+            .iter()
+            .position(|s| s.name == "fingers")
+            .unwrap() as u32;
+        let meta = GraspHypothesisMeta {
+            header: Header::new(3, 1),
+            ..meta
+        };
+        // the taker's grasp 8 cm lower, next to the giver's: the finger envelopes overlap at
+        // every handover pose
+        let mut close = pair;
+        close.left.pose.translation[2] -= 0.08;
+        let mut h = Harness::new(s);
+        let (plans, commands) = h.step(&(OwnedMsg::new(meta, vec![close]), None)).unwrap();
+        assert!(commands.is_empty());
+        let plan = &plans[0];
+        assert_eq!(plan.meta.status(), Ok(PlanStatus::Collision));
+        assert!(plan.data[0].is_zero(), "{:?}", plan.data[0]);
+        assert_eq!(plan.data[0], HandoverPlanBody::ZERO);
+        let f = plan.meta.failure;
+        assert_eq!(f.kind(), Ok(FailureKind::Collision));
+        assert_eq!((f.role(), f.pair()), (Ok(FailureRole::Both), Some(0)));
+        for (b, arm) in f.bodies.iter().zip([ArmId::Right, ArmId::Left]) {
+            assert_eq!(
+                (b.kind(), b.arm(), b.name()),
+                (Ok(BodyKind::Arm), Ok(arm), "fingers")
+            );
+            assert_eq!(b.index, fingers);
+        }
+        let [distance, required] = f.values;
+        assert!(
+            distance < 0.0 && required == CostOptions::default().clearance,
+            "{f:?}"
+        );
+        assert_eq!(f.reach, [ReachFailure::default(); 2]);
+
+        // a pair the giver reaches whose handover no pose makes reachable: grasps 2.2 m apart
+        let s = PlannerStage::new(PlannerSettings {
+            max_evaluations: 200,
+            ..Default::default()
+        })
+        .unwrap();
+        let mut apart = pair;
+        apart.left.pose.translation[1] += 2.2;
+        let out = s.plan(&meta, &[apart], None);
+        assert_eq!(out.status, PlanStatus::Unreachable, "{:?}", out.reason);
+        assert!(out.evaluations > 0);
+        let f = out.failure;
+        assert_eq!(f.kind(), Ok(FailureKind::HandoverUnreachable));
+        assert_eq!(f.pair(), Some(0));
+        let role = f.role().unwrap();
+        let failed = |k: usize| f.reach[k].code().unwrap() != ReachCode::None;
+        match role {
+            FailureRole::Giver => assert!(failed(0) && !failed(1)),
+            FailureRole::Taker => assert!(!failed(0) && failed(1)),
+            FailureRole::Both => assert!(failed(0) && failed(1)),
+            FailureRole::None => panic!("{f:?}"),
+        }
+        assert!(out.wire_body().is_zero());
+        assert_eq!(plan_meta(Header::new(1, 0), &out).failure, f);
     }
 
     #[test]

@@ -40,12 +40,31 @@ pub fn grasps(m: &GraspHypothesisMeta, pairs: &[GraspPair]) -> Value {
     })
 }
 
+/// Why a plan is infeasible; `null` when it is feasible.
+pub fn failure(f: &PlanFailureReason) -> Value {
+    let kind = f.kind();
+    if kind == Ok(FailureKind::None) {
+        return Value::Null;
+    }
+    let reach = |r: &ReachFailure| json!({"code": r.code().map(|c| c.name()).unwrap_or("unknown"), "joint": r.joint, "values": r.values});
+    let body = |b: &CollisionBody| json!({"kind": b.kind().map(|k| k.name()).unwrap_or("unknown"), "arm": b.arm, "index": b.index, "name": b.name()});
+    json!({
+        "kind": kind.map(|k| k.name()).unwrap_or("unknown"),
+        "role": f.role().map(|r| r.name()).unwrap_or("unknown"),
+        "pair": f.pair(),
+        "values": f.values,
+        "reach": {"giver": reach(&f.reach[0]), "taker": reach(&f.reach[1])},
+        "bodies": [body(&f.bodies[0]), body(&f.bodies[1])],
+    })
+}
+
 pub fn plan(m: &HandoverPlanMeta, bodies: &[HandoverPlanBody]) -> Value {
     json!({
         "header": header(&m.header),
         "status": m.status,
         "direction": m.direction,
         "evaluations": m.evaluations,
+        "failure": failure(&m.failure),
         "plans": bodies.iter().map(|b| json!({
             "q_giver_initial": b.q_giver_initial, "q_giver_optimal": b.q_giver_optimal,
             "q_taker_start": b.q_taker_start, "q_taker_optimal": b.q_taker_optimal,
@@ -80,4 +99,33 @@ pub fn camera_status(m: &CameraStatusMeta, error: &[u8]) -> Value {
         "latency_p50_ns": m.latency_p50_ns, "latency_p99_ns": m.latency_p99_ns, "fps": m.fps,
         "last_error": String::from_utf8_lossy(error),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_plan_shows_why_it_is_infeasible() {
+        let feasible = HandoverPlanMeta::default();
+        let v = plan(&feasible, &[HandoverPlanBody::ZERO]);
+        assert!(v["failure"].is_null());
+        let mut f = PlanFailureReason::new(FailureKind::Collision, FailureRole::Both, Some(1));
+        f.values = [-0.05, 0.01];
+        f.bodies[0] = CollisionBody::new(BodyKind::Arm, ArmId::Right, 8, "fingers");
+        f.bodies[1] = CollisionBody::new(BodyKind::Arm, ArmId::Left, 8, "fingers");
+        let m = HandoverPlanMeta {
+            status: PlanStatus::Collision.into(),
+            failure: f,
+            ..Default::default()
+        };
+        let v = plan(&m, &[HandoverPlanBody::ZERO]);
+        let f = &v["failure"];
+        assert_eq!(f["kind"], "collision");
+        assert_eq!(f["role"], "both");
+        assert_eq!(f["pair"], 1);
+        assert_eq!(f["bodies"][1]["name"], "fingers");
+        assert_eq!(f["bodies"][1]["arm"], 1);
+        assert_eq!(f["reach"]["giver"]["code"], "none");
+    }
 }
