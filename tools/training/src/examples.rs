@@ -89,8 +89,14 @@ pub struct ExampleObject {
 
 const UP: [f64; 3] = [0.0, 0.0, 1.0];
 
+/// Objects shorter than this (m) get no side-and-top pair: two BarrettHands' finger envelopes
+/// (0.06 m capsules about the grasp centres) cannot both fit.
+const SHORTEST_FOR_TOP_GRASP: f64 = 0.18;
+
 /// Four pairs on a box of size `[sx, sy, h]` standing on its base: opposite sides across y at
-/// two heights, opposite sides across x, a side with the top, two adjacent sides.
+/// two heights, opposite sides across x, a side with the top (two adjacent sides when the box
+/// is short), two adjacent sides. The heights are far apart: both hands must fit on the
+/// object at once, clear of each other.
 fn box_pairs(size: [f64; 3], low: f64, high: f64) -> Vec<[ExampleGrasp; 2]> {
     let (a, b, h) = (0.5 * size[0], 0.5 * size[1], size[2]);
     let side = |point: [f64; 3], approach: [f64; 3]| ExampleGrasp {
@@ -107,14 +113,23 @@ fn box_pairs(size: [f64; 3], low: f64, high: f64) -> Vec<[ExampleGrasp; 2]> {
             side([-a, 0.0, low * h], [1.0, 0.0, 0.0]),
             side([a, 0.0, high * h], [-1.0, 0.0, 0.0]),
         ],
-        [
-            side([0.0, -b, low * h], [0.0, 1.0, 0.0]),
-            ExampleGrasp {
-                point: [0.0, 0.0, h],
-                approach: [0.0, 0.0, -1.0],
-                fingers: [1.0, 0.0, 0.0],
-            },
-        ],
+        if h >= SHORTEST_FOR_TOP_GRASP {
+            [
+                side([0.0, -b, low * h], [0.0, 1.0, 0.0]),
+                ExampleGrasp {
+                    point: [0.0, 0.0, h],
+                    approach: [0.0, 0.0, -1.0],
+                    fingers: [1.0, 0.0, 0.0],
+                },
+            ]
+        } else {
+            // too short for a hand on the side and one on top (their envelopes meet): two
+            // adjacent sides, the other way round from the last pair
+            [
+                side([0.0, -b, low * h], [0.0, 1.0, 0.0]),
+                side([a, 0.0, high * h], [-1.0, 0.0, 0.0]),
+            ]
+        },
         [
             side([-a, 0.0, low * h], [1.0, 0.0, 0.0]),
             side([0.0, b, high * h], [0.0, -1.0, 0.0]),
@@ -125,10 +140,10 @@ fn box_pairs(size: [f64; 3], low: f64, high: f64) -> Vec<[ExampleGrasp; 2]> {
 fn example_object(kind: ObjectKind) -> ExampleObject {
     // sizes: the YCB objects' bounding boxes (coffee can 002, drill 035) and common products
     let (size, low, high) = match kind {
-        ObjectKind::WaterBottle => ([0.065, 0.065, 0.215], 0.30, 0.65),
-        ObjectKind::SprayBottle => ([0.095, 0.060, 0.250], 0.25, 0.70),
-        ObjectKind::CoffeeCan => ([0.102, 0.102, 0.140], 0.30, 0.70),
-        ObjectKind::Drill => ([0.185, 0.060, 0.200], 0.25, 0.75),
+        ObjectKind::WaterBottle => ([0.065, 0.065, 0.215], 0.10, 0.90),
+        ObjectKind::SprayBottle => ([0.095, 0.060, 0.250], 0.10, 0.90),
+        ObjectKind::CoffeeCan => ([0.102, 0.102, 0.140], 0.02, 0.98),
+        ObjectKind::Drill => ([0.185, 0.060, 0.200], 0.05, 0.95),
     };
     ExampleObject {
         kind,
@@ -169,6 +184,13 @@ pub enum PhaseError {
     /// The giver cannot reach its grasp.
     #[error("the giver cannot reach its grasp: {0}")]
     Unreachable(IkError),
+    /// The two hands (or a palm and the object) collide at the grasps, so no handover of
+    /// this pair is feasible.
+    #[error("the grasps collide: the hands' slack is {slack:.3} m")]
+    GraspsCollide {
+        /// Distance less the distance the pair must keep (m, negative).
+        slack: f64,
+    },
     /// The problem is not valid.
     #[error(transparent)]
     Problem(#[from] ProblemError),
@@ -236,7 +258,12 @@ impl ExamplePhase {
             object,
         };
         // validate here, so that callers only get usable phases
-        Problem::new(model, spec.clone())?;
+        let problem = Problem::new(model, spec.clone())?;
+        if let Some(c) = problem.grasp_contact()
+            && c.slack() < 0.0
+        {
+            return Err(PhaseError::GraspsCollide { slack: c.slack() });
+        }
         Ok(spec)
     }
 }
@@ -323,6 +350,41 @@ mod tests {
         }
         let can = ObjectKind::CoffeeCan.example();
         assert_eq!(can.size, [0.102, 0.102, 0.140]);
+    }
+
+    #[test]
+    fn every_grasp_pair_leaves_the_two_hands_clear() {
+        let m = RobotModel::default_herb();
+        let mut report = String::new();
+        let mut bad = 0;
+        for kind in ObjectKind::ALL {
+            for pair in 0..kind.example().pairs.len() {
+                // the first placement the giver reaches (the slack does not depend on it)
+                let slack = (0..64)
+                    .find_map(|k| {
+                        let phase = ExamplePhase {
+                            object: kind,
+                            pair,
+                            position: [0.7 + 0.05 * (k % 4) as f64, -0.35 - 0.1 * (k / 16) as f64],
+                            yaw: -PI + PI / 2.0 * ((k / 4) % 4) as f64,
+                        };
+                        match phase.spec(&m) {
+                            Ok(spec) => Some(
+                                Problem::new(&m, spec)
+                                    .unwrap()
+                                    .grasp_contact()
+                                    .map_or(f64::INFINITY, |c| c.slack()),
+                            ),
+                            Err(PhaseError::GraspsCollide { slack }) => Some(slack),
+                            Err(_) => None,
+                        }
+                    })
+                    .unwrap_or_else(|| panic!("{kind:?} {pair}: no placement reaches it"));
+                report += &format!("{kind:?} {pair}: {slack:.3}\n");
+                bad += usize::from(slack < 0.0);
+            }
+        }
+        assert_eq!(bad, 0, "{report}");
     }
 
     #[test]
