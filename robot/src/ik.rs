@@ -11,8 +11,8 @@
 //!
 //! The redundancy is resolved explicitly: ψ is swept (starting at the reference
 //! configuration's own arm angle), every branch is checked against the joint limits, the
-//! feasible samples nearest the reference (weighted squared joint distance) are refined by a
-//! 1-D pattern search, and the result is polished by damped Newton steps if its pose error
+//! feasible samples nearest the reference (by [`IkOptions::metric`]: the weighted squared joint
+//! distance, or the planner's largest joint displacement) are refined by a 1-D pattern search, and the result is polished by damped Newton steps if its pose error
 //! exceeds the tolerance (it is exact to ~1e-15 otherwise). A pose that is out of reach, or
 //! whose every sampled solution violates a limit, returns [`IkError::Unreachable`] with the
 //! reason (and which joints block).
@@ -27,6 +27,49 @@ use crate::arm::{ArmModel, DOF, JointVector};
 use crate::atan2x8::atan2x8;
 use crate::error::JointError;
 use crate::math::{Frame, frame_error, pose_is_valid, wrap_pi};
+
+/// How [`IkSolver::solve`] ranks its solutions by their nearness to the reference
+/// configuration `r` (weights `w` = [`IkOptions::weights`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub enum NearestMetric {
+    /// Weighted squared joint distance `Σ_i w_i (q_i − r_i)²` (rad²).
+    #[default]
+    WeightedL2,
+    /// Weighted largest joint displacement `max_i w_i |q_i − r_i|` (rad): with unit weights the
+    /// planner's cost of one arm's move (eq. 5, [`crate::timing::max_displacement`]).
+    MaxDisplacement,
+}
+
+impl NearestMetric {
+    /// The distance of `q` to `r` under this metric with the weights `w`.
+    #[inline]
+    pub fn distance(self, q: &JointVector, r: &JointVector, w: &JointVector) -> f64 {
+        let mut s = 0.0;
+        for i in 0..DOF {
+            s = self.combine(s, self.term(w[i], q[i] - r[i]));
+        }
+        s
+    }
+
+    /// One joint's share of the distance: `w d²` or `w |d|`.
+    #[inline(always)]
+    fn term(self, w: f64, d: f64) -> f64 {
+        match self {
+            NearestMetric::WeightedL2 => w * d * d,
+            NearestMetric::MaxDisplacement => w * d.abs(),
+        }
+    }
+
+    /// Shares combined: summed or the largest (both monotone in each share, so a lower bound of
+    /// every share gives a lower bound of the distance).
+    #[inline(always)]
+    fn combine(self, acc: f64, t: f64) -> f64 {
+        match self {
+            NearestMetric::WeightedL2 => acc + t,
+            NearestMetric::MaxDisplacement => acc.max(t),
+        }
+    }
+}
 
 /// Options of the IK search.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,7 +107,11 @@ pub struct IkOptions {
     pub refine_iterations: usize,
     /// Refinement stops when the arm-angle bracket is narrower than this (rad).
     pub arm_angle_tolerance: f64,
-    /// Weights of the squared joint distance to the reference.
+    /// How solutions are ranked by nearness to the reference: everywhere the sweep, the
+    /// subdivision's bound and the refinement compare candidates.
+    pub metric: NearestMetric,
+    /// Per-joint weights of the distance to the reference (the scale of each joint's
+    /// displacement under either [`NearestMetric`]).
     pub weights: JointVector,
     /// Position tolerance (m) above which Newton polishing runs; also the acceptance bound.
     pub position_tolerance: f64,
@@ -87,6 +134,13 @@ impl IkOptions {
                     "weights[{i}]: expected a finite weight >= 0, got {w}"
                 ));
             }
+        }
+        if self.weights.iter().all(|w| *w == 0.0) {
+            return bad(format!(
+                "weights: expected at least one positive weight (with all zero every solution is \
+                 equally near under metric {:?})",
+                self.metric
+            ));
         }
         for (name, v) in [
             ("position_tolerance", self.position_tolerance),
@@ -138,6 +192,7 @@ impl Default for IkOptions {
             subdivide_cost_margin: 0.0,
             refine_iterations: 12,
             arm_angle_tolerance: 1e-6,
+            metric: NearestMetric::WeightedL2,
             weights: [1.0; DOF],
             position_tolerance: 1e-9,
             rotation_tolerance: 1e-9,
@@ -151,7 +206,8 @@ impl Default for IkOptions {
 pub struct IkSolution {
     /// Joint values (rad), within the limits.
     pub q: JointVector,
-    /// Weighted squared joint distance to the reference.
+    /// Distance to the reference under the solve's [`IkOptions::metric`] (weighted squared
+    /// joint distance by default).
     pub distance: f64,
     /// Arm angle ψ (rad) of the solution (relative to an internal reference plane).
     pub arm_angle: f64,
@@ -410,9 +466,11 @@ struct Target<'a> {
     elbows: [Option<Elbow>; 2],
     reference: &'a JointVector,
     weights: &'a JointVector,
+    metric: NearestMetric,
 }
 
-/// Penalised cost of configurations outside the limits: above every feasible distance.
+/// Penalised cost of configurations outside the limits: above every feasible distance (the
+/// solver checks that the weights keep it so, [`IkSolver::check_weights`]).
 const PENALTY: f64 = 1e4;
 
 /// One branch at one arm angle.
@@ -553,7 +611,7 @@ impl IkSolver {
     }
 
     /// Solve for the hand pose `target` (hand frame in the torso frame); the solution nearest
-    /// `reference` (weighted squared distance) among those found.
+    /// `reference` (under `opts.metric`) among those found.
     pub fn solve(
         &self,
         target: &Isometry3<f64>,
@@ -563,6 +621,7 @@ impl IkSolver {
         pose_is_valid(target).map_err(IkError::InvalidPose)?;
         self.check_reference(reference)?;
         opts.validate()?;
+        self.check_weights(opts)?;
         let target_f = Frame::from_isometry(target);
         let t07 = self.mount_inv.mul(&target_f).mul(&self.tool_inv);
         let g7 = t07.mul(&self.s7_inv);
@@ -643,6 +702,7 @@ impl IkSolver {
             elbows,
             reference,
             weights: &opts.weights,
+            metric: opts.metric,
         };
         // arm angle of the reference: its J4 axis (z of frame 3) about SW
         let mut f3 = Frame::identity();
@@ -678,7 +738,7 @@ impl IkSolver {
         }
         Ok(IkSolution {
             q,
-            distance: weighted_distance(&q, reference, &opts.weights),
+            distance: opts.metric.distance(&q, reference, &opts.weights),
             arm_angle: psi,
             position_error: dp,
             rotation_error: dr,
@@ -769,6 +829,24 @@ impl IkSolver {
         Ok(out)
     }
 
+    /// The weights must keep every distance within the limits below the penalty of an
+    /// infeasible configuration, or the sweep would take a far feasible solution for an
+    /// infeasible one.
+    fn check_weights(&self, opts: &IkOptions) -> Result<(), IkError> {
+        let far = opts
+            .metric
+            .distance(&self.upper, &self.lower, &opts.weights);
+        if far < PENALTY {
+            Ok(())
+        } else {
+            Err(IkError::InvalidOptions(format!(
+                "weights: the largest distance within the joint limits under metric {:?} is \
+                 {far:.3e}, expected below {PENALTY:e} (scale the weights down)",
+                opts.metric
+            )))
+        }
+    }
+
     fn check_reference(&self, r: &JointVector) -> Result<(), IkError> {
         for i in 0..DOF {
             if !r[i].is_finite() {
@@ -823,8 +901,10 @@ impl IkSolver {
     }
 
     /// One Euler triple as joints `first..first + 3` fitted to their limits (clamped where
-    /// no 2π-equivalent fits): the joints, their share of the weighted distance to the
-    /// reference, and the violation (rad); `rejected` counts the joints out of limits.
+    /// no 2π-equivalent fits): the joints, their share of the distance to the reference
+    /// (under `tg.metric`), and the violation (rad); `rejected` counts the joints out of
+    /// limits. Each joint takes its 2π-equivalent nearest the reference, the nearest under
+    /// either metric.
     #[inline(always)]
     fn fit_triple(
         &self,
@@ -833,7 +913,7 @@ impl IkSolver {
         first: usize,
         rejected: &mut [u32; DOF],
     ) -> ([f64; 3], f64, f64) {
-        let (r, w) = (tg.reference, tg.weights);
+        let (r, w, m) = (tg.reference, tg.weights, tg.metric);
         let mut q = [0.0; 3];
         let (mut dist, mut violation) = (0.0, 0.0);
         for j in 0..3 {
@@ -841,7 +921,7 @@ impl IkSolver {
             let (x, v) =
                 fit_or_violation(t[j] - self.offset[i], self.lower[i], self.upper[i], r[i]);
             q[j] = x;
-            dist += w[i] * (x - r[i]) * (x - r[i]);
+            dist = m.combine(dist, m.term(w[i], x - r[i]));
             if v > 0.0 {
                 rejected[i] += 1;
                 violation += v;
@@ -859,11 +939,11 @@ impl IkSolver {
         wrist: &([f64; 3], f64, f64),
         sines: (f64, f64),
     ) -> Branch {
-        let (s, w) = (&shoulder.0, &wrist.0);
+        let (s, w, m) = (&shoulder.0, &wrist.0, tg.metric);
         let d4 = e.q4 - tg.reference[3];
         Branch {
             q: [s[0], s[1], s[2], e.q4, w[0], w[1], w[2]],
-            dist: shoulder.1 + tg.weights[3] * d4 * d4 + wrist.1,
+            dist: m.combine(m.combine(shoulder.1, m.term(tg.weights[3], d4)), wrist.1),
             violation: shoulder.2 + wrist.2,
             sin_shoulder: sines.0,
             sin_wrist: sines.1,
@@ -871,7 +951,7 @@ impl IkSolver {
     }
 
     /// Evaluate the 4 shoulder × wrist branches of one elbow at arm angle ψ. Every branch gets
-    /// a configuration (joints outside the limits clamped), its weighted distance to the
+    /// a configuration (joints outside the limits clamped), its distance to the
     /// reference and its total limit violation (rad, 0 when feasible).
     #[inline]
     fn eval(&self, tg: &Target<'_>, e: &Elbow, psi: f64, rejected: &mut [u32; DOF]) -> Branches {
@@ -1142,8 +1222,9 @@ impl<'s, 't> Sweep<'s, 't> {
     }
 
     /// A lower bound of the distance to the reference inside an interval from `x` moving by
-    /// `dq`, assuming each joint moves monotonically between the end values; J1 and J3
-    /// (`skip_shoulder`), J5 and J7 (`skip_wrist`) left out.
+    /// `dq`, assuming each joint moves monotonically between the end values: each joint's
+    /// least displacement over its range, combined by the metric (summed squares, or the
+    /// largest); J1 and J3 (`skip_shoulder`), J5 and J7 (`skip_wrist`) left out.
     fn distance_lower_bound(
         &self,
         x: &Branch,
@@ -1151,7 +1232,7 @@ impl<'s, 't> Sweep<'s, 't> {
         skip_shoulder: bool,
         skip_wrist: bool,
     ) -> f64 {
-        let (r, w) = (self.tg.reference, self.tg.weights);
+        let (r, w, m) = (self.tg.reference, self.tg.weights, self.tg.metric);
         let mut lb = 0.0;
         for j in 0..DOF {
             if (skip_shoulder && (j == 0 || j == 2)) || (skip_wrist && (j == 4 || j == 6)) {
@@ -1160,7 +1241,7 @@ impl<'s, 't> Sweep<'s, 't> {
             let qa = x.q[j];
             let (lo, hi) = (qa.min(qa + dq[j]), qa.max(qa + dq[j]));
             let d = (lo - r[j]).max(r[j] - hi).max(0.0);
-            lb += w[j] * d * d;
+            lb = m.combine(lb, m.term(w[j], d));
         }
         lb
     }
@@ -1224,7 +1305,9 @@ impl<'s, 't> Sweep<'s, 't> {
             .expect("branch with cost has an elbow");
         let bi = b % 4;
         let tol = self.opts.arm_angle_tolerance;
-        let mut bracket = Bracket::around(cycles, (c0, b, k), self.step);
+        let kinked = (self.tg.metric == NearestMetric::MaxDisplacement)
+            .then(|| (*self.tg.reference, *self.tg.weights));
+        let mut bracket = Bracket::around(cycles, (c0, b, k), self.step, kinked);
         for _ in 0..self.opts.refine_iterations {
             if bracket.x2 - bracket.x0 < tol {
                 break;
@@ -1337,6 +1420,14 @@ impl<'a> Cycles<'a> {
 /// Three arm angles `x0 < x1 < x2` of one branch and their penalised costs, `f1` the lowest;
 /// `q1` the configuration at `x1` if it is feasible.
 struct Bracket {
+    /// Under [`NearestMetric::MaxDisplacement`] (the reference and the weights): the cost is
+    /// the largest of the joints' displacements, its minimum usually a kink where two of them
+    /// cross rather than a smooth vertex; `t0`, `t1`, `t2` are the displacements at the three
+    /// points then.
+    kinked: Option<(JointVector, JointVector)>,
+    t0: JointVector,
+    t1: JointVector,
+    t2: JointVector,
     x0: f64,
     x1: f64,
     x2: f64,
@@ -1349,7 +1440,12 @@ struct Bracket {
 impl Bracket {
     /// Around a sampled local minimum and its two neighbours in the cycle (a lone sample:
     /// `step` either side at infinite cost).
-    fn around(cycles: &Cycles<'_>, (c0, b, k): Candidate, step: f64) -> Self {
+    fn around(
+        cycles: &Cycles<'_>,
+        (c0, b, k): Candidate,
+        step: f64,
+        kinked: Option<(JointVector, JointVector)>,
+    ) -> Self {
         let ki = k as isize;
         let ns = cycles.len(b);
         let (mut x0, x1, mut x2) = (
@@ -1368,7 +1464,11 @@ impl Bracket {
             f2 = f64::INFINITY;
         }
         let at = cycles.at(k, b);
-        Self {
+        let mut bracket = Self {
+            kinked,
+            t0: [0.0; DOF],
+            t1: [0.0; DOF],
+            t2: [0.0; DOF],
             x0,
             x1,
             x2,
@@ -1376,17 +1476,37 @@ impl Bracket {
             f1,
             f2,
             q1: (at.violation == 0.0).then_some(at.q),
+        };
+        if kinked.is_some() {
+            bracket.t0 = bracket.terms(&cycles.at((k + ns - 1) % ns, b).q);
+            bracket.t1 = bracket.terms(&at.q);
+            bracket.t2 = bracket.terms(&cycles.at((k + 1) % ns, b).q);
+        }
+        bracket
+    }
+
+    /// The weighted displacement of each joint of `q` (for a `kinked` cost; zero otherwise).
+    #[inline]
+    fn terms(&self, q: &JointVector) -> JointVector {
+        match &self.kinked {
+            Some((r, w)) => std::array::from_fn(|i| w[i] * (q[i] - r[i]).abs()),
+            None => [0.0; DOF],
         }
     }
 
-    /// The next arm angle to try: the vertex of the parabola through the three points when all
-    /// are feasible, a golden-section step into the larger side when that falls outside the
-    /// bracket or within `tol / 4` of `x1`.
+    /// The next arm angle to try when all three points are feasible: for a `kinked` cost the
+    /// crossing of the two most displaced joints ([`Bracket::kink_step`]), else (or if there
+    /// is none) the vertex of the parabola through the three points; a golden-section step
+    /// into the larger side when that falls outside the bracket or within `tol / 4` of `x1`.
     fn trial(&self, tol: f64) -> f64 {
         let (x0, x1, x2) = (self.x0, self.x1, self.x2);
         let (f0, f1, f2) = (self.f0, self.f1, self.f2);
         let mut u = f64::NAN;
-        if f0 < PENALTY && f1 < PENALTY && f2 < PENALTY {
+        let feasible = f0 < PENALTY && f1 < PENALTY && f2 < PENALTY;
+        if feasible && self.kinked.is_some() {
+            u = self.kink_step();
+        }
+        if feasible && u.is_nan() {
             let a = (x1 - x0) * (f1 - f2);
             let c = (x1 - x2) * (f1 - f0);
             let den = 2.0 * (a - c);
@@ -1405,42 +1525,69 @@ impl Bracket {
         u
     }
 
+    /// Where the largest joint displacement is least, for a `kinked` cost: the arm angle at
+    /// which the joint most displaced at `x1` and the one most displaced at a neighbour
+    /// (`x0` or `x2`) are equally displaced, each displacement taken as linear between the two
+    /// points (a secant step on their difference, which is smooth where the cost is not). Of
+    /// the two sides, the crossing with the lower predicted cost; NaN if the same joint is the
+    /// most displaced at all three points (the cost is smooth there).
+    fn kink_step(&self) -> f64 {
+        let active =
+            |t: &JointVector| (1..DOF).fold(0, |best, i| if t[i] > t[best] { i } else { best });
+        let (a0, a1, a2) = (active(&self.t0), active(&self.t1), active(&self.t2));
+        let mut best = (f64::NAN, f64::INFINITY);
+        for (xn, tn, an) in [(self.x0, &self.t0, a0), (self.x2, &self.t2, a2)] {
+            if an == a1 {
+                continue;
+            }
+            // g_a1 − g_an, linear from x1 to xn
+            let h1 = self.t1[a1] - self.t1[an];
+            let hn = tn[a1] - tn[an];
+            if h1 == hn {
+                continue;
+            }
+            let s = h1 / (h1 - hn);
+            let u = self.x1 + (xn - self.x1) * s;
+            let predicted = self.t1[a1] + (tn[a1] - self.t1[a1]) * s;
+            if u > self.x0 && u < self.x2 && predicted < best.1 {
+                best = (u, predicted);
+            }
+        }
+        best.0
+    }
+
     /// Narrow the bracket with the branch `bu` at `u`; whether the search has converged (the
     /// distance no longer improves: the pose is exact at every ψ, only the distance depends
     /// on how exactly ψ is found).
     fn take(&mut self, u: f64, bu: &Branch) -> bool {
         let fu = bu.penalised();
         let converged = fu < self.f1 && self.f1 - fu < 1e-10 && self.f1 < PENALTY;
+        let tu = self.terms(&bu.q);
         if fu < self.f1 {
             if u > self.x1 {
                 self.x0 = self.x1;
                 self.f0 = self.f1;
+                self.t0 = self.t1;
             } else {
                 self.x2 = self.x1;
                 self.f2 = self.f1;
+                self.t2 = self.t1;
             }
             self.x1 = u;
             self.f1 = fu;
+            self.t1 = tu;
             self.q1 = (bu.violation == 0.0).then_some(bu.q);
         } else if u > self.x1 {
             self.x2 = u;
             self.f2 = fu;
+            self.t2 = tu;
         } else {
             self.x0 = u;
             self.f0 = fu;
+            self.t0 = tu;
         }
         converged
     }
-}
-
-#[inline(always)]
-fn weighted_distance(q: &JointVector, r: &JointVector, w: &JointVector) -> f64 {
-    let mut s = 0.0;
-    for i in 0..DOF {
-        let d = q[i] - r[i];
-        s += w[i] * d * d;
-    }
-    s
 }
 
 /// Solve the IK of one arm (convenience: builds the [`IkSolver`] each call).
@@ -1551,7 +1698,7 @@ mod tests {
                 r[i] = (q[i] + rng.random_range(-0.05..0.05)).clamp(arm.lower[i], arm.upper[i]);
             }
             let sol = solver.solve(&pose, &r, &IkOptions::default()).unwrap();
-            let d_true = weighted_distance(&q, &r, &[1.0; DOF]);
+            let d_true = NearestMetric::WeightedL2.distance(&q, &r, &[1.0; DOF]);
             assert!(
                 sol.distance <= d_true + 0.1,
                 "{} vs {}",
@@ -1677,6 +1824,163 @@ mod tests {
             solve(arm, &pose, &arm.home, &o),
             Err(IkError::InvalidOptions(_))
         ));
+    }
+
+    /// The dense reference sweep under `metric`: 2,880 arm angles with subdivision and 8
+    /// refined minima of each kind (as `regrasp eval ik`'s reference).
+    fn dense(metric: NearestMetric) -> IkOptions {
+        IkOptions {
+            samples: 2880,
+            subdivide: 3,
+            subdivide_singular: 0.2,
+            refine_candidates: 8,
+            refine_infeasible: 8,
+            metric,
+            ..IkOptions::default()
+        }
+    }
+
+    #[test]
+    fn max_displacement_metric_finds_the_least_largest_joint_move() {
+        // the planner's cost of a move (eq. 5) is its largest joint displacement: ranked by it,
+        // the IK returns a solution that moves no joint farther than the L2 solution does, and
+        // (the sweep is sampled) that is the dense sweep's best on nearly every pose
+        let m = RobotModel::default_herb();
+        let mut rng = StdRng::seed_from_u64(11);
+        let l2 = IkOptions::default();
+        let md = IkOptions {
+            metric: NearestMetric::MaxDisplacement,
+            ..IkOptions::default()
+        };
+        let dense_md = dense(NearestMetric::MaxDisplacement);
+        let (mut n, mut not_worse, mut strictly_better, mut near_best) = (0, 0, 0, 0);
+        let mut worst_excess = 0.0f64;
+        for side in Side::BOTH {
+            let arm = m.arm(side);
+            let solver = IkSolver::new(arm).unwrap();
+            for _ in 0..60 {
+                let q = random_q(arm, &mut rng);
+                let pose = arm.fk(&q).unwrap();
+                // half from mid-limits (the eval's seed), half from a random reference
+                let r = if n % 2 == 0 {
+                    arm.mid_limits()
+                } else {
+                    random_q(arm, &mut rng)
+                };
+                let (Ok(a), Ok(b)) = (solver.solve(&pose, &r, &l2), solver.solve(&pose, &r, &md))
+                else {
+                    continue;
+                };
+                n += 1;
+                let (da, db) = (max_displacement(&a.q, &r), max_displacement(&b.q, &r));
+                assert!((b.distance - db).abs() < 1e-12, "{} vs {db}", b.distance);
+                if db <= da + 1e-6 {
+                    not_worse += 1;
+                }
+                if db < da - 1e-3 {
+                    strictly_better += 1;
+                }
+                let best = solver.solve(&pose, &r, &dense_md).unwrap().distance;
+                let excess = db - best;
+                worst_excess = worst_excess.max(excess);
+                if excess <= 1e-3 {
+                    near_best += 1;
+                }
+            }
+        }
+        println!(
+            "{n} poses: max-displacement no worse than L2's on {not_worse}, better by > 1e-3 rad \
+             on {strictly_better}, within 1e-3 rad of the dense sweep on {near_best} (worst \
+             excess {worst_excess:.2e} rad)"
+        );
+        assert!(n >= 110, "{n}");
+        assert!(not_worse as f64 >= 0.97 * n as f64, "{not_worse}/{n}");
+        assert!(strictly_better > n / 4, "{strictly_better}/{n}");
+        assert!(near_best as f64 >= 0.9 * n as f64, "{near_best}/{n}");
+    }
+
+    fn max_displacement(q: &JointVector, r: &JointVector) -> f64 {
+        (0..DOF).map(|i| (q[i] - r[i]).abs()).fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn max_displacement_recovers_the_reference_and_uses_the_weights() {
+        let m = RobotModel::default_herb();
+        let arm = m.arm(Side::Right);
+        let solver = IkSolver::new(arm).unwrap();
+        let mut rng = StdRng::seed_from_u64(12);
+        let md = IkOptions {
+            metric: NearestMetric::MaxDisplacement,
+            ..IkOptions::default()
+        };
+        for _ in 0..30 {
+            let q = random_q(arm, &mut rng);
+            let pose = arm.fk(&q).unwrap();
+            let sol = solver.solve(&pose, &q, &md).unwrap();
+            assert!(max_displacement(&sol.q, &q) < 1e-9, "{:?} vs {q:?}", sol.q);
+        }
+        // the distance is the weighted largest displacement
+        let w = [1.0, 2.0, 0.5, 1.0, 3.0, 1.0, 0.25];
+        let q = [0.3, 1.0, 0.2, 1.5, 0.4, 1.2, 0.1];
+        let pose = arm.fk(&q).unwrap();
+        let r = arm.mid_limits();
+        let sol = solver
+            .solve(
+                &pose,
+                &r,
+                &IkOptions {
+                    weights: w,
+                    ..md.clone()
+                },
+            )
+            .unwrap();
+        let expect = (0..DOF)
+            .map(|i| w[i] * (sol.q[i] - r[i]).abs())
+            .fold(0.0, f64::max);
+        assert_eq!(sol.distance, expect);
+        assert_eq!(
+            sol.distance,
+            NearestMetric::MaxDisplacement.distance(&sol.q, &r, &w)
+        );
+    }
+
+    #[test]
+    fn metric_options_are_checked_by_name() {
+        let m = RobotModel::default_herb();
+        let arm = m.arm(Side::Right);
+        let pose = arm.fk(&arm.home).unwrap();
+        for metric in [NearestMetric::WeightedL2, NearestMetric::MaxDisplacement] {
+            // all weights zero: nothing to rank by
+            let o = IkOptions {
+                metric,
+                weights: [0.0; DOF],
+                ..IkOptions::default()
+            };
+            let e = solve(arm, &pose, &arm.home, &o).unwrap_err();
+            assert!(matches!(e, IkError::InvalidOptions(_)), "{e}");
+            assert!(e.to_string().contains("weights:"), "{e}");
+            assert!(e.to_string().contains(&format!("{metric:?}")), "{e}");
+            // weights so large that a feasible distance could exceed the infeasibility penalty
+            let o = IkOptions {
+                metric,
+                weights: [1e4; DOF],
+                ..IkOptions::default()
+            };
+            let e = solve(arm, &pose, &arm.home, &o).unwrap_err();
+            assert!(e.to_string().contains("weights:"), "{e}");
+            assert!(e.to_string().contains(&format!("{metric:?}")), "{e}");
+        }
+        // weights of 100 pass under the max displacement (6 rad · 100 < 1e4), not under L2
+        let big = IkOptions {
+            weights: [100.0; DOF],
+            ..IkOptions::default()
+        };
+        assert!(solve(arm, &pose, &arm.home, &big).is_err());
+        let big_md = IkOptions {
+            metric: NearestMetric::MaxDisplacement,
+            ..big
+        };
+        assert!(solve(arm, &pose, &arm.home, &big_md).is_ok());
     }
 
     #[test]

@@ -31,5 +31,5 @@ pub mod timing;
 pub use arm::{ArmModel, DOF, DhParams, JointVector, Side};
 pub use config::RobotConfig;
 pub use error::{ConfigError, JointError, ModelError};
-pub use ik::{IkError, IkOptions, IkSolution};
+pub use ik::{IkError, IkOptions, IkSolution, NearestMetric};
 pub use model::RobotModel;
