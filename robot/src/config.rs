@@ -167,6 +167,18 @@ pub const DEFAULT_HOME_RIGHT: JointVector = [0.4, -1.2, -0.2, 2.4, 0.0, 0.0, 0.0
 /// (`q → (−q1, q2, −q3, q4, −q5, q6, −q7)`, see `RobotModel::mirror_configuration`).
 pub const DEFAULT_HOME_LEFT: JointVector = [-0.4, -1.2, 0.2, 2.4, 0.0, 0.0, 0.0];
 
+/// HERB's shoulders (DH frame 0 of each arm, j1's origin) in its URDF root `base_footprint`,
+/// our torso frame (m): x and z, shared by both arms (herb_description `root_to_frame` and
+/// `/<side>/wam_mount` with the xacro's 1.57075 read as π/2, and the wam_base → j1 offset
+/// 0.22 0.14 0.346; checked against the URDF's full chain in `robot/tests/urdf_fk.rs`).
+pub const HERB_SHOULDER_X: f64 = 0.351376;
+/// See [`HERB_SHOULDER_X`].
+pub const HERB_SHOULDER_Z: f64 = 0.912579;
+/// y of the right shoulder (m).
+pub const HERB_SHOULDER_Y_RIGHT: f64 = -0.190805;
+/// y of the left shoulder (m).
+pub const HERB_SHOULDER_Y_LEFT: f64 = 0.215924;
+
 impl RobotConfig {
     /// The HERB-like robot of the paper: two WAMs with BH8-282 hands on a static torso.
     /// Equal to the shipped `config/robot.toml` (a test checks it).
@@ -182,7 +194,7 @@ impl RobotConfig {
             max_acceleration: LIBBARRETT_MAX_ACCELERATION,
             home,
             mount: PoseConfig {
-                xyz: [0.351, y, 0.913],
+                xyz: [HERB_SHOULDER_X, y, HERB_SHOULDER_Z],
                 rpy: [0.0, FRAC_PI_2, 0.0],
             },
             tool: PoseConfig {
@@ -191,8 +203,8 @@ impl RobotConfig {
             },
         };
         RobotConfig {
-            right: arm(-0.191, DEFAULT_HOME_RIGHT),
-            left: arm(0.216, DEFAULT_HOME_LEFT),
+            right: arm(HERB_SHOULDER_Y_RIGHT, DEFAULT_HOME_RIGHT),
+            left: arm(HERB_SHOULDER_Y_LEFT, DEFAULT_HOME_LEFT),
             arm_collision: ArmCollisionConfig {
                 capsules: vec![
                     capsule("base", "link0", [0.0, 0.0, -0.30], [0.0, 0.0, -0.14], 0.10),

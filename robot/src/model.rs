@@ -188,9 +188,10 @@ mod tests {
         let m = RobotModel::default_herb();
         let r = m.arm(Side::Right).fk_flange(&[0.0; DOF]).unwrap();
         // at q = 0 the arm points along J1 = torso +x (forward) from the shoulder
-        assert!((r.translation.vector - Vector3::new(0.351 + 0.91, -0.191, 0.913)).norm() < 1e-12);
+        let expect = Vector3::new(0.351376 + 0.91, -0.190805, 0.912579);
+        assert!((r.translation.vector - expect).norm() < 1e-12);
         let l = m.arm(Side::Left).mount.translation.vector;
-        assert!((l - Vector3::new(0.351, 0.216, 0.913)).norm() < 1e-15);
+        assert!((l - Vector3::new(0.351376, 0.215924, 0.912579)).norm() < 1e-15);
     }
 
     #[test]

@@ -22,6 +22,20 @@
 //! q_urdf = q + (π, 0, …, 0); `/right/hand_base` = flange · Tz(0.012) · Rz(π/2) (force/torque
 //! sensor, hand mount), so the shipped tool (0.132, Rz(π/2)) is `hand_base · Tz(0.12)`. HERB's
 //! file rounds π/2 to 1.5708 (3.7e-6 rad), so that comparison is held to 2e-5 only.
+//!
+//! HERB's full chain, torso to hand (`herb_full_chain_agrees_with_the_shipped_torso_mounts`):
+//! our torso frame is HERB's URDF root `base_footprint` itself (x forward, y left, z up, on the
+//! floor under the robot; no offset). The chain `base_footprint → herb_frame (root_to_frame) →
+//! /<side>/wam_base (/<side>/wam_mount) → /<side>/j1 … j7 → force_torque → hand_base` then
+//! places DH frame 0 of each arm at j1's origin · Rz(π) (as above), which is the shipped mount:
+//! with the URDF's angles taken as the multiples of π/2 they stand for, `wam_mount`'s
+//! rotation Rz(−π/2) Ry(−π/2) maps j1's offset (0.22, 0.14, 0.346) to (0.14, 0.346, 0.22) and
+//! `root_to_frame` = Tz(1.05) Rz(−π/2) gives the shoulders at (0.351376, −0.190805, 0.912579)
+//! (right, wam_mount xyz 0.050805 0.005376 −0.357421) and (0.351376, 0.215924, 0.912579)
+//! (left, −0.355924 …), both with DH frame 0 = Ry(π/2) in the torso frame. HERB's xacro writes
+//! those angles as the hand-rounded literals 1.57075 (4.6e-5 rad short of π/2), 1.5708 and
+//! 3.141592: the exact comparison snaps every URDF angle within 1e-4 rad of a multiple of π/2
+//! to it, and the URDF as written is held to the bound that rounding explains.
 
 use std::collections::HashMap;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -98,6 +112,23 @@ impl UrdfChain {
         }
         t
     }
+}
+
+/// Every roll, pitch or yaw of the chain within `tol` of a multiple of π/2 set to it (HERB's
+/// xacro writes π/2 as 1.57075 or 1.5708); the largest change made.
+fn snap_right_angles(robot: &mut urdf_rs::Robot, tol: f64) -> f64 {
+    let mut largest = 0.0f64;
+    for j in &mut robot.joints {
+        for a in j.origin.rpy.iter_mut() {
+            let k = (*a / FRAC_PI_2).round();
+            let snapped = k * FRAC_PI_2;
+            if (*a - snapped).abs() <= tol {
+                largest = largest.max((*a - snapped).abs());
+                *a = snapped;
+            }
+        }
+    }
+    largest
 }
 
 fn random_q(model: &RobotModel, rng: &mut StdRng) -> JointVector {
@@ -206,4 +237,89 @@ fn herb_urdf_agrees_with_herb_like_mount_and_tool() {
         worst_p <= 2e-5 && worst_r <= 2e-5,
         "{worst_p} m, {worst_r} rad"
     );
+}
+
+#[test]
+fn herb_full_chain_agrees_with_the_shipped_torso_mounts() {
+    let Some(path) = shared_file("data/robot/generated/herb_bh282.urdf") else {
+        return;
+    };
+    let raw = urdf_rs::read_file(&path).expect("URDF parses");
+    // our torso frame is the URDF's root link
+    assert!(raw.links.iter().any(|l| l.name == "base_footprint"));
+    assert!(
+        raw.joints.iter().all(|j| j.child.link != "base_footprint"),
+        "base_footprint is the root"
+    );
+    let mut exact = raw.clone();
+    let snapped = snap_right_angles(&mut exact, 1e-4);
+    // 1.57075 (and a camera's 1.5707) vs π/2
+    assert!(snapped > 4e-5 && snapped <= 1e-4, "{snapped}");
+
+    let shipped_path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/robot.toml");
+    let shipped = RobotModel::from_toml_file(&shipped_path).expect("config/robot.toml loads");
+    let builtin = RobotModel::default_herb();
+    // hand frame = hand_base · Tz(0.12) (the grasp centre, see the module doc)
+    let grasp = Isometry3::translation(0.0, 0.0, 0.12);
+    let mut rng = StdRng::seed_from_u64(44);
+    for side in [Side::Right, Side::Left] {
+        let prefix = match side {
+            Side::Right => "/right",
+            Side::Left => "/left",
+        };
+        let tip = format!("{prefix}/hand_base");
+        let chain = UrdfChain::new(&exact, "base_footprint", &tip);
+        let chain_raw = UrdfChain::new(&raw, "base_footprint", &tip);
+        assert_eq!(chain.dof(), 7, "{side}");
+        let names: Vec<&str> = chain.joints.iter().map(|j| j.2.as_str()).collect();
+        assert_eq!(names[0], "root_to_frame", "{side}: {names:?}");
+        assert_eq!(names[1], format!("{prefix}/wam_mount"), "{side}: {names:?}");
+
+        let (mut worst, mut worst_raw) = ((0.0f64, 0.0f64), (0.0f64, 0.0f64));
+        for (name, model) in [("config/robot.toml", &shipped), ("default_herb", &builtin)] {
+            let arm = model.arm(side);
+            for _ in 0..500 {
+                let q: JointVector =
+                    std::array::from_fn(|i| rng.random_range(arm.lower[i]..=arm.upper[i]));
+                // HERB's J1 zero is turned by π
+                let mut qh = q;
+                qh[0] += PI;
+                let ours = arm.fk(&q).unwrap();
+                let (dp, dr) = pose_error(&ours, &(chain.fk(&qh) * grasp));
+                assert!(
+                    dp <= 1e-9 && dr <= 1e-9,
+                    "{name}, {side} arm at {q:?}: {dp:e} m, {dr:e} rad from HERB's chain"
+                );
+                worst = (worst.0.max(dp), worst.1.max(dr));
+                let (dp, dr) = pose_error(&ours, &(chain_raw.fk(&qh) * grasp));
+                worst_raw = (worst_raw.0.max(dp), worst_raw.1.max(dr));
+            }
+        }
+        println!(
+            "HERB base_footprint → {prefix}/hand_base vs ours in the torso frame: worst {:.1e} m, \
+             {:.1e} rad (URDF as written, π/2 rounded: {:.1e} m, {:.1e} rad)",
+            worst.0, worst.1, worst_raw.0, worst_raw.1
+        );
+        // the rounded angles: root_to_frame and wam_mount (3 × 4.6e-5 rad) and the arm's
+        // 1.5708 (6 × 3.7e-6 rad) tilt the chain by at most their sum, 1.6e-4 rad, over a
+        // lever of at most 2 m from the torso origin
+        assert!(
+            worst_raw.1 <= 1.6e-4 && worst_raw.0 <= 3.2e-4,
+            "{side}: {worst_raw:?}"
+        );
+    }
+
+    // the check can fail: the shoulders rounded to the millimetre are seen
+    let mut cfg = RobotConfig::default_herb();
+    cfg.right.mount.xyz = [0.351, -0.191, 0.913];
+    let rounded = RobotModel::from_config(cfg).unwrap();
+    let chain = UrdfChain::new(&exact, "base_footprint", "/right/hand_base");
+    let q = [0.1, 0.5, -0.3, 1.2, 0.4, -0.6, 0.7];
+    let mut qh = q;
+    qh[0] += PI;
+    let (dp, _) = pose_error(
+        &rounded.arm(Side::Right).fk(&q).unwrap(),
+        &(chain.fk(&qh) * grasp),
+    );
+    assert!(dp > 4e-4, "{dp}");
 }
