@@ -140,10 +140,15 @@ pub struct IkArgs {
     /// Skip the k baseline.
     #[arg(long)]
     pub no_k: bool,
-    /// Poses (the first ones) also solved by a dense arm-angle sweep, to score how often each
-    /// solver returns the solution nearest the seed (about 1.5 ms each; 0 skips).
+    /// Poses (the first ones) also solved by a dense arm-angle sweep per metric (weighted L2
+    /// and largest joint displacement), to score how often each solver returns the solution
+    /// nearest the seed under each (about 1.5 ms per pose and metric; 0 skips).
     #[arg(long, default_value_t = 1000)]
     pub nearest_poses: usize,
+    /// Skip our solver's rows ranking by the largest joint displacement (the planner's cost)
+    /// and the scores under it: the weighted L2 only.
+    #[arg(long)]
+    pub l2_only: bool,
     /// Also draw the solve-time distributions (CDF per solver) to this PNG.
     #[arg(long, value_name = "PNG")]
     pub plot: Option<PathBuf>,
@@ -303,6 +308,11 @@ fn ik(a: IkArgs) -> Result<ExitCode> {
         k_time_cap: Duration::from_secs_f64(a.k_cap_ms * 1e-3),
         run_k: !a.no_k,
         nearest_poses: a.nearest_poses,
+        other_metrics: if a.l2_only {
+            Vec::new()
+        } else {
+            vec![robot::NearestMetric::MaxDisplacement]
+        },
         ..Default::default()
     };
     let spinner = indicatif::ProgressBar::new_spinner();
@@ -311,9 +321,8 @@ fn ik(a: IkArgs) -> Result<ExitCode> {
     let report = eval::ik::run(&model, &opts)?;
     spinner.finish_and_clear();
     if let Some(path) = &a.plot {
-        let series = [&report.ours, &report.ours_fast]
-            .into_iter()
-            .chain(report.k.iter())
+        let series = report
+            .solvers()
             .map(|s| crate::plot::Series {
                 name: &s.solver,
                 samples_us: &s.times_us,
