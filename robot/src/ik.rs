@@ -1306,7 +1306,7 @@ impl<'s, 't> Sweep<'s, 't> {
         let bi = b % 4;
         let tol = self.opts.arm_angle_tolerance;
         let kinked = (self.tg.metric == NearestMetric::MaxDisplacement)
-            .then(|| (*self.tg.reference, *self.tg.weights));
+            .then_some((*self.tg.reference, *self.tg.weights));
         let mut bracket = Bracket::around(cycles, (c0, b, k), self.step, kinked);
         for _ in 0..self.opts.refine_iterations {
             if bracket.x2 - bracket.x0 < tol {
