@@ -90,7 +90,12 @@ impl Default for CostOptions {
     fn default() -> Self {
         Self {
             metric: CostMetric::MaxDisplacement,
-            ik: IkOptions::default(),
+            // the IK's nearest solution in eq. 5's terms (the weighted L2 nearest is eq. 5's
+            // nearest on 18% of poses, this one on 97%: `regrasp eval ik`)
+            ik: IkOptions {
+                metric: robot::NearestMetric::MaxDisplacement,
+                ..IkOptions::default()
+            },
             clearance: 0.01,
         }
     }
