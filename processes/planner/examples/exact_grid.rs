@@ -22,8 +22,8 @@ fn main() {
     let position = args.get(1).copied().unwrap_or(0.05);
     let model = RobotModel::default_herb();
     let p = Problem::example(&model).expect("example problem");
-    let grid = Grid::over(&Workspace::handover(&model).expect("box"), angle, position)
-        .expect("grid");
+    let grid =
+        Grid::over(&Workspace::handover(&model).expect("box"), angle, position).expect("grid");
     println!(
         "grid {:.0}°/{position} m: {} cells ({:?})",
         angle.to_degrees(),

@@ -9,12 +9,12 @@
 //! centre's distance outside the arm's reach shell (or, when the wrist is within the shell but
 //! the joint limits block, `LIMIT_WEIGHT ·` its distance from the middle of the shell).
 
+use nalgebra::Isometry3;
 use robot::collision::{
     Body, CollisionError, CollisionModel, OrientedBox, PosedHand, Proximity, SceneState,
 };
 use robot::math::Frame;
 use robot::timing::max_displacement;
-use nalgebra::Isometry3;
 use robot::{IkError, IkSolution, JointVector, Side};
 
 use crate::pose::{PoseVector, isometry_of, position_of, rotation_of};

@@ -247,8 +247,14 @@ impl<'a, 'm> Search<'a, 'm> {
                 let angles = [a[0].value(r), a[1].value(p), a[2].value(y)];
                 let o = Orientation::new(self.problem, angles);
                 let taker_r = o.giver_matrix * self.problem.taker_in_giver().r;
-                let bo_g = self.problem.giver_ik().bound_orientation(&o.giver_matrix, &self.rg);
-                let bo_t = self.problem.taker_ik().bound_orientation(&taker_r, &self.rt);
+                let bo_g = self
+                    .problem
+                    .giver_ik()
+                    .bound_orientation(&o.giver_matrix, &self.rg);
+                let bo_t = self
+                    .problem
+                    .taker_ik()
+                    .bound_orientation(&taker_r, &self.rt);
                 let base = ((r as u64 * n(1) + p as u64) * n(2) + y as u64) * n(3);
                 let orientation_on_coarse =
                     skip_stride.is_some_and(|s| on(r, s) && on(p, s) && on(y, s));
@@ -279,7 +285,8 @@ impl<'a, 'm> Search<'a, 'm> {
                             };
                             let b = if self.max_disp { bg + bt } else { 0.0 };
                             if b <= cutoff + BOUND_SLACK {
-                                let cell = ((base + ix as u64) * n(4) + iy as u64) * n(5) + iz as u64;
+                                let cell =
+                                    ((base + ix as u64) * n(4) + iy as u64) * n(5) + iz as u64;
                                 out.push((b, cell));
                             }
                         }
@@ -315,7 +322,8 @@ impl<'a, 'm> Search<'a, 'm> {
                     }
                     self.evaluate(cell, inc);
                 }
-                self.examined.fetch_add(chunk.len() as u64, Ordering::Relaxed);
+                self.examined
+                    .fetch_add(chunk.len() as u64, Ordering::Relaxed);
                 (progress.advance)(chunk.len() as u64);
             }
         };
@@ -423,9 +431,11 @@ pub fn exact_brute_force(
         // nothing feasible: the optimum is the least-penalised infeasible cell
         stats.exhaustive_fallback = true;
         (progress.phase)("exhaustive", grid.len());
-        let r = brute_force_with_progress(grid, |x| crate::cost::cost(problem, x), |n| {
-            (progress.advance)(n)
-        });
+        let r = brute_force_with_progress(
+            grid,
+            |x| crate::cost::cost(problem, x),
+            |n| (progress.advance)(n),
+        );
         return ExactResult { best: r, stats };
     }
     ExactResult {
@@ -499,7 +509,10 @@ mod tests {
             ..CostOptions::default()
         };
         let mut pruned = 0;
-        for spec in [Problem::example(&m).unwrap().spec().clone(), mirrored_example(&m)] {
+        for spec in [
+            Problem::example(&m).unwrap().spec().clone(),
+            mirrored_example(&m),
+        ] {
             let p = Problem::with_options(&m, spec, opts.clone()).unwrap();
             for (angle, step) in [(60f64.to_radians(), 0.25), (90f64.to_radians(), 0.2)] {
                 let grid = Grid::over(&ws, angle, step).unwrap();

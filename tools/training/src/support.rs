@@ -24,7 +24,10 @@ pub fn thread_pool(threads: usize) -> anyhow::Result<rayon::ThreadPool> {
 
 /// A progress bar over `len` units.
 pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
-    progress_bar_template(len, &format!("{what} {{bar:40}} {{percent:>3}}% {{elapsed_precise}} (eta {{eta}})"))
+    progress_bar_template(
+        len,
+        &format!("{what} {{bar:40}} {{percent:>3}}% {{elapsed_precise}} (eta {{eta}})"),
+    )
 }
 
 /// A bar like [`progress_bar`] that also shows its message (a phase, a problem number).
@@ -37,8 +40,8 @@ pub fn progress_bar_with_message(len: u64, what: &str) -> ProgressBar {
 
 fn progress_bar_template(len: u64, template: &str) -> ProgressBar {
     let bar = ProgressBar::new(len);
-    let style = ProgressStyle::with_template(template)
-    .unwrap_or_else(|_| ProgressStyle::default_bar());
+    let style =
+        ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar());
     bar.set_style(style);
     bar
 }

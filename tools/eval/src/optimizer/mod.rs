@@ -443,8 +443,17 @@ mod tests {
             },
             problem_done: &|| {},
         };
-        let r = evaluate_optimizers(&model, &db, &cfg, Some(&cache), None, false, false, &progress)
-            .unwrap();
+        let r = evaluate_optimizers(
+            &model,
+            &db,
+            &cfg,
+            Some(&cache),
+            None,
+            false,
+            false,
+            &progress,
+        )
+        .unwrap();
         assert!(phases.into_inner() >= 8 && units.into_inner() > 0);
         assert_eq!(r.problems, 4);
         assert_eq!(r.grid_cells, 144);

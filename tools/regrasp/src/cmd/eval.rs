@@ -378,7 +378,14 @@ mod tests {
         // the paper's grid is the reference unless asked otherwise
         assert_eq!(OptimizerEvalOptions::default().grid, EvalGrid::Paper);
         let a = Cli::parse_from([
-            "x", "--quick", "--json", "--plot", "f.png", "--grid", "coarse", "--write-reference",
+            "x",
+            "--quick",
+            "--json",
+            "--plot",
+            "f.png",
+            "--grid",
+            "coarse",
+            "--write-reference",
         ]);
         let o = OptimizerEvalOptions::from(a.optimizer);
         assert_eq!(o.plot, Some(PathBuf::from("f.png")));
