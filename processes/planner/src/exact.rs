@@ -240,7 +240,7 @@ impl<'a, 'm> Search<'a, 'm> {
                     .flat_map(move |p| strided(a[2].count, stride).map(move |y| [r, p, y]))
             })
             .collect();
-        let on = |k: usize, s: usize| k % s == 0;
+        let on = |k: usize, s: usize| k.is_multiple_of(s);
         let mut keys: Vec<(f64, u64)> = orientations
             .par_iter()
             .map(|&[r, p, y]| {

@@ -223,17 +223,26 @@ pub struct Progress<'a> {
     pub problem_done: &'a dyn Fn(),
 }
 
-/// Run every algorithm on every configuration (brute force first, from the committed
-/// `reference` optima or the `cache` when they hold it; `refresh` recomputes; new results go
-/// to `cache` and, with `store_reference`, to `reference` too).
+/// Where brute-force optima come from and go.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BruteForceStore<'a> {
+    /// The cache (read after `reference`, written with every new result).
+    pub cache: Option<&'a BruteForceCache>,
+    /// The committed optima (read first).
+    pub reference: Option<&'a BruteForceCache>,
+    /// Write new results to `reference` too.
+    pub write_reference: bool,
+    /// Recompute even what is stored.
+    pub refresh: bool,
+}
+
+/// Run every algorithm on every configuration (brute force first, from the store when it
+/// holds the optimum).
 pub fn evaluate_optimizers(
     model: &RobotModel,
     seeds: &SeedDatabase,
     cfg: &EvalConfig,
-    cache: Option<&BruteForceCache>,
-    reference: Option<&BruteForceCache>,
-    store_reference: bool,
-    refresh: bool,
+    store: BruteForceStore<'_>,
     progress: &Progress<'_>,
 ) -> Result<EvalReport, EvalError> {
     let ws = Workspace::handover(model)?;
@@ -272,10 +281,10 @@ pub fn evaluate_optimizers(
     let mut bf: Vec<Option<Run>> = problems
         .iter()
         .map(|p| {
-            [reference, cache]
+            [store.reference, store.cache]
                 .into_iter()
                 .flatten()
-                .filter(|_| !refresh)
+                .filter(|_| !store.refresh)
                 .find_map(|c| c.load(p, &bf_grid))
                 .map(|r| r.0)
         })
@@ -306,10 +315,10 @@ pub fn evaluate_optimizers(
             trace: Vec::new(),
         };
         // a cache that cannot be written only costs time next run
-        if let Some(c) = cache {
+        if let Some(c) = store.cache {
             let _ = c.store(p, &bf_grid, &run, threads);
         }
-        if let (true, Some(c)) = (store_reference, reference) {
+        if let (true, Some(c)) = (store.write_reference, store.reference) {
             c.store(p, &bf_grid, &run, threads)
                 .map_err(|e| EvalError::Reference(c.dir().to_path_buf(), e))?;
         }
@@ -382,10 +391,12 @@ pub fn run_eval_optimizer(args: &OptimizerEvalOptions) -> anyhow::Result<()> {
                 &model,
                 &seeds,
                 &cfg,
-                Some(&cache),
-                Some(&reference),
-                args.write_reference,
-                args.no_cache,
+                BruteForceStore {
+                    cache: Some(&cache),
+                    reference: Some(&reference),
+                    write_reference: args.write_reference,
+                    refresh: args.no_cache,
+                },
                 &Progress {
                     brute_force_phase: &|i, n, name, units| {
                         bf_bar.set_message(format!("{}/{n} {name}", i + 1));
@@ -443,17 +454,11 @@ mod tests {
             },
             problem_done: &|| {},
         };
-        let r = evaluate_optimizers(
-            &model,
-            &db,
-            &cfg,
-            Some(&cache),
-            None,
-            false,
-            false,
-            &progress,
-        )
-        .unwrap();
+        let store = BruteForceStore {
+            cache: Some(&cache),
+            ..BruteForceStore::default()
+        };
+        let r = evaluate_optimizers(&model, &db, &cfg, store, &progress).unwrap();
         assert!(phases.into_inner() >= 8 && units.into_inner() > 0);
         assert_eq!(r.problems, 4);
         assert_eq!(r.grid_cells, 144);
