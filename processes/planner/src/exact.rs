@@ -5,7 +5,7 @@
 //! [`crate::baselines::brute_force`] defines it. A feasible cell always costs less than an
 //! infeasible one (see [`crate::cost`]), so once one feasible cell is known only feasible
 //! cells can win, and under eq. 5 a cell's cost is at least the sum of the two arms'
-//! [`IkSolver::displacement_bound`]s. The search:
+//! [`robot::ik::IkSolver::displacement_bound`]s. The search:
 //!
 //! 1. **Bounds.** Every cell's two bounds, from closed-form elbow angles and rotation
 //!    distances, a few hundred flops a cell (no arm-angle sweep). A cell where either arm has
@@ -19,7 +19,7 @@
 //!    ends when the next cell's bound exceeds the incumbent.
 //!
 //! The same functions as [`crate::cost::evaluate`] compute each step, so the optimum is the
-//! exhaustive search's, bit for bit (a test checks it against [`brute_force`] on small grids).
+//! exhaustive search's, bit for bit (a test checks it against [`crate::baselines::brute_force`] on small grids).
 //! Only when no cell is feasible does it fall back to the exhaustive search (the optimum is
 //! then an infeasible cell, ranked by its penalty). Under [`CostMetric::MoveTime`] the bounds
 //! are zero (reach pruning only), so the search is exact but slower.
@@ -376,7 +376,7 @@ const COARSE_ABOVE: u64 = 1_000_000;
 /// See [`COARSE_ABOVE`].
 const COARSE_STRIDE: usize = 3;
 
-/// The optimum of `grid` for `problem`: the cell [`brute_force`] returns with
+/// The optimum of `grid` for `problem`: the cell [`crate::baselines::brute_force`] returns with
 /// [`crate::cost::cost`], found by branch and bound (see the module docs). Runs on the
 /// current rayon pool.
 pub fn exact_brute_force(
