@@ -1,7 +1,7 @@
 //! The branch-and-bound brute force on the example problem (release build):
-//! `cargo run --release -p planner --example exact_grid [angle_deg position_m] [--check]`
-//! (default: the paper's 10° and 0.05 m; `--check` also runs the plain exhaustive search and
-//! compares optimum and time).
+//! `cargo run --release -p planner --example exact_grid [angle_deg position_m] [--check]
+//! [--left-to-right]` (default: the paper's 10° and 0.05 m; `--check` also runs the plain
+//! exhaustive search and compares optimum and time; `--left-to-right` mirrors the problem).
 
 use std::time::Instant;
 
@@ -14,6 +14,7 @@ use robot::RobotModel;
 
 fn main() {
     let check = std::env::args().any(|a| a == "--check");
+    let mirror = std::env::args().any(|a| a == "--left-to-right");
     let args: Vec<f64> = std::env::args()
         .skip(1)
         .filter_map(|a| a.parse().ok())
@@ -21,7 +22,12 @@ fn main() {
     let angle = args.first().copied().unwrap_or(10.0).to_radians();
     let position = args.get(1).copied().unwrap_or(0.05);
     let model = RobotModel::default_herb();
-    let p = Problem::example(&model).expect("example problem");
+    let mut p = Problem::example(&model).expect("example problem");
+    if mirror {
+        let spec = p.spec().mirrored(&model).expect("mirrored example");
+        p = Problem::new(&model, spec).expect("mirrored problem");
+    }
+    println!("{:?}", p.spec().direction);
     let grid =
         Grid::over(&Workspace::handover(&model).expect("box"), angle, position).expect("grid");
     println!(

@@ -405,7 +405,7 @@ pub fn grasp_contact(problem: &Problem<'_>, giver: &Frame, taker: &Frame) -> Opt
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::problem::{CostOptions, Direction, ProblemSpec};
+    use crate::problem::{CostOptions, Direction};
     use robot::RobotModel;
 
     #[test]
@@ -671,42 +671,9 @@ mod tests {
     fn left_to_right_swaps_the_roles() {
         let m = RobotModel::default_herb();
         let p = Problem::example(&m).unwrap();
-        let s = p.spec().clone();
         // the mirrored problem: the left hand holds the mirrored can
-        let d = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, -1.0, 1.0));
-        let y_mid =
-            0.5 * (m.arm(Side::Right).mount.translation.y + m.arm(Side::Left).mount.translation.y);
-        let mirror = |g: &crate::problem::Grasp| {
-            let mut pos = g.position;
-            pos.y = 2.0 * y_mid - pos.y;
-            // reflect, then flip the hand's y axis to stay right-handed
-            let flip = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, -1.0, 1.0));
-            crate::problem::Grasp {
-                position: pos,
-                rotation: d * g.rotation * flip,
-            }
-        };
-        let giver = mirror(&s.giver_grasp);
-        let hand = robot::math::Frame {
-            r: giver.rotation,
-            p: giver.position,
-        };
-        let q_giver = m
-            .solve_ik(
-                Side::Left,
-                &hand.to_isometry(),
-                &m.arm(Side::Left).home,
-                &robot::IkOptions::default(),
-            )
-            .unwrap();
-        let spec = ProblemSpec {
-            direction: Direction::LeftToRight,
-            giver_grasp: giver,
-            taker_grasp: mirror(&s.taker_grasp),
-            q_giver: q_giver.q,
-            q_taker: m.arm(Side::Right).home,
-            object: s.object,
-        };
+        let spec = p.spec().mirrored(&m).unwrap();
+        assert_eq!(spec.direction, Direction::LeftToRight);
         let lp = Problem::new(&m, spec).unwrap();
         let e = evaluate(&lp, &lp.default_guess());
         assert!(e.feasible, "{:?}", e.reason);

@@ -454,8 +454,8 @@ mod tests {
     use crate::baselines::brute_force;
     use crate::cost::cost;
     use crate::grid::Workspace;
-    use crate::problem::{CostOptions, Direction, ProblemSpec};
-    use robot::{IkOptions, RobotModel, Side};
+    use crate::problem::CostOptions;
+    use robot::{IkOptions, RobotModel};
 
     fn check(problem: &Problem<'_>, grid: &Grid) -> ExactResult {
         let plain = brute_force(grid, |x| cost(problem, x));
@@ -464,40 +464,6 @@ mod tests {
         assert_eq!(fast.best.f, plain.f);
         assert!(fast.stats.giver_solves <= grid.len());
         fast
-    }
-
-    /// The example mirrored across the torso's middle, the left arm giving.
-    fn mirrored_example(m: &RobotModel) -> ProblemSpec {
-        let s = Problem::example(m).unwrap().spec().clone();
-        let d = nalgebra::Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, 1.0));
-        let y_mid =
-            0.5 * (m.arm(Side::Right).mount.translation.y + m.arm(Side::Left).mount.translation.y);
-        let mirror = |g: &crate::problem::Grasp| {
-            let mut position = g.position;
-            position.y = 2.0 * y_mid - position.y;
-            crate::problem::Grasp {
-                position,
-                rotation: d * g.rotation * d,
-            }
-        };
-        let giver = mirror(&s.giver_grasp);
-        let q_giver = m
-            .solve_ik(
-                Side::Left,
-                &giver.frame().to_isometry(),
-                &m.arm(Side::Left).home,
-                &IkOptions::default(),
-            )
-            .unwrap()
-            .q;
-        ProblemSpec {
-            direction: Direction::LeftToRight,
-            giver_grasp: giver,
-            taker_grasp: mirror(&s.taker_grasp),
-            q_giver,
-            q_taker: m.arm(Side::Right).home,
-            object: s.object,
-        }
     }
 
     #[test]
@@ -509,10 +475,8 @@ mod tests {
             ..CostOptions::default()
         };
         let mut pruned = 0;
-        for spec in [
-            Problem::example(&m).unwrap().spec().clone(),
-            mirrored_example(&m),
-        ] {
+        let example = Problem::example(&m).unwrap().spec().clone();
+        for spec in [example.mirrored(&m).unwrap(), example] {
             let p = Problem::with_options(&m, spec, opts.clone()).unwrap();
             for (angle, step) in [(60f64.to_radians(), 0.25), (90f64.to_radians(), 0.2)] {
                 let grid = Grid::over(&ws, angle, step).unwrap();

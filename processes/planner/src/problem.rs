@@ -60,6 +60,62 @@ pub struct ProblemSpec {
     pub object: ObjectBox,
 }
 
+impl ProblemSpec {
+    /// The same regrasp mirrored across the vertical plane midway between the shoulders, the
+    /// other arm giving: grasps and object reflected (each hand's y axis flipped to stay
+    /// right-handed), the new giver's configuration the IK solution nearest its home, the new
+    /// taker at its home. For the left-to-right counterparts of right-to-left problems (HERB's
+    /// arms are mirror images of each other).
+    pub fn mirrored(&self, model: &RobotModel) -> Result<ProblemSpec, ProblemError> {
+        let y_mid = 0.5
+            * (model.arm(Side::Right).mount.translation.y
+                + model.arm(Side::Left).mount.translation.y);
+        let d = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, 1.0));
+        let mirror = |g: &Grasp| {
+            let mut position = g.position;
+            position.y = 2.0 * y_mid - position.y;
+            Grasp {
+                position,
+                rotation: d * g.rotation * d,
+            }
+        };
+        let direction = match self.direction {
+            Direction::RightToLeft => Direction::LeftToRight,
+            Direction::LeftToRight => Direction::RightToLeft,
+        };
+        let (giver, taker) = (Side::from(direction.giver()), Side::from(direction.taker()));
+        let giver_grasp = mirror(&self.giver_grasp);
+        let q_giver = model
+            .solve_ik(
+                giver,
+                &giver_grasp.frame().to_isometry(),
+                &model.arm(giver).home,
+                &IkOptions::default(),
+            )
+            .map_err(ProblemError::Ik)?
+            .q;
+        // the box in the new hand frame: R' = D R D and c' − p' = D (c − p), so its rotation
+        // is D r D and its offset D t
+        let b = &self.object.pose_in_giver_hand;
+        let r = d * *b.rotation.to_rotation_matrix().matrix() * d;
+        let object = ObjectBox {
+            half_extents: self.object.half_extents,
+            pose_in_giver_hand: Isometry3::from_parts(
+                Translation3::from(d * b.translation.vector),
+                UnitQuaternion::from_matrix(&r),
+            ),
+        };
+        Ok(ProblemSpec {
+            direction,
+            giver_grasp,
+            taker_grasp: mirror(&self.taker_grasp),
+            q_giver,
+            q_taker: model.arm(taker).home,
+            object,
+        })
+    }
+}
+
 /// What the cost measures for a feasible vertex (the planner's `metric` setting:
 /// `max_displacement` or `move_time`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -499,6 +555,33 @@ impl<'m> Problem<'m> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_mirrored_problem_swaps_the_arms_and_keeps_the_geometry() {
+        let m = RobotModel::default_herb();
+        let p = Problem::example(&m).unwrap();
+        let s = p.spec();
+        let ms = s.mirrored(&m).unwrap();
+        assert_eq!(ms.direction, Direction::LeftToRight);
+        let mp = Problem::new(&m, ms.clone()).unwrap();
+        // the grasps keep their distance and relative orientation (up to the reflection)
+        let d0 = (s.taker_grasp.position - s.giver_grasp.position).norm();
+        let d1 = (ms.taker_grasp.position - ms.giver_grasp.position).norm();
+        assert!((d0 - d1).abs() < 1e-12);
+        assert!((mp.taker_in_giver().p.norm() - p.taker_in_giver().p.norm()).abs() < 1e-12);
+        // the new giver reaches its grasp with the left arm; mirroring twice is the identity
+        let h = m.arm(Side::Left).hand_frame_unchecked(&ms.q_giver);
+        assert!((h.p - ms.giver_grasp.position).norm() < 1e-6);
+        let back = ms.mirrored(&m).unwrap();
+        assert!((back.giver_grasp.position - s.giver_grasp.position).norm() < 1e-9);
+        assert!((back.giver_grasp.rotation - s.giver_grasp.rotation).norm() < 1e-9);
+        let (a, b) = (back.object.pose_in_giver_hand, s.object.pose_in_giver_hand);
+        assert!((a.translation.vector - b.translation.vector).norm() < 1e-9);
+        assert!(a.rotation.angle_to(&b.rotation) < 1e-9);
+        // and its hands are as clear of each other as the original's
+        let (c0, c1) = (p.grasp_contact().unwrap(), mp.grasp_contact().unwrap());
+        assert!((c0.slack() - c1.slack()).abs() < 1e-9, "{c0:?} {c1:?}");
+    }
 
     #[test]
     fn example_is_valid_and_consistent() {
