@@ -169,6 +169,21 @@ impl IkOptions {
         Ok(())
     }
 
+    /// The dense sweep that serves as the reference for "nearest" under `metric`: 2,880 arm
+    /// angles (0.125° apart) with subdivision and 8 refined minima of each kind (about 1.5 ms a
+    /// pose; `regrasp eval ik` and the tests score the solver against it).
+    pub fn dense_reference(metric: NearestMetric) -> Self {
+        Self {
+            samples: 2880,
+            subdivide: 3,
+            subdivide_singular: 0.2,
+            refine_candidates: 8,
+            refine_infeasible: 8,
+            metric,
+            ..Self::default()
+        }
+    }
+
     /// Faster preset without the adaptive subdivision of the arm-angle sweep: the same
     /// success rate, a solution less often the nearest to the reference near singularities.
     pub fn fast() -> Self {
@@ -1829,20 +1844,6 @@ mod tests {
         ));
     }
 
-    /// The dense reference sweep under `metric`: 2,880 arm angles with subdivision and 8
-    /// refined minima of each kind (as `regrasp eval ik`'s reference).
-    fn dense(metric: NearestMetric) -> IkOptions {
-        IkOptions {
-            samples: 2880,
-            subdivide: 3,
-            subdivide_singular: 0.2,
-            refine_candidates: 8,
-            refine_infeasible: 8,
-            metric,
-            ..IkOptions::default()
-        }
-    }
-
     #[test]
     fn max_displacement_metric_finds_the_least_largest_joint_move() {
         // the planner's cost of a move (eq. 5) is its largest joint displacement: ranked by it,
@@ -1855,7 +1856,7 @@ mod tests {
             metric: NearestMetric::MaxDisplacement,
             ..IkOptions::default()
         };
-        let dense_md = dense(NearestMetric::MaxDisplacement);
+        let dense_md = IkOptions::dense_reference(NearestMetric::MaxDisplacement);
         let (mut n, mut not_worse, mut strictly_better, mut near_best) = (0, 0, 0, 0);
         let mut worst_excess = 0.0f64;
         for side in Side::BOTH {

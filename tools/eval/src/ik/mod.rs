@@ -92,15 +92,7 @@ pub fn dense_reference() -> IkOptions {
 
 /// [`dense_reference`] ranking by `metric`.
 pub fn dense_reference_for(metric: NearestMetric) -> IkOptions {
-    IkOptions {
-        samples: 2880,
-        subdivide: 3,
-        subdivide_singular: 0.2,
-        refine_candidates: 8,
-        refine_infeasible: 8,
-        metric,
-        ..IkOptions::default()
-    }
+    IkOptions::dense_reference(metric)
 }
 
 /// A short name of a metric for solver names and tables.
