@@ -592,8 +592,9 @@ mod tests {
     #[test]
     fn hands_too_close_on_the_object_collide_at_every_vertex() {
         let m = RobotModel::default_herb();
-        // the taker's grasp 8 cm lower: both finger envelopes around the same part of the can
-        let p = with_taker_moved(&m, nalgebra::Vector3::new(0.0, 0.0, -0.08));
+        // the taker's grasp 16 cm lower, level with the giver's: both finger envelopes around the
+        // same part of the can
+        let p = with_taker_moved(&m, nalgebra::Vector3::new(0.0, 0.0, -0.16));
         let c = p.grasp_contact().unwrap();
         assert!(c.slack() < 0.0, "{c:?}");
         let fingers = |b: &Body, side| matches!(b, Body::Arm { side: s, name } if *s == side && name == "fingers");

@@ -1151,10 +1151,10 @@ mod tests {
             header: Header::new(3, 1),
             ..meta
         };
-        // the taker's grasp 8 cm lower, next to the giver's: the finger envelopes overlap at
+        // the taker's grasp 16 cm lower, level with the giver's: the finger envelopes overlap at
         // every handover pose
         let mut close = pair;
-        close.left.pose.translation[2] -= 0.08;
+        close.left.pose.translation[2] -= 0.16;
         let mut h = Harness::new(s);
         let (plans, commands) = h.step(&(OwnedMsg::new(meta, vec![close]), None)).unwrap();
         assert!(commands.is_empty());

@@ -13,22 +13,25 @@ use planner::nelder_mead::POSE_STEPS;
 use planner::seed_file::load_seed_database;
 use planner::{PlanOptions, Problem, plan};
 use robot::RobotModel;
-use training::examples::{ObjectKind, PhaseRegion, sample_phases};
+use training::phases::{PhaseSampler, default_objects, default_world};
 
 fn bench_optimizers(c: &mut Criterion) {
     let model = RobotModel::default_herb();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/models/seeds.json");
     let seeds = load_seed_database(&path, &model).expect("shipped seed database");
     // a held-out coffee-can phase (the training samples with small seeds)
-    let (_, spec) = sample_phases(
-        &model,
-        &[ObjectKind::CoffeeCan],
-        &PhaseRegion::default(),
-        1,
-        4242,
-    )
-    .pop()
-    .expect("a reachable phase");
+    let world = default_world(&model).expect("the generator's world");
+    let lib = default_objects().expect("config/objects");
+    let can = lib
+        .objects
+        .iter()
+        .find(|o| o.name == "coffee_can")
+        .expect("the coffee can");
+    let (_, spec) = PhaseSampler::new(&model, &world, can)
+        .and_then(|s| s.sample(&[synth::Direction::RightToLeft], 1, 4242))
+        .expect("a reachable phase")
+        .pop()
+        .expect("one phase");
     let problem = Problem::new(&model, spec).expect("valid phase");
     let f = |x: &[f64; 6]| cost(&problem, x);
     let mut g = c.benchmark_group("optimizers");

@@ -1,10 +1,10 @@
 //! regrasp training: what `regrasp train` runs, kept out of the stage crates.
 //!
 //! * [`seeds`]: the planner's seed database (`regrasp train seeds`, `config/models/seeds.json`):
-//!   a grid search over example phases, each best configuration stored for the planner's
+//!   a grid search over regrasping phases, each best configuration stored for the planner's
 //!   nearest-neighbour guess.
-//! * [`examples`]: the table of example regrasping phases of the paper's four objects (the
-//!   training data, and the held-out problems of `regrasp eval optimizer`).
+//! * [`phases`]: regrasping phases from the scene generator, both directions (the training data
+//!   of the seeds, and the held-out problems of `regrasp eval optimizer`).
 //! * [`grasp_points`]: the grasp-point classifier (`regrasp train grasp-points`,
 //!   `config/models/grasp_points.json`) on generated scenes run through stereo and isolation
 //!   ([`scenes`]).
@@ -13,9 +13,9 @@
 //!   held-out scenes.
 //! * [`support`]: robot loading, worker pool and progress bars of the long runs.
 
-pub mod examples;
 pub mod grasp_points;
 pub mod grasps;
+pub mod phases;
 pub mod scenes;
 pub mod seeds;
 pub mod support;

@@ -1,6 +1,6 @@
-//! Seed training (paper IV-C): a sparse grid search over many example regrasping phases of the
-//! table (objects, table positions, yaws, grasp pairs), each phase's best configuration stored
-//! with its descriptor; `regrasp train seeds` runs [`run_train`]. The planner loads the result
+//! Seed training (paper IV-C): a sparse grid search over many regrasping phases drawn from the
+//! scene generator ([`crate::phases`]: the four objects at random places on the table, annotated
+//! grasp pairs, both directions), each phase's best configuration stored with its descriptor; `regrasp train seeds` runs [`run_train`]. The planner loads the result
 //! with `planner::seed_file`.
 
 use std::path::PathBuf;
@@ -19,7 +19,7 @@ use planner::seed_file::{
 use planner::seeds::{SeedEntry, descriptor};
 use robot::RobotModel;
 
-use crate::examples::{ObjectKind, PhaseRegion, sample_phases};
+use crate::phases::{PhaseError, default_objects, default_world, sample_phases};
 use crate::support::{load_robot, progress_bar, thread_pool};
 
 /// The default output, relative to the workspace root.
@@ -59,7 +59,7 @@ impl TrainGrid {
 /// What to train.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrainConfig {
-    /// Phases to sample.
+    /// Phases to sample (spread evenly over the objects, directions alternating).
     pub phases: usize,
     /// Sampling seed.
     pub seed: u64,
@@ -75,7 +75,7 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
-            phases: 150,
+            phases: 160,
             seed: 1,
             grid: TrainGrid::Coarse,
             polish: true,
@@ -98,9 +98,12 @@ pub enum TrainError {
         /// Why.
         source: ProblemError,
     },
-    /// The phase region gave no reachable phase.
-    #[error("no phase the giver reaches was sampled (asked for {0})")]
-    NoPhases(usize),
+    /// The phases cannot be drawn.
+    #[error("sampling the phases")]
+    Phases(#[from] PhaseError),
+    /// The scene generator's world or objects cannot be loaded.
+    #[error("loading the scene generator's world: {0:#}")]
+    World(anyhow::Error),
 }
 
 /// The best configuration of one phase: the grid's best cell, polished when asked by
@@ -139,16 +142,11 @@ pub fn train_seeds(
 ) -> Result<SeedFile, TrainError> {
     let start = Instant::now();
     let grid = cfg.grid.grid(model)?;
-    let phases = sample_phases(
-        model,
-        &ObjectKind::ALL,
-        &PhaseRegion::default(),
-        cfg.phases,
-        cfg.seed,
-    );
-    if phases.is_empty() && cfg.phases > 0 {
-        return Err(TrainError::NoPhases(cfg.phases));
-    }
+    let world = default_world(model).map_err(TrainError::World)?;
+    let lib = default_objects().map_err(TrainError::World)?;
+    let per_object = cfg.phases.div_ceil(lib.objects.len().max(1));
+    let phases = sample_phases(model, &world, &lib, per_object, cfg.seed)?;
+    let phases_len = phases.len();
     let mut entries = Vec::with_capacity(phases.len());
     for (index, (_, spec)) in phases.into_iter().enumerate() {
         let problem = Problem::with_options(model, spec, cfg.cost.clone())
@@ -165,7 +163,7 @@ pub fn train_seeds(
             version: SEED_FILE_VERSION,
             robot_fingerprint: robot_fingerprint(model),
             grid: cfg.grid.label(),
-            phases: cfg.phases,
+            phases: phases_len,
             seed: cfg.seed,
             polished: cfg.polish,
             seconds: start.elapsed().as_secs_f64(),
@@ -177,7 +175,7 @@ pub fn train_seeds(
 /// What `regrasp train seeds` runs: the training, its worker threads and its output.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrainSeedsOptions {
-    /// Example regrasping phases to sample and search.
+    /// Regrasping phases to sample and search (rounded up to a multiple of the objects).
     pub phases: usize,
     /// Sampling seed.
     pub seed: u64,
@@ -194,10 +192,10 @@ pub struct TrainSeedsOptions {
 }
 
 impl Default for TrainSeedsOptions {
-    /// 150 phases of seed 1 on the coarse grid, polished, to [`DEFAULT_SEED_PATH`].
+    /// 160 phases (20 per object and direction) of seed 1 on the coarse grid, polished, to [`DEFAULT_SEED_PATH`].
     fn default() -> Self {
         Self {
-            phases: 150,
+            phases: 160,
             seed: 1,
             threads: 0,
             output: PathBuf::from(DEFAULT_SEED_PATH),
@@ -266,7 +264,7 @@ mod tests {
     fn defaults_and_grid_labels() {
         let o = TrainSeedsOptions::default();
         assert_eq!(o.output, PathBuf::from(DEFAULT_SEED_PATH));
-        assert_eq!((o.phases, o.grid), (150, TrainGrid::Coarse));
+        assert_eq!((o.phases, o.grid), (160, TrainGrid::Coarse));
         assert_eq!(TrainConfig::default().phases, o.phases);
         assert_eq!(TrainGrid::Coarse.label(), "60deg/0.25m");
         assert_eq!(TrainGrid::Fine.label(), "45deg/0.15m");
@@ -322,8 +320,11 @@ mod tests {
             .join("../..")
             .join(DEFAULT_SEED_PATH);
         let db = load_seed_database(&path, &m).unwrap();
-        let held_out = sample_phases(&m, &ObjectKind::ALL, &PhaseRegion::default(), 6, 4242);
-        assert_eq!(held_out.len(), 6);
+        let world = default_world(&m).unwrap();
+        let lib = default_objects().unwrap();
+        // two per object, one in each direction
+        let held_out = sample_phases(&m, &world, &lib, 2, 4242).unwrap();
+        assert_eq!(held_out.len(), 8);
         let fast = CostOptions {
             ik: robot::IkOptions::fast(),
             ..CostOptions::default()
@@ -350,6 +351,6 @@ mod tests {
             seeded < guessed,
             "seeded {seeded:.3} vs default guess {guessed:.3}"
         );
-        assert!(wins >= 3, "the seed won {wins} of 6");
+        assert!(wins >= 4, "the seed won {wins} of 8");
     }
 }

@@ -1,5 +1,6 @@
 //! Experiment V-A (paper Fig. 5): the optimisers side by side on 10 configurations of each of
-//! the four objects, held out from the seed training; `regrasp eval optimizer` runs
+//! the four objects from the scene generator (both directions, held out from the seed
+//! training: [`training::phases`]); `regrasp eval optimizer` runs
 //! [`run_eval_optimizer`].
 //!
 //! * [`algorithms`]: each algorithm on one problem, timed.
@@ -26,7 +27,7 @@ use planner::problem::{CostOptions, Problem, ProblemError};
 use planner::seed_file::load_seed_database;
 use planner::seeds::SeedDatabase;
 use robot::{IkOptions, RobotModel};
-use training::examples::{ObjectKind, PhaseRegion, sample_phases};
+use training::phases::{PhaseError, default_world, sample_phases};
 use training::seeds::DEFAULT_SEED_PATH;
 use training::support::{load_robot, progress_bar, progress_bar_with_message, thread_pool};
 
@@ -119,9 +120,9 @@ impl Default for OptimizerEvalOptions {
 /// What to evaluate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EvalConfig {
-    /// Objects.
-    pub objects: Vec<ObjectKind>,
-    /// Configurations of each.
+    /// Objects (files or folders of `config/objects/`-style TOML).
+    pub objects: Vec<PathBuf>,
+    /// Configurations of each, directions alternating.
     pub configs_per_object: usize,
     /// Sampling seed.
     pub seed: u64,
@@ -138,7 +139,7 @@ impl EvalConfig {
     /// hierarchical settings.
     pub fn paper(grid: EvalGrid, configs_per_object: usize, seed: u64) -> Self {
         Self {
-            objects: ObjectKind::ALL.to_vec(),
+            objects: vec![synth::config_dir().join("objects")],
             configs_per_object,
             seed,
             grid_steps: grid.steps(),
@@ -154,13 +155,14 @@ impl EvalConfig {
         }
     }
 
-    /// A smoke run for tests: one configuration per object, a 180°/0.6 m grid (144 cells),
+    /// A smoke run for tests: two configurations per object (one each way), a 180°/0.6 m grid
+    /// (144 cells),
     /// a one-layer 180°/0.9 m hierarchical search, 100 evaluations per optimiser, the fast IK.
     pub fn quick(seed: u64) -> Self {
         let (a, p) = (std::f64::consts::PI, 0.6);
         Self {
-            objects: ObjectKind::ALL.to_vec(),
-            configs_per_object: 1,
+            objects: vec![synth::config_dir().join("objects")],
+            configs_per_object: 2,
             seed,
             grid_steps: (a, p),
             sizes: RunSizes {
@@ -200,16 +202,12 @@ pub enum EvalError {
     /// The committed optima cannot be written.
     #[error("writing the reference optima to {0}: {1}")]
     Reference(PathBuf, std::io::Error),
-    /// Fewer configurations than asked could be sampled.
-    #[error("{object:?}: only {found} of {asked} configurations are reachable")]
-    TooFewPhases {
-        /// Object.
-        object: ObjectKind,
-        /// Found.
-        found: usize,
-        /// Asked.
-        asked: usize,
-    },
+    /// The configurations cannot be drawn.
+    #[error("sampling the configurations")]
+    Phases(#[from] PhaseError),
+    /// The scene generator's world or objects cannot be loaded.
+    #[error("loading the scene generator's world: {0:#}")]
+    World(anyhow::Error),
 }
 
 /// Progress callbacks of [`evaluate_optimizers`].
@@ -219,8 +217,8 @@ pub struct Progress<'a> {
     pub brute_force_phase: &'a (dyn Fn(usize, usize, &'static str, u64) + Sync),
     /// Units of the phase done (from any thread).
     pub brute_force_advance: &'a (dyn Fn(u64) + Sync),
-    /// One problem's other algorithms are done.
-    pub problem_done: &'a dyn Fn(),
+    /// One problem's other algorithms are done: problems done, of how many.
+    pub problem_done: &'a dyn Fn(usize, usize),
 }
 
 /// Where brute-force optima come from and go.
@@ -247,26 +245,10 @@ pub fn evaluate_optimizers(
 ) -> Result<EvalReport, EvalError> {
     let ws = Workspace::handover(model)?;
     let bf_grid = Grid::over(&ws, cfg.grid_steps.0, cfg.grid_steps.1)?;
-    let mut phases = Vec::new();
-    for (k, &object) in cfg.objects.iter().enumerate() {
-        // a seed per object, far from the training's small seeds
-        let seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(k as u64);
-        let got = sample_phases(
-            model,
-            &[object],
-            &PhaseRegion::default(),
-            cfg.configs_per_object,
-            seed,
-        );
-        if got.len() < cfg.configs_per_object {
-            return Err(EvalError::TooFewPhases {
-                object,
-                found: got.len(),
-                asked: cfg.configs_per_object,
-            });
-        }
-        phases.extend(got);
-    }
+    let world = default_world(model).map_err(EvalError::World)?;
+    let lib =
+        synth::ObjectLibrary::load(&cfg.objects, None).map_err(|e| EvalError::World(e.into()))?;
+    let phases = sample_phases(model, &world, &lib, cfg.configs_per_object, cfg.seed)?;
     let problems = phases
         .iter()
         .enumerate()
@@ -346,10 +328,10 @@ pub fn evaluate_optimizers(
             })
             .collect();
         per_problem.push(ProblemRuns {
-            phase: *phase,
+            phase: phase.clone(),
             runs,
         });
-        (progress.problem_done)();
+        (progress.problem_done)(per_problem.len(), problems.len());
     }
     let algorithms = Algorithm::ALL
         .iter()
@@ -382,8 +364,7 @@ pub fn run_eval_optimizer(args: &OptimizerEvalOptions) -> anyhow::Result<()> {
     let reference = BruteForceCache::new(&args.reference);
     let pool = thread_pool(args.threads)?;
     let bf_bar = progress_bar_with_message(0, "brute force");
-    let problems = (cfg.objects.len() * cfg.configs_per_object) as u64;
-    let opt_bar = progress_bar(problems, "optimisers  ");
+    let opt_bar = progress_bar(0, "optimisers  ");
     opt_bar.set_position(0);
     let report = pool
         .install(|| {
@@ -404,7 +385,10 @@ pub fn run_eval_optimizer(args: &OptimizerEvalOptions) -> anyhow::Result<()> {
                         bf_bar.set_position(0);
                     },
                     brute_force_advance: &|n| bf_bar.inc(n),
-                    problem_done: &|| opt_bar.inc(1),
+                    problem_done: &|done, total| {
+                        opt_bar.set_length(total as u64);
+                        opt_bar.set_position(done as u64);
+                    },
                 },
             )
         })
@@ -446,21 +430,21 @@ mod tests {
         let units = AtomicU64::new(0);
         let progress = Progress {
             brute_force_phase: &|_, n, _, _| {
-                assert_eq!(n, 4);
+                assert_eq!(n, 8);
                 phases.fetch_add(1, Ordering::Relaxed);
             },
             brute_force_advance: &|n| {
                 units.fetch_add(n, Ordering::Relaxed);
             },
-            problem_done: &|| {},
+            problem_done: &|_, n| assert_eq!(n, 8),
         };
         let store = BruteForceStore {
             cache: Some(&cache),
             ..BruteForceStore::default()
         };
         let r = evaluate_optimizers(&model, &db, &cfg, store, &progress).unwrap();
-        assert!(phases.into_inner() >= 8 && units.into_inner() > 0);
-        assert_eq!(r.problems, 4);
+        assert!(phases.into_inner() >= 16 && units.into_inner() > 0);
+        assert_eq!(r.problems, 8);
         assert_eq!(r.grid_cells, 144);
         assert_eq!(r.algorithms.len(), Algorithm::ALL.len());
         for s in &r.algorithms {
@@ -482,7 +466,7 @@ mod tests {
             assert_eq!(rgs.1.len(), 3);
         }
         // brute force was cached, one file per problem
-        assert_eq!(std::fs::read_dir(cache.dir()).unwrap().count(), 4);
+        assert_eq!(std::fs::read_dir(cache.dir()).unwrap().count(), 8);
         let table = r.table();
         for a in Algorithm::ALL {
             assert!(table.contains(a.name()), "{table}");
@@ -492,7 +476,7 @@ mod tests {
             json["algorithms"].as_array().unwrap().len(),
             Algorithm::ALL.len()
         );
-        assert_eq!(json["per_problem"].as_array().unwrap().len(), 4);
+        assert_eq!(json["per_problem"].as_array().unwrap().len(), 8);
         let png = dir.path().join("fig5.png");
         plot::plot_fig5(&r, &png).unwrap();
         assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");

@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use serde::Serialize;
 
 use planner::cost::COLLISION_PENALTY;
-use training::examples::ExamplePhase;
+use training::phases::WorldPhase;
 
 use crate::optimizer::algorithms::{Algorithm, Run};
 
@@ -15,7 +15,7 @@ use crate::optimizer::algorithms::{Algorithm, Run};
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ProblemRuns {
     /// Which phase.
-    pub phase: ExamplePhase,
+    pub phase: WorldPhase,
     /// Runs of each algorithm (several for the random grid search).
     pub runs: Vec<(Algorithm, Vec<Run>)>,
 }
@@ -308,7 +308,6 @@ impl EvalReport {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use training::examples::ObjectKind;
 
     fn run(cost: f64, seconds: f64) -> Run {
         Run {
@@ -320,12 +319,16 @@ mod tests {
         }
     }
 
-    fn phase() -> ExamplePhase {
-        ExamplePhase {
-            object: ObjectKind::CoffeeCan,
-            pair: 0,
-            position: [0.7, -0.5],
+    fn phase() -> WorldPhase {
+        WorldPhase {
+            object: "coffee_can".into(),
+            direction: synth::Direction::RightToLeft,
+            placement: synth::objects::Placement::Upright,
+            scene: 0,
+            position: [0.7, -0.5, 0.7],
             yaw: 0.0,
+            giver_region: "body".into(),
+            taker_region: "body".into(),
         }
     }
 

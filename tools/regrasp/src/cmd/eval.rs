@@ -166,10 +166,10 @@ pub struct OptimizerArgs {
     /// Brute-force grid (also searched by the random-grid and reachability baselines).
     #[arg(long, value_enum, default_value_t = OptimizerGrid::Paper)]
     pub grid: OptimizerGrid,
-    /// A smoke run: one configuration per object, tiny grids, short anytime runs.
+    /// A smoke run: two configurations per object (one each way), tiny grids, short anytime runs.
     #[arg(long)]
     pub quick: bool,
-    /// Configurations per object.
+    /// Configurations per object from the scene generator, directions alternating.
     #[arg(long, default_value_t = 10)]
     pub configs: usize,
     /// Trained seed database.

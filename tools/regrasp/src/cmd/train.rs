@@ -11,8 +11,10 @@ use training::seeds::{DEFAULT_SEED_PATH, TrainGrid, TrainSeedsOptions};
 
 #[derive(Debug, clap::Subcommand)]
 pub enum Train {
-    /// Seed database of the planner: a sparse grid search over example regrasp phases, each
-    /// best configuration stored for the nearest-neighbour guess (config/models/seeds.json).
+    /// Seed database of the planner: a sparse grid search over regrasp phases from the scene
+    /// generator (the four objects at random on the table, annotated grasp pairs, both
+    /// directions), each best configuration stored for the nearest-neighbour guess
+    /// (config/models/seeds.json).
     Seeds(SeedsArgs),
     /// Grasp-point classifier of the perception stage: generated scenes (randomised lighting,
     /// exposure, colour, noise, blur) through stereo and isolation, a logistic regression on the
@@ -206,8 +208,9 @@ impl From<GraspsArgs> for TrainGraspsOptions {
 /// `regrasp train seeds`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct SeedsArgs {
-    /// Example regrasping phases to sample and search.
-    #[arg(long, default_value_t = 150)]
+    /// Regrasping phases to sample and search, spread over the objects and both directions
+    /// (rounded up to a multiple of the objects).
+    #[arg(long, default_value_t = 160)]
     pub phases: usize,
     /// Sampling seed.
     #[arg(long, default_value_t = 1)]
