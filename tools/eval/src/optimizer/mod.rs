@@ -273,7 +273,13 @@ pub fn evaluate_optimizers(
         .collect();
     let missing = bf.iter().filter(|r| r.is_none()).count();
     let mut done = 0;
-    for (p, slot) in problems.iter().zip(bf.iter_mut()) {
+    // configuration k of every object before configuration k + 1 of any (the phases are
+    // object by object), so an interrupted run leaves the first configurations of every
+    // object stored: a later `configs_per_object` of that many finds them all
+    let per = cfg.configs_per_object.max(1);
+    let objects = problems.len() / per;
+    for i in (0..problems.len()).map(|j| (j % objects.max(1)) * per + j / objects.max(1)) {
+        let (p, slot) = (&problems[i], &mut bf[i]);
         if slot.is_some() {
             continue;
         }
