@@ -272,6 +272,13 @@ pub struct LinkShape {
 
 const HAND_FRAME: usize = 8;
 
+fn side_index(side: Side) -> usize {
+    match side {
+        Side::Right => 0,
+        Side::Left => 1,
+    }
+}
+
 /// Where the held object is.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ObjectPlacement {
@@ -353,18 +360,23 @@ pub struct CollisionModel {
     arm_shapes: Vec<LinkShape>,
     /// Indices of the hand shapes (on the hand frame), and whether each is a grip shape.
     hand_shapes: Vec<(usize, bool)>,
+    /// Per arm (right, left): the shapes on other links that move rigidly with the hand
+    /// whatever the joints (the wrist centre, the flange on the J7 axis), each with its
+    /// capsule in the hand frame. Set by [`CollisionModel::attach_wrist_shapes`].
+    wrist_shapes: [Vec<(usize, Capsule)>; 2],
     self_pairs: Vec<(usize, usize)>,
     torso: Vec<(String, Capsule)>,
     table: Option<OrientedBox>,
 }
 
-/// The hand shapes of one hand in the torso frame (from [`CollisionModel::pose_hand`] or
-/// [`CollisionModel::hand_of`]).
+/// The shapes of one hand in the torso frame (from [`CollisionModel::pose_hand`] or
+/// [`CollisionModel::hand_of`]): the hand's own, then the arm shapes that move rigidly with it
+/// (wrist and flange), all fixed by the hand pose alone.
 #[derive(Debug, Clone)]
 pub struct PosedHand {
     /// Arm.
     pub side: Side,
-    /// `(index into the arm shapes, capsule in the torso frame, grip shape)` of each hand shape.
+    /// `(index into the arm shapes, capsule in the torso frame, grip shape)` of each shape.
     pub shapes: Vec<(usize, Capsule, bool)>,
 }
 
@@ -530,6 +542,7 @@ impl CollisionModel {
         Ok(Self {
             arm_shapes,
             hand_shapes,
+            wrist_shapes: [Vec::new(), Vec::new()],
             self_pairs,
             torso,
             table,
@@ -558,28 +571,88 @@ impl CollisionModel {
         self.hand_shapes.iter().any(|&(k, grip)| k == i && grip)
     }
 
-    /// The hand shapes of `side` for the hand pose `hand` (torso frame), without the arm.
-    pub fn pose_hand(&self, side: Side, hand: &Isometry3<f64>) -> PosedHand {
-        PosedHand {
-            side,
-            shapes: self
-                .hand_shapes
+    /// Find, for each arm, the shapes on links 1–7 that keep their pose in the hand frame at
+    /// every configuration (a shape on the J7 axis, the wrist centre): posed from the hand
+    /// alone, they join the hand in [`PosedHand`]. Checked numerically at a few
+    /// configurations (1e-9 m).
+    pub fn attach_wrist_shapes(&mut self, arms: &[ArmModel; 2]) {
+        for arm in arms {
+            let mid: JointVector = std::array::from_fn(|j| 0.5 * (arm.lower[j] + arm.upper[j]));
+            let probes: Vec<JointVector> = [0.0, 0.37, -0.61]
                 .iter()
-                .map(|&(i, grip)| (i, self.arm_shapes[i].capsule.transformed(hand), grip))
-                .collect(),
+                .map(|&t| {
+                    std::array::from_fn(|j| {
+                        let half = 0.5 * (arm.upper[j] - arm.lower[j]);
+                        mid[j] + t * half * (1.0 - 0.1 * j as f64)
+                    })
+                })
+                .collect();
+            let in_hand = |q: &JointVector, i: usize| {
+                let f = arm.link_frames_unchecked(q);
+                let shape = &self.arm_shapes[i];
+                let hand = f[HAND_FRAME].to_isometry();
+                let link = f[shape.frame].to_isometry();
+                shape.capsule.transformed(&(hand.inverse() * link))
+            };
+            let rigid = (0..self.arm_shapes.len())
+                .filter(|&i| (1..HAND_FRAME).contains(&self.arm_shapes[i].frame))
+                .filter_map(|i| {
+                    let c = in_hand(&probes[0], i);
+                    let same = probes[1..].iter().all(|q| {
+                        let d = in_hand(q, i);
+                        (d.a - c.a).norm() < 1e-9 && (d.b - c.b).norm() < 1e-9
+                    });
+                    same.then_some((i, c))
+                })
+                .collect();
+            self.wrist_shapes[side_index(arm.side)] = rigid;
         }
     }
 
-    /// The hand shapes of a posed arm.
+    /// The hand's shapes and the wrist shapes of `side` for the hand pose `hand` (torso
+    /// frame), without the rest of the arm.
+    pub fn pose_hand(&self, side: Side, hand: &Isometry3<f64>) -> PosedHand {
+        let own = self
+            .hand_shapes
+            .iter()
+            .map(|&(i, grip)| (i, self.arm_shapes[i].capsule.transformed(hand), grip));
+        let wrist = self.wrist_shapes[side_index(side)]
+            .iter()
+            .map(|(i, c)| (*i, c.transformed(hand), false));
+        PosedHand {
+            side,
+            shapes: own.chain(wrist).collect(),
+        }
+    }
+
+    /// The hand and wrist shapes of a posed arm.
     pub fn hand_of(&self, p: &PosedArm) -> PosedHand {
+        let own = self
+            .hand_shapes
+            .iter()
+            .map(|&(i, grip)| (i, p.capsules[i], grip));
+        let wrist = self.wrist_shapes[side_index(p.side)]
+            .iter()
+            .map(|(i, _)| (*i, p.capsules[*i], false));
         PosedHand {
             side: p.side,
-            shapes: self
-                .hand_shapes
-                .iter()
-                .map(|&(i, grip)| (i, p.capsules[i], grip))
-                .collect(),
+            shapes: own.chain(wrist).collect(),
         }
+    }
+
+    /// Closest pair between the wrist shapes of a hand (the arm shapes in [`PosedHand`],
+    /// not the hand's own) and the object's envelope (torso frame): the same pairs
+    /// [`CollisionModel::arm_object`] checks, fixed by the hand pose.
+    pub fn wrist_object(&self, h: &PosedHand, object: &Capsule) -> Option<Proximity> {
+        let mut best = None;
+        for (i, c, _) in &h.shapes {
+            if self.arm_shapes[*i].frame == HAND_FRAME {
+                continue;
+            }
+            let d = capsule_capsule_distance(c, object);
+            keep_min(&mut best, || self.arm_body(h.side, *i), || Body::Object, d);
+        }
+        best
     }
 
     /// Closest pair between two hands, every hand shape of one against every hand shape of
@@ -601,14 +674,15 @@ impl CollisionModel {
     }
 
     /// Closest pair between a hand that holds the object and the object's bounding box
-    /// (torso frame): its grip shapes wrap the object and are left out; the others (the palm)
-    /// may touch the box but not enter it. The box, not the looser capsule around it: the
+    /// (torso frame): its grip shapes wrap the object and are left out; its other own shapes
+    /// (the palm; not the wrist shapes, which keep the clearance from the object's envelope:
+    /// [`CollisionModel::wrist_object`]) may touch the box but not enter it. The box, not the looser capsule around it: the
     /// palm rests on the object by design, and the capsule bulges past the box's faces (by
     /// the whole radius at its ends). `None` when the hand has no other shape.
     pub fn holding_hand_object(&self, h: &PosedHand, object: &OrientedBox) -> Option<Proximity> {
         let mut best = None;
         for (i, c, grip) in &h.shapes {
-            if *grip {
+            if *grip || self.arm_shapes[*i].frame != HAND_FRAME {
                 continue;
             }
             let d = capsule_box_distance(c, object);
@@ -843,6 +917,8 @@ pub enum CollisionError {
 mod tests {
     use super::*;
     use crate::model::RobotModel;
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
 
     fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
         Vector3::new(x, y, z)
@@ -1182,13 +1258,23 @@ mod tests {
             .map(name)
             .collect();
         assert_eq!(grips, ["fingers"]);
-        let q = m.arm(Side::Left).home;
-        let posed = cm.pose_arm(m.arm(Side::Left), &q).unwrap();
-        let (a, b) = (cm.hand_of(&posed), cm.pose_hand(Side::Left, &posed.hand));
-        assert_eq!(a.shapes.len(), 2);
-        for ((i, ca, ga), (j, cb, gb)) in a.shapes.iter().zip(&b.shapes) {
-            assert_eq!((i, ga), (j, gb));
-            assert!((ca.a - cb.a).norm() < 1e-12 && (ca.b - cb.b).norm() < 1e-12);
+        // the hand's own shapes, then the wrist centre and the flange (on the J7 axis): posed
+        // from the hand alone, they agree with the arm's FK at any configuration
+        let mut rng = StdRng::seed_from_u64(5);
+        for side in [Side::Right, Side::Left] {
+            let arm = m.arm(side);
+            for _ in 0..50 {
+                let q: JointVector =
+                    std::array::from_fn(|j| rng.random_range(arm.lower[j]..=arm.upper[j]));
+                let posed = cm.pose_arm(arm, &q).unwrap();
+                let (a, b) = (cm.hand_of(&posed), cm.pose_hand(side, &posed.hand));
+                let names: Vec<&str> = a.shapes.iter().map(|s| name(s.0)).collect();
+                assert_eq!(names, ["palm", "fingers", "wrist", "flange"]);
+                for ((i, ca, ga), (j, cb, gb)) in a.shapes.iter().zip(&b.shapes) {
+                    assert_eq!((i, ga), (j, gb));
+                    assert!((ca.a - cb.a).norm() < 1e-9 && (ca.b - cb.b).norm() < 1e-9);
+                }
+            }
         }
         assert!(
             (point_segment_distance(&v(0.0, 0.0, 1.0), &cm.arm_shapes()[0].capsule) - 1.14).abs()
@@ -1211,12 +1297,14 @@ mod tests {
         let r = cm.pose_hand(Side::Right, &hand(0.7, -0.05, 0.9, -half_pi));
         let l = cm.pose_hand(Side::Left, &hand(0.7, 0.05, 0.9, half_pi));
         let p = cm.hand_hand(&r, &l).unwrap();
-        // finger segments end 0.02 apart, radii 0.06 each
-        assert!((p.distance - (0.02 - 0.12)).abs() < 1e-12, "{p:?}");
+        // the finger segments (vertical here: the hands' y) lie 0.01 inside each grasp
+        // centre, 0.08 apart, radii 0.04 each: just touching
+        assert!(p.distance.abs() < 1e-12, "{p:?}");
         assert!(matches!(&p.a, Body::Arm { side: Side::Right, name } if name == "fingers"));
         // 0.35 m higher instead
         let l_far = cm.pose_hand(Side::Left, &hand(0.7, 0.05, 1.25, half_pi));
-        let d = 0.02f64.hypot(0.35) - 0.12;
+        // the segments (±0.025 m about their centres) then end 0.30 m apart in height
+        let d = 0.08f64.hypot(0.30) - 0.08;
         assert!((cm.hand_hand(&r, &l_far).unwrap().distance - d).abs() < 1e-12);
         // a 10 cm cube whose near face is on the grasp centre: the palm ends 2.5 cm before it
         let cube = |y: f64| OrientedBox {

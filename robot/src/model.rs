@@ -41,7 +41,8 @@ impl RobotModel {
             arm_from_config(Side::Right, &config.right),
             arm_from_config(Side::Left, &config.left),
         ];
-        let collision = CollisionModel::from_config(&config)?;
+        let mut collision = CollisionModel::from_config(&config)?;
+        collision.attach_wrist_shapes(&arms);
         Ok(Self {
             config,
             arms,

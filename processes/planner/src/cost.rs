@@ -312,8 +312,9 @@ pub fn motion_cost(problem: &Problem<'_>, qg: &JointVector, qt: &JointVector) ->
 ///   bulges past its faces, by its whole radius at its ends, where a palm rests by design).
 /// * The object keeps the clearance from the torso and the table.
 ///
-/// The hand–hand and hand–object pairs are the same at every vertex: the grasps fix the
-/// hands' and the object's relative pose. A grasp pair that fails them fails everywhere;
+/// The hand–hand and hand–object pairs, and those of the wrists (the arm shapes that move
+/// rigidly with a hand: wrist centre, flange), are the same at every vertex: the grasps fix
+/// the hands' and the object's relative pose. A grasp pair that fails them fails everywhere;
 /// [`Problem::grasp_contact`] gives them without IK.
 pub fn closest_contact(
     problem: &Problem<'_>,
@@ -380,8 +381,9 @@ fn hand_object(
 }
 
 /// The pairs of [`closest_contact`] fixed by the grasps, for hands posed at `giver` and
-/// `taker` (torso frame) with the object held by the giver: hand vs. hand (the clearance)
-/// and each hand's non-grip shapes vs. the object's box (0).
+/// `taker` (torso frame) with the object held by the giver: hand and wrist vs. hand and wrist
+/// (the clearance), each palm vs. the object's box (0), each wrist vs. the object's envelope
+/// (the clearance).
 pub fn grasp_contact(problem: &Problem<'_>, giver: &Frame, taker: &Frame) -> Option<Contact> {
     let col = problem.model().collision();
     let spec = problem.spec();
@@ -395,10 +397,21 @@ pub fn grasp_contact(problem: &Problem<'_>, giver: &Frame, taker: &Frame) -> Opt
         col.pose_hand(t, &taker.to_isometry()),
     ];
     let object = problem.object_box().transformed(&gi);
+    let clearance = problem.options().clearance;
     let mut best = col
         .hand_hand(&hands[0], &hands[1])
-        .map(|p| Contact::of(p, problem.options().clearance));
+        .map(|p| Contact::of(p, clearance));
     keep_tightest(&mut best, hand_object(col, &hands, &object));
+    // the wrists (wrist centre, flange) against the object's envelope, as `arm_object` in
+    // `closest_contact` checks them
+    let envelope = problem.object().capsule.transformed(&gi);
+    for h in &hands {
+        keep_tightest(
+            &mut best,
+            col.wrist_object(h, &envelope)
+                .map(|p| Contact::of(p, clearance)),
+        );
+    }
     best
 }
 

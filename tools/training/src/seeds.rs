@@ -75,7 +75,7 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
-            phases: 160,
+            phases: 480,
             seed: 1,
             grid: TrainGrid::Coarse,
             polish: true,
@@ -192,10 +192,10 @@ pub struct TrainSeedsOptions {
 }
 
 impl Default for TrainSeedsOptions {
-    /// 160 phases (20 per object and direction) of seed 1 on the coarse grid, polished, to [`DEFAULT_SEED_PATH`].
+    /// 480 phases (60 per object and direction) of seed 1 on the coarse grid, polished, to [`DEFAULT_SEED_PATH`].
     fn default() -> Self {
         Self {
-            phases: 160,
+            phases: 480,
             seed: 1,
             threads: 0,
             output: PathBuf::from(DEFAULT_SEED_PATH),
@@ -264,7 +264,7 @@ mod tests {
     fn defaults_and_grid_labels() {
         let o = TrainSeedsOptions::default();
         assert_eq!(o.output, PathBuf::from(DEFAULT_SEED_PATH));
-        assert_eq!((o.phases, o.grid), (160, TrainGrid::Coarse));
+        assert_eq!((o.phases, o.grid), (480, TrainGrid::Coarse));
         assert_eq!(TrainConfig::default().phases, o.phases);
         assert_eq!(TrainGrid::Coarse.label(), "60deg/0.25m");
         assert_eq!(TrainGrid::Fine.label(), "45deg/0.15m");

@@ -210,7 +210,7 @@ impl From<GraspsArgs> for TrainGraspsOptions {
 pub struct SeedsArgs {
     /// Regrasping phases to sample and search, spread over the objects and both directions
     /// (rounded up to a multiple of the objects).
-    #[arg(long, default_value_t = 160)]
+    #[arg(long, default_value_t = 480)]
     pub phases: usize,
     /// Sampling seed.
     #[arg(long, default_value_t = 1)]
