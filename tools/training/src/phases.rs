@@ -233,17 +233,16 @@ impl<'a> PhaseSampler<'a> {
             })?;
         let pose = synth::camera::pose_to_iso(&scene.object_to_torso);
         let mut rng = StdRng::seed_from_u64(scene_seed(scene.seed, 0x6772_6173));
+        let taker_shoulder = self.model.arm(direction.taker()).mount.translation.vector;
         for _ in 0..DRAWS_PER_SCENE {
             let (Some(a), Some(b)) = (self.draw(&mut rng, &pose), self.draw(&mut rng, &pose))
             else {
                 continue;
             };
-            if let Some(spec) = self.spec(direction, &pose, &a, &b)? {
-                let (giver, taker) = if spec.giver_grasp == a.grasp {
-                    (a, b)
-                } else {
-                    (b, a)
-                };
+            // of the pair, the grasp farther from the taker's shoulder is the giver's (IV-A)
+            let far = |d: &Draw| (d.grasp.position - taker_shoulder).norm();
+            let (giver, taker) = if far(&a) >= far(&b) { (a, b) } else { (b, a) };
+            if let Some(spec) = self.spec(direction, &pose, &giver, &taker)? {
                 let t = pose.translation.vector;
                 let phase = WorldPhase {
                     object: self.object.name.clone(),
@@ -304,23 +303,17 @@ impl<'a> PhaseSampler<'a> {
         })
     }
 
-    /// The problem of a grasp pair, or `None` when the giver cannot take its grasp or the
-    /// hands do not fit.
+    /// The problem of a grasp pair (the giver's first), or `None` when the giver cannot take
+    /// its grasp or the hands do not fit.
     fn spec(
         &self,
         direction: Direction,
         pose: &Isometry3<f64>,
-        a: &Draw,
-        b: &Draw,
+        giver: &Draw,
+        taker: &Draw,
     ) -> Result<Option<ProblemSpec>, PhaseError> {
         let m = self.model;
-        let taker_shoulder = m.arm(direction.taker()).mount.translation.vector;
-        let far = |g: &Grasp| (g.position - taker_shoulder).norm();
-        let (giver, taker) = if far(&a.grasp) >= far(&b.grasp) {
-            (a.grasp, b.grasp)
-        } else {
-            (b.grasp, a.grasp)
-        };
+        let (giver, taker) = (giver.grasp, taker.grasp);
         let arm = m.arm(direction.giver());
         let hand = Isometry3::from_parts(
             Translation3::from(giver.position),
