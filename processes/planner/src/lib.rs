@@ -17,7 +17,9 @@
 //! * [`seeds`]: the guess from the nearest trained regrasping phase (kiddo k-d tree);
 //!   [`seed_file`]: the trained database on disk.
 //! * [`cmaes`]: CMA-ES, the fallback when Algorithm 1 ends infeasible.
-//! * [`mod@plan`]: the optimisation component: Nelder–Mead on a problem, optionally restarted.
+//! * [`mod@plan`]: the optimisation component: Nelder–Mead on a problem, optionally restarted;
+//!   [`multi_start`]: Algorithm 1 from the best of several seeds, with restarts at smaller
+//!   simplices (the stage's default).
 
 #![allow(clippy::needless_range_loop)] // axis-indexed loops over several arrays read clearer
 
@@ -26,6 +28,7 @@ pub mod cmaes;
 pub mod cost;
 pub mod exact;
 pub mod grid;
+pub mod multi_start;
 pub mod nelder_mead;
 pub mod plan;
 pub mod pose;

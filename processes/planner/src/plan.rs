@@ -11,6 +11,7 @@
 
 use crate::cmaes::{self, CmaesOptions};
 use crate::cost::{Evaluation, cost, evaluate};
+use crate::multi_start::{MultiStartOptions, multi_start};
 use crate::nelder_mead::{NelderMeadOptions, POSE_STEPS, minimize};
 use crate::pose::PoseVector;
 use crate::problem::Problem;
@@ -79,8 +80,11 @@ pub enum Optimizer {
     /// CMA-ES, its search distribution scaled by the paper's simplex steps (5°, 5 cm).
     Cmaes(CmaesOptions),
     /// Algorithm 1, then CMA-ES from the same guess when Algorithm 1's best is infeasible
-    /// (Nelder–Mead's speed, CMA-ES's feasibility; the planner stage's default).
+    /// (Nelder–Mead's speed, CMA-ES's feasibility).
     NelderMeadThenCmaes(PlanOptions, CmaesOptions),
+    /// Algorithm 1 from the best of several guesses, each run restarted at smaller simplices
+    /// ([`multi_start`]; the planner stage's default).
+    MultiStart(MultiStartOptions),
 }
 
 impl Default for Optimizer {
@@ -93,7 +97,19 @@ impl Default for Optimizer {
 /// Minimise the cost of `problem` from `guess` (the trained seed, or the default guess) with
 /// `optimizer`.
 pub fn optimize(problem: &Problem<'_>, guess: &PoseVector, optimizer: &Optimizer) -> Plan {
+    optimize_from(problem, std::slice::from_ref(guess), optimizer)
+}
+
+/// Minimise the cost of `problem` with `optimizer` from `guesses`, nearest seed first: the
+/// multi-start scores several, the others start from the first (the default guess when there
+/// is none).
+pub fn optimize_from(problem: &Problem<'_>, guesses: &[PoseVector], optimizer: &Optimizer) -> Plan {
+    let guess = &guesses
+        .first()
+        .copied()
+        .unwrap_or_else(|| problem.default_guess());
     match optimizer {
+        Optimizer::MultiStart(opts) => multi_start(problem, guesses, opts),
         Optimizer::NelderMead(opts) => plan(problem, guess, opts),
         Optimizer::NelderMeadThenCmaes(nm, cma) => {
             let first = plan(problem, guess, nm);

@@ -34,6 +34,26 @@ pub struct SeedHeader {
     pub polished: bool,
     /// Wall time of the training (s).
     pub seconds: f64,
+    /// Refinement rounds after the grid round, in order (absent in a grid-only database).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rounds: Vec<SeedRound>,
+}
+
+/// A refinement round: more phases, each searched by the planner's multi-start from the
+/// nearest seeds of the database so far; their optima are added to it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SeedRound {
+    /// Phases sampled.
+    pub phases: usize,
+    /// Their sampling seed.
+    pub seed: u64,
+    /// The search, e.g. `"multi-start: 64 candidates, 4 starts"`.
+    pub search: String,
+    /// Entries added (the phases with a feasible optimum).
+    pub added: usize,
+    /// Wall time (s).
+    pub seconds: f64,
 }
 
 /// A database as stored.
@@ -196,6 +216,7 @@ mod tests {
                 seed: 1,
                 polished: false,
                 seconds: 0.5,
+                rounds: Vec::new(),
             },
             entries,
         }

@@ -110,6 +110,40 @@ impl SeedDatabase {
         Some((e, r.distance.sqrt()))
     }
 
+    /// The `k` entries of the same direction nearest `spec`, nearest first, with their
+    /// Euclidean distances.
+    pub fn nearest_k(&self, spec: &ProblemSpec, k: usize) -> Vec<(&SeedEntry, f64)> {
+        let (Some((tree, idx)), Some(k)) = (
+            self.trees[direction_index(spec.direction)].as_ref(),
+            std::num::NonZeroUsize::new(k),
+        ) else {
+            return Vec::new();
+        };
+        let q = descriptor(spec);
+        let found = tree
+            .query(&q)
+            .nearest_n::<SquaredEuclidean<f64>>(k)
+            .execute();
+        let mut out: Vec<(&SeedEntry, f64)> = found
+            .into_iter()
+            .filter_map(|r| Some((&self.entries[*idx.get(r.item as usize)?], r.distance.sqrt())))
+            .collect();
+        out.sort_by(|a, b| a.1.total_cmp(&b.1));
+        out
+    }
+
+    /// The poses of the `k` entries nearest `problem`'s phase, nearest first, then the
+    /// problem's default guess (the only guess when there is no entry of its direction).
+    pub fn guesses(&self, problem: &Problem<'_>, k: usize) -> Vec<PoseVector> {
+        let mut g: Vec<PoseVector> = self
+            .nearest_k(problem.spec(), k)
+            .into_iter()
+            .map(|(e, _)| e.x)
+            .collect();
+        g.push(problem.default_guess());
+        g
+    }
+
     /// The guess for `problem`: the nearest entry's pose, or the problem's default guess when
     /// there is no entry of its direction.
     pub fn guess(&self, problem: &Problem<'_>) -> PoseVector {
@@ -170,6 +204,30 @@ mod tests {
             .unwrap();
         assert_eq!(e, scan.1);
         assert!((d - scan.0).abs() < 1e-12);
+        // the k nearest, nearest first, as a sorted scan
+        let mut sorted: Vec<(f64, &SeedEntry)> = entries
+            .iter()
+            .filter(|e| e.direction == Direction::RightToLeft)
+            .map(|e| {
+                let d2: f64 = (0..DESCRIPTOR_LEN)
+                    .map(|i| (e.descriptor[i] - q[i]).powi(2))
+                    .sum();
+                (d2.sqrt(), e)
+            })
+            .collect();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let k = db.nearest_k(&spec, 10);
+        assert_eq!(k.len(), 10);
+        for (i, (e, d)) in k.iter().enumerate() {
+            assert_eq!(*e, sorted[i].1);
+            assert!((d - sorted[i].0).abs() < 1e-12);
+        }
+        assert!(db.nearest_k(&spec, 0).is_empty());
+        let p = Problem::example(&m).unwrap();
+        let g = db.guesses(&p, 3);
+        assert_eq!(g.len(), 4, "3 seeds and the default guess");
+        assert_eq!(g[0], e.x);
+        assert_eq!(g[3], p.default_guess());
         // no entry of the other direction: no seed, the default guess
         let only_left: Vec<SeedEntry> = entries
             .into_iter()
@@ -177,7 +235,7 @@ mod tests {
             .collect();
         let db = SeedDatabase::new(only_left).unwrap();
         assert!(db.nearest(&spec).is_none());
-        let p = Problem::example(&m).unwrap();
+        assert_eq!(db.guesses(&p, 5), vec![p.default_guess()]);
         assert_eq!(db.guess(&p), p.default_guess());
         let mut bad = db.entries()[0];
         bad.x[2] = f64::NAN;

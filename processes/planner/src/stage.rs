@@ -28,8 +28,9 @@ use shared_types::{
 use crate::PlanOptions;
 use crate::cmaes::CmaesOptions;
 use crate::cost::{Contact, Infeasibility};
+use crate::multi_start::MultiStartOptions;
 use crate::nelder_mead::NelderMeadOptions;
-use crate::plan::{Optimizer, optimize};
+use crate::plan::{Optimizer, optimize_from};
 use crate::pose::isometry_of;
 use crate::problem::{
     CostMetric, CostOptions, Direction, Grasp, ObjectBox, Problem, ProblemError, ProblemSpec,
@@ -39,19 +40,23 @@ use crate::seed_file::SeedFileError;
 use crate::seeds::SeedDatabase;
 use crate::sequence::{ArmStep, SequenceError, SequenceInput, SequenceOptions, regrasp_sequence};
 
-/// The optimiser the stage runs from the guess. `regrasp eval optimizer` measured CMA-ES to
-/// reach the better handovers (98% of the best vs 89%) and always a feasible one where one
-/// exists, Nelder–Mead from a trained seed to take a fifth of the time but to end in a
-/// collision on a few problems: the default runs Nelder–Mead and falls back to CMA-ES then.
+/// The optimiser the stage runs from the trained seeds. `regrasp eval optimizer` measured one
+/// Algorithm 1 run from the nearest seed to miss the paper grid's optimum on most problems
+/// (eq. 5 is rugged), CMA-ES to reach better handovers at several times the cost, and the
+/// multi-start (Algorithm 1 from the best of the nearest seeds, restarted at smaller
+/// simplices) to match or beat the grid on most: it is the default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum OptimizerChoice {
+    /// Algorithm 1 from the best `starts` of the `candidates` nearest seeds, each run
+    /// restarted at 1 and 1/2 of the paper's simplex (`planner::multi_start`).
+    #[default]
+    MultiStart,
     /// CMA-ES only.
     Cmaes,
     /// The paper's Algorithm 1 (with `restarts`) only.
     NelderMead,
     /// Algorithm 1; CMA-ES from the same guess when its best handover is infeasible.
-    #[default]
     NelderMeadThenCmaes,
 }
 
@@ -68,8 +73,12 @@ pub struct PlannerSettings {
     pub metric: CostMetric,
     /// Which optimiser runs from the guess.
     pub optimizer: OptimizerChoice,
-    /// Nelder–Mead restarts from the best point (0: the paper's single run).
+    /// Nelder–Mead restarts from the best point (0: the paper's single run; `nelder_mead`).
     pub restarts: usize,
+    /// Nearest seeds scored by `multi_start` (the default guess is scored too).
+    pub candidates: usize,
+    /// Algorithm 1 runs of `multi_start`, from the best scored seeds, on threads of their own.
+    pub starts: usize,
     /// Cost evaluations per plan, over all runs.
     pub max_evaluations: usize,
     /// Grasp pairs tried, best first, until one is reachable by the giver and its two hands
@@ -101,6 +110,8 @@ impl Default for PlannerSettings {
             metric: CostMetric::default(),
             optimizer: OptimizerChoice::default(),
             restarts: 0,
+            candidates: MultiStartOptions::default().candidates,
+            starts: MultiStartOptions::default().starts,
             max_evaluations: 5000,
             max_pairs: 3,
             execute: false,
@@ -458,9 +469,9 @@ impl PlannerStage {
         let Some((pair, q_giver, problem)) = chosen else {
             return fail(last_err);
         };
-        let guess = match &self.seeds {
-            Some(db) => db.guess(&problem),
-            None => problem.default_guess(),
+        let guesses = match &self.seeds {
+            Some(db) => db.guesses(&problem, self.settings.candidates),
+            None => vec![problem.default_guess()],
         };
         let cmaes = CmaesOptions {
             max_evaluations: self.settings.max_evaluations,
@@ -473,14 +484,26 @@ impl PlannerStage {
             },
             restarts: self.settings.restarts,
         };
+        let starts = self.settings.starts.max(1);
+        let multi = MultiStartOptions {
+            candidates: self.settings.candidates,
+            starts,
+            nelder_mead: NelderMeadOptions {
+                // the plan's budget shared by the starts
+                max_evaluations: (self.settings.max_evaluations / starts).max(1),
+                ..NelderMeadOptions::default()
+            },
+            ..MultiStartOptions::default()
+        };
         let optimizer = match self.settings.optimizer {
+            OptimizerChoice::MultiStart => Optimizer::MultiStart(multi),
             OptimizerChoice::Cmaes => Optimizer::Cmaes(cmaes),
             OptimizerChoice::NelderMead => Optimizer::NelderMead(nelder_mead),
             OptimizerChoice::NelderMeadThenCmaes => {
                 Optimizer::NelderMeadThenCmaes(nelder_mead, cmaes)
             }
         };
-        let p = optimize(&problem, &guess, &optimizer);
+        let p = optimize_from(&problem, &guesses, &optimizer);
         let evaluations = p.evaluations.min(u32::MAX as usize) as u32;
         let e = &p.evaluation;
         let (Some(q_giver_opt), Some(q_taker_opt), true) = (e.q_giver, e.q_taker, e.feasible)
@@ -1007,7 +1030,11 @@ mod tests {
 
     #[test]
     fn every_optimizer_choice_plans_the_example() {
-        for optimizer in [OptimizerChoice::NelderMead, OptimizerChoice::Cmaes] {
+        for optimizer in [
+            OptimizerChoice::NelderMead,
+            OptimizerChoice::Cmaes,
+            OptimizerChoice::NelderMeadThenCmaes,
+        ] {
             let s = PlannerStage::new(PlannerSettings {
                 optimizer,
                 ..Default::default()

@@ -7,6 +7,7 @@ use planner::baselines::{HierarchicalOptions, hierarchical_search, random_grid_s
 use planner::cmaes::CmaesOptions;
 use planner::cost::cost;
 use planner::grid::{Grid, Workspace};
+use planner::multi_start::{MultiStartOptions, multi_start};
 use planner::nelder_mead::{Minimum, NelderMeadOptions, POSE_STEPS};
 use planner::plan::{Optimizer, PlanOptions, optimize, plan};
 use planner::pose::PoseVector;
@@ -19,6 +20,11 @@ use crate::optimizer::argmin_peer::{self, ArgminOptions};
 /// The algorithms compared, in report order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
 pub enum Algorithm {
+    /// Algorithm 1 from the best of the nearest trained seeds, restarted at smaller simplices
+    /// (`planner::multi_start`, the planner stage's default).
+    MultiStart,
+    /// The same on one thread.
+    MultiStartSerial,
     /// Algorithm 1 from the nearest trained seed (the paper's method).
     NelderMeadSeed,
     /// Algorithm 1 from the geometric default guess.
@@ -29,7 +35,7 @@ pub enum Algorithm {
     ArgminNelderMead,
     /// CMA-ES from the seed.
     CmaesSeed,
-    /// Algorithm 1 from the seed, CMA-ES when that ends infeasible (the planner stage's default).
+    /// Algorithm 1 from the seed, CMA-ES when that ends infeasible.
     NelderMeadThenCmaes,
     /// Every cell of the evaluation grid.
     BruteForce,
@@ -43,7 +49,9 @@ pub enum Algorithm {
 
 impl Algorithm {
     /// All, in report order.
-    pub const ALL: [Algorithm; 10] = [
+    pub const ALL: [Algorithm; 12] = [
+        Algorithm::MultiStart,
+        Algorithm::MultiStartSerial,
         Algorithm::NelderMeadSeed,
         Algorithm::NelderMeadGuess,
         Algorithm::NelderMeadRestarts,
@@ -59,12 +67,14 @@ impl Algorithm {
     /// Name in tables.
     pub fn name(self) -> &'static str {
         match self {
-            Algorithm::NelderMeadSeed => "NM + trained seed (ours)",
+            Algorithm::MultiStart => "NM multi-start + seeds (ours)",
+            Algorithm::MultiStartSerial => "  the same, one thread",
+            Algorithm::NelderMeadSeed => "NM + trained seed (paper)",
             Algorithm::NelderMeadGuess => "NM from default guess",
             Algorithm::NelderMeadRestarts => "NM + seed + restarts",
             Algorithm::ArgminNelderMead => "argmin NM + seed",
             Algorithm::CmaesSeed => "CMA-ES + seed",
-            Algorithm::NelderMeadThenCmaes => "NM, else CMA-ES (default)",
+            Algorithm::NelderMeadThenCmaes => "NM, else CMA-ES",
             Algorithm::BruteForce => "brute force",
             Algorithm::RandomGrid => "random grid search",
             Algorithm::Reachability => "reachability subspace",
@@ -75,6 +85,8 @@ impl Algorithm {
     /// Name on the chart's axis.
     pub fn short(self) -> &'static str {
         match self {
+            Algorithm::MultiStart => "multi-NM",
+            Algorithm::MultiStartSerial => "multi-NM 1T",
             Algorithm::NelderMeadSeed => "NM+seed",
             Algorithm::NelderMeadGuess => "NM guess",
             Algorithm::NelderMeadRestarts => "NM+restart",
@@ -261,6 +273,28 @@ pub fn run(ctx: &Context<'_, '_>, algorithm: Algorithm) -> Vec<Run> {
                     trace: Vec::new(),
                 }],
             }
+        }
+        Algorithm::MultiStart | Algorithm::MultiStartSerial => {
+            // the seed query is part of the method's time
+            // the budget of the single-start optimisers, shared by the starts (as the stage)
+            let d = MultiStartOptions::default();
+            let opts = MultiStartOptions {
+                nelder_mead: NelderMeadOptions {
+                    max_evaluations: (ctx.sizes.max_evaluations / d.starts).max(1),
+                    ..d.nelder_mead
+                },
+                parallel: algorithm == Algorithm::MultiStart,
+                ..d
+            };
+            let guesses = ctx.seeds.guesses(p, opts.candidates);
+            let r = multi_start(p, &guesses, &opts);
+            vec![Run {
+                x: r.x,
+                cost: r.evaluation.cost,
+                seconds: t.elapsed().as_secs_f64(),
+                evaluations: r.evaluations as u64,
+                trace: Vec::new(),
+            }]
         }
         Algorithm::CmaesSeed | Algorithm::NelderMeadThenCmaes => {
             let guess = ctx.seeds.guess(p);

@@ -21,9 +21,9 @@ pub fn plot_fig5(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
         path: path.display().to_string(),
         message: e.to_string(),
     };
-    let root = BitMapBackend::new(path, (1400, 560)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1600, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
-    let (left, right) = root.split_horizontally(700);
+    let (left, right) = root.split_horizontally(800);
     let names: Vec<&str> = report
         .algorithms
         .iter()

@@ -230,6 +230,12 @@ pub struct SeedsArgs {
     /// Robot configuration (default: the built-in HERB model, equal to config/robot.toml).
     #[arg(long)]
     pub robot: Option<PathBuf>,
+    /// A refinement round instead of a grid round: search each of `--phases` new phases with
+    /// the planner's multi-start from this database's nearest seeds, and write the database
+    /// with their optima added (~30 ms a phase). The shipped one: `regrasp train seeds` then
+    /// `regrasp train seeds --from config/models/seeds.json --phases 8000 --seed 2`.
+    #[arg(long, value_name = "DB", conflicts_with_all = ["grid", "no_polish"])]
+    pub from: Option<PathBuf>,
 }
 
 /// Resolution of the training grid ([`TrainGrid`]).
@@ -260,6 +266,7 @@ impl From<SeedsArgs> for TrainSeedsOptions {
             grid: a.grid.into(),
             no_polish: a.no_polish,
             robot: a.robot,
+            from: a.from,
         }
     }
 }
