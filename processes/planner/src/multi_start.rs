@@ -13,8 +13,8 @@
 //!   a fresh simplex leaves the kink the old one collapsed on, and a small one follows a
 //!   boundary a large one steps over.
 //!
-//! The starts run on their own threads when `parallel` (the planner has the cores to itself
-//! while it plans: perception has finished with the frame).
+//! The starts run on threads of their own when `parallel`: a plan then takes about the time
+//! of its longest start on a host with a core free per start, and the same result as serial.
 
 use crate::cost::{cost, evaluate};
 use crate::nelder_mead::{NelderMeadOptions, POSE_STEPS, minimize};

@@ -77,8 +77,11 @@ pub struct PlannerSettings {
     pub restarts: usize,
     /// Nearest seeds scored by `multi_start` (the default guess is scored too).
     pub candidates: usize,
-    /// Algorithm 1 runs of `multi_start`, from the best scored seeds, on threads of their own.
+    /// Algorithm 1 runs of `multi_start`, from the best scored seeds.
     pub starts: usize,
+    /// Run `multi_start`'s starts on threads of their own (same plans, about half the time
+    /// with two starts and a core free for each).
+    pub parallel_starts: bool,
     /// Cost evaluations per plan, over all runs.
     pub max_evaluations: usize,
     /// Grasp pairs tried, best first, until one is reachable by the giver and its two hands
@@ -112,6 +115,7 @@ impl Default for PlannerSettings {
             restarts: 0,
             candidates: MultiStartOptions::default().candidates,
             starts: MultiStartOptions::default().starts,
+            parallel_starts: MultiStartOptions::default().parallel,
             max_evaluations: 5000,
             max_pairs: 3,
             execute: false,
@@ -493,6 +497,7 @@ impl PlannerStage {
                 max_evaluations: (self.settings.max_evaluations / starts).max(1),
                 ..NelderMeadOptions::default()
             },
+            parallel: self.settings.parallel_starts,
             ..MultiStartOptions::default()
         };
         let optimizer = match self.settings.optimizer {

@@ -1,5 +1,6 @@
-//! The optimisers side by side from the shipped trained seed on a held-out phase (the
-//! planner's Nelder–Mead and CMA-ES, argmin's Nelder–Mead as a peer):
+//! The optimisers side by side from the shipped trained seeds on a held-out phase (the
+//! planner's multi-start on two threads and on one, a single Nelder–Mead run, CMA-ES, and
+//! argmin's Nelder–Mead as a peer):
 //! `cargo bench -p eval --bench optimizers`.
 
 use std::hint::black_box;
@@ -9,6 +10,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use eval::optimizer::argmin_peer::{self, ArgminOptions};
 use planner::cmaes::{self, CmaesOptions};
 use planner::cost::cost;
+use planner::multi_start::{MultiStartOptions, multi_start};
 use planner::nelder_mead::POSE_STEPS;
 use planner::seed_file::load_seed_database;
 use planner::{PlanOptions, Problem, plan};
@@ -36,6 +38,21 @@ fn bench_optimizers(c: &mut Criterion) {
     let f = |x: &[f64; 6]| cost(&problem, x);
     let mut g = c.benchmark_group("optimizers");
     g.sample_size(20);
+    for (name, parallel) in [
+        ("multi_start/seeds", true),
+        ("multi_start/seeds_one_thread", false),
+    ] {
+        let opts = MultiStartOptions {
+            parallel,
+            ..MultiStartOptions::default()
+        };
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let guesses = seeds.guesses(black_box(&problem), opts.candidates);
+                multi_start(&problem, &guesses, &opts)
+            })
+        });
+    }
     g.bench_function("nelder_mead/seed", |b| {
         b.iter(|| {
             let guess = seeds.guess(black_box(&problem));
