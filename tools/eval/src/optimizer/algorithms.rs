@@ -86,7 +86,7 @@ impl Algorithm {
     pub fn short(self) -> &'static str {
         match self {
             Algorithm::MultiStart => "multi-NM",
-            Algorithm::MultiStartSerial => "multi-NM 1T",
+            Algorithm::MultiStartSerial => "1 thread",
             Algorithm::NelderMeadSeed => "NM+seed",
             Algorithm::NelderMeadGuess => "NM guess",
             Algorithm::NelderMeadRestarts => "NM+restart",
