@@ -155,20 +155,9 @@ pub fn multi_start(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plan::tests::fast_example;
     use crate::plan::{PlanOptions, plan};
-    use crate::problem::CostOptions;
-    use robot::{IkOptions, RobotModel};
-
-    fn fast_example(m: &RobotModel) -> Problem<'_> {
-        let fast = CostOptions {
-            ik: IkOptions::fast(),
-            ..CostOptions::default()
-        };
-        Problem::example(m)
-            .unwrap()
-            .with_cost_options(fast)
-            .unwrap()
-    }
+    use robot::RobotModel;
 
     #[test]
     fn it_is_at_least_as_good_as_one_run_from_the_best_guess() {

@@ -138,13 +138,13 @@ pub fn optimize_from(problem: &Problem<'_>, guesses: &[PoseVector], optimizer: &
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::problem::CostOptions;
     use robot::{IkOptions, RobotModel};
 
     /// The example problem with the fast IK, which keeps the debug-build tests short.
-    fn fast_example(m: &RobotModel) -> Problem<'_> {
+    pub(crate) fn fast_example(m: &RobotModel) -> Problem<'_> {
         let fast = CostOptions {
             ik: IkOptions::fast(),
             ..CostOptions::default()

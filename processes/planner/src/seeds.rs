@@ -190,21 +190,7 @@ mod tests {
             .collect();
         let db = SeedDatabase::new(entries.clone()).unwrap();
         let q = descriptor(&spec);
-        let (e, d) = db.nearest(&spec).unwrap();
-        let scan = entries
-            .iter()
-            .filter(|e| e.direction == Direction::RightToLeft)
-            .map(|e| {
-                let d2: f64 = (0..DESCRIPTOR_LEN)
-                    .map(|i| (e.descriptor[i] - q[i]).powi(2))
-                    .sum();
-                (d2.sqrt(), e)
-            })
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .unwrap();
-        assert_eq!(e, scan.1);
-        assert!((d - scan.0).abs() < 1e-12);
-        // the k nearest, nearest first, as a sorted scan
+        // the nearest and the k nearest, nearest first, as a sorted linear scan
         let mut sorted: Vec<(f64, &SeedEntry)> = entries
             .iter()
             .filter(|e| e.direction == Direction::RightToLeft)
@@ -216,6 +202,9 @@ mod tests {
             })
             .collect();
         sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (e, d) = db.nearest(&spec).unwrap();
+        assert_eq!(e, sorted[0].1);
+        assert!((d - sorted[0].0).abs() < 1e-12);
         let k = db.nearest_k(&spec, 10);
         assert_eq!(k.len(), 10);
         for (i, (e, d)) in k.iter().enumerate() {

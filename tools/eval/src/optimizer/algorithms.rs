@@ -9,7 +9,7 @@ use planner::cost::cost;
 use planner::grid::{Grid, Workspace};
 use planner::multi_start::{MultiStartOptions, multi_start};
 use planner::nelder_mead::{Minimum, NelderMeadOptions, POSE_STEPS};
-use planner::plan::{Optimizer, PlanOptions, optimize, plan};
+use planner::plan::{Optimizer, Plan, PlanOptions, optimize, plan};
 use planner::pose::PoseVector;
 use planner::problem::Problem;
 use planner::reachability::{rank_cells, reachability_search};
@@ -211,6 +211,17 @@ pub struct Context<'a, 'm> {
     pub sizes: &'a RunSizes,
 }
 
+/// The run of a planner optimiser's plan `r`, started at `t`.
+fn from_plan(r: &Plan, t: Instant) -> Run {
+    Run {
+        x: r.x,
+        cost: r.evaluation.cost,
+        seconds: t.elapsed().as_secs_f64(),
+        evaluations: r.evaluations as u64,
+        trace: Vec::new(),
+    }
+}
+
 /// Run `algorithm` (not brute force, which is cached: see `optimizer::cache`); the random grid
 /// search returns one run per seed.
 pub fn run(ctx: &Context<'_, '_>, algorithm: Algorithm) -> Vec<Run> {
@@ -234,13 +245,7 @@ pub fn run(ctx: &Context<'_, '_>, algorithm: Algorithm) -> Vec<Run> {
                     nelder_mead: nm_options(ctx.sizes),
                 },
             );
-            vec![Run {
-                x: r.x,
-                cost: r.evaluation.cost,
-                seconds: t.elapsed().as_secs_f64(),
-                evaluations: r.evaluations as u64,
-                trace: Vec::new(),
-            }]
+            vec![from_plan(&r, t)]
         }
         Algorithm::NelderMeadGuess => {
             let opts = PlanOptions {
@@ -248,13 +253,7 @@ pub fn run(ctx: &Context<'_, '_>, algorithm: Algorithm) -> Vec<Run> {
                 ..PlanOptions::default()
             };
             let r = plan(p, &p.default_guess(), &opts);
-            vec![Run {
-                x: r.x,
-                cost: r.evaluation.cost,
-                seconds: t.elapsed().as_secs_f64(),
-                evaluations: r.evaluations as u64,
-                trace: Vec::new(),
-            }]
+            vec![from_plan(&r, t)]
         }
         Algorithm::ArgminNelderMead => {
             let guess = ctx.seeds.guess(p);
@@ -288,13 +287,7 @@ pub fn run(ctx: &Context<'_, '_>, algorithm: Algorithm) -> Vec<Run> {
             };
             let guesses = ctx.seeds.guesses(p, opts.candidates);
             let r = multi_start(p, &guesses, &opts);
-            vec![Run {
-                x: r.x,
-                cost: r.evaluation.cost,
-                seconds: t.elapsed().as_secs_f64(),
-                evaluations: r.evaluations as u64,
-                trace: Vec::new(),
-            }]
+            vec![from_plan(&r, t)]
         }
         Algorithm::CmaesSeed | Algorithm::NelderMeadThenCmaes => {
             let guess = ctx.seeds.guess(p);
@@ -315,13 +308,7 @@ pub fn run(ctx: &Context<'_, '_>, algorithm: Algorithm) -> Vec<Run> {
                 )
             };
             let r = optimize(p, &guess, &opts);
-            vec![Run {
-                x: r.x,
-                cost: r.evaluation.cost,
-                seconds: t.elapsed().as_secs_f64(),
-                evaluations: r.evaluations as u64,
-                trace: Vec::new(),
-            }]
+            vec![from_plan(&r, t)]
         }
         Algorithm::RandomGrid => (0..ctx.sizes.random_runs)
             .map(|seed| {
