@@ -79,8 +79,8 @@ pub struct PlannerSettings {
     pub candidates: usize,
     /// Algorithm 1 runs of `multi_start`, from the best scored seeds.
     pub starts: usize,
-    /// Run `multi_start`'s starts on threads of their own (same plans, about half the time
-    /// with two starts and a core free for each).
+    /// Run `multi_start`'s starts on threads of their own (same plans; `eval optimizer`
+    /// measured 28-35% less time with two starts on two free cores).
     pub parallel_starts: bool,
     /// Cost evaluations per plan, over all runs.
     pub max_evaluations: usize,
