@@ -29,7 +29,8 @@ use crate::error::JointError;
 use crate::math::{Frame, frame_error, pose_is_valid, wrap_pi};
 
 mod bound;
-pub use bound::{BoundOrientation, BoundReference};
+mod middle_joints;
+pub use bound::{BoundLimit, BoundOrientation, BoundReference};
 
 /// How [`IkSolver::solve`] ranks its solutions by their nearness to the reference
 /// configuration `r` (weights `w` = [`IkOptions::weights`]).
@@ -80,7 +81,8 @@ pub struct IkOptions {
     /// Arm-angle samples of the first sweep.
     pub samples: usize,
     /// Arm-angle samples of the second sweep, run only when the first finds no solution
-    /// within the limits (0 disables it).
+    /// within the limits and some arm angle may put J2 and J6 within theirs (a test of the
+    /// arm angle's whole circle, `ik::middle_joints`; 0 disables the sweep).
     pub fallback_samples: usize,
     /// Feasible local minima (over all branches) refined after the sweep.
     pub refine_candidates: usize,
@@ -372,6 +374,9 @@ pub struct IkSolver {
     k: f64,
     r: f64,
     phi: f64,
+    /// sin φ, cos φ
+    sin_phi: f64,
+    cos_phi: f64,
     /// inverse of the constant part of link 7
     s7_inv: Frame,
     /// Rx(α3)ᵀ
@@ -606,6 +611,8 @@ impl IkSolver {
             k,
             r,
             phi: q.atan2(p),
+            sin_phi: q.atan2(p).sin(),
+            cos_phi: q.atan2(p).cos(),
             s7_inv: s7.inverse(),
             rx3_t: rx(dh[2].alpha).transpose(),
             rx4: rx(dh[3].alpha),
@@ -641,97 +648,16 @@ impl IkSolver {
         opts.validate()?;
         self.check_weights(opts)?;
         let target_f = Frame::from_isometry(target);
-        let t07 = self.mount_inv.mul(&target_f).mul(&self.tool_inv);
-        let g7 = t07.mul(&self.s7_inv);
-        let w = g7.p;
-        let s = w - self.shoulder;
-        let l = s.norm();
-        let (min_reach, max_reach) = self.reach();
+        let (tg, psi_ref) = self.prepare(&target_f, reference, opts)?;
         let unreachable = |reason| IkError::Unreachable {
             side: self.side,
             reason,
         };
-        // elbow: P c4 + Q s4 = R cos(θ4 − φ) = (K − L²) / 2
-        let mut arg = (self.k - l * l) / (2.0 * self.r);
-        if arg > 1.0 + 1e-12 {
-            return Err(unreachable(Unreachable::TooClose {
-                distance: l,
-                min: min_reach,
-            }));
-        }
-        if arg < -1.0 - 1e-12 {
-            return Err(unreachable(Unreachable::TooFar {
-                distance: l,
-                max: max_reach,
-            }));
-        }
-        arg = arg.clamp(-1.0, 1.0);
-        if l < 1e-9 {
-            return Err(unreachable(Unreachable::TooClose {
-                distance: l,
-                min: min_reach,
-            }));
-        }
-        let beta = arg.acos();
-        let mut elbows: [Option<Elbow>; 2] = [None, None];
-        let mut q4_candidates = Vec::new();
-        for (idx, th4) in [self.phi + beta, self.phi - beta].into_iter().enumerate() {
-            if idx == 1 && beta < 1e-12 {
-                break;
-            }
-            let th4 = wrap_pi(th4);
-            let q4raw = th4 - self.offset[3];
-            q4_candidates.push(wrap_pi(q4raw));
-            if let Some(q4) = fit(q4raw, self.lower[3], self.upper[3], reference[3]) {
-                let (s4, c4) = th4.sin_cos();
-                let rz4 = Matrix3::new(c4, -s4, 0.0, s4, c4, 0.0, 0.0, 0.0, 1.0);
-                let d3 = rz4 * self.u + Vector3::new(0.0, 0.0, self.d4) - self.s3;
-                let b1 = d3 / d3.norm();
-                let e3 = Vector3::z();
-                let b3 = (e3 - b1 * e3.dot(&b1)).normalize();
-                let b2 = b3.cross(&b1);
-                let b3m = Matrix3::from_columns(&[b1, b2, b3]);
-                elbows[idx] = Some(Elbow {
-                    q4,
-                    b3t: b3m.transpose(),
-                    r34: rz4 * self.rx4,
-                });
-            }
-        }
-        if elbows.iter().all(|e| e.is_none()) {
-            return Err(unreachable(Unreachable::ElbowLimit {
-                candidates: q4_candidates,
-                lower: self.lower[3],
-                upper: self.upper[3],
-            }));
-        }
-        let uhat = s / l;
-        let mut rref = Vector3::z();
-        if uhat.cross(&rref).norm() < 0.1 {
-            rref = Vector3::x();
-        }
-        let n0 = (rref - uhat * rref.dot(&uhat)).normalize();
-        let m0 = uhat.cross(&n0);
-        let tg = Target {
-            u: uhat,
-            n0,
-            m0,
-            g7: g7.r,
-            elbows,
-            reference,
-            weights: &opts.weights,
-            metric: opts.metric,
-        };
-        // arm angle of the reference: its J4 axis (z of frame 3) about SW
-        let mut f3 = Frame::identity();
-        for i in 0..3 {
-            f3 = f3.mul(&self.dh[i].transform(reference[i]));
-        }
-        let nref = f3.r.column(2).into_owned();
-        let psi_ref = nref.dot(&m0).atan2(nref.dot(&n0));
-
         let mut best = self.sweep(&tg, psi_ref, opts.samples.max(1), opts);
-        if best.is_err() && opts.fallback_samples > opts.samples {
+        // the dense fallback only where some arm angle may fit J2 and J6 (nearly every
+        // target the first sweep misses is one where none does)
+        if best.is_err() && opts.fallback_samples > opts.samples && self.middle_joints_may_fit(&tg)
+        {
             best = self.sweep(&tg, psi_ref, opts.fallback_samples, opts);
         }
         let (mut q, psi) = match best {
@@ -987,6 +913,106 @@ impl IkSolver {
         let shoulder = self.fit_triple(tg, &sh[bi / 2], 0, &mut scratch);
         let wrist = self.fit_triple(tg, &wr[bi % 2], 4, &mut scratch);
         Self::branch(tg, e, &shoulder, &wrist, (ss, sw))
+    }
+
+    /// What every arm angle of a solve shares: the target's frames and elbows (or why the
+    /// wrist or elbow cannot reach it), and the reference's arm angle.
+    fn prepare<'a>(
+        &self,
+        target_f: &Frame,
+        reference: &'a JointVector,
+        opts: &'a IkOptions,
+    ) -> Result<(Target<'a>, f64), IkError> {
+        let t07 = self.mount_inv.mul(target_f).mul(&self.tool_inv);
+        let g7 = t07.mul(&self.s7_inv);
+        let w = g7.p;
+        let s = w - self.shoulder;
+        let l = s.norm();
+        let (min_reach, max_reach) = self.reach();
+        let unreachable = |reason| IkError::Unreachable {
+            side: self.side,
+            reason,
+        };
+        // elbow: P c4 + Q s4 = R cos(θ4 − φ) = (K − L²) / 2
+        let mut arg = (self.k - l * l) / (2.0 * self.r);
+        if arg > 1.0 + 1e-12 {
+            return Err(unreachable(Unreachable::TooClose {
+                distance: l,
+                min: min_reach,
+            }));
+        }
+        if arg < -1.0 - 1e-12 {
+            return Err(unreachable(Unreachable::TooFar {
+                distance: l,
+                max: max_reach,
+            }));
+        }
+        arg = arg.clamp(-1.0, 1.0);
+        if l < 1e-9 {
+            return Err(unreachable(Unreachable::TooClose {
+                distance: l,
+                min: min_reach,
+            }));
+        }
+        let beta = arg.acos();
+        let mut elbows: [Option<Elbow>; 2] = [None, None];
+        let mut q4_candidates = Vec::new();
+        for (idx, th4) in [self.phi + beta, self.phi - beta].into_iter().enumerate() {
+            if idx == 1 && beta < 1e-12 {
+                break;
+            }
+            let th4 = wrap_pi(th4);
+            let q4raw = th4 - self.offset[3];
+            q4_candidates.push(wrap_pi(q4raw));
+            if let Some(q4) = fit(q4raw, self.lower[3], self.upper[3], reference[3]) {
+                let (s4, c4) = th4.sin_cos();
+                let rz4 = Matrix3::new(c4, -s4, 0.0, s4, c4, 0.0, 0.0, 0.0, 1.0);
+                let d3 = rz4 * self.u + Vector3::new(0.0, 0.0, self.d4) - self.s3;
+                let b1 = d3 / d3.norm();
+                let e3 = Vector3::z();
+                let b3 = (e3 - b1 * e3.dot(&b1)).normalize();
+                let b2 = b3.cross(&b1);
+                let b3m = Matrix3::from_columns(&[b1, b2, b3]);
+                elbows[idx] = Some(Elbow {
+                    q4,
+                    b3t: b3m.transpose(),
+                    r34: rz4 * self.rx4,
+                });
+            }
+        }
+        if elbows.iter().all(|e| e.is_none()) {
+            return Err(unreachable(Unreachable::ElbowLimit {
+                candidates: q4_candidates,
+                lower: self.lower[3],
+                upper: self.upper[3],
+            }));
+        }
+        let uhat = s / l;
+        let mut rref = Vector3::z();
+        if uhat.cross(&rref).norm() < 0.1 {
+            rref = Vector3::x();
+        }
+        let n0 = (rref - uhat * rref.dot(&uhat)).normalize();
+        let m0 = uhat.cross(&n0);
+        let tg = Target {
+            u: uhat,
+            n0,
+            m0,
+            g7: g7.r,
+            elbows,
+            reference,
+            weights: &opts.weights,
+            metric: opts.metric,
+        };
+        // arm angle of the reference: its J4 axis (z of frame 3) about SW
+        let mut f3 = Frame::identity();
+        for i in 0..3 {
+            f3 = f3.mul(&self.dh[i].transform(reference[i]));
+        }
+        let nref = f3.r.column(2).into_owned();
+        let psi_ref = nref.dot(&m0).atan2(nref.dot(&n0));
+
+        Ok((tg, psi_ref))
     }
 
     /// Sweep n arm angles (subdividing intervals where a branch's joints change by more than

@@ -11,7 +11,10 @@
 //!    distances, a few hundred flops a cell (no arm-angle sweep). A cell where either arm has
 //!    no solution at all (wrist out of reach, elbow outside its limits) can never be feasible
 //!    and is dropped. The rotation of each orientation and the taker's rotation are computed
-//!    once for all positions (the same arithmetic as [`Vertex::of`], so the same bits).
+//!    once for all positions (the same arithmetic as [`Vertex::of`], so the same bits). After
+//!    the coarse pass most reachable cells' bounds exceed the incumbent, and
+//!    [`robot::ik::IkSolver::bound_exceeds`] tells so from dot products before the bound's
+//!    inverse trigonometry runs.
 //! 2. **Order.** The survivors sorted by bound, then cell index.
 //! 3. **Search.** Cells in that order on every rayon thread, sharing the incumbent: the
 //!    giver's IK first, the taker's only if the giver's displacement plus the taker's bound
@@ -19,7 +22,8 @@
 //!    ends when the next cell's bound exceeds the incumbent.
 //!
 //! The same functions as [`crate::cost::evaluate`] compute each step, so the optimum is the
-//! exhaustive search's, bit for bit (a test checks it against [`crate::baselines::brute_force`] on small grids).
+//! exhaustive search's, bit for bit (a test checks it against [`crate::baselines::brute_force`]
+//! on small grids). The bounds only order and prune: any valid lower bound keeps the result.
 //! Only when no cell is feasible does it fall back to the exhaustive search (the optimum is
 //! then an infeasible cell, ranked by its penalty). Under [`CostMetric::MoveTime`] the bounds
 //! are zero (reach pruning only), so the search is exact but slower.
@@ -30,7 +34,7 @@ use std::time::Instant;
 
 use nalgebra::{Rotation3, Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
-use robot::ik::BoundReference;
+use robot::ik::{BoundLimit, BoundReference};
 use robot::math::Frame;
 use robot::timing::max_displacement;
 
@@ -241,6 +245,13 @@ impl<'a, 'm> Search<'a, 'm> {
             })
             .collect();
         let on = |k: usize, s: usize| k.is_multiple_of(s);
+        // every cell is kept under `CostMetric::MoveTime` (its bounds are 0)
+        let limit = if self.max_disp {
+            cutoff + BOUND_SLACK
+        } else {
+            f64::INFINITY
+        };
+        let giver_limit = BoundLimit::new(limit);
         let mut keys: Vec<(f64, u64)> = orientations
             .par_iter()
             .map(|&[r, p, y]| {
@@ -271,20 +282,39 @@ impl<'a, 'm> Search<'a, 'm> {
                             visited += 1;
                             let pos = Vector3::new(a[3].value(ix), a[4].value(iy), a[5].value(iz));
                             let ik = (self.problem.giver_ik(), self.problem.taker_ik());
+                            // most reachable cells cannot win: tell so without the bound's
+                            // inverse trigonometry (`bound_exceeds`), then compute it
+                            match ik.0.bound_exceeds(&bo_g, &pos, &self.rg, &giver_limit) {
+                                None => {
+                                    lost += 1;
+                                    continue;
+                                }
+                                Some(true) => continue, // reachable perhaps, but it cannot win
+                                Some(false) => {}
+                            }
                             let Some(bg) = ik.0.displacement_bound_at(&bo_g, &pos, &self.rg) else {
-                                lost += 1;
+                                lost += 1; // not expected: `bound_exceeds` tests the same reach
                                 continue;
                             };
-                            if self.max_disp && bg > cutoff + BOUND_SLACK {
-                                continue; // reachable perhaps, but it cannot win
+                            if bg > limit {
+                                continue;
                             }
                             let pt = pos + o.taker_offset;
+                            let taker_limit = BoundLimit::new(limit - bg);
+                            match ik.1.bound_exceeds(&bo_t, &pt, &self.rt, &taker_limit) {
+                                None => {
+                                    lost += 1;
+                                    continue;
+                                }
+                                Some(true) => continue,
+                                Some(false) => {}
+                            }
                             let Some(bt) = ik.1.displacement_bound_at(&bo_t, &pt, &self.rt) else {
                                 lost += 1;
                                 continue;
                             };
                             let b = if self.max_disp { bg + bt } else { 0.0 };
-                            if b <= cutoff + BOUND_SLACK {
+                            if b <= limit {
                                 let cell =
                                     ((base + ix as u64) * n(4) + iy as u64) * n(5) + iz as u64;
                                 out.push((b, cell));

@@ -13,8 +13,9 @@
 //!   a fresh simplex leaves the kink the old one collapsed on, and a small one follows a
 //!   boundary a large one steps over.
 //!
-//! The starts run on threads of their own when `parallel`: a plan then takes about the time
-//! of its longest start on a host with a core free per start, and the same result as serial.
+//! When `parallel`, the scores are computed on two threads and the starts on threads of their
+//! own: a plan then takes about half its scoring and its longest start on a host with a core
+//! free per start, with the same result as serial.
 
 use crate::cost::{cost, evaluate};
 use crate::nelder_mead::{NelderMeadOptions, POSE_STEPS, minimize};
@@ -22,9 +23,11 @@ use crate::plan::Plan;
 use crate::pose::PoseVector;
 use crate::problem::Problem;
 
-/// Restart scales of [`MultiStartOptions::default`]: one more run at the paper's simplex, then
-/// one at half of it (a quarter too found the grid's optimum no more often, at 1.3× the time).
-pub const DEFAULT_RESTART_SCALES: &[f64] = &[1.0, 0.5];
+/// Restart scales of [`MultiStartOptions::default`]: one run at half the paper's simplex. On
+/// `regrasp eval optimizer`'s 40 problems (64 candidates) restarts at 1 and ½ found the grid's
+/// optimum no more often (35 of 40 either way) at 1.3× the evaluations, and their longest plan
+/// took 1.3× as many.
+pub const DEFAULT_RESTART_SCALES: &[f64] = &[0.5];
 
 /// Options of [`multi_start`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -44,11 +47,13 @@ pub struct MultiStartOptions {
 }
 
 impl Default for MultiStartOptions {
-    /// 32 candidates, 2 starts, restarts at 1 and 1/2 of the paper's simplex, 1500
-    /// evaluations a start, in parallel.
+    /// 64 candidates, 2 starts, a restart at ½ of the paper's simplex, 1500 evaluations a
+    /// start, in parallel. 64 candidates rather than 32: on the 40 problems the better starts
+    /// saved more evaluations than the 32 extra scores cost (the longest plan took 0.6× as
+    /// many), and the optimum was found as often.
     fn default() -> Self {
         Self {
-            candidates: 32,
+            candidates: 64,
             starts: 2,
             restart_scales: DEFAULT_RESTART_SCALES,
             nelder_mead: NelderMeadOptions {
@@ -110,8 +115,21 @@ pub fn multi_start(
     } else {
         guesses
     };
-    let mut scored: Vec<(PoseVector, f64)> =
-        guesses.iter().map(|g| (*g, cost(problem, g))).collect();
+    let score = |gs: &[PoseVector]| -> Vec<(PoseVector, f64)> {
+        gs.iter().map(|g| (*g, cost(problem, g))).collect()
+    };
+    let mut scored = if opts.parallel && guesses.len() > 1 {
+        let (a, b) = guesses.split_at(guesses.len() / 2);
+        std::thread::scope(|s| {
+            let second = s.spawn(|| score(b));
+            let mut first = score(a);
+            // a panicking thread (not expected: the cost never panics) is scored again here
+            first.extend(second.join().unwrap_or_else(|_| score(b)));
+            first
+        })
+    } else {
+        score(guesses)
+    };
     let scoring = scored.len();
     // stable: among equal costs the nearer seed first
     scored.sort_by(|a, b| a.1.total_cmp(&b.1));
@@ -180,8 +198,8 @@ mod tests {
         let single = plan(&p, &g, &PlanOptions::default());
         let single_near = plan(&p, &near, &PlanOptions::default());
         assert!(r.evaluation.cost <= single.evaluation.cost.min(single_near.evaluation.cost));
-        // 2 starts, each its first run and 2 restarts
-        assert_eq!(r.runs, 6);
+        // 2 starts, each its first run and its restart
+        assert_eq!(r.runs, 2 * (1 + DEFAULT_RESTART_SCALES.len()));
         assert!(r.evaluations > 3);
         // the threads change nothing but the time
         let serial = multi_start(

@@ -49,7 +49,7 @@ use crate::sequence::{ArmStep, SequenceError, SequenceInput, SequenceOptions, re
 #[serde(rename_all = "snake_case")]
 pub enum OptimizerChoice {
     /// Algorithm 1 from the best `starts` of the `candidates` nearest seeds, each run
-    /// restarted at 1 and 1/2 of the paper's simplex (`planner::multi_start`).
+    /// restarted at ½ of the paper's simplex (`planner::multi_start`).
     #[default]
     MultiStart,
     /// CMA-ES only.

@@ -31,6 +31,7 @@ use nalgebra::{Isometry3, Matrix3, Vector3};
 
 use super::{IkSolver, fit};
 use crate::arm::JointVector;
+use crate::atan2x8::atan2x8;
 use crate::math::{Frame, wrap_pi};
 
 /// What the bound needs of the reference configuration, computed once per reference.
@@ -62,29 +63,28 @@ fn to_arc(x: f64, c: f64, half: f64) -> f64 {
 
 /// A lower bound on `max(|Δθ1|, |Δθ2|)` when `z2` must lie on the cone of half-angle `gamma`
 /// about the unit vector `axis` (polar angle `beta` from `z0`, azimuth `az`).
-fn shoulder_joint_bound(r: &BoundReference, beta: f64, az: f64, gamma: f64) -> f64 {
+/// `sin_beta` is `sin β` and `asin` the arcsine of `sin γ / sin β` (both computed by the
+/// caller, with the other angles, in one batch).
+fn shoulder_joint_bound(
+    r: &BoundReference,
+    beta: f64,
+    az: f64,
+    gamma: f64,
+    sin_beta: f64,
+    asin: f64,
+) -> f64 {
     use std::f64::consts::{PI, TAU};
     let p_lo = (beta - gamma).abs();
     let p_hi = (beta + gamma).min(TAU - beta - gamma);
     // azimuths: every one when the cone surrounds or touches z0 or −z0
-    let half = if gamma >= beta - 1e-12 || gamma >= PI - beta - 1e-12 || beta.sin() < 1e-12 {
+    let half = if gamma >= beta - 1e-12 || gamma >= PI - beta - 1e-12 || sin_beta < 1e-12 {
         PI
     } else {
-        (gamma.sin() / beta.sin()).clamp(-1.0, 1.0).asin()
+        asin
     };
     let plus = to_arc(r.th1, az, half).max(to_interval(r.polar2, p_lo, p_hi));
     let minus = to_arc(r.th1, az + PI, half).max(to_interval(r.polar2, -p_hi, -p_lo));
     plus.min(minus)
-}
-
-/// Rotation angle between two rotations from `tr(AᵀB)` given as the sum of the elementwise
-/// products (rad, in [0, π]).
-fn angle_from_trace(trace: f64) -> f64 {
-    (0.5 * (trace - 1.0)).clamp(-1.0, 1.0).acos()
-}
-
-fn angle_between(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    a.cross(b).norm().atan2(a.dot(b))
 }
 
 impl IkSolver {
@@ -172,33 +172,82 @@ impl IkSolver {
         if !(-1.0 - SLACK..=1.0 + SLACK).contains(&arg) || l < 1e-9 - SLACK {
             return None;
         }
-        let beta = arg.clamp(-1.0, 1.0).acos();
+        // every angle as an atan2 of (sine, cosine), eight at a time ([`atan2x8`]); acos and
+        // asin too, their sines from the vectors' cross products rather than 1 − x²
+        let cb = arg.clamp(-1.0, 1.0);
+        let sb = ((1.0 - cb) * (1.0 + cb)).max(0.0).sqrt();
         // z2 in frame 3 (θ3 turns about it): Rx(α3)ᵀ ẑ
         let z2_in_3 = self.rx3_t.column(2).into_owned();
-        let z2_to_sw = angle_between(&reference.z2_ref, &s);
         let sw = s / l;
-        let (sw_polar, sw_az) = (sw.z.clamp(-1.0, 1.0).acos(), sw.y.atan2(sw.x));
-        let mut best: Option<f64> = None;
-        for th4 in [self.phi + beta, self.phi - beta] {
-            let th4 = wrap_pi(th4);
-            let Some(q4) = fit(
+        let sin_polar = (sw.x * sw.x + sw.y * sw.y).sqrt();
+        let [beta, z2_to_sw, sw_polar, sw_az, ..] = atan2x8(
+            &[
+                sb,
+                reference.z2_ref.cross(&s).norm(),
+                sin_polar,
+                sw.y,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            ],
+            &[cb, reference.z2_ref.dot(&s), sw.z, sw.x, 1.0, 1.0, 1.0, 1.0],
+        );
+        // the two elbows: J4 within its limits, then the sines and cosines of their angles
+        let (mut y, mut x) = ([0.0; 8], [1.0; 8]);
+        let mut q4s = [None; 2];
+        let mut sin_gamma = [0.0; 2];
+        for (k, sign) in [1.0, -1.0].into_iter().enumerate() {
+            let th4 = wrap_pi(self.phi + sign * beta);
+            q4s[k] = fit(
                 th4 - self.offset[3],
                 self.lower[3] - SLACK,
                 self.upper[3] + SLACK,
                 reference.q[3],
-            ) else {
+            );
+            if q4s[k].is_none() {
                 continue;
-            };
-            let (s4, c4) = th4.sin_cos();
+            }
+            // cos, sin of φ ± β without trigonometry
+            let (c4, s4) = (
+                self.cos_phi * cb - sign * self.sin_phi * sb,
+                self.sin_phi * cb + sign * self.cos_phi * sb,
+            );
             let rz4 = Matrix3::new(c4, -s4, 0.0, s4, c4, 0.0, 0.0, 0.0, 1.0);
             let v3 = rz4 * self.u + Vector3::new(0.0, 0.0, self.d4) - self.s3;
-            let shoulder = angle_between(&(reference.r03 * v3), &s);
-            let wrist = angle_from_trace(c4 * o.trace_cos + s4 * o.trace_sin + o.trace_const);
-            let gamma = angle_between(&z2_in_3, &v3);
-            let upper_arm = (z2_to_sw - gamma).abs();
-            let joints12 = shoulder_joint_bound(reference, sw_polar, sw_az, gamma);
+            let a = reference.r03 * v3;
+            let t = (0.5 * (c4 * o.trace_cos + s4 * o.trace_sin + o.trace_const - 1.0))
+                .clamp(-1.0, 1.0);
+            let g = z2_in_3.cross(&v3).norm();
             // y.col2 · y_ref.col2 = aᵀ.col2 · Rz(θ4) Rx(α4) y_ref.col2
-            let approach = angle_between(&o.approach, &(rz4 * o.approach_ref));
+            let b = rz4 * o.approach_ref;
+            let lanes = [
+                (a.cross(&s).norm(), a.dot(&s)),                   // shoulder
+                (((1.0 - t) * (1.0 + t)).max(0.0).sqrt(), t),      // wrist
+                (g, z2_in_3.dot(&v3)),                             // γ
+                (o.approach.cross(&b).norm(), o.approach.dot(&b)), // approach
+            ];
+            for (i, (ly, lx)) in lanes.into_iter().enumerate() {
+                (y[4 * k + i], x[4 * k + i]) = (ly, lx);
+            }
+            sin_gamma[k] = g / (z2_in_3.norm() * v3.norm());
+        }
+        let angles = atan2x8(&y, &x);
+        // the half-width of the cone's azimuths, asin(sin γ / sin β) (see
+        // `shoulder_joint_bound`)
+        let (mut hy, mut hx) = ([0.0; 8], [1.0; 8]);
+        for k in 0..2 {
+            let h = (sin_gamma[k] / sin_polar).clamp(-1.0, 1.0);
+            (hy[k], hx[k]) = (h, ((1.0 - h) * (1.0 + h)).max(0.0).sqrt());
+        }
+        let halves = atan2x8(&hy, &hx);
+        let mut best: Option<f64> = None;
+        for k in 0..2 {
+            let Some(q4) = q4s[k] else { continue };
+            let [shoulder, wrist, gamma, approach] = [0, 1, 2, 3].map(|i| angles[4 * k + i]);
+            let upper_arm = (z2_to_sw - gamma).abs();
+            let joints12 =
+                shoulder_joint_bound(reference, sw_polar, sw_az, gamma, sin_polar, halves[k]);
             let b = (q4 - reference.q[3])
                 .abs()
                 .max(shoulder / 3.0)
@@ -209,6 +258,155 @@ impl IkSolver {
             best = Some(best.map_or(b, |x: f64| x.min(b)));
         }
         best
+    }
+}
+
+/// Widening (rad) of the angles [`IkSolver::bound_exceeds`] compares in cosines, far above
+/// the rounding of either computation (≲ 1e-7 where an angle near 0 or π comes from its
+/// cosine).
+const EXCEEDS_ANGLE_MARGIN: f64 = 1e-6;
+
+/// The thresholds of [`IkSolver::bound_exceeds`] for one limit: each term's angle limit,
+/// widened by [`EXCEEDS_ANGLE_MARGIN`], as a cosine (`-2`, never exceeded, at π or beyond).
+#[derive(Debug, Clone, Copy)]
+pub struct BoundLimit {
+    limit: f64,
+    /// cos of 3, 5 and 6 times the limit (shoulder, approach, wrist).
+    cos3: f64,
+    cos5: f64,
+    cos6: f64,
+    /// cos and sin of twice the limit (upper arm).
+    cos2: f64,
+    sin2: f64,
+    /// Twice the limit, widened.
+    twice: f64,
+}
+
+impl BoundLimit {
+    /// Thresholds for `limit` (rad; infinite: nothing exceeds it).
+    pub fn new(limit: f64) -> Self {
+        let c = |k: f64| {
+            let t = k * limit + EXCEEDS_ANGLE_MARGIN;
+            if t < std::f64::consts::PI {
+                t.cos() - 1e-12
+            } else {
+                -2.0
+            }
+        };
+        let twice = 2.0 * limit + EXCEEDS_ANGLE_MARGIN;
+        let (sin2, cos2) = if twice.is_finite() {
+            twice.sin_cos()
+        } else {
+            (0.0, -1.0)
+        };
+        Self {
+            limit,
+            cos3: c(3.0),
+            cos5: c(5.0),
+            cos6: c(6.0),
+            cos2,
+            sin2,
+            twice,
+        }
+    }
+
+    /// The limit.
+    pub fn limit(&self) -> f64 {
+        self.limit
+    }
+}
+
+/// Whether the angle between `a` and `b` is surely above the angle whose (lowered) cosine is
+/// `cos` (see [`BoundLimit`]).
+#[inline(always)]
+fn cosine_below(a: &Vector3<f64>, b: &Vector3<f64>, cos: f64) -> bool {
+    a.dot(b) < cos * (a.norm() * b.norm())
+}
+
+/// Whether `|A − γ|` surely exceeds twice the limit, from `cos A` and `cos γ` (both angles in
+/// [0, π]): `A` beyond `γ + 2L` or short of `γ − 2L`.
+#[inline(always)]
+fn outside_band(cos_a: f64, cos_g: f64, l: &BoundLimit) -> bool {
+    use std::f64::consts::PI;
+    if l.twice >= PI {
+        return false;
+    }
+    let sin_g = (1.0 - cos_g * cos_g).max(0.0).sqrt();
+    // cos(γ ± 2L), valid while γ + 2L < π (cos γ > −cos 2L) and γ − 2L > 0 (cos γ < cos 2L)
+    let above = cos_g > 1e-12 - l.cos2 && cos_a < cos_g * l.cos2 - sin_g * l.sin2 - 1e-12;
+    let below = cos_g < l.cos2 - 1e-12 && cos_a > cos_g * l.cos2 + sin_g * l.sin2 + 1e-12;
+    above || below
+}
+
+impl IkSolver {
+    /// [`IkSolver::displacement_bound_at`] compared with a limit, mostly without its inverse
+    /// trigonometry: `None` exactly when that is `None` (unreachable), `Some(true)` only when
+    /// it exceeds the limit, `Some(false)` when it may not. For a search that keeps only cells
+    /// whose bound is within a limit: most of a grid's reachable cells exceed it, and the
+    /// elbow, shoulder, wrist, approach and upper-arm terms tell so by dot products, each
+    /// angle against the cosine of its threshold ([`BoundLimit`]). The shoulder-joint term
+    /// is left to the bound itself.
+    pub fn bound_exceeds(
+        &self,
+        o: &BoundOrientation,
+        position: &Vector3<f64>,
+        reference: &BoundReference,
+        limit: &BoundLimit,
+    ) -> Option<bool> {
+        // the reach and elbow tests of `displacement_bound_at`, the same arithmetic
+        const SLACK: f64 = 1e-9;
+        let s = self.mount_inv.r * position + o.wrist_offset - self.shoulder;
+        let l = s.norm();
+        let arg = (self.k - l * l) / (2.0 * self.r);
+        if !(-1.0 - SLACK..=1.0 + SLACK).contains(&arg) || l < 1e-9 - SLACK {
+            return None;
+        }
+        let cb = arg.clamp(-1.0, 1.0);
+        let beta = cb.acos();
+        let sb = (1.0 - cb * cb).max(0.0).sqrt();
+        let (sp, cp) = (self.sin_phi, self.cos_phi);
+        let z2_in_3 = self.rx3_t.column(2).into_owned();
+        let cos_z2_sw = reference.z2_ref.dot(&s) / (reference.z2_ref.norm() * l);
+        let mut fits = false;
+        let mut exceeds = true;
+        for (th4, sign) in [(self.phi + beta, 1.0), (self.phi - beta, -1.0)] {
+            let th4 = wrap_pi(th4);
+            let Some(q4) = fit(
+                th4 - self.offset[3],
+                self.lower[3] - SLACK,
+                self.upper[3] + SLACK,
+                reference.q[3],
+            ) else {
+                continue;
+            };
+            fits = true;
+            if !exceeds {
+                continue; // only the reach of the other elbow is still needed
+            }
+            if (q4 - reference.q[3]).abs() > limit.limit + EXCEEDS_ANGLE_MARGIN {
+                continue;
+            }
+            // cos, sin of φ ± β without trigonometry (the rounding is inside the margins)
+            let (c4, s4) = (cp * cb - sign * sp * sb, sp * cb + sign * cp * sb);
+            let rz4 = Matrix3::new(c4, -s4, 0.0, s4, c4, 0.0, 0.0, 0.0, 1.0);
+            let v3 = rz4 * self.u + Vector3::new(0.0, 0.0, self.d4) - self.s3;
+            if cosine_below(&(reference.r03 * v3), &s, limit.cos3) {
+                continue;
+            }
+            let cos_wrist = 0.5 * (c4 * o.trace_cos + s4 * o.trace_sin + o.trace_const - 1.0);
+            if cos_wrist < limit.cos6 {
+                continue;
+            }
+            if cosine_below(&o.approach, &(rz4 * o.approach_ref), limit.cos5) {
+                continue;
+            }
+            let cos_gamma = z2_in_3.dot(&v3) / (z2_in_3.norm() * v3.norm());
+            if outside_band(cos_z2_sw, cos_gamma, limit) {
+                continue;
+            }
+            exceeds = false;
+        }
+        fits.then_some(exceeds)
     }
 }
 
@@ -283,5 +481,47 @@ mod tests {
         }
         // not vacuous: the bound is a sizeable part of the true displacement often
         assert!(tight > 100, "{tight}");
+    }
+
+    /// `bound_exceeds` is `displacement_bound_at` compared with the limit, conservatively,
+    /// and it decides most cells (not a test that always says "maybe").
+    #[test]
+    fn bound_exceeds_agrees_with_the_bound() {
+        let m = RobotModel::default_herb();
+        let mut rng = StdRng::seed_from_u64(11);
+        let (mut decided, mut above) = (0, 0);
+        for side in Side::BOTH {
+            let arm = m.arm(side);
+            let ik = IkSolver::new(arm).unwrap();
+            for _ in 0..40 {
+                let reference = random_q(&mut rng, arm);
+                let r = ik.bound_reference(&reference);
+                let hand = arm.hand_frame_unchecked(&random_q(&mut rng, arm));
+                let o = ik.bound_orientation(&hand.r, &r);
+                for _ in 0..200 {
+                    let p = hand.p
+                        + Vector3::new(
+                            rng.random_range(-0.5..0.5),
+                            rng.random_range(-0.5..0.5),
+                            rng.random_range(-0.5..0.5),
+                        );
+                    let limit = rng.random_range(0.0..1.2);
+                    let b = ik.displacement_bound_at(&o, &p, &r);
+                    let e = ik.bound_exceeds(&o, &p, &r, &BoundLimit::new(limit));
+                    assert_eq!(b.is_none(), e.is_none(), "reach differs at {p:?}");
+                    if let (Some(b), Some(e)) = (b, e) {
+                        if e {
+                            assert!(b > limit, "said above {limit}, bound {b}");
+                            decided += 1;
+                        }
+                        above += usize::from(b > limit);
+                    }
+                }
+            }
+        }
+        assert!(
+            above > 1000 && decided * 10 > above * 7,
+            "{decided} of {above}"
+        );
     }
 }
