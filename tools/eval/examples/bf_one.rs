@@ -35,16 +35,34 @@ fn main() {
     let spec = phases[index].1.clone();
     let p = Problem::with_options(&model, spec, cfg.cost.clone()).expect("problem");
     if let Some((r, _)) = reference.load(&p, &grid) {
-        println!("reference: cost {} in {:.1} s, {} giver solves", r.cost, r.seconds, r.evaluations);
+        println!(
+            "reference: cost {} in {:.1} s, {} giver solves",
+            r.cost, r.seconds, r.evaluations
+        );
     }
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("pool");
     let t = Instant::now();
-    let phase = |name: &str, units: u64| eprintln!("{:7.1} s {name} ({units})", t.elapsed().as_secs_f64());
+    let phase =
+        |name: &str, units: u64| eprintln!("{:7.1} s {name} ({units})", t.elapsed().as_secs_f64());
     let advance = |_n: u64| {};
     let r = pool.install(|| {
-        exact_brute_force(&p, &grid, &ExactProgress { phase: &phase, advance: &advance })
+        exact_brute_force(
+            &p,
+            &grid,
+            &ExactProgress {
+                phase: &phase,
+                advance: &advance,
+            },
+        )
     });
-    println!("cost {} at {:?} in {:.1} s", r.best.f, r.best.x, t.elapsed().as_secs_f64());
+    println!(
+        "cost {} at {:?} in {:.1} s",
+        r.best.f,
+        r.best.x,
+        t.elapsed().as_secs_f64()
+    );
     println!("{:#?}", r.stats);
-
 }
