@@ -18,8 +18,11 @@
 //! 2. **Order.** The survivors sorted by bound, then cell index.
 //! 3. **Search.** Cells in that order on every rayon thread, sharing the incumbent: the
 //!    giver's IK first, the taker's only if the giver's displacement plus the taker's bound
-//!    can still beat the incumbent, the collision check only if the motion does. The search
-//!    ends when the next cell's bound exceeds the incumbent.
+//!    can still beat the incumbent, the collision check only if the motion does. Before each
+//!    solve, [`robot::ik::IkSolver::may_have_solution_within`] proves for most cells that no
+//!    solution is near enough to win (no arm angle puts J2 and J6 within the displacement
+//!    left), at a fraction of the solve's cost. The search ends when the next cell's bound
+//!    exceeds the incumbent.
 //!
 //! The same functions as [`crate::cost::evaluate`] compute each step, so the optimum is the
 //! exhaustive search's, bit for bit (a test checks it against [`crate::baselines::brute_force`]
@@ -59,10 +62,14 @@ pub struct ExactStats {
     pub unreachable: u64,
     /// Reachable cells never evaluated: their bound exceeded the incumbent.
     pub bounded: u64,
+    /// Cells where no giver solution near enough to win can exist (no solve).
+    pub giver_skipped: u64,
     /// Giver IK solves.
     pub giver_solves: u64,
     /// Giver IK solves that found no solution.
     pub giver_failures: u64,
+    /// Cells where no taker solution near enough to win can exist (no taker solve).
+    pub taker_skipped: u64,
     /// Taker IK solves.
     pub taker_solves: u64,
     /// Collision checks.
@@ -195,8 +202,10 @@ struct Search<'a, 'm> {
     rg: BoundReference,
     rt: BoundReference,
     unreachable: AtomicU64,
+    giver_skipped: AtomicU64,
     giver_solves: AtomicU64,
     giver_failures: AtomicU64,
+    taker_skipped: AtomicU64,
     taker_solves: AtomicU64,
     contact_checks: AtomicU64,
     examined: AtomicU64,
@@ -218,8 +227,10 @@ impl<'a, 'm> Search<'a, 'm> {
             rg: problem.giver_ik().bound_reference(&spec.q_giver),
             rt: problem.taker_ik().bound_reference(&spec.q_taker),
             unreachable: AtomicU64::new(0),
+            giver_skipped: AtomicU64::new(0),
             giver_solves: AtomicU64::new(0),
             giver_failures: AtomicU64::new(0),
+            taker_skipped: AtomicU64::new(0),
             taker_solves: AtomicU64::new(0),
             contact_checks: AtomicU64::new(0),
             examined: AtomicU64::new(0),
@@ -370,17 +381,41 @@ impl<'a, 'm> Search<'a, 'm> {
         let x = self.grid.point(cell);
         let v = Orientation::new(problem, [x[0], x[1], x[2]])
             .vertex(problem, Vector3::new(x[3], x[4], x[5]));
+        let taker_bound = || {
+            problem
+                .taker_ik()
+                .displacement_bound(&v.taker_target, &self.rt)
+                .unwrap_or(0.0)
+        };
+        // a solve only where a solution near enough to win may exist (a proof over the arm
+        // angle, `IkSolver::may_have_solution_within`): the giver's within the incumbent less
+        // the taker's bound
+        if self.max_disp {
+            let reach = inc.cost() + BOUND_SLACK - taker_bound();
+            if !problem
+                .giver_ik()
+                .may_have_solution_within(&v.giver_target, &spec.q_giver, reach)
+            {
+                self.giver_skipped.fetch_add(1, Ordering::Relaxed);
+                return;
+            }
+        }
         self.giver_solves.fetch_add(1, Ordering::Relaxed);
         let Ok(g) = v.solve_giver(problem) else {
             self.giver_failures.fetch_add(1, Ordering::Relaxed);
             return;
         };
         if self.max_disp {
-            let bt = problem
+            let dg = max_displacement(&spec.q_giver, &g.q);
+            if dg + taker_bound() > inc.cost() + BOUND_SLACK {
+                return;
+            }
+            let reach = inc.cost() + BOUND_SLACK - dg;
+            if !problem
                 .taker_ik()
-                .displacement_bound(&v.taker_target, &self.rt)
-                .unwrap_or(0.0);
-            if max_displacement(&spec.q_giver, &g.q) + bt > inc.cost() + BOUND_SLACK {
+                .may_have_solution_within(&v.taker_target, &spec.q_taker, reach)
+            {
+                self.taker_skipped.fetch_add(1, Ordering::Relaxed);
                 return;
             }
         }
@@ -448,8 +483,10 @@ pub fn exact_brute_force(
         cells: grid.len(),
         unreachable: search.unreachable.load(Ordering::Relaxed),
         bounded: grid.len() - search.unreachable.load(Ordering::Relaxed) - examined.min(candidates),
+        giver_skipped: search.giver_skipped.load(Ordering::Relaxed),
         giver_solves: search.giver_solves.load(Ordering::Relaxed),
         giver_failures: search.giver_failures.load(Ordering::Relaxed),
+        taker_skipped: search.taker_skipped.load(Ordering::Relaxed),
         taker_solves: search.taker_solves.load(Ordering::Relaxed),
         contact_checks: search.contact_checks.load(Ordering::Relaxed),
         bound_seconds,

@@ -19,9 +19,11 @@
 
 use std::f64::consts::{PI, TAU};
 
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Vector3};
 
-use super::{Elbow, IkSolver, Target};
+use super::{Elbow, IkOptions, IkSolver, Target};
+use crate::arm::JointVector;
+use crate::math::Frame;
 
 /// Arcs of ψ tested.
 const ARCS: usize = 64;
@@ -159,18 +161,58 @@ impl IkSolver {
     /// Whether some arm angle may put J2 and J6 of some branch of an elbow within their
     /// limits; `false` proves that none does (see the module docs).
     pub(super) fn middle_joints_may_fit(&self, tg: &Target<'_>) -> bool {
+        let boxes = [1, 5].map(|j| (self.lower[j], self.upper[j]));
+        self.middle_joints_may_fit_in(tg, boxes, f64::INFINITY)
+    }
+
+    /// [`IkSolver::middle_joints_may_fit`] for J2 and J6 within `boxes` and elbows whose J4
+    /// lies within `elbow_reach` of the reference's.
+    fn middle_joints_may_fit_in(
+        &self,
+        tg: &Target<'_>,
+        boxes: [(f64, f64); 2],
+        elbow_reach: f64,
+    ) -> bool {
         let admitted = [
-            Admitted::new(self.lower[1], self.upper[1], self.offset[1]),
-            Admitted::new(self.lower[5], self.upper[5], self.offset[5]),
+            Admitted::new(boxes[0].0, boxes[0].1, self.offset[1]),
+            Admitted::new(boxes[1].0, boxes[1].1, self.offset[5]),
         ];
         let ends = arc_ends();
-        tg.elbows.iter().flatten().any(|e| {
-            let [sh, wr] = self.middle_cosines(tg, e);
-            ends.windows(2).any(|w| {
-                admitted[0].meets(sh.range_between(w[0], w[1]))
-                    && admitted[1].meets(wr.range_between(w[0], w[1]))
+        tg.elbows
+            .iter()
+            .flatten()
+            .filter(|e| (e.q4 - tg.reference[3]).abs() <= elbow_reach + ANGLE_MARGIN)
+            .any(|e| {
+                let [sh, wr] = self.middle_cosines(tg, e);
+                ends.windows(2).any(|w| {
+                    admitted[0].meets(sh.range_between(w[0], w[1]))
+                        && admitted[1].meets(wr.range_between(w[0], w[1]))
+                })
             })
-        })
+    }
+
+    /// Whether `target` may have a solution with every joint within `displacement` (rad) of
+    /// `reference`; `false` proves that none has, whatever the sweep (the wrist out of reach,
+    /// no elbow within the limits and the displacement, or no arm angle putting J2 and J6
+    /// there: see the module docs). A search that needs only solutions nearer than a
+    /// threshold (the brute force, against its incumbent) skips the solve then.
+    pub fn may_have_solution_within(
+        &self,
+        target: &Isometry3<f64>,
+        reference: &JointVector,
+        displacement: f64,
+    ) -> bool {
+        let opts = IkOptions::default();
+        let Ok((tg, _)) = self.prepare(&Frame::from_isometry(target), reference, &opts) else {
+            return false;
+        };
+        let boxes = [1, 5].map(|j| {
+            (
+                self.lower[j].max(reference[j] - displacement),
+                self.upper[j].min(reference[j] + displacement),
+            )
+        });
+        self.middle_joints_may_fit_in(&tg, boxes, displacement)
     }
 }
 
@@ -326,5 +368,38 @@ mod tests {
                 assert!(solver.middle_joints_may_fit(&tg));
             }
         }
+    }
+
+    /// A "no" of `may_have_solution_within` is never contradicted by the solver, and it says
+    /// "no" often enough to save solves.
+    #[test]
+    fn no_solution_within_means_the_nearest_solution_is_farther() {
+        let m = RobotModel::default_herb();
+        let opts = IkOptions::default();
+        let mut rng = StdRng::seed_from_u64(9);
+        let (mut proven, mut solved) = (0, 0);
+        for side in [Side::Right, Side::Left] {
+            let solver = IkSolver::new(m.arm(side)).unwrap();
+            for _ in 0..1500 {
+                let target = random_target(&m, side, false, &mut rng).to_isometry();
+                let reference = random_q(&m, side, &mut rng);
+                let d = rng.random_range(0.0..1.5);
+                let sol = solver.solve(&target, &reference, &opts);
+                if !solver.may_have_solution_within(&target, &reference, d) {
+                    proven += 1;
+                    if let Ok(sol) = &sol {
+                        let far = crate::timing::max_displacement(&reference, &sol.q);
+                        assert!(far > d, "a solution {far} rad away, the proof said > {d}");
+                    }
+                }
+                solved += usize::from(sol.is_ok());
+                // with no threshold it is the fallback's test
+                assert!(solver.may_have_solution_within(&target, &reference, f64::INFINITY));
+            }
+        }
+        assert!(
+            solved > 2000 && proven > 300,
+            "{proven} proven of {solved} solved"
+        );
     }
 }
