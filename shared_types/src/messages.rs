@@ -927,6 +927,27 @@ pub struct JointWaypoint {
 // pattern is a valid value.
 unsafe impl Pod for JointWaypoint {}
 
+wire_enum! {
+    /// What an [`ArmCommand`] asks of the arm adapter.
+    #[derive(Default)]
+    pub enum CommandKind {
+        /// A timed joint trajectory (with the hand's command), command `index` of the `count`
+        /// commands of sequence `sequence`; the adapter runs a sequence only once all of its
+        /// commands have arrived, in order, and passed its checks.
+        #[default]
+        Trajectory = 0,
+        /// Emergency stop: both arms stop where they are, the adapter goes to `Fault` and
+        /// refuses every trajectory until a `Reset`. No waypoints.
+        EStop = 1,
+        /// Leave `Fault` (or `Holding`) for `Ready`, holding the arms where they are. No
+        /// waypoints.
+        Reset = 2,
+        /// Stop the running sequence under the acceleration limits and hold (`Holding`).
+        /// No waypoints.
+        Hold = 3,
+    }
+}
+
 /// Meta block of a command to one arm; elements: its waypoints in time order.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
@@ -938,12 +959,28 @@ pub struct ArmCommandMeta {
     pub arm: u32,
     /// Step of the regrasp sequence this command performs.
     pub step: u32,
+    /// [`CommandKind`] as u32 (read it with [`ArmCommandMeta::kind`]).
+    pub kind: u32,
+    /// Position of this command in its sequence, 0 first.
+    pub index: u32,
+    /// Number of commands in the sequence (every command of a sequence carries the same).
+    pub count: u32,
+    /// Padding, 0.
+    pub _reserved: u32,
+    /// Identifier of the regrasp sequence this command belongs to (non-zero; every command of
+    /// one sequence carries the same, a new sequence a new one). Waypoint times count from the
+    /// start of the sequence.
+    pub sequence: u64,
 }
 
 impl ArmCommandMeta {
     /// The arm this command moves.
     pub fn arm(&self) -> Result<ArmId, UnknownValue> {
         ArmId::try_from(self.arm)
+    }
+    /// What the command asks.
+    pub fn kind(&self) -> Result<CommandKind, UnknownValue> {
+        CommandKind::try_from(self.kind)
     }
 }
 
@@ -984,13 +1021,199 @@ impl ArmJointState {
     }
 }
 
-/// Meta block of the joint state; elements: one [`ArmJointState`] per arm.
+wire_enum! {
+    /// The arm adapter's mode.
+    #[derive(Default)]
+    pub enum ArmMode {
+        /// Started, no valid feedback from the arms yet: nothing is commanded.
+        #[default]
+        Idle = 0,
+        /// Feedback is fresh, the arms hold still and a sequence may start.
+        Ready = 1,
+        /// A sequence is running.
+        Executing = 2,
+        /// A sequence was stopped (watchdog, hold request): the arms decelerate under their
+        /// acceleration limits and hold; a new sequence may start from there.
+        Holding = 3,
+        /// Emergency stop or a backend fault: the arms hold, every trajectory is refused until
+        /// a reset.
+        Fault = 4,
+    }
+}
+
+impl ArmMode {
+    /// The snake_case name, for logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            ArmMode::Idle => "idle",
+            ArmMode::Ready => "ready",
+            ArmMode::Executing => "executing",
+            ArmMode::Holding => "holding",
+            ArmMode::Fault => "fault",
+        }
+    }
+}
+
+wire_enum! {
+    /// Why the adapter holds or is in `Fault` (0: it does not).
+    #[derive(Default)]
+    pub enum ArmFault {
+        /// No hold, no fault.
+        #[default]
+        None = 0,
+        /// An emergency stop was requested.
+        EStop = 1,
+        /// The backend's feedback was not fresh for the watchdog time.
+        FeedbackTimeout = 2,
+        /// The commanding process stopped (its stream was not valid for the watchdog time).
+        StreamLost = 3,
+        /// A hold was requested.
+        HoldRequested = 4,
+        /// The backend reported an error (e.g. a corrupt or invalid feedback value).
+        Backend = 5,
+    }
+}
+
+impl ArmFault {
+    /// The snake_case name, for logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            ArmFault::None => "none",
+            ArmFault::EStop => "estop",
+            ArmFault::FeedbackTimeout => "feedback_timeout",
+            ArmFault::StreamLost => "stream_lost",
+            ArmFault::HoldRequested => "hold_requested",
+            ArmFault::Backend => "backend",
+        }
+    }
+}
+
+wire_enum! {
+    /// Why the adapter refused a command or a sequence (0: nothing refused).
+    #[derive(Default)]
+    pub enum Rejection {
+        /// Nothing refused.
+        #[default]
+        None = 0,
+        /// A time, position, velocity or hand value is NaN or infinite: `joint` (1-based, 0
+        /// for the time or the hand) and `values[0]` = the waypoint index.
+        NotFinite = 1,
+        /// Waypoint times do not increase: `values` = [waypoint index, its time (s)].
+        TimeNotIncreasing = 2,
+        /// The arm id is neither right nor left: `values[0]` = the value.
+        UnknownArm = 3,
+        /// A trajectory without waypoints.
+        Empty = 4,
+        /// A trajectory arrived while the adapter is in `Fault`.
+        DuringFault = 5,
+        /// The trajectory does not start where the arm is: `joint`, `values` = [commanded,
+        /// measured] (rad).
+        StartMismatch = 6,
+        /// A position is outside the joint limits: `joint`, `values` = [value, the limit it
+        /// crosses].
+        JointLimit = 7,
+        /// A velocity (given, or implied by consecutive waypoints) is over the joint's limit:
+        /// `joint`, `values` = [|velocity|, limit] (rad/s).
+        VelocityLimit = 8,
+        /// The arms' path collides (robot model): `values` = [time (s), signed distance (m)].
+        Collision = 9,
+        /// A sequence did not arrive whole (a command missing or the next one not in time):
+        /// `values` = [commands received, commands expected].
+        Incomplete = 10,
+        /// A command arrived out of order: `values` = [its index, the index expected].
+        OutOfOrder = 11,
+        /// A sequence arrived while another one runs.
+        Busy = 12,
+        /// More waypoints than the adapter keeps: `values` = [waypoints, the maximum].
+        TooLong = 13,
+        /// A hand command is outside 0..1: `values` = [waypoint index, value].
+        HandRange = 14,
+        /// Two commands of one arm do not join (the next starts elsewhere or earlier than the
+        /// last ended): `joint`, `values` = [time (s), jump (rad)].
+        Discontinuous = 15,
+        /// An unknown command kind, or a malformed sequence header (id 0, count 0, index
+        /// beyond count): `values[0]` = the value.
+        Malformed = 16,
+        /// The adapter is not ready (no fresh feedback yet).
+        NotReady = 17,
+    }
+}
+
+impl Rejection {
+    /// The snake_case name, for logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Rejection::None => "none",
+            Rejection::NotFinite => "not_finite",
+            Rejection::TimeNotIncreasing => "time_not_increasing",
+            Rejection::UnknownArm => "unknown_arm",
+            Rejection::Empty => "empty",
+            Rejection::DuringFault => "during_fault",
+            Rejection::StartMismatch => "start_mismatch",
+            Rejection::JointLimit => "joint_limit",
+            Rejection::VelocityLimit => "velocity_limit",
+            Rejection::Collision => "collision",
+            Rejection::Incomplete => "incomplete",
+            Rejection::OutOfOrder => "out_of_order",
+            Rejection::Busy => "busy",
+            Rejection::TooLong => "too_long",
+            Rejection::HandRange => "hand_range",
+            Rejection::Discontinuous => "discontinuous",
+            Rejection::Malformed => "malformed",
+            Rejection::NotReady => "not_ready",
+        }
+    }
+}
+
+/// Meta block of the joint state; elements: one [`ArmJointState`] per arm. Published by the
+/// arm adapter with its mode, its hold or fault reason, the sequence it executes and the last
+/// command it refused.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("regrasp::JointStateMeta")]
 pub struct JointStateMeta {
     /// The common header.
     pub header: Header,
+    /// [`ArmMode`] as u32 (read it with [`JointStateMeta::mode`]).
+    pub mode: u32,
+    /// [`ArmFault`] as u32 (read it with [`JointStateMeta::fault`]): why it holds or faulted.
+    pub fault: u32,
+    /// Step of the regrasp sequence being executed (the `step` of its commands; 0: none).
+    pub step: u32,
+    /// [`Rejection`] as u32 of the last refused command (read it with
+    /// [`JointStateMeta::rejection`]).
+    pub rejection: u32,
+    /// [`ArmId`] as u32 of the last refusal's arm, `u32::MAX` when not about one arm.
+    pub rejected_arm: u32,
+    /// Joint (1-based) of the last refusal, 0 when not about one joint.
+    pub rejected_joint: u32,
+    /// The sequence being executed (or last executed), 0: none yet.
+    pub sequence: u64,
+    /// The sequence of the last refusal, 0: none.
+    pub rejected_sequence: u64,
+    /// Seconds into the executed sequence.
+    pub sequence_time_s: f64,
+    /// Values of the last refusal (see [`Rejection`]).
+    pub rejection_values: [f64; 2],
+    /// Sequences run to their end since start.
+    pub sequences_done: u32,
+    /// Commands and sequences refused since start.
+    pub rejections: u32,
+}
+
+impl JointStateMeta {
+    /// The adapter's mode.
+    pub fn mode(&self) -> Result<ArmMode, UnknownValue> {
+        ArmMode::try_from(self.mode)
+    }
+    /// Why it holds or faulted.
+    pub fn fault(&self) -> Result<ArmFault, UnknownValue> {
+        ArmFault::try_from(self.fault)
+    }
+    /// Why the last command was refused.
+    pub fn rejection(&self) -> Result<Rejection, UnknownValue> {
+        Rejection::try_from(self.rejection)
+    }
 }
 
 /// Topic marker: joint state of both arms.
@@ -1116,9 +1339,9 @@ const _: () = {
     assert!(size_of::<PlanFailureReason>() == 16 + 16 + 2 * 24 + 2 * 32);
     assert!(size_of::<HandoverPlanMeta>() == 160 + 144);
     assert!(size_of::<JointWaypoint>() == 128);
-    assert!(size_of::<ArmCommandMeta>() == 152);
+    assert!(size_of::<ArmCommandMeta>() == 144 + 32);
     assert!(size_of::<ArmJointState>() == 184);
-    assert!(size_of::<JointStateMeta>() == 144);
+    assert!(size_of::<JointStateMeta>() == 144 + 24 + 24 + 16 + 8);
     assert!(size_of::<CameraStatusMeta>() == 144 + 8 + 8 * 11 + 8);
 };
 

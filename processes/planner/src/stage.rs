@@ -896,10 +896,12 @@ fn reach_failure(e: &IkError) -> ReachFailure {
 }
 
 /// Writes one step of the regrasp sequence as an ArmCommand: its meta block and waypoints
-/// (`waypoints` has `step.waypoints.len()` elements).
+/// (`waypoints` has `step.waypoints.len()` elements). The step is command `index` of the
+/// `count` commands of sequence `sequence` (non-zero, the same for all of them).
 pub fn encode_command(
     header: Header,
     step: &ArmStep,
+    (sequence, index, count): (u64, usize, usize),
     meta: &mut ArmCommandMeta,
     waypoints: &mut [JointWaypoint],
 ) {
@@ -907,6 +909,11 @@ pub fn encode_command(
         header,
         arm: shared_types::ArmId::from(step.side).into(),
         step: step.step as u32,
+        kind: shared_types::CommandKind::Trajectory.into(),
+        index: index as u32,
+        count: count as u32,
+        _reserved: 0,
+        sequence,
     };
     for (o, w) in waypoints.iter_mut().zip(&step.waypoints) {
         *o = JointWaypoint {
@@ -944,9 +951,18 @@ impl Stage for PlannerStage {
             // all zero unless feasible; the meta's `failure` says why not
             m.data[0] = planned.wire_body();
         });
-        for step in &planned.commands {
+        // the sequence's id: when this step began (CLOCK_MONOTONIC ns), unique and non-zero
+        let sequence = ctx.start_ns.max(1);
+        let count = planned.commands.len();
+        for (index, step) in planned.commands.iter().enumerate() {
             commands.publish(step.waypoints.len(), |m| {
-                encode_command(*m.meta.header(), step, m.meta, m.data);
+                encode_command(
+                    *m.meta.header(),
+                    step,
+                    (sequence, index, count),
+                    m.meta,
+                    m.data,
+                );
             });
         }
         Ok(())
@@ -1333,9 +1349,10 @@ mod tests {
         };
         let mut meta = ArmCommandMeta::default();
         let mut wp = [JointWaypoint::default(); 2];
-        encode_command(Header::new(4, 0), &step, &mut meta, &mut wp);
+        encode_command(Header::new(4, 0), &step, (9, 2, 7), &mut meta, &mut wp);
         assert_eq!(meta.arm(), Ok(shared_types::ArmId::Left));
         assert_eq!((meta.step, meta.header.seq), (3, 4));
+        assert_eq!((meta.sequence, meta.index, meta.count), (9, 2, 7));
         assert_eq!(
             (wp[1].time_s, wp[1].q[0], wp[1].hand_close),
             (1.5, 0.2, 1.0)

@@ -124,6 +124,7 @@ mod tests {
         OwnedMsg::new(
             JointStateMeta {
                 header: Header::new(seq, 10 * seq),
+                ..Default::default()
             },
             vec![Default::default(); arms],
         )
