@@ -163,6 +163,10 @@ pub struct CoreConfig {
     pub velocity_tolerance: f64,
     /// Whether a running sequence needs a live commander ([`ToRt::CommanderAlive`]).
     pub supervise_commander: bool,
+    /// A running sequence holds when no [`ToRt::CommanderAlive`] came for this long (ns): the
+    /// watchdog time less the liveness poll, so the arms hold within the watchdog time of the
+    /// commander's death.
+    pub commander_timeout_ns: u64,
 }
 
 impl CoreConfig {
@@ -175,6 +179,10 @@ impl CoreConfig {
             acceleration_margin: s.acceleration_margin,
             velocity_tolerance: s.velocity_tolerance,
             supervise_commander: !s.commander.is_empty(),
+            commander_timeout_ns: s
+                .watchdog_ns()
+                .saturating_sub((s.liveness_poll_ms * 1e6) as u64)
+                .max(s.period_ns()),
         }
     }
 }
@@ -452,7 +460,7 @@ impl ControlCore {
             }
             ArmMode::Executing
                 if self.cfg.supervise_commander
-                    && self.commander_age_ns > self.cfg.watchdog_ns =>
+                    && self.commander_age_ns > self.cfg.commander_timeout_ns =>
             {
                 self.abort();
                 self.set_mode(now_ns, ArmMode::Holding, ArmFault::StreamLost);

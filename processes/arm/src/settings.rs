@@ -28,6 +28,7 @@
 //! hand_close_time_s = 0.6       # a BarrettHand closes fully in this time
 //! hand_aperture_m = 0.13        # finger span of the open hand along its y axis
 //! grasp_reach_m = 0.03          # the object must be this close to the grasp centre to be held
+//! acceleration_headroom = 1.5   # simulated joints accelerate up to 1.5 x the model's limits
 //! # an object on the table (absent: no object): box half extents and centre (m), yaw (rad)
 //! object = { half_extents = [0.033, 0.033, 0.06], center = [0.75, -0.25, 0.61], yaw = 0.0 }
 //!
@@ -95,6 +96,8 @@ pub struct SimSettings {
     pub hand_aperture_m: f64,
     /// The object is held when the grasp centre is this close to its box (m).
     pub grasp_reach_m: f64,
+    /// The simulated joints accelerate up to this multiple of the robot model's limits.
+    pub acceleration_headroom: f64,
     /// The object on the table, if any.
     pub object: Option<SimObject>,
 }
@@ -105,6 +108,7 @@ impl Default for SimSettings {
             hand_close_time_s: 0.6,
             hand_aperture_m: 0.13,
             grasp_reach_m: 0.03,
+            acceleration_headroom: 1.5,
             object: None,
         }
     }
@@ -274,6 +278,13 @@ impl ArmSettings {
             });
         }
         positive("liveness_poll_ms", self.liveness_poll_ms)?;
+        if self.liveness_poll_ms >= self.watchdog_ms {
+            return Err(SettingsError {
+                key: "liveness_poll_ms",
+                value: self.liveness_poll_ms.to_string(),
+                expected: "less than watchdog_ms",
+            });
+        }
         if !(1..=99).contains(&self.realtime.priority) {
             return Err(SettingsError {
                 key: "realtime.priority",
@@ -291,6 +302,7 @@ impl ArmSettings {
         positive("sim.hand_close_time_s", self.sim.hand_close_time_s)?;
         positive("sim.hand_aperture_m", self.sim.hand_aperture_m)?;
         non_negative("sim.grasp_reach_m", self.sim.grasp_reach_m)?;
+        positive("sim.acceleration_headroom", self.sim.acceleration_headroom)?;
         if let Some(o) = &self.sim.object {
             for v in o.half_extents {
                 positive("sim.object.half_extents", v)?;

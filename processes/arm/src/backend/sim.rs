@@ -2,7 +2,10 @@
 //! control loop gives (a simulated clock in tests), so a run is deterministic.
 //!
 //! * Joints track the set-points (velocity feed-forward, a 50 1/s position gain that never
-//!   asks more than braking allows) under the velocity and acceleration limits of the robot model (`config/robot.toml`).
+//!   asks more than braking allows) under the velocity limits of the robot model
+//!   (`config/robot.toml`) and its acceleration limits times `acceleration_headroom` (1.5: the
+//!   motors can do more than the limits trajectories are timed with, enough to follow every
+//!   set-point the control loop sends, which it clamps to 1.25 times the limits).
 //! * A hand's closure moves towards its command at `1 / hand_close_time_s` per second; with the
 //!   object between its fingers (its box within `grasp_reach_m` of the grasp centre) the
 //!   fingers stop where they meet it: at closure `1 - w / hand_aperture_m`, `w` the object's
@@ -156,7 +159,7 @@ impl SimBackend {
             let a = &mut self.arms[i];
             for j in 0..DOF {
                 let vmax = lim.max_velocity[j];
-                let amax = lim.max_acceleration[j];
+                let amax = lim.max_acceleration[j] * self.settings.acceleration_headroom;
                 // towards the set-point no faster than one can brake to it
                 let e = sp.q[j] - a.q[j];
                 let correction = (GAIN * e.abs()).min((2.0 * amax * e.abs()).sqrt());
@@ -363,7 +366,8 @@ mod tests {
         }
         let a = m.arm(Side::Right);
         assert!(peak.0 <= a.max_velocity[0] + 1e-9, "{peak:?}");
-        assert!(peak.1 <= a.max_acceleration[0] + 1e-6, "{peak:?}");
+        let headroom = SimSettings::default().acceleration_headroom;
+        assert!(peak.1 <= a.max_acceleration[0] * headroom + 1e-6, "{peak:?}");
         assert!(peak.0 > 0.5 * a.max_velocity[0], "it moved: {peak:?}");
         assert!((b.arms()[0].q[0] - sp.arms[0].q[0]).abs() < 1e-3);
     }
