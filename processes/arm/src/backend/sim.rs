@@ -10,7 +10,7 @@
 //!   object between its fingers (its box within `grasp_reach_m` of the grasp centre) the
 //!   fingers stop where they meet it: at closure `1 - w / hand_aperture_m`, `w` the object's
 //!   width across the closing axis (the hand's y axis).
-//! * A hand whose fingers are on the object holds it: the object is attached to the hand
+//! * A hand closing (commanded past half-way) whose fingers are on the object holds it: the object is attached to the hand
 //!   (rigidly, where it was) and moves with it; handed over, it stays with the first holder
 //!   until that one lets go, then goes with the other; when no hand holds it, it falls straight
 //!   down onto the table (or the floor, off the table) and lies there.
@@ -140,6 +140,17 @@ impl SimBackend {
         a.qd = [0.0; DOF];
     }
 
+    /// Puts an object (a box of `half_extents`, posed `torso <- box`) in the scene, held by
+    /// nothing.
+    pub fn place_object(&mut self, half_extents: Vector3<f64>, pose: Frame) {
+        self.object = Some(ObjectState {
+            half_extents,
+            pose,
+            attached: None,
+            drops: 0,
+        });
+    }
+
     /// The object.
     pub fn object(&self) -> Option<&ObjectState> {
         self.object.as_ref()
@@ -197,9 +208,10 @@ impl SimBackend {
             let d = (target - a.hand).clamp(-rate, rate);
             a.hand += d;
             a.holding = false;
+            // closing (the command is past half-way) with the fingers at the object
             if let Some(c) = contact
                 && a.hand >= c
-                && target >= c
+                && target >= c.max(0.5)
             {
                 // the fingers stop on the object
                 a.hand = c;
