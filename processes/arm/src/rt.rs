@@ -338,6 +338,10 @@ pub fn setup_realtime(s: &RealtimeSettings) -> RealtimeOutcome {
 
 /// Logs what [`setup_realtime`] got, one line.
 pub fn log_realtime(o: &RealtimeOutcome, s: &RealtimeSettings) {
+    if !s.enabled {
+        tracing::info!("control thread: real-time scheduling off (realtime.enabled = false)");
+        return;
+    }
     match (&o.fifo, &o.locked, &o.pinned) {
         (Ok(()), Ok(()), Ok(())) => tracing::info!(
             priority = s.priority,
