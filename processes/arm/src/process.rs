@@ -406,6 +406,13 @@ pub fn run(ctx: &Context) -> Result<(), BoxError> {
     let _on_tick = waitset
         .attach_interval(tick)
         .map_err(|e| format!("waitset: {e:?}"))?;
+    if settings.realtime.enabled {
+        let prio = (settings.realtime.priority - 10).max(1);
+        match crate::rt::raise_priority(prio) {
+            Ok(()) => tracing::info!(priority = prio, "command side: SCHED_FIFO"),
+            Err(e) => tracing::warn!("command side at normal priority ({e})"),
+        }
+    }
     ctx.notify_ready()?;
 
     let mut seq = 0u64;

@@ -104,6 +104,19 @@ impl Lateness {
         self.max_ns = self.max_ns.max(ns);
     }
 
+    /// The samples of several histograms together.
+    pub fn combine(parts: &[Lateness]) -> Lateness {
+        let mut all = Lateness::default();
+        for p in parts {
+            for (a, b) in all.bins.iter_mut().zip(p.bins.iter()) {
+                *a += b;
+            }
+            all.count += p.count;
+            all.max_ns = all.max_ns.max(p.max_ns);
+        }
+        all
+    }
+
     /// The `p`-quantile (0..1) in µs (the upper edge of its bin).
     pub fn quantile_us(&self, p: f64) -> f64 {
         if self.count == 0 {
@@ -334,6 +347,18 @@ pub fn setup_realtime(s: &RealtimeSettings) -> RealtimeOutcome {
         locked,
         pinned,
     }
+}
+
+/// Puts the calling thread (the command side) on SCHED_FIFO at `priority`, below the control
+/// thread, so a busy host does not starve the commander's liveness reports; the error says
+/// why not.
+pub fn raise_priority(priority: i32) -> Result<(), String> {
+    let param = libc::sched_param {
+        sched_priority: priority.clamp(1, 99),
+    };
+    // SAFETY: a plain FFI call on the calling thread with a valid parameter.
+    let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    if r == 0 { Ok(()) } else { Err(os_error("SCHED_FIFO", r)) }
 }
 
 /// Logs what [`setup_realtime`] got, one line.
