@@ -61,9 +61,7 @@ fn parse(args: &[String]) -> Result<Options, BoxError> {
             "--holds" => o.holds = value("--holds")?.parse()?,
             "--no-realtime" => o.realtime = false,
             "-h" | "--help" => {
-                println!(
-                    "regrasp-arm bench [--seconds S] [--moves N] [--holds M] [--no-realtime]"
-                );
+                println!("regrasp-arm bench [--seconds S] [--moves N] [--holds M] [--no-realtime]");
                 std::process::exit(0);
             }
             other => return Err(format!("unknown argument `{other}`").into()),
@@ -82,7 +80,10 @@ pub fn main(args: &[String]) -> Result<(), BoxError> {
         enabled: o.realtime,
         ..Default::default()
     };
-    println!("# regrasp-arm bench: 500 Hz, real-time setup {}", if o.realtime { "requested" } else { "off" });
+    println!(
+        "# regrasp-arm bench: 500 Hz, real-time setup {}",
+        if o.realtime { "requested" } else { "off" }
+    );
     let (bare, control) = wakeups(o.seconds, rt)?;
     let row = |name: &str, l: &Lateness| {
         println!(
@@ -93,7 +94,10 @@ pub fn main(args: &[String]) -> Result<(), BoxError> {
             l.max_ns as f64 / 1000.0
         )
     };
-    println!("## wake-up lateness (alternating rounds of {} s)", o.seconds);
+    println!(
+        "## wake-up lateness (alternating rounds of {} s)",
+        o.seconds
+    );
     row("bare clock_nanosleep", &bare);
     row("control loop", &control);
     println!(
@@ -185,18 +189,22 @@ fn control_round(
     let end = Instant::now() + Duration::from_secs_f64(seconds);
     let mut at_home = true;
     let mut id = 1;
+    let mut issued = 0u32;
     while Instant::now() < end {
         while let Ok(r) = cmd.from_rt.pop() {
-            if let crate::rt::FromRt::Status(st) = r {
-                if st.mode == ArmMode::Ready {
-                    let (from, to) = if at_home { (home, away) } else { (away, home) };
-                    let c = command(model, Side::Right, from, to, id);
-                    let measured = [st.measured[0].q, st.measured[1].q];
-                    if let Ok(seq) = checker.build(&[c], &measured) {
-                        let _ = cmd.to_rt.push(ToRt::Execute(Box::new(seq)));
-                        at_home = !at_home;
-                        id += 1;
-                    }
+            if let crate::rt::FromRt::Status(st) = r
+                && st.mode == ArmMode::Ready
+                && st.sequences_done == issued
+            {
+                let (from, to) = if at_home { (home, away) } else { (away, home) };
+                let c = command(model, Side::Right, from, to, id);
+                let measured = [st.measured[0].q, st.measured[1].q];
+                if let Ok(seq) = checker.build(&[c], &measured)
+                    && cmd.to_rt.push(ToRt::Execute(Box::new(seq))).is_ok()
+                {
+                    at_home = !at_home;
+                    id += 1;
+                    issued += 1;
                 }
             }
         }
@@ -206,7 +214,13 @@ fn control_round(
     Ok(report.lateness)
 }
 
-fn command(model: &RobotModel, side: Side, from: JointVector, to: JointVector, id: u64) -> crate::safety::Command {
+fn command(
+    model: &RobotModel,
+    side: Side,
+    from: JointVector,
+    to: JointVector,
+    id: u64,
+) -> crate::safety::Command {
     let waypoints = waypoints(model, side, from, to);
     crate::safety::Command {
         meta: meta(side, id),
@@ -215,7 +229,12 @@ fn command(model: &RobotModel, side: Side, from: JointVector, to: JointVector, i
     }
 }
 
-fn waypoints(model: &RobotModel, side: Side, from: JointVector, to: JointVector) -> Vec<JointWaypoint> {
+fn waypoints(
+    model: &RobotModel,
+    side: Side,
+    from: JointVector,
+    to: JointVector,
+) -> Vec<JointWaypoint> {
     let tr = Trajectory::through(model.arm(side), &[from, to]).expect("a timed move");
     tr.sample(0.02)
         .expect("sampled")
@@ -312,7 +331,10 @@ fn latest(rx: &Receiver<JointState>) -> Result<Sample, BoxError> {
     Ok(last)
 }
 
-fn wait_state(rx: &Receiver<JointState>, mut until: impl FnMut(&Sample) -> bool) -> Result<Sample, BoxError> {
+fn wait_state(
+    rx: &Receiver<JointState>,
+    mut until: impl FnMut(&Sample) -> bool,
+) -> Result<Sample, BoxError> {
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let s = next_state(rx, deadline)?;
@@ -330,7 +352,11 @@ fn node(name: &str) -> Result<Node<runtime::Ipc>, BoxError> {
 }
 
 /// Publishes one command; returns the time just before the publish (ns).
-fn publish(tx: &Sender<ArmCommand>, m: ArmCommandMeta, w: &[JointWaypoint]) -> Result<u64, BoxError> {
+fn publish(
+    tx: &Sender<ArmCommand>,
+    m: ArmCommandMeta,
+    w: &[JointWaypoint],
+) -> Result<u64, BoxError> {
     let stamp = monotonic_ns();
     tx.publish(w.len(), |meta, data| -> Result<(), ()> {
         let header = meta.header;
@@ -354,7 +380,14 @@ fn over_ipc(o: &Options) -> Result<(Vec<f64>, Vec<f64>), BoxError> {
     let exe = std::env::current_exe()?;
     let _child = Child(
         std::process::Command::new(exe)
-            .args(["--config", file.to_str().ok_or("path")?, "--name", "arm", "--prefix", &prefix])
+            .args([
+                "--config",
+                file.to_str().ok_or("path")?,
+                "--name",
+                "arm",
+                "--prefix",
+                &prefix,
+            ])
             .env("RUST_LOG", "warn")
             .spawn()?,
     );
@@ -395,8 +428,14 @@ fn over_ipc(o: &Options) -> Result<(Vec<f64>, Vec<f64>), BoxError> {
         let mut to = q;
         to[3] += if q[3] > 2.0 { -0.6 } else { 0.6 };
         id += 1;
-        publish(&tx, meta(Side::Left, id), &waypoints(&model, Side::Left, q, to))?;
-        wait_state(&rx, |s| s.0.sequence == id && s.0.mode() == Ok(ArmMode::Executing))?;
+        publish(
+            &tx,
+            meta(Side::Left, id),
+            &waypoints(&model, Side::Left, q, to),
+        )?;
+        wait_state(&rx, |s| {
+            s.0.sequence == id && s.0.mode() == Ok(ArmMode::Executing)
+        })?;
         std::thread::sleep(Duration::from_millis(200));
         drop(tx);
         drop(commander);

@@ -50,7 +50,11 @@ impl Feedback {
     fn is_finite(&self) -> bool {
         self.arms.iter().all(|a| {
             a.hand.is_finite()
-                && a.q.iter().chain(&a.qd).chain(&a.effort).all(|v| v.is_finite())
+                && a.q
+                    .iter()
+                    .chain(&a.qd)
+                    .chain(&a.effort)
+                    .all(|v| v.is_finite())
         })
     }
 }
@@ -334,7 +338,14 @@ impl ControlCore {
         self.dq.iter().flatten().all(|d| d.abs() < AT_REST)
     }
 
-    fn refuse(&mut self, s: Box<Sequence>, reason: Rejection, arm: Option<ArmId>, joint: u32, values: [f64; 2]) {
+    fn refuse(
+        &mut self,
+        s: Box<Sequence>,
+        reason: Rejection,
+        arm: Option<ArmId>,
+        joint: u32,
+        values: [f64; 2],
+    ) {
         self.emit(RtEvent::Refused(Refusal {
             reason,
             sequence: s.id,
@@ -399,10 +410,16 @@ impl ControlCore {
                 return self.refuse(s, Rejection::Empty, Some(ArmId::ALL[i]), 0, [0.0; 2]);
             };
             let m = &self.feedback.arms[i].q;
-            for j in 0..DOF {
-                if (p.q[j] - m[j]).abs() > self.cfg.start_tolerance_rad {
-                    let values = [p.q[j], m[j]];
-                    return self.refuse(s, Rejection::StartMismatch, Some(ArmId::ALL[i]), j as u32 + 1, values);
+            for (j, (&want, &is)) in p.q.iter().zip(m).enumerate() {
+                if (want - is).abs() > self.cfg.start_tolerance_rad {
+                    let values = [want, is];
+                    return self.refuse(
+                        s,
+                        Rejection::StartMismatch,
+                        Some(ArmId::ALL[i]),
+                        j as u32 + 1,
+                        values,
+                    );
                 }
             }
         }
@@ -452,9 +469,7 @@ impl ControlCore {
                 self.dq = [[0.0; DOF]; 2];
                 self.set_mode(now_ns, ArmMode::Ready, ArmFault::None);
             }
-            ArmMode::Ready | ArmMode::Executing
-                if self.feedback_age_ns > self.cfg.watchdog_ns =>
-            {
+            ArmMode::Ready | ArmMode::Executing if self.feedback_age_ns > self.cfg.watchdog_ns => {
                 self.abort();
                 self.set_mode(now_ns, ArmMode::Holding, ArmFault::FeedbackTimeout);
             }
@@ -536,7 +551,14 @@ impl ControlCore {
 
     /// Moves arm `i`'s set-points one period towards `target` (moving at `target_qd`) under
     /// the limits; with `stop`, decelerates to rest instead (the target is ignored).
-    fn track(&mut self, i: usize, target: &JointVector, target_qd: &JointVector, hand: f64, stop: bool) {
+    fn track(
+        &mut self,
+        i: usize,
+        target: &JointVector,
+        target_qd: &JointVector,
+        hand: f64,
+        stop: bool,
+    ) {
         let dt = self.cfg.period_ns as f64 * 1e-9;
         let lim = &self.limits[i];
         let sp = &mut self.sp[i];

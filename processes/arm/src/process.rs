@@ -25,8 +25,8 @@ use robot::{JointVector, RobotModel};
 use runtime::{BoxError, Context, Port, Sender};
 use shared_types::clock::monotonic_ns;
 use shared_types::{
-    ArmCommandMeta, ArmId, ArmJointState, ArmMode, CommandKind, Header, JointState,
-    JointStateMeta, JointWaypoint, Rejection,
+    ArmCommandMeta, ArmId, ArmJointState, ArmMode, CommandKind, Header, JointState, JointStateMeta,
+    JointWaypoint, Rejection,
 };
 use std::time::Duration;
 
@@ -177,7 +177,8 @@ impl Adapter {
             Ok(k) => k,
             Err(_) => {
                 return self.refused(
-                    Refusal::new(Rejection::Malformed, meta.sequence).with_values(meta.kind as f64, 0.0),
+                    Refusal::new(Rejection::Malformed, meta.sequence)
+                        .with_values(meta.kind as f64, 0.0),
                 );
             }
         };
@@ -272,7 +273,9 @@ impl Adapter {
 
     fn on_event(&mut self, e: RtEvent) {
         match e {
-            RtEvent::Mode { from, to, fault, .. } => {
+            RtEvent::Mode {
+                from, to, fault, ..
+            } => {
                 if to != ArmMode::Executing {
                     self.supervising = false;
                 }
@@ -281,12 +284,9 @@ impl Adapter {
                     s.fault = fault;
                 }
                 match to {
-                    ArmMode::Holding | ArmMode::Fault => tracing::warn!(
-                        "mode {} -> {} ({})",
-                        from.name(),
-                        to.name(),
-                        fault.name()
-                    ),
+                    ArmMode::Holding | ArmMode::Fault => {
+                        tracing::warn!("mode {} -> {} ({})", from.name(), to.name(), fault.name())
+                    }
                     _ => tracing::info!("mode {} -> {}", from.name(), to.name()),
                 }
             }
@@ -300,7 +300,13 @@ impl Adapter {
     }
 
     /// JointState of `status` (with the last refusal) into `meta` and `arms` (2 elements).
-    pub fn fill_state(&self, status: &Status, seq: u64, meta: &mut JointStateMeta, arms: &mut [ArmJointState]) {
+    pub fn fill_state(
+        &self,
+        status: &Status,
+        seq: u64,
+        meta: &mut JointStateMeta,
+        arms: &mut [ArmJointState],
+    ) {
         let r = self.refusal.unwrap_or(Refusal::new(Rejection::None, 0));
         *meta = JointStateMeta {
             header: Header::new(seq, status.time_ns),
@@ -335,12 +341,18 @@ impl Adapter {
 pub fn backend(settings: &ArmSettings, model: &RobotModel) -> Result<Box<dyn Backend>, BoxError> {
     Ok(match settings.backend {
         BackendKind::Sim => Box::new(SimBackend::new(model.clone(), settings.sim)),
-        BackendKind::Udp => Box::new(UdpBackend::open(&settings.udp.controller, &settings.udp.bind)?),
+        BackendKind::Udp => Box::new(UdpBackend::open(
+            &settings.udp.controller,
+            &settings.udp.bind,
+        )?),
     })
 }
 
 /// The robot model of the settings.
-pub fn robot_model(settings: &ArmSettings, pipeline_file: &std::path::Path) -> Result<RobotModel, BoxError> {
+pub fn robot_model(
+    settings: &ArmSettings,
+    pipeline_file: &std::path::Path,
+) -> Result<RobotModel, BoxError> {
     Ok(match settings.robot_file(pipeline_file) {
         Some(p) => RobotModel::from_toml_file(&p)?,
         None => RobotModel::default_herb(),
@@ -375,7 +387,9 @@ pub fn run(ctx: &Context) -> Result<(), BoxError> {
     let model = robot_model(&settings, &ctx.config.file)?;
     let (inputs, outputs) = ctx.port_services(INPUTS, OUTPUTS)?;
     let rx = ctx.receiver::<shared_types::ArmCommand>(&inputs[0])?;
-    let state = outputs[0].clone().ok_or("the arm's `state` output is not mapped")?;
+    let state = outputs[0]
+        .clone()
+        .ok_or("the arm's `state` output is not mapped")?;
     let tx = ctx.sender::<JointState>(&state)?;
 
     let (command_side, loop_side) = crate::rt::queues();
@@ -386,7 +400,12 @@ pub fn run(ctx: &Context) -> Result<(), BoxError> {
         watchdog_ms = settings.watchdog_ms,
         "arm adapter starting"
     );
-    let lp = RtLoop::new(core(&settings, &model), backend, loop_side, settings.publish_divisor);
+    let lp = RtLoop::new(
+        core(&settings, &model),
+        backend,
+        loop_side,
+        settings.publish_divisor,
+    );
     let period = settings.period_ns();
     let thread = RtThread::spawn(lp, period, settings.realtime)?;
     let liveness: Box<dyn Liveness + Send> = if settings.commander.is_empty() {
@@ -394,7 +413,11 @@ pub fn run(ctx: &Context) -> Result<(), BoxError> {
     } else {
         Box::new(NodeLiveness::new(&settings.commander))
     };
-    let mut adapter = Adapter::new(Checker::new(model, settings.clone()), command_side, liveness);
+    let mut adapter = Adapter::new(
+        Checker::new(model, settings.clone()),
+        command_side,
+        liveness,
+    );
 
     let waitset = WaitSetBuilder::new()
         .create::<runtime::Ipc>()

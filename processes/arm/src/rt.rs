@@ -18,6 +18,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// What the control thread sends back.
+// The status travels by value: boxing it would allocate in the loop; the queue's slots are
+// allocated once.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum FromRt {
     /// The state, every `publish_divisor` periods.
@@ -212,7 +215,7 @@ impl<B: Backend> RtLoop<B> {
                 self.held_back = Some(s);
             }
         }
-        if self.ticks % self.divisor == 0
+        if self.ticks.is_multiple_of(self.divisor)
             && self
                 .queues
                 .from_rt
@@ -304,7 +307,8 @@ pub fn setup_realtime(s: &RealtimeSettings) -> RealtimeOutcome {
         sched_priority: s.priority,
     };
     // SAFETY: plain FFI calls on the calling thread with valid arguments.
-    let fifo = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    let fifo =
+        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
     let fifo = if fifo == 0 {
         Ok(())
     } else {
@@ -358,7 +362,11 @@ pub fn raise_priority(priority: i32) -> Result<(), String> {
     };
     // SAFETY: a plain FFI call on the calling thread with a valid parameter.
     let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
-    if r == 0 { Ok(()) } else { Err(os_error("SCHED_FIFO", r)) }
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(os_error("SCHED_FIFO", r))
+    }
 }
 
 /// Logs what [`setup_realtime`] got, one line.
@@ -396,11 +404,7 @@ pub struct RtThread<B: Backend + 'static> {
 
 impl<B: Backend + 'static> RtThread<B> {
     /// Starts the loop on a thread of its own, with the real-time setup `rt`.
-    pub fn spawn(
-        lp: RtLoop<B>,
-        period_ns: u64,
-        rt: RealtimeSettings,
-    ) -> std::io::Result<Self> {
+    pub fn spawn(lp: RtLoop<B>, period_ns: u64, rt: RealtimeSettings) -> std::io::Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
         let handle = std::thread::Builder::new()

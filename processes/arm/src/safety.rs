@@ -125,10 +125,8 @@ pub fn check_command(
         return Err(r(Rejection::Empty));
     }
     if waypoints.len() > settings.max_waypoints {
-        return Err(r(Rejection::TooLong).with_values(
-            waypoints.len() as f64,
-            settings.max_waypoints as f64,
-        ));
+        return Err(r(Rejection::TooLong)
+            .with_values(waypoints.len() as f64, settings.max_waypoints as f64));
     }
     let lim = &limits[arm.index()];
     let vtol = 1.0 + settings.velocity_tolerance;
@@ -142,7 +140,9 @@ pub fn check_command(
         }
         for j in 0..DOF {
             if !w.q[j].is_finite() || !w.qd[j].is_finite() {
-                return Err(r(Rejection::NotFinite).with_joint(j).with_values(k, w.q[j] + w.qd[j]));
+                return Err(r(Rejection::NotFinite)
+                    .with_joint(j)
+                    .with_values(k, w.q[j] + w.qd[j]));
             }
         }
         if i > 0 && w.time_s <= waypoints[i - 1].time_s {
@@ -156,10 +156,14 @@ pub fn check_command(
         }
         for j in 0..DOF {
             if w.q[j] < lim.lower[j] {
-                return Err(r(Rejection::JointLimit).with_joint(j).with_values(w.q[j], lim.lower[j]));
+                return Err(r(Rejection::JointLimit)
+                    .with_joint(j)
+                    .with_values(w.q[j], lim.lower[j]));
             }
             if w.q[j] > lim.upper[j] {
-                return Err(r(Rejection::JointLimit).with_joint(j).with_values(w.q[j], lim.upper[j]));
+                return Err(r(Rejection::JointLimit)
+                    .with_joint(j)
+                    .with_values(w.q[j], lim.upper[j]));
             }
             let vmax = lim.max_velocity[j] * vtol;
             if w.qd[j].abs() > vmax {
@@ -250,7 +254,8 @@ impl Assembler {
             && p.count != meta.count
         {
             return self.refuse(
-                Refusal::new(Rejection::Malformed, seq).with_values(meta.count as f64, p.count as f64),
+                Refusal::new(Rejection::Malformed, seq)
+                    .with_values(meta.count as f64, p.count as f64),
             );
         }
         let arm = match check_command(meta, waypoints, limits, settings) {
@@ -347,7 +352,11 @@ impl Checker {
 
     /// Joins the commands of each arm into its track, checks the joins, the start against the
     /// measured joints `measured` (right, left), and the path for collisions.
-    pub fn build(&self, commands: &[Command], measured: &[JointVector; 2]) -> Result<Sequence, Refusal> {
+    pub fn build(
+        &self,
+        commands: &[Command],
+        measured: &[JointVector; 2],
+    ) -> Result<Sequence, Refusal> {
         let Some(first) = commands.first() else {
             return Err(Refusal::new(Rejection::Empty, 0));
         };
@@ -385,7 +394,10 @@ impl Checker {
             if track.points.len() > self.settings.max_waypoints {
                 return Err(Refusal::new(Rejection::TooLong, seq)
                     .with_arm(c.arm)
-                    .with_values(track.points.len() as f64, self.settings.max_waypoints as f64));
+                    .with_values(
+                        track.points.len() as f64,
+                        self.settings.max_waypoints as f64,
+                    ));
             }
         }
         for (i, t) in tracks.iter().enumerate() {
@@ -409,7 +421,11 @@ impl Checker {
 
     /// The path of both arms, at every waypoint time of either and at least every
     /// `collision_step_s`.
-    pub fn check_collisions(&self, s: &Sequence, measured: &[JointVector; 2]) -> Result<(), Refusal> {
+    pub fn check_collisions(
+        &self,
+        s: &Sequence,
+        measured: &[JointVector; 2],
+    ) -> Result<(), Refusal> {
         let mut times: Vec<f64> = s
             .tracks
             .iter()
@@ -442,7 +458,13 @@ impl Checker {
             if let Some(p) = report.min()
                 && p.distance < self.settings.collision_margin_m
             {
-                tracing::debug!("sequence {}: {} and {} at {:.3} m, t = {t:.3} s", s.id, p.a, p.b, p.distance);
+                tracing::debug!(
+                    "sequence {}: {} and {} at {:.3} m, t = {t:.3} s",
+                    s.id,
+                    p.a,
+                    p.b,
+                    p.distance
+                );
                 return Err(Refusal::new(Rejection::Collision, s.id).with_values(t, p.distance));
             }
             Ok(())

@@ -394,6 +394,19 @@ mod tests {
     }
 
     #[test]
+    fn the_shipped_pipeline_config_runs_the_arm_with_valid_settings() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pipeline.toml");
+        let cfg = runtime::PipelineConfig::load(&path).unwrap();
+        let p = cfg.process("arm").unwrap();
+        assert_eq!(p.command, "regrasp-arm");
+        let s = ArmSettings::deserialize(toml::Value::Table(p.settings.clone())).unwrap();
+        s.validate().unwrap();
+        assert_eq!(s.backend, BackendKind::Sim);
+        let robot = s.robot_file(&path).unwrap();
+        robot::RobotModel::from_toml_file(&robot).unwrap();
+    }
+
+    #[test]
     fn settings_parse_from_toml_and_unknown_keys_are_refused() {
         let s: ArmSettings = toml::from_str(
             "backend = \"sim\"\nwatchdog_ms = 30.0\n[realtime]\nenabled = false\n\

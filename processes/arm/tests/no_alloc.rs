@@ -72,7 +72,10 @@ fn the_loop_body_does_not_allocate() {
     let v = std::hint::black_box(vec![1u8; 16]);
     drop(v);
     COUNTING.with(|c| c.set(false));
-    assert!(ALLOCATIONS.load(Ordering::Relaxed) >= 2, "the allocator counts");
+    assert!(
+        ALLOCATIONS.load(Ordering::Relaxed) >= 2,
+        "the allocator counts"
+    );
 
     let home = rig.home(Side::Right);
     let mut to = home;

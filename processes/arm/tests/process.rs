@@ -11,7 +11,7 @@ use iceoryx2::prelude::*;
 use robot::{RobotModel, Side};
 use runtime::{PipelineConfig, Receiver, Sender};
 use shared_types::{
-    ArmCommand, ArmFault, ArmMode, JointState, JointStateMeta, ArmJointState, Rejection,
+    ArmCommand, ArmFault, ArmJointState, ArmMode, JointState, JointStateMeta, Rejection,
     ServiceNames,
 };
 use std::collections::BTreeSet;
@@ -104,7 +104,14 @@ fn the_process_runs_checks_and_holds_over_iceoryx2() {
     let prefix = format!("t_arm_{}", std::process::id());
     let config = write_config(dir.path(), &prefix);
     let child = Command::new(env!("CARGO_BIN_EXE_regrasp-arm"))
-        .args(["--config", config.to_str().unwrap(), "--name", "arm", "--prefix", &prefix])
+        .args([
+            "--config",
+            config.to_str().unwrap(),
+            "--name",
+            "arm",
+            "--prefix",
+            &prefix,
+        ])
         .spawn()
         .expect("starting regrasp-arm");
     let mut child = Proc(child);
@@ -134,15 +141,25 @@ fn the_process_runs_checks_and_holds_over_iceoryx2() {
     let ready = wait_for(&rx, "mode ready", |s| s.0.mode() == Ok(ArmMode::Ready));
     let model = RobotModel::default_herb();
     let home = model.arm(Side::Right).home;
-    assert!(common::max_diff(&[ready.1[0].q, ready.1[1].q], &[home, model.arm(Side::Left).home]) < 1e-6);
+    assert!(
+        common::max_diff(
+            &[ready.1[0].q, ready.1[1].q],
+            &[home, model.arm(Side::Left).home]
+        ) < 1e-6
+    );
 
     // a move runs to its end
     let mut to = home;
     to[0] += 0.2;
-    send(meta(shared_types::ArmId::Right, 100, 0, 1, 1), &timed(&model, Side::Right, &[home, to], 0.0, 0.0));
+    send(
+        meta(shared_types::ArmId::Right, 100, 0, 1, 1),
+        &timed(&model, Side::Right, &[home, to], 0.0, 0.0),
+    );
     let done = wait_for(&rx, "the move done", |s| s.0.sequences_done == 1);
     assert_eq!(done.0.sequence, 100);
-    let st = wait_for(&rx, "the arm settled", |s| (s.1[0].q[0] - to[0]).abs() < 1e-4);
+    let st = wait_for(&rx, "the arm settled", |s| {
+        (s.1[0].q[0] - to[0]).abs() < 1e-4
+    });
     assert_eq!(st.0.mode(), Ok(ArmMode::Ready));
 
     // beyond the joint limits: refused, the reason in JointState
@@ -163,13 +180,21 @@ fn the_process_runs_checks_and_holds_over_iceoryx2() {
     // a long move, then the commanding node goes away: the arms hold
     let mut far = to;
     far[3] -= 1.2;
-    send(meta(shared_types::ArmId::Right, 102, 0, 1, 1), &timed(&model, Side::Right, &[to, far], 0.0, 0.0));
-    wait_for(&rx, "executing", |s| s.0.mode() == Ok(ArmMode::Executing) && s.0.sequence == 102);
+    send(
+        meta(shared_types::ArmId::Right, 102, 0, 1, 1),
+        &timed(&model, Side::Right, &[to, far], 0.0, 0.0),
+    );
+    wait_for(&rx, "executing", |s| {
+        s.0.mode() == Ok(ArmMode::Executing) && s.0.sequence == 102
+    });
     drop(tx);
     drop(commander);
     let held = wait_for(&rx, "holding", |s| s.0.mode() == Ok(ArmMode::Holding));
     assert_eq!(held.0.fault(), Ok(ArmFault::StreamLost));
-    assert!((held.1[0].q[3] - far[3]).abs() > 0.1, "held before the goal");
+    assert!(
+        (held.1[0].q[3] - far[3]).abs() > 0.1,
+        "held before the goal"
+    );
 
     // SIGTERM: a clean exit
     // SAFETY: kill(2) on our own child's pid.
@@ -179,7 +204,10 @@ fn the_process_runs_checks_and_holds_over_iceoryx2() {
         if let Some(s) = child.0.try_wait().unwrap() {
             break s;
         }
-        assert!(Instant::now() < deadline, "regrasp-arm did not exit on SIGTERM");
+        assert!(
+            Instant::now() < deadline,
+            "regrasp-arm did not exit on SIGTERM"
+        );
         std::thread::sleep(Duration::from_millis(20));
     };
     assert!(status.success(), "{status:?}");

@@ -8,9 +8,9 @@ mod common;
 use common::*;
 use nalgebra::{Matrix3, Vector3};
 use planner::stage::{PlannerSettings, PlannerStage, encode_command, example_hypothesis};
+use robot::Side;
 use robot::collision::SceneState;
 use robot::math::Frame;
-use robot::Side;
 use shared_types::{
     ArmCommandMeta, ArmId, ArmJointState, ArmMode, Direction, GraspHypothesisMeta, GraspPair,
     HandGrasp, Header, JointWaypoint, PlanStatus, Pose,
@@ -111,9 +111,12 @@ fn regrasp(direction: Direction) {
         ticks += 1;
         let sp = r.lp.core.setpoints();
         for (i, side) in Side::BOTH.into_iter().enumerate() {
-            assert!(model.arm(side).within_limits(&sp.arms[i].q), "set-point out of the limits");
+            assert!(
+                model.arm(side).within_limits(&sp.arms[i].q),
+                "set-point out of the limits"
+            );
         }
-        if ticks % 25 == 0 {
+        if ticks.is_multiple_of(25) {
             let q = r.q();
             let rep = model
                 .collision()
@@ -144,8 +147,15 @@ fn regrasp(direction: Direction) {
         Some(taker),
         "the taker holds it"
     );
-    assert!(arms[taker].holding && arms[taker].hand < 0.95, "{:?}", arms[taker]);
-    assert!(!arms[giver].holding && arms[giver].hand < 1e-6, "the giver let go");
+    assert!(
+        arms[taker].holding && arms[taker].hand < 0.95,
+        "{:?}",
+        arms[taker]
+    );
+    assert!(
+        !arms[giver].holding && arms[giver].hand < 1e-6,
+        "the giver let go"
+    );
     assert!(closest.is_finite());
 }
 

@@ -18,7 +18,10 @@ fn refused(rig: &mut Rig, cmds: &[Cmd], reason: Rejection) {
     assert!(rig.adapter.rejections() > n);
     assert_ne!(rig.mode(), ArmMode::Executing);
     // (the simulated joints settle on their set-points by less than 1e-6 rad)
-    assert!(max_diff(&rig.q(), &before) < 1e-6, "the arms moved on bad data ({reason:?})");
+    assert!(
+        max_diff(&rig.q(), &before) < 1e-6,
+        "the arms moved on bad data ({reason:?})"
+    );
     // and JointState says why
     let s = rig.status();
     let mut meta = Default::default();
@@ -138,7 +141,11 @@ fn a_sequence_runs_whole_or_not_at_all() {
 
     // out of order
     let s = seq(31);
-    refused(&mut rig, &[s[1].clone(), s[0].clone()], Rejection::OutOfOrder);
+    refused(
+        &mut rig,
+        &[s[1].clone(), s[0].clone()],
+        Rejection::OutOfOrder,
+    );
 
     // one missing: refused once the next one is late, nothing moved
     let s = seq(32);
@@ -150,8 +157,15 @@ fn a_sequence_runs_whole_or_not_at_all() {
     let s = seq(34);
     rig.send(&s);
     assert!(rig.run_until(30.0, |r| r.status().sequences_done == 1));
-    assert_eq!(rig.adapter.last_refusal().map(|r| (r.reason, r.sequence)), Some((Rejection::Incomplete, 33)));
-    assert!(max_diff(&rig.q(), &[r1, l1]) < 1e-3, "both arms ran: {:?}", rig.q());
+    assert_eq!(
+        rig.adapter.last_refusal().map(|r| (r.reason, r.sequence)),
+        Some((Rejection::Incomplete, 33))
+    );
+    assert!(
+        max_diff(&rig.q(), &[r1, l1]) < 1e-3,
+        "both arms ran: {:?}",
+        rig.q()
+    );
     assert_eq!(rig.status().sequence, 34);
 }
 
@@ -167,7 +181,10 @@ fn the_arms_hold_within_the_watchdog_time_when_the_commander_dies() {
     let killed = rig.now;
     assert!(rig.run_until(1.0, |r| r.mode() == ArmMode::Holding));
     let reaction = (rig.now - killed) as f64 * 1e-6;
-    assert!(reaction <= rig.settings.watchdog_ms + 2.0, "held after {reaction} ms");
+    assert!(
+        reaction <= rig.settings.watchdog_ms + 2.0,
+        "held after {reaction} ms"
+    );
     assert_eq!(rig.lp.core.fault(), ArmFault::StreamLost);
     // the arms come to rest under their acceleration limits and stay there
     rig.run_for(3.0);
@@ -175,7 +192,10 @@ fn the_arms_hold_within_the_watchdog_time_when_the_commander_dies() {
     rig.run_for(1.0);
     assert!(max_diff(&rest, &rig.q()) < 1e-6);
     let target = c_end(&rig, 40);
-    assert!(max_diff(&rest, &target) > 0.01, "it stopped short of the goal");
+    assert!(
+        max_diff(&rest, &target) > 0.01,
+        "it stopped short of the goal"
+    );
 }
 
 fn c_end(rig: &Rig, id: u64) -> [robot::JointVector; 2] {
@@ -194,7 +214,10 @@ fn stale_feedback_holds_within_the_watchdog_time() {
     let stalled = rig.now;
     assert!(rig.run_until(1.0, |r| r.mode() == ArmMode::Holding));
     let reaction = (rig.now - stalled) as f64 * 1e-6;
-    assert!(reaction <= rig.settings.watchdog_ms + 2.0, "held after {reaction} ms");
+    assert!(
+        reaction <= rig.settings.watchdog_ms + 2.0,
+        "held after {reaction} ms"
+    );
     assert_eq!(rig.lp.core.fault(), ArmFault::FeedbackTimeout);
     // a stalled host is not a stale feedback: a 100 ms gap between two periods does not trip it
     let mut rig = Rig::new(settings());
@@ -217,7 +240,11 @@ fn an_estop_stops_the_arms_and_refuses_everything_until_a_reset() {
     assert_eq!(rig.mode(), ArmMode::Fault);
     let sp = rig.lp.core.setpoints();
     rig.run_for(1.0);
-    assert_eq!(rig.lp.core.setpoints().arms, sp.arms, "the set-points stopped at once");
+    assert_eq!(
+        rig.lp.core.setpoints().arms,
+        sp.arms,
+        "the set-points stopped at once"
+    );
     let c = good(&rig, 61);
     refused(&mut rig, &[c], Rejection::DuringFault);
     rig.send(&[request(CommandKind::Reset)]);
@@ -259,7 +286,11 @@ fn set_point_accelerations_are_clamped_whatever_the_trajectory() {
         rig.tick();
         let q = rig.lp.core.setpoints().arms[0].q[0];
         let v = (q - q_prev) / dt;
-        assert!(((v - v_prev) / dt).abs() <= amax * (1.0 + 1e-6), "a = {}", (v - v_prev) / dt);
+        assert!(
+            ((v - v_prev) / dt).abs() <= amax * (1.0 + 1e-6),
+            "a = {}",
+            (v - v_prev) / dt
+        );
         assert!(v.abs() <= vmax * (1.0 + 1e-9));
         peak = peak.max(v.abs());
         q_prev = q;
@@ -269,4 +300,3 @@ fn set_point_accelerations_are_clamped_whatever_the_trajectory() {
     // and it ends where the trajectory ends, without overshooting past it
     assert!((rig.lp.core.setpoints().arms[0].q[0] - (home[0] + 0.7)).abs() < 1e-6);
 }
-

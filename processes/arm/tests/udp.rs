@@ -95,7 +95,10 @@ fn feedback_is_taken_once_and_bad_packets_are_dropped() {
     let p = fake.packet(1, 0.25);
     fake.send(adapter, &p);
     let f = read_until(&mut b, 100, |c| c.received == 1);
-    assert_eq!((f.arms[0].q[0], f.arms[1].hand, f.stamp_ns), (0.25, 0.5, 100));
+    assert_eq!(
+        (f.arms[0].q[0], f.arms[1].hand, f.stamp_ns),
+        (0.25, 0.5, 100)
+    );
 
     // duplicated: dropped, the feedback not refreshed
     fake.send(adapter, &p);
@@ -119,7 +122,11 @@ fn feedback_is_taken_once_and_bad_packets_are_dropped() {
     arm::backend::udp::encode_setpoints(6, 0, &sp, &mut echo);
     fake.send(adapter, &echo);
     let f = read_until(&mut b, 400, |c| c.corrupt == 3);
-    assert_eq!((f.arms[0].q[0], f.stamp_ns), (0.3, 300), "nothing corrupt was taken");
+    assert_eq!(
+        (f.arms[0].q[0], f.stamp_ns),
+        (0.3, 300),
+        "nothing corrupt was taken"
+    );
 
     // lost packets are just absent: the sequence goes on past the gap
     fake.send(adapter, &fake.packet(9, 0.9));
@@ -131,13 +138,18 @@ fn feedback_is_taken_once_and_bad_packets_are_dropped() {
 fn the_loop_holds_when_the_controller_goes_quiet() {
     let fake = Fake::new();
     let backend = UdpBackend::open(&fake.addr(), "127.0.0.1:0").unwrap();
-    let mut settings = ArmSettings::default();
-    settings.commander = String::new();
+    let settings = ArmSettings {
+        commander: String::new(),
+        ..Default::default()
+    };
     let model = RobotModel::default_herb();
     let (_cmd, lp_side) = queues();
     let core = arm::process::core(&settings, &model);
     let mut lp = RtLoop::new(core, backend, lp_side, 1);
-    let home = [model.arm(robot::Side::Right).home, model.arm(robot::Side::Left).home];
+    let home = [
+        model.arm(robot::Side::Right).home,
+        model.arm(robot::Side::Left).home,
+    ];
     let period = settings.period_ns();
     let mut now = 1_000_000_000u64;
     let mut seq = 0;
@@ -183,7 +195,10 @@ fn the_loop_holds_when_the_controller_goes_quiet() {
         }
     }
     let held = held.expect("it holds");
-    assert!(held as f64 <= settings.watchdog_ns() as f64 + 2.0 * period as f64, "{held} ns");
+    assert!(
+        held as f64 <= settings.watchdog_ns() as f64 + 2.0 * period as f64,
+        "{held} ns"
+    );
     assert_eq!(lp.core.fault(), ArmFault::FeedbackTimeout);
     // the set-points keep streaming, holding the arms where they are
     now += period;

@@ -379,7 +379,10 @@ mod tests {
         let a = m.arm(Side::Right);
         assert!(peak.0 <= a.max_velocity[0] + 1e-9, "{peak:?}");
         let headroom = SimSettings::default().acceleration_headroom;
-        assert!(peak.1 <= a.max_acceleration[0] * headroom + 1e-6, "{peak:?}");
+        assert!(
+            peak.1 <= a.max_acceleration[0] * headroom + 1e-6,
+            "{peak:?}"
+        );
         assert!(peak.0 > 0.5 * a.max_velocity[0], "it moved: {peak:?}");
         assert!((b.arms()[0].q[0] - sp.arms[0].q[0]).abs() < 1e-3);
     }

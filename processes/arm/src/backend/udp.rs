@@ -47,7 +47,11 @@ pub fn crc32(bytes: &[u8]) -> u32 {
     for &b in bytes {
         c ^= b as u32;
         for _ in 0..8 {
-            c = if c & 1 != 0 { (c >> 1) ^ 0xEDB8_8320 } else { c >> 1 };
+            c = if c & 1 != 0 {
+                (c >> 1) ^ 0xEDB8_8320
+            } else {
+                c >> 1
+            };
         }
     }
     !c
@@ -393,7 +397,10 @@ mod tests {
         let mut fb = [0u8; FEEDBACK_LEN];
         encode_feedback(3, 7, 5, &arms, &mut fb);
         assert_eq!(decode_feedback(&fb).unwrap().1, arms);
-        assert!(matches!(decode_feedback(&buf), Err(PacketError::Length(..))));
+        assert!(matches!(
+            decode_feedback(&buf),
+            Err(PacketError::Length(..))
+        ));
         assert!(newer(0, u32::MAX) && !newer(5, 5) && !newer(4, 5));
     }
 }

@@ -158,7 +158,13 @@ pub fn request(kind: CommandKind) -> Cmd {
 }
 
 /// A rest-to-rest move of `side` through `qs`, timed under the model's limits, from `t0`.
-pub fn timed(model: &RobotModel, side: Side, qs: &[JointVector], t0: f64, hand: f64) -> Vec<JointWaypoint> {
+pub fn timed(
+    model: &RobotModel,
+    side: Side,
+    qs: &[JointVector],
+    t0: f64,
+    hand: f64,
+) -> Vec<JointWaypoint> {
     let tr = Trajectory::through(model.arm(side), qs).expect("timed");
     tr.sample(0.02)
         .expect("sampled")
@@ -173,7 +179,13 @@ pub fn timed(model: &RobotModel, side: Side, qs: &[JointVector], t0: f64, hand: 
 }
 
 /// One command moving `side` from `from` to `to` as a whole sequence of one.
-pub fn single_move(model: &RobotModel, side: Side, from: JointVector, to: JointVector, sequence: u64) -> Cmd {
+pub fn single_move(
+    model: &RobotModel,
+    side: Side,
+    from: JointVector,
+    to: JointVector,
+    sequence: u64,
+) -> Cmd {
     Cmd {
         meta: meta(side.into(), sequence, 0, 1, 1),
         waypoints: timed(model, side, &[from, to], 0.0, 0.0),
