@@ -221,19 +221,24 @@ impl Adapter {
                     return self.refused(Refusal::new(Rejection::NotReady, meta.sequence));
                 };
                 let measured: [JointVector; 2] = [status.measured[0].q, status.measured[1].q];
-                match self.checker.build(&commands, &measured) {
+                let checked = self.checker.build(&commands, &measured);
+                let check_ms = monotonic_ns().saturating_sub(now_ns) as f64 * 1e-6;
+                match checked {
                     Ok(seq) => {
-                        tracing::info!(
-                            sequence = seq.id,
-                            commands = seq.commands,
-                            duration_s = seq.end(),
-                            "sequence checked, starting"
-                        );
-                        self.liveness.arm();
-                        self.last_poll_ns = now_ns;
+                        let (id, n, duration) = (seq.id, seq.commands, seq.end());
+                        // to the loop first: who commands it is looked up after
                         if self.send(ToRt::Execute(Box::new(seq))) {
                             self.supervising = true;
+                            self.liveness.arm();
+                            self.last_poll_ns = now_ns;
                         }
+                        tracing::info!(
+                            sequence = id,
+                            commands = n,
+                            duration_s = duration,
+                            check_ms,
+                            "sequence checked, starting"
+                        );
                     }
                     Err(r) => self.refused(r),
                 }
