@@ -141,11 +141,20 @@ fn planner_stage_plans_a_hypothesis_from_the_current_joint_state() {
         let c = wait_for("the arm commands", || commands.receive().unwrap());
         let cm = c.user_header();
         assert_eq!(cm.header().seq, 7);
+        // one sequence, whole: every command carries its id, its place and the count
+        assert_eq!((cm.index, cm.count), (got.len() as u32, 7));
+        assert!(
+            cm.sequence != 0
+                && got
+                    .first()
+                    .is_none_or(|g: &(u32, u32, _, _, u64)| g.4 == cm.sequence)
+        );
         got.push((
             cm.arm,
             cm.step,
             *c.payload().last().unwrap(),
             c.payload()[0],
+            cm.sequence,
         ));
     }
     let steps: Vec<_> = got.iter().map(|g| (g.0, g.1)).collect();
