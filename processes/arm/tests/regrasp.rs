@@ -13,7 +13,7 @@ use robot::collision::SceneState;
 use robot::math::Frame;
 use shared_types::{
     ArmCommandMeta, ArmId, ArmJointState, ArmMode, Direction, GraspHypothesisMeta, GraspPair,
-    HandGrasp, Header, JointWaypoint, PlanStatus, Pose,
+    HandGrasp, Header, JointWaypoint, PlanStatus, Pose, Rejection,
 };
 
 fn mirror_pose(p: &Pose) -> Pose {
@@ -53,14 +53,76 @@ fn hypothesis(stage: &PlannerStage, direction: Direction) -> (GraspHypothesisMet
     }
 }
 
-fn regrasp(direction: Direction) {
-    let mut rig = Rig::new(settings());
-    let stage = PlannerStage::new(PlannerSettings {
+fn planner() -> PlannerStage {
+    PlannerStage::new(PlannerSettings {
         execute: true,
         ..Default::default()
     })
-    .unwrap();
+    .unwrap()
+}
+
+/// The hypothesis of a generated phase: both grasps and the object's box as perception would
+/// report them.
+fn phase_hypothesis(spec: &planner::ProblemSpec) -> (GraspHypothesisMeta, GraspPair) {
+    let giver = spec.giver_grasp.frame().to_isometry();
+    let taker = spec.taker_grasp.frame().to_isometry();
+    let object = giver * spec.object.pose_in_giver_hand;
+    let pose = |iso: &nalgebra::Isometry3<f64>| {
+        let m = iso.rotation.to_rotation_matrix();
+        Pose {
+            rotation: std::array::from_fn(|i| m[(i / 3, i % 3)]),
+            translation: iso.translation.vector.into(),
+        }
+    };
+    let hand = |iso| HandGrasp {
+        pose: pose(iso),
+        probability: 1.0,
+        pixel: [0, 0],
+    };
+    let (right, left) = match spec.direction {
+        Direction::RightToLeft => (hand(&giver), hand(&taker)),
+        Direction::LeftToRight => (hand(&taker), hand(&giver)),
+    };
+    (
+        GraspHypothesisMeta {
+            direction: spec.direction.into(),
+            object_half_extents: spec.object.half_extents.into(),
+            object_pose: pose(&object),
+            ..Default::default()
+        },
+        GraspPair {
+            right,
+            left,
+            score: 1.0,
+        },
+    )
+}
+
+fn regrasp(direction: Direction) {
+    let stage = planner();
     let (meta, pair) = hypothesis(&stage, direction);
+    assert_eq!(run_regrasp(&stage, &meta, pair, direction), Outcome::Ran);
+}
+
+/// What became of one hypothesis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Outcome {
+    /// Handed over: the object in the taker's hand.
+    Ran,
+    /// The planner found no feasible plan.
+    Infeasible,
+    /// The adapter refused the sequence (and nothing moved).
+    Refused(Rejection),
+}
+
+/// Plans the hypothesis from the simulated arms' state and runs it.
+fn run_regrasp(
+    stage: &PlannerStage,
+    meta: &GraspHypothesisMeta,
+    pair: GraspPair,
+    direction: Direction,
+) -> Outcome {
+    let mut rig = Rig::new(settings());
     let pose = &meta.object_pose;
     rig.lp.backend.place_object(
         Vector3::from(meta.object_half_extents),
@@ -80,8 +142,10 @@ fn regrasp(direction: Direction) {
             ..Default::default()
         })
         .collect();
-    let planned = stage.plan(&meta, &[pair], Some(&joints));
-    assert_eq!(planned.status, PlanStatus::Feasible, "{:?}", planned.reason);
+    let planned = stage.plan(meta, &[pair], Some(&joints));
+    if planned.status != PlanStatus::Feasible {
+        return Outcome::Infeasible;
+    }
     let count = planned.commands.len();
     let cmds: Vec<Cmd> = planned
         .commands
@@ -97,12 +161,15 @@ fn regrasp(direction: Direction) {
             }
         })
         .collect();
+    let before = rig.q();
     rig.send(&cmds);
-    assert_eq!(
-        rig.adapter.last_refusal(),
-        None,
-        "the planner's sequence passes the checks"
-    );
+    if let Some(r) = rig.adapter.last_refusal().copied() {
+        // refused whole: nothing moves
+        rig.run_for(1.0);
+        assert!(max_diff(&before, &rig.q()) < 1e-9, "moved after {r}");
+        assert_ne!(rig.mode(), ArmMode::Executing);
+        return Outcome::Refused(r.reason);
+    }
     let (giver, taker) = (direction.giver().index(), direction.taker().index());
     let model = rig.model.clone();
     let mut ticks = 0u64;
@@ -157,6 +224,7 @@ fn regrasp(direction: Direction) {
         "the giver let go"
     );
     assert!(closest.is_finite());
+    Outcome::Ran
 }
 
 #[test]
@@ -167,4 +235,46 @@ fn a_planned_regrasp_right_to_left_runs_whole_in_the_simulation() {
 #[test]
 fn a_planned_regrasp_left_to_right_runs_whole_in_the_simulation() {
     regrasp(Direction::LeftToRight);
+}
+
+/// From generated scenes (the scene generator's phases: each object placed where the giver
+/// reaches an annotated grasp), the planner's sequence runs whole in the simulation for every
+/// object in both directions: the object ends in the taker's hand. The planner does not check
+/// its joint paths yet (issue 12, item 5): a sequence whose path collides is refused whole by
+/// the adapter and the arms do not move; those, and hypotheses without a feasible plan, are
+/// counted, and the next phase of the object is tried.
+#[test]
+fn each_of_the_four_objects_is_handed_over_in_both_directions_from_generated_scenes() {
+    let stage = planner();
+    let model = stage.model().clone();
+    let world = training::phases::default_world(&model).unwrap();
+    let lib = training::phases::default_objects().unwrap();
+    assert_eq!(lib.objects.len(), 4);
+    // up to eight phases per object and direction, until one is handed over
+    let phases = training::phases::sample_phases(&model, &world, &lib, 16, 2024).unwrap();
+    let mut outcomes = std::collections::BTreeMap::<_, Vec<Outcome>>::new();
+    for (phase, spec) in &phases {
+        let key = (phase.object.clone(), spec.direction.name());
+        let seen = outcomes.entry(key).or_default();
+        if seen.contains(&Outcome::Ran) {
+            continue;
+        }
+        let (meta, pair) = phase_hypothesis(spec);
+        let o = run_regrasp(&stage, &meta, pair, spec.direction);
+        assert!(
+            matches!(
+                o,
+                Outcome::Ran | Outcome::Infeasible | Outcome::Refused(Rejection::Collision)
+            ),
+            "{}: {o:?}",
+            phase.object
+        );
+        seen.push(o);
+    }
+    assert_eq!(outcomes.len(), 8, "{outcomes:?}");
+    let missing: Vec<_> = outcomes
+        .iter()
+        .filter(|(_, o)| !o.contains(&Outcome::Ran))
+        .collect();
+    assert!(missing.is_empty(), "never handed over: {missing:?}");
 }
