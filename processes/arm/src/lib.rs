@@ -7,6 +7,7 @@
 //! * [`track`]: a checked sequence as the loop runs it.
 //! * [`backend`]: the simulated robot and the networked controller.
 //! * [`settings`]: the process settings, key by key.
+//! * [`bench`], [`request`]: `regrasp-arm bench`, `regrasp-arm estop | reset | hold`.
 
 #![warn(missing_docs)]
 
@@ -14,6 +15,7 @@ pub mod backend;
 pub mod bench;
 pub mod control;
 pub mod process;
+pub mod request;
 pub mod rt;
 pub mod safety;
 pub mod settings;

@@ -430,7 +430,10 @@ pub fn run(ctx: &Context) -> Result<(), BoxError> {
     let _on_command = waitset
         .attach_notification(rx.listener())
         .map_err(|e| format!("waitset: {e:?}"))?;
-    let tick = Duration::from_nanos(period * settings.publish_divisor as u64);
+    // wake at least every publish period and every liveness poll
+    let tick = Duration::from_nanos(
+        (period * settings.publish_divisor as u64).min((settings.liveness_poll_ms * 1e6) as u64),
+    );
     let _on_tick = waitset
         .attach_interval(tick)
         .map_err(|e| format!("waitset: {e:?}"))?;
@@ -449,7 +452,11 @@ pub fn run(ctx: &Context) -> Result<(), BoxError> {
         rx.clear_events();
         loop {
             match rx.receive() {
-                Ok(Some(s)) => adapter.on_command(monotonic_ns(), s.user_header(), s.payload()),
+                Ok(Some(s)) => {
+                    adapter.on_command(monotonic_ns(), s.user_header(), s.payload());
+                    // taken: a sender waiting for it (`regrasp-arm estop`) may go
+                    rx.ack(s.user_header().header.seq);
+                }
                 Ok(None) => break,
                 Err(e) => {
                     failure = Some(Box::new(e));

@@ -1,6 +1,7 @@
 //! The `regrasp-arm` process over iceoryx2: ready with the simulated arms, a sequence run to
 //! its end, a bad command refused with its reason in JointState, the arms held when the
-//! commanding node goes away, a clean exit on SIGTERM with no shared memory left behind. Its
+//! commanding node goes away, an e-stop and a reset from the command line, a clean exit on
+//! SIGTERM with no shared memory left behind. Its
 //! services live under a prefix of their own; the waits are generous timeouts, never timing
 //! assertions.
 
@@ -58,6 +59,9 @@ outputs = {{ state = "joint_state" }}
 
 [process.settings]
 commander = "arm_test_commander"
+# the command side runs at normal priority here, on a shared host: a longer watchdog keeps a
+# busy machine from tripping it (the watchdog's timing is tested on the simulated clock)
+watchdog_ms = 100.0
 
 [process.settings.realtime]
 enabled = false
@@ -195,6 +199,26 @@ fn the_process_runs_checks_and_holds_over_iceoryx2() {
         (held.1[0].q[3] - far[3]).abs() > 0.1,
         "held before the goal"
     );
+
+    // an e-stop from the command line: fault, then a reset: ready
+    let cli = |verb: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_regrasp-arm"))
+            .args([
+                verb,
+                "--config",
+                config.to_str().unwrap(),
+                "--prefix",
+                &prefix,
+            ])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{verb}: {out:?}");
+    };
+    cli("estop");
+    let f = wait_for(&rx, "the e-stop", |s| s.0.mode() == Ok(ArmMode::Fault));
+    assert_eq!(f.0.fault(), Ok(ArmFault::EStop));
+    cli("reset");
+    wait_for(&rx, "ready again", |s| s.0.mode() == Ok(ArmMode::Ready));
 
     // SIGTERM: a clean exit
     // SAFETY: kill(2) on our own child's pid.
