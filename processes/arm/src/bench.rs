@@ -437,9 +437,10 @@ fn over_ipc(o: &Options) -> Result<(Vec<f64>, Vec<f64>), BoxError> {
             s.0.sequence == id && s.0.mode() == Ok(ArmMode::Executing)
         })?;
         std::thread::sleep(Duration::from_millis(200));
+        // from the moment it starts to go away
+        let gone = monotonic_ns();
         drop(tx);
         drop(commander);
-        let gone = monotonic_ns();
         let held = wait_state(&rx, |s| s.0.mode() == Ok(ArmMode::Holding))?;
         reaction.push(held.0.header.capture_ns.saturating_sub(gone) as f64 * 1e-6);
     }

@@ -397,6 +397,7 @@ impl ControlCore {
         let reason = match self.mode {
             ArmMode::Fault => Some(Rejection::DuringFault),
             ArmMode::Idle => Some(Rejection::NotReady),
+            _ if self.feedback_age_ns > self.cfg.watchdog_ns => Some(Rejection::NotReady),
             ArmMode::Executing => Some(Rejection::Busy),
             ArmMode::Ready | ArmMode::Holding if !self.at_rest() => Some(Rejection::Busy),
             ArmMode::Ready | ArmMode::Holding => None,

@@ -219,6 +219,13 @@ fn stale_feedback_holds_within_the_watchdog_time() {
         "held after {reaction} ms"
     );
     assert_eq!(rig.lp.core.fault(), ArmFault::FeedbackTimeout);
+    // while the feedback stays stale, nothing starts, even from where the arm was last measured
+    rig.run_for(3.0);
+    let q = rig.status().measured[0].q;
+    let mut to = q;
+    to[0] += 0.1;
+    let c = single_move(&rig.model, Side::Right, q, to, 52);
+    refused(&mut rig, &[c], Rejection::NotReady);
     // a stalled host is not a stale feedback: a 100 ms gap between two periods does not trip it
     let mut rig = Rig::new(settings());
     let c = good(&rig, 51);
