@@ -7,7 +7,7 @@
 //! * [`track`]: a checked sequence as the loop runs it.
 //! * [`backend`]: the simulated robot and the networked controller.
 //! * [`settings`]: the process settings, key by key.
-//! * [`bench`], [`request`]: `regrasp-arm bench`, `regrasp-arm estop | reset | hold`.
+//! * [`bench`](mod@bench), [`request`]: `regrasp-arm bench`, `regrasp-arm estop | reset | hold`.
 
 #![warn(missing_docs)]
 
