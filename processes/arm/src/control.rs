@@ -599,3 +599,94 @@ impl ControlCore {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::{Track, TrackPoint};
+
+    fn core() -> ControlCore {
+        let m = robot::RobotModel::default_herb();
+        let s = crate::settings::ArmSettings::default();
+        ControlCore::new(
+            CoreConfig::from_settings(&s),
+            [
+                ArmLimits::of(&m, robot::Side::Right),
+                ArmLimits::of(&m, robot::Side::Left),
+            ],
+        )
+    }
+
+    fn feedback(stamp_ns: u64, q0: f64) -> Feedback {
+        let mut f = Feedback {
+            stamp_ns,
+            ..Default::default()
+        };
+        f.arms[0].q[0] = q0;
+        f
+    }
+
+    fn still(id: u64, q0: f64) -> Box<Sequence> {
+        let mut p = TrackPoint {
+            t: 0.0,
+            q: [0.0; DOF],
+            qd: [0.0; DOF],
+            hand: 0.0,
+            step: 1,
+        };
+        p.q[0] = q0;
+        Box::new(Sequence {
+            id,
+            tracks: [Some(Track { points: vec![p] }), None],
+            commands: 1,
+        })
+    }
+
+    #[test]
+    fn idle_until_feedback_then_ready_holding_the_measured_joints() {
+        let mut c = core();
+        let p = 2_000_000;
+        assert!(!c.step(p, &Feedback::default()).enabled);
+        c.command(p, ToRt::Execute(still(1, 0.0)));
+        assert!(matches!(
+            c.pop_event(),
+            Some(RtEvent::Refused(Refusal {
+                reason: Rejection::NotReady,
+                ..
+            }))
+        ));
+        assert!(
+            c.pop_retired().is_some(),
+            "the refused sequence goes back to be freed"
+        );
+        let sp = c.step(2 * p, &feedback(2 * p, 0.3));
+        assert_eq!(c.mode(), ArmMode::Ready);
+        assert!(sp.enabled);
+        assert_eq!(sp.arms[0].q[0], 0.3);
+        // a sequence that does not start there is refused; one that does runs and ends
+        c.command(3 * p, ToRt::Execute(still(2, 0.0)));
+        c.step(3 * p, &feedback(3 * p, 0.3));
+        let events: Vec<_> = std::iter::from_fn(|| c.pop_event()).collect();
+        assert!(events.iter().any(|e| matches!(
+            e,
+            RtEvent::Refused(Refusal {
+                reason: Rejection::StartMismatch,
+                joint: 1,
+                ..
+            })
+        )));
+        c.command(4 * p, ToRt::Execute(still(3, 0.3)));
+        c.step(4 * p, &feedback(4 * p, 0.3));
+        c.step(5 * p, &feedback(5 * p, 0.3));
+        let events: Vec<_> = std::iter::from_fn(|| c.pop_event()).collect();
+        assert!(
+            events.contains(&RtEvent::Finished {
+                sequence: 3,
+                at_ns: 4 * p
+            }),
+            "{events:?}"
+        );
+        assert_eq!(c.mode(), ArmMode::Ready);
+        assert_eq!(c.status(5 * p).sequences_done, 1);
+    }
+}
