@@ -449,6 +449,10 @@ pub fn run(ctx: &Context) -> Result<(), BoxError> {
     let mut seq = 0u64;
     let mut failure: Option<BoxError> = None;
     let outcome = waitset.wait_and_process(|_| {
+        if !thread.is_running() {
+            failure = Some("the control loop stopped".into());
+            return CallbackProgression::Stop;
+        }
         rx.clear_events();
         loop {
             match rx.receive() {

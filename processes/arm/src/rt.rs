@@ -420,6 +420,11 @@ impl<B: Backend + 'static> RtThread<B> {
         })
     }
 
+    /// Whether the loop still runs (false once it ended or panicked).
+    pub fn is_running(&self) -> bool {
+        self.handle.as_ref().is_some_and(|h| !h.is_finished())
+    }
+
     /// Stops the loop and returns it with its report (None if the thread panicked).
     pub fn stop(mut self) -> Option<(RtLoop<B>, LoopReport)> {
         self.stop.store(true, Ordering::Relaxed);
