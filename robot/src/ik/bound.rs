@@ -267,7 +267,7 @@ impl IkSolver {
 const EXCEEDS_ANGLE_MARGIN: f64 = 1e-6;
 
 /// The thresholds of [`IkSolver::bound_exceeds`] for one limit: each term's angle limit,
-/// widened by [`EXCEEDS_ANGLE_MARGIN`], as a cosine (`-2`, never exceeded, at π or beyond).
+/// widened by a margin (1e-6 rad), as a cosine (`-2`, never exceeded, at π or beyond).
 #[derive(Debug, Clone, Copy)]
 pub struct BoundLimit {
     limit: f64,
