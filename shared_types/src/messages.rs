@@ -453,6 +453,9 @@ wire_enum! {
         Collision = 3,
         /// The hypothesis carried no grasp pair.
         NoHypothesis = 4,
+        /// The planner executes (`execute = true`) and no joint state fresher than its
+        /// `joint_state_max_age_ms` has arrived: it plans only from the measured arms.
+        NoJointState = 5,
     }
 }
 
@@ -546,6 +549,9 @@ wire_enum! {
         Collision = 6,
         /// The handover is feasible but the regrasp sequence could not be built.
         Sequence = 7,
+        /// No fresh joint state to execute from: `values` = [its age (ms; NaN when none has
+        /// arrived), the age allowed (ms)].
+        NoJointState = 8,
     }
 }
 
@@ -561,6 +567,7 @@ impl FailureKind {
             FailureKind::HandoverUnreachable => "handover_unreachable",
             FailureKind::Collision => "collision",
             FailureKind::Sequence => "sequence",
+            FailureKind::NoJointState => "no_joint_state",
         }
     }
 }

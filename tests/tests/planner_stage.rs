@@ -45,6 +45,8 @@ outputs = { plan = "handover_plan", commands = "arm_command" }
 components = ["optimization"]
 [process.settings]
 execute = true
+# the state is published just before the hypothesis; a loaded host may stall the planner
+joint_state_max_age_ms = 60000.0
 "#;
 
 fn wait_for<T>(what: &str, mut f: impl FnMut() -> Option<T>) -> T {

@@ -6,7 +6,9 @@
 //! grasp the giver reaches and whose hands keep clear of each other and of the object is
 //! planned: `q_Rini` is the IK solution nearest the giver's current configuration, `q_Lstr` is
 //! the taker's current configuration (the arms' home before the first joint state arrives).
-//! The plan message's body is all zero unless the plan is feasible; its meta's `failure` then
+//! When executing, plans start only from a measured state no older than
+//! `joint_state_max_age_ms` ([`PlannerStage::plan_from_state`]); without one the plan's status
+//! is `NoJointState` and nothing is commanded. The plan message's body is all zero unless the plan is feasible; its meta's `failure` then
 //! says which arm, which grasp pair and why ([`failure_reason`]).
 
 use std::path::{Path, PathBuf};
@@ -89,6 +91,10 @@ pub struct PlannerSettings {
     pub max_pairs: usize,
     /// Publish the regrasp sequence's arm commands with each feasible plan.
     pub execute: bool,
+    /// With `execute`, plan only from a joint state at most this old (ms, from its capture
+    /// stamp to the step's start); otherwise the plan's status is `NoJointState` and nothing
+    /// is commanded. Without `execute`, plans start from the last state, or home.
+    pub joint_state_max_age_ms: f64,
     pub sequence: SequenceOptions,
 }
 
@@ -119,6 +125,7 @@ impl Default for PlannerSettings {
             max_evaluations: 5000,
             max_pairs: 3,
             execute: false,
+            joint_state_max_age_ms: 100.0,
             sequence: SequenceOptions::default(),
         }
     }
@@ -217,6 +224,17 @@ pub enum PlanFailure {
     /// The regrasp sequence could not be built for a feasible handover.
     #[error("sequence: {0}")]
     Sequence(SequenceError),
+    /// Executing, and no fresh joint state to plan from.
+    #[error("{}", match age_ms {
+        Some(a) => format!("the last joint state is {a:.1} ms old (at most {max_age_ms} ms to execute from it)"),
+        None => format!("no joint state has arrived (executing needs one at most {max_age_ms} ms old)"),
+    })]
+    NoJointState {
+        /// Age of the last joint state (ms), if any arrived.
+        age_ms: Option<f64>,
+        /// The age allowed (ms).
+        max_age_ms: f64,
+    },
 }
 
 impl PlanFailure {
@@ -224,6 +242,7 @@ impl PlanFailure {
     pub fn status(&self) -> PlanStatus {
         match self {
             PlanFailure::NoPairs => PlanStatus::NoHypothesis,
+            PlanFailure::NoJointState { .. } => PlanStatus::NoJointState,
             PlanFailure::GiverUnreachable { .. } => PlanStatus::Unreachable,
             PlanFailure::GraspsCollide { .. }
             | PlanFailure::Infeasible {
@@ -344,6 +363,13 @@ impl PlannerStage {
                 });
             }
         }
+        let age = settings.joint_state_max_age_ms;
+        if !(age.is_finite() && age > 0.0) {
+            return Err(PlannerSetupError::Setting {
+                key: "joint_state_max_age_ms",
+                message: format!("expected a finite age > 0 ms, got {age}"),
+            });
+        }
         let model = match &settings.robot {
             Some(p) => {
                 RobotModel::from_toml_file(p).map_err(|source| PlannerSetupError::Robot {
@@ -375,7 +401,31 @@ impl PlannerStage {
         &self.model
     }
 
-    /// Plans one hypothesis.
+    /// Plans one hypothesis from the measured joint state (its arms and age, ns): when
+    /// executing, only from one at most `joint_state_max_age_ms` old.
+    pub fn plan_from_state(
+        &self,
+        meta: &GraspHypothesisMeta,
+        pairs: &[GraspPair],
+        state: Option<(&[ArmJointState], u64)>,
+    ) -> Planned {
+        let max_age_ms = self.settings.joint_state_max_age_ms;
+        if self.settings.execute {
+            let age_ms = state.map(|(_, age)| age as f64 / 1e6);
+            if age_ms.is_none_or(|a| a > max_age_ms) {
+                let direction = meta.direction().unwrap_or(Direction::RightToLeft);
+                let why = PlanFailure::NoJointState { age_ms, max_age_ms };
+                let mut planned = Planned::failed(direction, why);
+                if let Some(why) = &planned.reason {
+                    planned.failure = failure_reason(self.model.collision(), direction, why);
+                }
+                return planned;
+            }
+        }
+        self.plan(meta, pairs, state.map(|(joints, _)| joints))
+    }
+
+    /// Plans one hypothesis (from `joints`, or home without them).
     pub fn plan(
         &self,
         meta: &GraspHypothesisMeta,
@@ -708,6 +758,10 @@ pub fn failure_reason(
             new(K::InvalidInput, R::None, None)
         }
         PlanFailure::NoPairs => new(K::NoPairs, R::None, None),
+        PlanFailure::NoJointState { age_ms, max_age_ms } => PlanFailureReason {
+            values: [age_ms.unwrap_or(f64::NAN), *max_age_ms],
+            ..new(K::NoJointState, R::None, None)
+        },
         PlanFailure::JointState { side, .. } => new(K::InvalidInput, role_of(*side), None),
         PlanFailure::GraspNotFinite { pair, role } => new(K::InvalidInput, *role, Some(*pair)),
         PlanFailure::GraspNotRotation {
@@ -939,7 +993,14 @@ impl Stage for PlannerStage {
         (hypothesis, state): (Msg<'_, GraspHypothesis>, Option<Msg<'_, JointState>>),
         (plan, commands): &mut (Writer<'_, HandoverPlan>, Writer<'_, ArmCommand>),
     ) -> Result<(), Self::Error> {
-        let planned = self.plan(hypothesis.meta, hypothesis.data, state.map(|s| s.data));
+        // the state's age: from its capture stamp to this step's start
+        let state = state.map(|s| {
+            (
+                s.data,
+                ctx.start_ns.saturating_sub(s.meta.header.capture_ns),
+            )
+        });
+        let planned = self.plan_from_state(hypothesis.meta, hypothesis.data, state);
         match &planned.reason {
             None => tracing::debug!(seq = ctx.seq, evaluations = planned.evaluations, "plan"),
             Some(why) => {
@@ -1006,6 +1067,27 @@ mod tests {
             ..Default::default()
         })
         .unwrap()
+    }
+
+    /// An executing stage that takes a joint state of any age (the harness's clock is the
+    /// host's, which may stall), and both arms at home as that state.
+    fn executing_with_state() -> (PlannerStage, runtime::OwnedMsg<JointState>) {
+        let s = PlannerStage::new(PlannerSettings {
+            execute: true,
+            joint_state_max_age_ms: f64::MAX,
+            ..Default::default()
+        })
+        .unwrap();
+        let arms = [Side::Right, Side::Left].map(|side| ArmJointState {
+            arm: ArmId::from(side).into(),
+            q: s.model().arm(side).home,
+            ..Default::default()
+        });
+        let meta = shared_types::JointStateMeta {
+            header: Header::new(1, 1),
+            ..Default::default()
+        };
+        (s, runtime::OwnedMsg::new(meta, arms.to_vec()))
     }
 
     #[test]
@@ -1186,7 +1268,7 @@ mod tests {
     fn an_infeasible_plan_is_published_all_zero_with_its_reason() {
         use runtime::OwnedMsg;
         use runtime::harness::Harness;
-        let s = stage(true);
+        let (s, state) = executing_with_state();
         let (meta, pair) = example_hypothesis(s.model()).unwrap();
         let fingers = s
             .model()
@@ -1204,7 +1286,9 @@ mod tests {
         let mut close = pair;
         close.left.pose.translation[2] -= 0.16;
         let mut h = Harness::new(s);
-        let (plans, commands) = h.step(&(OwnedMsg::new(meta, vec![close]), None)).unwrap();
+        let (plans, commands) = h
+            .step(&(OwnedMsg::new(meta, vec![close]), Some(state)))
+            .unwrap();
         assert!(commands.is_empty());
         let plan = &plans[0];
         assert_eq!(plan.meta.status(), Ok(PlanStatus::Collision));
@@ -1269,6 +1353,61 @@ mod tests {
         assert_eq!(out.body.unwrap().q_taker_start, q);
     }
 
+    /// Executing, a plan starts only from a fresh measured state: none or a stale one gives
+    /// `NoJointState` (its age and the bound in the reason), no body and no commands; a fresh
+    /// one plans from it. Not executing, the last state or home serves.
+    #[test]
+    fn executing_needs_a_fresh_joint_state() {
+        let s = stage(true);
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        let mut q = s.model().arm(Side::Left).home;
+        q[0] += 0.2;
+        let js = [ArmJointState {
+            arm: shared_types::ArmId::Left.into(),
+            q,
+            ..Default::default()
+        }];
+        let ms = 1_000_000;
+        for (state, age) in [(None, None), (Some((&js[..], 250 * ms)), Some(250.0))] {
+            let out = s.plan_from_state(&meta, &[pair], state);
+            assert_eq!(out.status, PlanStatus::NoJointState);
+            assert!(out.commands.is_empty());
+            assert_eq!(out.wire_body(), HandoverPlanBody::ZERO);
+            assert_eq!(out.failure.kind(), Ok(FailureKind::NoJointState));
+            let [got_age, bound] = out.failure.values;
+            assert_eq!(bound, 100.0);
+            match age {
+                None => assert!(got_age.is_nan()),
+                Some(a) => assert_eq!(got_age, a),
+            }
+        }
+        let out = s.plan_from_state(&meta, &[pair], Some((&js, 20 * ms)));
+        assert_eq!(out.status, PlanStatus::Feasible, "{:?}", out.reason);
+        assert_eq!(out.body.unwrap().q_taker_start, q);
+        assert!(!out.commands.is_empty());
+        // not executing: no state is needed, and an old one still serves
+        let s = stage(false);
+        assert_eq!(
+            s.plan_from_state(&meta, &[pair], None).status,
+            PlanStatus::Feasible
+        );
+        let out = s.plan_from_state(&meta, &[pair], Some((&js, 10_000 * ms)));
+        assert_eq!(out.body.unwrap().q_taker_start, q);
+        // the bound must be a positive age
+        for bad in [0.0, -1.0, f64::NAN] {
+            let e = PlannerStage::new(PlannerSettings {
+                joint_state_max_age_ms: bad,
+                ..Default::default()
+            })
+            .err()
+            .unwrap();
+            assert!(
+                e.to_string().contains("settings.joint_state_max_age_ms"),
+                "{e}"
+            );
+        }
+    }
+
     #[test]
     fn a_missing_seed_file_or_robot_file_is_named() {
         let e = PlannerStage::new(PlannerSettings {
@@ -1291,7 +1430,7 @@ mod tests {
     fn the_stage_publishes_the_plan_and_its_commands() {
         use runtime::OwnedMsg;
         use runtime::harness::Harness;
-        let s = stage(true);
+        let (s, state) = executing_with_state();
         let (meta, pair) = example_hypothesis(s.model()).unwrap();
         let meta = GraspHypothesisMeta {
             header: Header::new(9, 1),
@@ -1299,7 +1438,9 @@ mod tests {
             ..meta
         };
         let mut h = Harness::new(s).stamping(&[shared_types::Component::Optimization]);
-        let (plans, commands) = h.step(&(OwnedMsg::new(meta, vec![pair]), None)).unwrap();
+        let (plans, commands) = h
+            .step(&(OwnedMsg::new(meta, vec![pair]), Some(state.clone())))
+            .unwrap();
         assert_eq!(plans.len(), 1);
         let plan = &plans[0];
         assert_eq!(plan.meta.status(), Ok(PlanStatus::Feasible));
@@ -1321,7 +1462,7 @@ mod tests {
             assert_eq!(c.meta.header.seq, 9);
         }
         // a hypothesis without pairs is published with its status, and no commands
-        let (plans, commands) = h.step(&(OwnedMsg::new(meta, vec![]), None)).unwrap();
+        let (plans, commands) = h.step(&(OwnedMsg::new(meta, vec![]), Some(state))).unwrap();
         assert_eq!(plans[0].meta.status(), Ok(PlanStatus::NoHypothesis));
         assert_eq!(plans[0].data[0], HandoverPlanBody::default());
         assert!(commands.is_empty());
