@@ -9,27 +9,16 @@ mod common;
 
 use common::{meta, timed};
 use iceoryx2::prelude::*;
+use regrasp_tests::{shm_files, unique_prefix};
 use robot::{RobotModel, Side};
 use runtime::{PipelineConfig, Receiver, Sender};
 use shared_types::{
     ArmCommand, ArmFault, ArmJointState, ArmMode, JointState, JointStateMeta, Rejection,
     ServiceNames,
 };
-use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
-
-fn shm_files() -> BTreeSet<String> {
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.filter_map(|e| e.ok())
-                .map(|e| e.file_name().to_string_lossy().to_string())
-                .filter(|n| n.starts_with("iox2_") && !n.ends_with(".global_mgmt"))
-                .collect()
-        })
-        .unwrap_or_default()
-}
 
 fn write_config(dir: &Path, prefix: &str) -> std::path::PathBuf {
     let path = dir.join("pipeline.toml");
@@ -105,7 +94,7 @@ fn the_process_runs_checks_and_holds_over_iceoryx2() {
     iceoryx2::prelude::set_log_level(LogLevel::Error);
     let before = shm_files();
     let dir = tempfile::tempdir().unwrap();
-    let prefix = format!("t_arm_{}", std::process::id());
+    let prefix = unique_prefix("arm");
     let config = write_config(dir.path(), &prefix);
     let child = Command::new(env!("CARGO_BIN_EXE_regrasp-arm"))
         .args([

@@ -381,17 +381,20 @@ impl<'a, 'm> Search<'a, 'm> {
         let x = self.grid.point(cell);
         let v = Orientation::new(problem, [x[0], x[1], x[2]])
             .vertex(problem, Vector3::new(x[3], x[4], x[5]));
-        let taker_bound = || {
+        // under eq. 5, the taker's bound (0 under the move time, where bounds do not apply)
+        let bt = if self.max_disp {
             problem
                 .taker_ik()
                 .displacement_bound(&v.taker_target, &self.rt)
                 .unwrap_or(0.0)
+        } else {
+            0.0
         };
         // a solve only where a solution near enough to win may exist (a proof over the arm
         // angle, `IkSolver::may_have_solution_within`): the giver's within the incumbent less
         // the taker's bound
         if self.max_disp {
-            let reach = inc.cost() + BOUND_SLACK - taker_bound();
+            let reach = inc.cost() + BOUND_SLACK - bt;
             if !problem
                 .giver_ik()
                 .may_have_solution_within(&v.giver_target, &spec.q_giver, reach)
@@ -407,7 +410,7 @@ impl<'a, 'm> Search<'a, 'm> {
         };
         if self.max_disp {
             let dg = max_displacement(&spec.q_giver, &g.q);
-            if dg + taker_bound() > inc.cost() + BOUND_SLACK {
+            if dg + bt > inc.cost() + BOUND_SLACK {
                 return;
             }
             let reach = inc.cost() + BOUND_SLACK - dg;

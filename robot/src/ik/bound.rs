@@ -51,6 +51,17 @@ pub struct BoundReference {
     polar2: f64,
 }
 
+/// Slack of the reach and J4 tests, so `None` is never returned for a pose the solver reaches.
+const REACH_SLACK: f64 = 1e-9;
+
+/// The shoulder–wrist vector `s`, its length and the elbow triangle's cos β and sin β.
+struct WristReach {
+    s: Vector3<f64>,
+    l: f64,
+    cb: f64,
+    sb: f64,
+}
+
 /// Distance (rad) from `x` to the closed interval `[lo, hi]`.
 fn to_interval(x: f64, lo: f64, hi: f64) -> f64 {
     (lo - x).max(x - hi).max(0.0)
@@ -157,6 +168,32 @@ impl IkSolver {
         }
     }
 
+    /// The wrist's reach for the hand at `position` with the orientation of `o`: `None` when
+    /// the shoulder–wrist distance admits no elbow angle (tested with a little slack, so never
+    /// for a pose [`IkSolver::solve`] reaches).
+    fn wrist_reach(&self, o: &BoundOrientation, position: &Vector3<f64>) -> Option<WristReach> {
+        let s = self.mount_inv.r * position + o.wrist_offset - self.shoulder;
+        let l = s.norm();
+        let arg = (self.k - l * l) / (2.0 * self.r);
+        if !(-1.0 - REACH_SLACK..=1.0 + REACH_SLACK).contains(&arg) || l < 1e-9 - REACH_SLACK {
+            return None;
+        }
+        let cb = arg.clamp(-1.0, 1.0);
+        let sb = ((1.0 - cb) * (1.0 + cb)).max(0.0).sqrt();
+        Some(WristReach { s, l, cb, sb })
+    }
+
+    /// J4 for the elbow angle `th4` within its limits (with the reach's slack), nearest the
+    /// reference's.
+    fn elbow_fit(&self, th4: f64, reference: &BoundReference) -> Option<f64> {
+        fit(
+            th4 - self.offset[3],
+            self.lower[3] - REACH_SLACK,
+            self.upper[3] + REACH_SLACK,
+            reference.q[3],
+        )
+    }
+
     /// [`IkSolver::displacement_bound`] for the hand at `position` (torso frame) with the
     /// orientation of `o`.
     pub fn displacement_bound_at(
@@ -165,17 +202,9 @@ impl IkSolver {
         position: &Vector3<f64>,
         reference: &BoundReference,
     ) -> Option<f64> {
-        const SLACK: f64 = 1e-9;
-        let s = self.mount_inv.r * position + o.wrist_offset - self.shoulder;
-        let l = s.norm();
-        let arg = (self.k - l * l) / (2.0 * self.r);
-        if !(-1.0 - SLACK..=1.0 + SLACK).contains(&arg) || l < 1e-9 - SLACK {
-            return None;
-        }
+        let WristReach { s, l, cb, sb } = self.wrist_reach(o, position)?;
         // every angle as an atan2 of (sine, cosine), eight at a time ([`atan2x8`]); acos and
         // asin too, their sines from the vectors' cross products rather than 1 − x²
-        let cb = arg.clamp(-1.0, 1.0);
-        let sb = ((1.0 - cb) * (1.0 + cb)).max(0.0).sqrt();
         // z2 in frame 3 (θ3 turns about it): Rx(α3)ᵀ ẑ
         let z2_in_3 = self.rx3_t.column(2).into_owned();
         let sw = s / l;
@@ -199,12 +228,7 @@ impl IkSolver {
         let mut sin_gamma = [0.0; 2];
         for (k, sign) in [1.0, -1.0].into_iter().enumerate() {
             let th4 = wrap_pi(self.phi + sign * beta);
-            q4s[k] = fit(
-                th4 - self.offset[3],
-                self.lower[3] - SLACK,
-                self.upper[3] + SLACK,
-                reference.q[3],
-            );
+            q4s[k] = self.elbow_fit(th4, reference);
             if q4s[k].is_none() {
                 continue;
             }
@@ -353,17 +377,9 @@ impl IkSolver {
         reference: &BoundReference,
         limit: &BoundLimit,
     ) -> Option<bool> {
-        // the reach and elbow tests of `displacement_bound_at`, the same arithmetic
-        const SLACK: f64 = 1e-9;
-        let s = self.mount_inv.r * position + o.wrist_offset - self.shoulder;
-        let l = s.norm();
-        let arg = (self.k - l * l) / (2.0 * self.r);
-        if !(-1.0 - SLACK..=1.0 + SLACK).contains(&arg) || l < 1e-9 - SLACK {
-            return None;
-        }
-        let cb = arg.clamp(-1.0, 1.0);
+        // the reach and elbow tests of `displacement_bound_at`
+        let WristReach { s, l, cb, sb } = self.wrist_reach(o, position)?;
         let beta = cb.acos();
-        let sb = (1.0 - cb * cb).max(0.0).sqrt();
         let (sp, cp) = (self.sin_phi, self.cos_phi);
         let z2_in_3 = self.rx3_t.column(2).into_owned();
         let cos_z2_sw = reference.z2_ref.dot(&s) / (reference.z2_ref.norm() * l);
@@ -371,12 +387,7 @@ impl IkSolver {
         let mut exceeds = true;
         for (th4, sign) in [(self.phi + beta, 1.0), (self.phi - beta, -1.0)] {
             let th4 = wrap_pi(th4);
-            let Some(q4) = fit(
-                th4 - self.offset[3],
-                self.lower[3] - SLACK,
-                self.upper[3] + SLACK,
-                reference.q[3],
-            ) else {
+            let Some(q4) = self.elbow_fit(th4, reference) else {
                 continue;
             };
             fits = true;
