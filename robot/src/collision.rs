@@ -298,6 +298,9 @@ pub struct HeldObject {
     /// Hands in contact with the object whose hand shapes are not checked against it
     /// (the holding hand is always excluded).
     pub grasped_by: Vec<Side>,
+    /// Whether the object stands on the table (not checked against it): true for an object
+    /// placed in the world, and for a held one being set down.
+    pub on_table: bool,
 }
 
 impl HeldObject {
@@ -342,6 +345,7 @@ impl HeldObject {
             capsule: seg.transformed(&pose),
             placement,
             grasped_by,
+            on_table: placement == ObjectPlacement::World,
         })
     }
 
@@ -564,6 +568,13 @@ impl CollisionModel {
         &self.torso
     }
 
+    /// Whether arm shape `i` is one of the hand's own (on the hand frame).
+    pub fn is_hand_shape(&self, i: usize) -> bool {
+        self.arm_shapes
+            .get(i)
+            .is_some_and(|s| s.frame == HAND_FRAME)
+    }
+
     /// Whether arm shape `i` is a *grip shape*: a hand shape whose envelope holds the grasp
     /// centre (the hand frame's origin), i.e. the envelope of the fingers that close on the
     /// object there. The default hand has one, `fingers`; its `palm` is not.
@@ -713,7 +724,8 @@ impl CollisionModel {
         })
     }
 
-    fn arm_body(&self, side: Side, i: usize) -> Body {
+    /// The body of arm shape `i` of arm `side`, for reports.
+    pub fn arm_body(&self, side: Side, i: usize) -> Body {
         Body::Arm {
             side,
             name: self.arm_shapes[i].name.clone(),
@@ -887,7 +899,7 @@ impl CollisionModel {
                 );
             }
             if let Some(table) = &self.table
-                && obj.placement != ObjectPlacement::World
+                && !obj.on_table
             {
                 let d = capsule_box_distance(&world, table);
                 keep_min(

@@ -10,6 +10,7 @@
 //!   the other six joints), nearest solution to a reference configuration.
 //! * [`collision`]: sphere/capsule/box envelopes, arm–arm, arm–torso, arm–table, arm–object
 //!   distances.
+//! * [`motion`]: collision-free joint paths (segment checks, RRT-Connect, shortcuts).
 //! * [`timing`]: time-optimal, phase-synchronised trapezoidal joint moves and sampled trajectories.
 //!
 //! Frames: `torso` (x forward, z up), `arm_base_{right,left}` (DH frame 0 of each arm, at the
@@ -26,6 +27,7 @@ pub mod error;
 pub mod ik;
 pub mod math;
 pub mod model;
+pub mod motion;
 pub mod timing;
 
 pub use arm::{ArmModel, DOF, DhParams, JointVector, Side};

@@ -456,6 +456,9 @@ wire_enum! {
         /// The planner executes (`execute = true`) and no joint state fresher than its
         /// `joint_state_max_age_ms` has arrived: it plans only from the measured arms.
         NoJointState = 5,
+        /// The handover is feasible but the regrasp sequence is not: one of its moves has no
+        /// collision-free path, or the object can be set down nowhere in the taker's region.
+        NoMotion = 6,
     }
 }
 

@@ -1,7 +1,9 @@
 //! A whole regrasp in the simulation: the planner's sequence for a hypothesis, executed by the
-//! adapter on the simulated clock, in both directions. The object ends in the taker's hand,
-//! the giver's hand open, never dropped; no set-point leaves the joint limits and the arms
-//! never collide (robot model) on the way.
+//! adapter on the simulated clock, in both directions. The object is handed over and set down
+//! in the taker's goal region, standing as it stood, held by nothing and never dropped; both
+//! arms end at home; no set-point leaves the joint limits, the arms never collide with each
+//! other, the torso, the table or themselves (robot model), the object never enters the table
+//! and no link but a hand comes into its envelope.
 
 mod common;
 
@@ -9,7 +11,7 @@ use common::*;
 use nalgebra::{Matrix3, Vector3};
 use planner::stage::{PlannerSettings, PlannerStage, encode_command, example_hypothesis};
 use robot::Side;
-use robot::collision::SceneState;
+use robot::collision::{HeldObject, ObjectPlacement, SceneState};
 use robot::math::Frame;
 use shared_types::{
     ArmCommandMeta, ArmId, ArmJointState, ArmMode, Direction, GraspHypothesisMeta, GraspPair,
@@ -107,12 +109,23 @@ fn regrasp(direction: Direction) {
 /// What became of one hypothesis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Outcome {
-    /// Handed over: the object in the taker's hand.
+    /// Handed over and set down in the taker's goal region.
     Ran,
-    /// The planner found no feasible plan.
+    /// The planner found no feasible handover.
     Infeasible,
+    /// The handover is feasible but its sequence is not (no collision-free path, nowhere to
+    /// set the object down).
+    NoMotion,
     /// The adapter refused the sequence (and nothing moved).
     Refused(Rejection),
+}
+
+/// The lowest point of a box (m).
+fn bottom(o: &arm::backend::sim::ObjectState) -> f64 {
+    let h: f64 = (0..3)
+        .map(|k| o.half_extents[k] * o.pose.r[(2, k)].abs())
+        .sum();
+    o.pose.p.z - h
 }
 
 /// Plans the hypothesis from the simulated arms' state and runs it.
@@ -143,9 +156,15 @@ fn run_regrasp(
         })
         .collect();
     let planned = stage.plan(meta, &[pair], Some(&joints));
-    if planned.status != PlanStatus::Feasible {
-        return Outcome::Infeasible;
+    match planned.status {
+        PlanStatus::Feasible => {}
+        PlanStatus::NoMotion => {
+            eprintln!("DEBUG {:?}", planned.reason.as_ref().map(|r| r.to_string()));
+            return Outcome::NoMotion;
+        }
+        _ => return Outcome::Infeasible,
     }
+    let start_pose = rig.lp.backend.object().unwrap().pose;
     let count = planned.commands.len();
     let cmds: Vec<Cmd> = planned
         .commands
@@ -172,8 +191,11 @@ fn run_regrasp(
     }
     let (giver, taker) = (direction.giver().index(), direction.taker().index());
     let model = rig.model.clone();
+    let table = *model.collision().table().unwrap();
+    let table_top = table.center.z + table.half_extents.z;
     let mut ticks = 0u64;
     let mut closest = f64::INFINITY;
+    let mut lowest = f64::INFINITY;
     let finished = rig.run_until(120.0, |r| {
         ticks += 1;
         let sp = r.lp.core.setpoints();
@@ -199,6 +221,34 @@ fn run_regrasp(
             let d = rep.min().map_or(f64::INFINITY, |p| p.distance);
             closest = closest.min(d);
             assert!(d >= 0.0, "collision at tick {ticks}: {:?}", rep.min());
+            // the object: never into the table; no link but the hands in its envelope
+            let o = *r.lp.backend.object().unwrap();
+            lowest = lowest.min(bottom(&o) - table_top);
+            assert!(
+                bottom(&o) >= table_top - 1e-3,
+                "into the table at tick {ticks}"
+            );
+            let mut env = HeldObject::from_bounding_box(
+                o.half_extents,
+                o.pose.to_isometry(),
+                ObjectPlacement::World,
+            )
+            .unwrap();
+            env.grasped_by = vec![Side::Right, Side::Left];
+            let rep = model
+                .collision()
+                .distances(
+                    &model,
+                    &SceneState {
+                        right: Some(&q[0]),
+                        left: Some(&q[1]),
+                        object: Some(&env),
+                    },
+                )
+                .unwrap();
+            if let Some(p) = rep.arm_object {
+                assert!(p.distance >= 0.0, "{p:?} at tick {ticks}");
+            }
         }
         r.status().sequences_done == 1
     });
@@ -208,22 +258,46 @@ fn run_regrasp(
     rig.run_for(1.0);
     let arms = *rig.lp.backend.arms();
     let o = *rig.lp.backend.object().unwrap();
-    assert_eq!(o.drops, 0, "never dropped");
     assert_eq!(
-        o.attached.map(|a| a.0.index()),
-        Some(taker),
-        "the taker holds it"
+        (o.drops, o.placements),
+        (0, 1),
+        "set down once, never dropped"
     );
+    assert!(o.attached.is_none(), "held by nothing");
+    // in the taker's goal region, standing as it stood
+    let region = stage
+        .settings()
+        .sequence
+        .place
+        .region(direction.taker().into());
     assert!(
-        arms[taker].holding && arms[taker].hand < 0.95,
-        "{:?}",
-        arms[taker]
+        region.contains(o.pose.p.x, o.pose.p.y, 1e-3),
+        "{}",
+        o.pose.p
     );
+    assert!((bottom(&o) - table_top).abs() < 1e-6, "on the table");
+    // standing as it stood: turned about the vertical only (the vertical is the same axis of
+    // the object's own frame)
+    let up = (o.pose.r.transpose() * Vector3::z()).dot(&(start_pose.r.transpose() * Vector3::z()));
     assert!(
-        !arms[giver].holding && arms[giver].hand < 1e-6,
-        "the giver let go"
+        up > (1f64).to_radians().cos(),
+        "tilted by {}°",
+        up.acos().to_degrees()
     );
-    assert!(closest.is_finite());
+    // both hands open and empty, both arms home
+    for (i, side) in Side::BOTH.into_iter().enumerate() {
+        assert!(
+            !arms[i].holding && arms[i].hand < 1e-6,
+            "{side:?} {:?}",
+            arms[i]
+        );
+        assert!(
+            max_diff(&[arms[i].q; 2], &[model.arm(side).home; 2]) < 1e-3,
+            "{side:?} home"
+        );
+    }
+    let _ = (giver, taker);
+    assert!(closest.is_finite() && lowest.is_finite());
     Outcome::Ran
 }
 
@@ -239,10 +313,10 @@ fn a_planned_regrasp_left_to_right_runs_whole_in_the_simulation() {
 
 /// From generated scenes (the scene generator's phases: each object placed where the giver
 /// reaches an annotated grasp), the planner's sequence runs whole in the simulation for every
-/// object in both directions: the object ends in the taker's hand. The planner does not check
-/// its joint paths yet (issue 12, item 5): a sequence whose path collides is refused whole by
-/// the adapter and the arms do not move; those, and hypotheses without a feasible plan, are
-/// counted, and the next phase of the object is tried.
+/// object in both directions: the object ends set down in the taker's goal region. The adapter
+/// never refuses a planned sequence (the planner checks its paths at a larger margin); a
+/// hypothesis without a feasible handover or sequence is counted, and the next phase of the
+/// object is tried.
 #[test]
 fn each_of_the_four_objects_is_handed_over_in_both_directions_from_generated_scenes() {
     let stage = planner();
@@ -262,15 +336,13 @@ fn each_of_the_four_objects_is_handed_over_in_both_directions_from_generated_sce
         let (meta, pair) = phase_hypothesis(spec);
         let o = run_regrasp(&stage, &meta, pair, spec.direction);
         assert!(
-            matches!(
-                o,
-                Outcome::Ran | Outcome::Infeasible | Outcome::Refused(Rejection::Collision)
-            ),
+            matches!(o, Outcome::Ran | Outcome::Infeasible | Outcome::NoMotion),
             "{}: {o:?}",
             phase.object
         );
         seen.push(o);
     }
+    eprintln!("outcomes: {outcomes:?}");
     assert_eq!(outcomes.len(), 8, "{outcomes:?}");
     let missing: Vec<_> = outcomes
         .iter()

@@ -258,7 +258,12 @@ impl PlanFailure {
             | PlanFailure::ObjectBox(_)
             | PlanFailure::ObjectNotRotation { .. }
             | PlanFailure::Problem { .. }
-            | PlanFailure::Sequence(_) => PlanStatus::InvalidInput,
+            | PlanFailure::Sequence(
+                SequenceError::Option { .. }
+                | SequenceError::Joint { .. }
+                | SequenceError::Object(_),
+            ) => PlanStatus::InvalidInput,
+            PlanFailure::Sequence(_) => PlanStatus::NoMotion,
         }
     }
 }
@@ -397,6 +402,11 @@ impl PlannerStage {
     }
 
     /// The robot model plans are made for.
+    pub fn settings(&self) -> &PlannerSettings {
+        &self.settings
+    }
+
+    /// The robot model.
     pub fn model(&self) -> &RobotModel {
         &self.model
     }
@@ -593,6 +603,8 @@ impl PlannerStage {
                 q_giver_handover: q_giver_opt,
                 q_taker_now,
                 q_taker_handover: q_taker_opt,
+                object_half_extents: problem.spec().object.half_extents,
+                object_in_giver_hand: problem.spec().object.pose_in_giver_hand,
             };
             match regrasp_sequence(&self.model, &input, &self.settings.sequence) {
                 Ok(c) => c,

@@ -13,7 +13,8 @@
 //! * A hand closing (commanded past half-way) whose fingers are on the object holds it: the object is attached to the hand
 //!   (rigidly, where it was) and moves with it; handed over, it stays with the first holder
 //!   until that one lets go, then goes with the other; when no hand holds it, it falls straight
-//!   down onto the table (or the floor, off the table) and lies there.
+//!   down onto the table (or the floor, off the table) and lies there. Let go within
+//!   `PLACE_HEIGHT` of the surface below, it is *placed* there; from higher up it is *dropped*.
 
 use super::Backend;
 use crate::control::{ArmFeedback, Feedback, Setpoints};
@@ -27,6 +28,8 @@ use robot::{JointVector, RobotModel, Side};
 const GAIN: f64 = 50.0;
 /// Longest integration step (s).
 const MAX_SUBSTEP: f64 = 1e-3;
+/// An object let go at most this high (m) above the surface below is placed, not dropped.
+pub const PLACE_HEIGHT: f64 = 0.02;
 
 /// The simulated object.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,8 +40,10 @@ pub struct ObjectState {
     pub pose: Frame,
     /// The hand it is attached to, with the object's pose in that hand's frame.
     pub attached: Option<(Side, Frame)>,
-    /// Times it fell (was let go by every hand).
+    /// Times it fell (was let go by every hand more than [`PLACE_HEIGHT`] above the surface).
     pub drops: u32,
+    /// Times it was set down (let go by every hand at most [`PLACE_HEIGHT`] above it).
+    pub placements: u32,
 }
 
 impl ObjectState {
@@ -53,6 +58,7 @@ impl ObjectState {
             },
             attached: None,
             drops: 0,
+            placements: 0,
         }
     }
 
@@ -148,6 +154,7 @@ impl SimBackend {
             pose,
             attached: None,
             drops: 0,
+            placements: 0,
         });
     }
 
@@ -239,7 +246,6 @@ impl SimBackend {
             }
             (None, _) => {
                 if o.attached.take().is_some() {
-                    o.drops += 1;
                     // falls straight down onto the table or the floor
                     let half_h = o.half_width_along(&Vector3::z());
                     let over_table = table.as_ref().is_some_and(|t| {
@@ -250,6 +256,12 @@ impl SimBackend {
                         (Some(t), true) => t.center[2] + t.half_extents[2],
                         _ => 0.0,
                     };
+                    let height = o.pose.p[2] - half_h - floor;
+                    if height <= PLACE_HEIGHT {
+                        o.placements += 1;
+                    } else {
+                        o.drops += 1;
+                    }
                     o.pose.p[2] = floor + half_h;
                 }
             }

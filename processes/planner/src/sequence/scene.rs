@@ -1,0 +1,289 @@
+//! What a move of the regrasp sequence must keep clear of: the other arm, the torso, the
+//! table, the arm itself and the object, wherever the object is at that step.
+//!
+//! The arms' links keep the margin from the object's envelope (the capsule around its box,
+//! `robot::collision`). The hands are checked against the box itself: the capsule bulges past
+//! the box's faces, and an open hand approaching a grasp comes closer than that. A hand
+//! *touching* the object (grasping it, holding it or letting go) has its fingers (grip shapes)
+//! around the box, so they are not checked, and its palm may touch the box but not enter it.
+//! The object keeps the margin from the table by its box's corners (the envelope would bulge
+//! into the table while the object still stands on it), except while it is lifted off or set
+//! down, straight up or down.
+//!
+//! A path keeps the margin, or the clearance of its ends where that is smaller (a grasp
+//! chosen by the plan may sit closer than the margin to something, and the path must be able
+//! to leave it), and never less than zero.
+
+use nalgebra::{Isometry3, Vector3};
+use robot::collision::{
+    Body, HeldObject, ObjectPlacement, OrientedBox, Proximity, SceneState, capsule_box_distance,
+    point_box_signed_distance,
+};
+use robot::motion::{self, MotionError, MotionOptions};
+use robot::{JointVector, ModelError, RobotModel, Side};
+
+/// How far (m) a touching hand's palm may be inside the box: rounding, not contact depth.
+const CONTACT_TOLERANCE: f64 = 1e-3;
+
+/// Where the object is during one move.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ObjectAt {
+    /// Standing on the table, posed `torso <- box`.
+    Table(Isometry3<f64>),
+    /// Held rigidly by a hand, posed `hand <- box`.
+    InHand(Side, Isometry3<f64>),
+}
+
+/// The collision world of one move (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Scene<'m> {
+    model: &'m RobotModel,
+    /// The envelope, with both hands left out of its arm checks (they are checked against
+    /// `object_box`).
+    object: HeldObject,
+    /// The box, in the frame of `holder` (the torso when `None`).
+    object_box: OrientedBox,
+    holder: Option<Side>,
+    /// Hands touching the object (right, left).
+    touching: [bool; 2],
+    margin: f64,
+    /// The object is being lifted off or set down: not checked against the table.
+    near_table: bool,
+}
+
+impl<'m> Scene<'m> {
+    /// A scene whose configurations keep `margin` (m) from every obstacle; `touching` are the
+    /// hands in contact with the object besides its holder (grasping or letting go of it).
+    pub fn new(
+        model: &'m RobotModel,
+        half_extents: &Vector3<f64>,
+        at: ObjectAt,
+        touching: &[Side],
+        margin: f64,
+    ) -> Result<Self, ModelError> {
+        let (pose, placement, holder) = match at {
+            ObjectAt::Table(p) => (p, ObjectPlacement::World, None),
+            ObjectAt::InHand(s, p) => (p, ObjectPlacement::InHand(s), Some(s)),
+        };
+        let mut object = HeldObject::from_bounding_box(*half_extents, pose, placement)?;
+        object.grasped_by = vec![Side::Right, Side::Left];
+        // the table is checked against the box (`clearance`)
+        object.on_table = true;
+        let mut touch = [false; 2];
+        for s in touching.iter().chain(holder.as_ref()) {
+            touch[s.index()] = true;
+        }
+        Ok(Scene {
+            model,
+            object,
+            object_box: OrientedBox {
+                center: pose.translation.vector,
+                rotation: *pose.rotation.to_rotation_matrix().matrix(),
+                half_extents: *half_extents,
+            },
+            holder,
+            touching: touch,
+            margin,
+            near_table: false,
+        })
+    }
+
+    /// The same scene with the held object being lifted off the table or set down on it
+    /// (not checked against it).
+    pub fn setting_down(mut self) -> Self {
+        self.near_table = true;
+        self
+    }
+
+    /// The smallest signed distance (m) with both arms at `q` (right, left), the touching
+    /// palms' contact counted as none; `None` for a configuration outside the limits.
+    pub fn clearance(&self, q: &[JointVector; 2]) -> Option<f64> {
+        self.closest(q).map(|p| p.distance)
+    }
+
+    /// The closest pair of bodies with both arms at `q` (see [`Scene::clearance`]).
+    pub fn closest(&self, q: &[JointVector; 2]) -> Option<Proximity> {
+        let col = self.model.collision();
+        let state = SceneState {
+            right: Some(&q[0]),
+            left: Some(&q[1]),
+            object: Some(&self.object),
+        };
+        let report = col.distances(self.model, &state).ok()?;
+        let mut least = report.min().cloned().unwrap_or(Proximity {
+            a: Body::Object,
+            b: Body::Table,
+            distance: f64::INFINITY,
+        });
+        let mut keep = |a: Body, b: Body, distance: f64| {
+            if distance < least.distance {
+                least = Proximity { a, b, distance };
+            }
+        };
+        let posed = [
+            col.pose_arm(self.model.arm(Side::Right), &q[0]).ok()?,
+            col.pose_arm(self.model.arm(Side::Left), &q[1]).ok()?,
+        ];
+        let object_box = match self.holder {
+            None => self.object_box,
+            Some(s) => self.object_box.transformed(&posed[s.index()].hand),
+        };
+        // a held object keeps clear of the table unless it is being lifted off or set down;
+        // one standing on it is where it rests
+        if let Some(table) = col.table()
+            && self.holder.is_some()
+            && !self.near_table
+        {
+            keep(
+                Body::Object,
+                Body::Table,
+                box_table_distance(&object_box, table),
+            );
+        }
+        for p in &posed {
+            let touching = self.touching[p.side.index()];
+            for (i, c, grip) in col.hand_of(p).shapes {
+                if !col.is_hand_shape(i) || (touching && grip) {
+                    continue;
+                }
+                let d = capsule_box_distance(&c, &object_box);
+                // a touching palm may rest on the box, not enter it
+                if !touching || d < -CONTACT_TOLERANCE {
+                    keep(col.arm_body(p.side, i), Body::Object, d);
+                }
+            }
+        }
+        Some(least)
+    }
+
+    /// Whether both arms at `q` (right, left) keep the margin.
+    pub fn valid(&self, q: &[JointVector; 2]) -> bool {
+        self.clearance(q).is_some_and(|d| d >= self.margin)
+    }
+
+    /// Whether arm `side` at `q`, the other at `other`, keeps the margin.
+    pub fn valid_one(&self, side: Side, q: &JointVector, other: &JointVector) -> bool {
+        self.clearance_one(side, q, other)
+            .is_some_and(|d| d >= self.margin)
+    }
+
+    /// [`Scene::clearance`] with arm `side` at `q` and the other at `other`.
+    pub fn clearance_one(&self, side: Side, q: &JointVector, other: &JointVector) -> Option<f64> {
+        self.clearance(&both(side, q, other))
+    }
+
+    /// The distance a path between configurations of clearance `a` and `b` must keep: the
+    /// margin, or less where an end is closer, never below zero (`None`: an end collides).
+    pub fn threshold(&self, a: Option<f64>, b: Option<f64>) -> Option<f64> {
+        let (a, b) = (a?, b?);
+        (a >= 0.0 && b >= 0.0).then(|| self.margin.min(a).min(b))
+    }
+
+    /// A path for arm `side` through `via` in order (the other arm still at `other`): each
+    /// leg straight when free, else found by RRT-Connect.
+    pub fn path(
+        &self,
+        side: Side,
+        via: &[JointVector],
+        other: &JointVector,
+        opts: &MotionOptions,
+    ) -> Result<Vec<JointVector>, PathError> {
+        let mut out: Vec<JointVector> = via.first().copied().into_iter().collect();
+        let arm = self.model.arm(side);
+        for leg in via.windows(2) {
+            let ends = (
+                self.clearance_one(side, &leg[0], other),
+                self.clearance_one(side, &leg[1], other),
+            );
+            let Some(keep) = self.threshold(ends.0, ends.1) else {
+                let (source, q) = if ends.0.is_none_or(|d| d < 0.0) {
+                    (MotionError::StartInvalid, &leg[0])
+                } else {
+                    (MotionError::GoalInvalid, &leg[1])
+                };
+                return Err(PathError {
+                    source,
+                    closest: self.closest(&both(side, q, other)),
+                });
+            };
+            let mut valid = |q: &JointVector| {
+                self.clearance_one(side, q, other)
+                    .is_some_and(|d| d >= keep)
+            };
+            let (path, _) =
+                motion::plan_path(arm, &leg[0], &leg[1], opts, &mut valid).map_err(|source| {
+                    PathError {
+                        source,
+                        closest: None,
+                    }
+                })?;
+            out.extend(path.into_iter().skip(1));
+        }
+        Ok(out)
+    }
+}
+
+/// Why a path was not found, with the closest pair at an end that collides.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PathError {
+    pub source: MotionError,
+    pub closest: Option<Proximity>,
+}
+
+impl std::fmt::Display for PathError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.source)?;
+        if let Some(p) = &self.closest {
+            write!(f, " ({} and {} at {:.3} m)", p.a, p.b, p.distance)?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for PathError {}
+
+/// Both arms' configurations (right, left) with `side` at `q`.
+pub fn both(side: Side, q: &JointVector, other: &JointVector) -> [JointVector; 2] {
+    match side {
+        Side::Right => [*q, *other],
+        Side::Left => [*other, *q],
+    }
+}
+
+/// The signed distance of the object's box from the table, by the box's corners: exact while
+/// the object is above the table top, which is where it goes.
+fn box_table_distance(object: &OrientedBox, table: &OrientedBox) -> f64 {
+    let mut least = f64::INFINITY;
+    for k in 0..8 {
+        let sign = |bit: usize| if k & (1 << bit) == 0 { -1.0 } else { 1.0 };
+        let local = Vector3::new(
+            sign(0) * object.half_extents.x,
+            sign(1) * object.half_extents.y,
+            sign(2) * object.half_extents.z,
+        );
+        let corner = object.center + object.rotation * local;
+        least = least.min(point_box_signed_distance(&corner, table));
+    }
+    least
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_arms_at_home_are_clear_of_each_other() {
+        let m = RobotModel::default_herb();
+        let s = Scene::new(
+            &m,
+            &Vector3::new(0.03, 0.03, 0.06),
+            ObjectAt::Table(Isometry3::translation(1.2, 0.0, 0.61)),
+            &[],
+            0.01,
+        )
+        .unwrap();
+        let homes = [m.arm(Side::Right).home, m.arm(Side::Left).home];
+        let p = s.closest(&homes).unwrap();
+        assert!(p.distance >= 0.05, "{p:?}");
+    }
+}
