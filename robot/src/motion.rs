@@ -111,10 +111,12 @@ pub fn segment_is_free(
     while level <= 2 * n {
         for odd in (1..level).step_by(2) {
             let k = (odd * n + level / 2) / level;
-            if k > 0 && k < n && !std::mem::replace(&mut done[k], true) {
-                if !valid(&lerp(a, b, k as f64 / n as f64)) {
-                    return false;
-                }
+            if k > 0
+                && k < n
+                && !std::mem::replace(&mut done[k], true)
+                && !valid(&lerp(a, b, k as f64 / n as f64))
+            {
+                return false;
             }
         }
         level *= 2;

@@ -159,7 +159,7 @@ fn run_regrasp(
     match planned.status {
         PlanStatus::Feasible => {}
         PlanStatus::NoMotion => {
-            eprintln!("DEBUG {:?}", planned.reason.as_ref().map(|r| r.to_string()));
+            eprintln!("no motion: {}", planned.reason.as_ref().unwrap());
             return Outcome::NoMotion;
         }
         _ => return Outcome::Infeasible,

@@ -1121,7 +1121,7 @@ mod tests {
         assert_eq!(body.q_taker_start, m.arm(Side::Left).home);
         assert!(body.move_time_s > 0.0 && body.cost > 0.0);
         assert!(out.evaluations > 7);
-        assert_eq!(out.commands.len(), 7);
+        assert_eq!(out.commands.len(), 12);
     }
 
     #[test]
@@ -1465,8 +1465,8 @@ mod tests {
                 .is_set()
         );
         assert!(plan.data[0].cost > 0.0);
-        // the sequence: one command per step, each to an arm, waypoints in time order
-        assert_eq!(commands.len(), 7);
+        // the sequence: one command per arm and step, each to an arm, waypoints in time order
+        assert_eq!(commands.len(), 12);
         for (i, c) in commands.iter().enumerate() {
             assert!(c.meta.arm().is_ok());
             assert!(!c.data.is_empty(), "command {i} has waypoints");

@@ -165,7 +165,7 @@ pub enum SequenceError {
     NoPath {
         step: Step,
         side: &'static str,
-        source: scene::PathError,
+        source: Box<scene::PathError>,
     },
     #[error("the {side} arm can set the object down nowhere in its goal region ({search})")]
     NoPlacement {
@@ -400,7 +400,7 @@ impl Builder<'_> {
             .map_err(|source| SequenceError::NoPath {
                 step,
                 side: side.as_str(),
-                source,
+                source: Box::new(source),
             })
     }
 }

@@ -93,7 +93,7 @@ impl PlaceOptions {
         };
         nonneg("place.lift_m", self.lift_m)?;
         nonneg("place.release_gap_m", self.release_gap_m)?;
-        if !(self.max_release_gap_m >= self.release_gap_m) {
+        if self.max_release_gap_m.is_nan() || self.max_release_gap_m < self.release_gap_m {
             return Err(("place.max_release_gap_m", self.max_release_gap_m));
         }
         if self.grid == 0 {

@@ -88,10 +88,12 @@ impl<'m> Scene<'m> {
         })
     }
 
-    /// The same scene with the held object being lifted off the table or set down on it
-    /// (not checked against it).
+    /// The same scene with the held object being lifted off the table or set down on it,
+    /// straight up or down: the object is not checked against the table, and the margin is
+    /// zero (the fingers of a hand holding an object low work just above the table top).
     pub fn setting_down(mut self) -> Self {
         self.near_table = true;
+        self.margin = self.margin.min(0.0);
         self
     }
 
