@@ -459,6 +459,10 @@ wire_enum! {
         /// The handover is feasible but the regrasp sequence is not: one of its moves has no
         /// collision-free path, or the object can be set down nowhere in the taker's region.
         NoMotion = 6,
+        /// The planner executes and the arm adapter is not ready for a new sequence (one is
+        /// running, the arms are in fault, or no feedback yet): nothing is planned or
+        /// commanded until it is.
+        ArmsBusy = 7,
     }
 }
 
@@ -555,6 +559,9 @@ wire_enum! {
         /// No fresh joint state to execute from: `values` = [its age (ms; NaN when none has
         /// arrived), the age allowed (ms)].
         NoJointState = 8,
+        /// The arm adapter is not ready for a new sequence: `values` = [its `ArmMode` as a
+        /// number, 0].
+        ArmsBusy = 9,
     }
 }
 
@@ -571,6 +578,7 @@ impl FailureKind {
             FailureKind::Collision => "collision",
             FailureKind::Sequence => "sequence",
             FailureKind::NoJointState => "no_joint_state",
+            FailureKind::ArmsBusy => "arms_busy",
         }
     }
 }

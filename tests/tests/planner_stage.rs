@@ -107,6 +107,8 @@ fn planner_stage_plans_a_hypothesis_from_the_current_joint_state() {
     joints
         .publish(2, |m, d| {
             *m.header_mut() = Header::new(1, shared_types::clock::monotonic_ns());
+            // the adapter is ready for a sequence
+            m.mode = shared_types::ArmMode::Ready.into();
             d.copy_from_slice(&state);
             Ok::<(), ()>(())
         })
@@ -137,14 +139,14 @@ fn planner_stage_plans_a_hypothesis_from_the_current_joint_state() {
     let opt = m.header().stamp(Component::Optimization);
     assert!(opt.is_set() && opt.end_ns > opt.start_ns);
 
-    // The regrasp sequence: 7 commands, both arms, steps in order, ending where the plan says.
+    // The regrasp sequence: 12 commands, both arms, steps in order, ending where the plan says.
     let mut got = vec![];
-    while got.len() < 7 {
+    while got.len() < 12 {
         let c = wait_for("the arm commands", || commands.receive().unwrap());
         let cm = c.user_header();
         assert_eq!(cm.header().seq, 7);
         // one sequence, whole: every command carries its id, its place and the count
-        assert_eq!((cm.index, cm.count), (got.len() as u32, 7));
+        assert_eq!((cm.index, cm.count), (got.len() as u32, 12));
         assert!(
             cm.sequence != 0
                 && got
@@ -160,9 +162,24 @@ fn planner_stage_plans_a_hypothesis_from_the_current_joint_state() {
         ));
     }
     let steps: Vec<_> = got.iter().map(|g| (g.0, g.1)).collect();
+    // reach, grasp, handover (both), transfer (both), the giver's retreat, place, release,
+    // the taker's retreat, both home
     assert_eq!(
         steps,
-        vec![(0, 1), (0, 2), (0, 3), (1, 3), (1, 4), (0, 4), (0, 5)]
+        vec![
+            (0, 1),
+            (0, 2),
+            (0, 3),
+            (1, 3),
+            (1, 4),
+            (0, 4),
+            (0, 5),
+            (1, 6),
+            (1, 7),
+            (1, 5),
+            (0, 5),
+            (1, 5)
+        ]
     );
     assert_eq!(
         got[0].3.q,
@@ -172,6 +189,16 @@ fn planner_stage_plans_a_hypothesis_from_the_current_joint_state() {
     assert_eq!(got[2].2.q, body.q_giver_optimal);
     assert_eq!(got[3].3.q, q_left);
     assert_eq!(got[3].2.q, body.q_taker_optimal);
+    assert_eq!(
+        got[10].2.q,
+        model.arm(Side::Right).home,
+        "the giver ends home"
+    );
+    assert_eq!(
+        got[11].2.q,
+        model.arm(Side::Left).home,
+        "the taker ends home"
+    );
 
     drop((hyp, joints, plans, commands, plan));
     drop(node);

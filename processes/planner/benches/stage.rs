@@ -1,6 +1,7 @@
 //! The planner stage on one grasp hypothesis, as the process runs it (IK of the giving grasp,
 //! the optimisation from the guess, the move time; with `execute`, the sampled regrasp
-//! sequence), per optimiser and guess, against the optimisation budget:
+//! sequence), per optimiser and guess, against the optimisation budget; and the regrasp
+//! sequence alone (its path checks, the placement search, the sampling):
 //! `cargo bench -p planner --bench stage`.
 
 use std::hint::black_box;
@@ -17,6 +18,18 @@ fn bench_stage(c: &mut Criterion) {
         ("cmaes/default_guess", OptimizerChoice::Cmaes, false, false),
         ("cmaes/seeds", OptimizerChoice::Cmaes, true, false),
         ("cmaes/seeds+sequence", OptimizerChoice::Cmaes, true, true),
+        (
+            "multi_start/seeds",
+            OptimizerChoice::MultiStart,
+            true,
+            false,
+        ),
+        (
+            "multi_start/seeds+sequence",
+            OptimizerChoice::MultiStart,
+            true,
+            true,
+        ),
         (
             "nelder_mead/seeds",
             OptimizerChoice::NelderMead,
@@ -46,5 +59,32 @@ fn bench_stage(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_stage);
+/// The example plan's regrasp sequence: every move checked, the placement searched.
+fn bench_sequence(c: &mut Criterion) {
+    use planner::sequence::{SequenceInput, SequenceOptions, regrasp_sequence};
+    use planner::{PlanOptions, Problem, plan};
+    use robot::{RobotModel, Side};
+    let m = RobotModel::default_herb();
+    let p = Problem::example(&m).expect("example");
+    let pl = plan(&p, &p.default_guess(), &PlanOptions::default());
+    let input = SequenceInput {
+        direction: planner::Direction::RightToLeft,
+        q_giver_now: m.arm(Side::Right).home,
+        q_giver_grasp: p.spec().q_giver,
+        q_giver_handover: pl.evaluation.q_giver.expect("feasible"),
+        q_taker_now: p.spec().q_taker,
+        q_taker_handover: pl.evaluation.q_taker.expect("feasible"),
+        object_half_extents: p.spec().object.half_extents,
+        object_in_giver_hand: p.spec().object.pose_in_giver_hand,
+    };
+    let opts = SequenceOptions::default();
+    let mut g = c.benchmark_group("regrasp_sequence");
+    g.sample_size(20);
+    g.bench_function("example", |b| {
+        b.iter(|| regrasp_sequence(&m, black_box(&input), &opts).expect("sequence"))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench_stage, bench_sequence);
 criterion_main!(benches);

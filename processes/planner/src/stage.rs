@@ -21,10 +21,10 @@ use robot::{IkError, IkOptions, JointError, JointVector, RobotModel, Side};
 use runtime::{Msg, Out, Port, Stage, StepContext, WithState, Writer};
 use shared_types::topic::Meta as _;
 use shared_types::{
-    ArmCommand, ArmCommandMeta, ArmId, ArmJointState, BodyKind, CollisionBody, FailureKind,
-    FailureRole, GraspHypothesis, GraspHypothesisMeta, GraspPair, HandGrasp, HandoverPlan,
-    HandoverPlanBody, HandoverPlanMeta, Header, JointState, JointWaypoint, PlanFailureReason,
-    PlanStatus, Pose, ReachCode, ReachFailure, UnknownValue,
+    ArmCommand, ArmCommandMeta, ArmId, ArmJointState, ArmMode, BodyKind, CollisionBody,
+    FailureKind, FailureRole, GraspHypothesis, GraspHypothesisMeta, GraspPair, HandGrasp,
+    HandoverPlan, HandoverPlanBody, HandoverPlanMeta, Header, JointState, JointWaypoint,
+    PlanFailureReason, PlanStatus, Pose, ReachCode, ReachFailure, UnknownValue,
 };
 
 use crate::PlanOptions;
@@ -235,6 +235,12 @@ pub enum PlanFailure {
         /// The age allowed (ms).
         max_age_ms: f64,
     },
+    /// Executing, and the arm adapter is not ready for a new sequence.
+    #[error("the arms are {}: a new sequence waits until they are ready", mode.name())]
+    ArmsBusy {
+        /// The adapter's mode.
+        mode: ArmMode,
+    },
 }
 
 impl PlanFailure {
@@ -243,6 +249,7 @@ impl PlanFailure {
         match self {
             PlanFailure::NoPairs => PlanStatus::NoHypothesis,
             PlanFailure::NoJointState { .. } => PlanStatus::NoJointState,
+            PlanFailure::ArmsBusy { .. } => PlanStatus::ArmsBusy,
             PlanFailure::GiverUnreachable { .. } => PlanStatus::Unreachable,
             PlanFailure::GraspsCollide { .. }
             | PlanFailure::Infeasible {
@@ -266,6 +273,17 @@ impl PlanFailure {
             PlanFailure::Sequence(_) => PlanStatus::NoMotion,
         }
     }
+}
+
+/// The arms as the adapter last reported them.
+#[derive(Debug, Clone, Copy)]
+pub struct Measured<'a> {
+    /// Both arms' joint states.
+    pub joints: &'a [ArmJointState],
+    /// Time since their capture (ns).
+    pub age_ns: u64,
+    /// The adapter's mode.
+    pub mode: ArmMode,
 }
 
 /// What the stage made of one hypothesis.
@@ -417,14 +435,22 @@ impl PlannerStage {
         &self,
         meta: &GraspHypothesisMeta,
         pairs: &[GraspPair],
-        state: Option<(&[ArmJointState], u64)>,
+        state: Option<Measured<'_>>,
     ) -> Planned {
         let max_age_ms = self.settings.joint_state_max_age_ms;
         if self.settings.execute {
-            let age_ms = state.map(|(_, age)| age as f64 / 1e6);
-            if age_ms.is_none_or(|a| a > max_age_ms) {
+            let age_ms = state.map(|s| s.age_ns as f64 / 1e6);
+            let why = if age_ms.is_none_or(|a| a > max_age_ms) {
+                Some(PlanFailure::NoJointState { age_ms, max_age_ms })
+            } else {
+                // a new sequence starts only from arms that hold still, ready for it
+                state
+                    .map(|s| s.mode)
+                    .filter(|m| !matches!(m, ArmMode::Ready | ArmMode::Holding))
+                    .map(|mode| PlanFailure::ArmsBusy { mode })
+            };
+            if let Some(why) = why {
                 let direction = meta.direction().unwrap_or(Direction::RightToLeft);
-                let why = PlanFailure::NoJointState { age_ms, max_age_ms };
                 let mut planned = Planned::failed(direction, why);
                 if let Some(why) = &planned.reason {
                     planned.failure = failure_reason(self.model.collision(), direction, why);
@@ -432,7 +458,7 @@ impl PlannerStage {
                 return planned;
             }
         }
-        self.plan(meta, pairs, state.map(|(joints, _)| joints))
+        self.plan(meta, pairs, state.map(|s| s.joints))
     }
 
     /// Plans one hypothesis (from `joints`, or home without them).
@@ -774,6 +800,10 @@ pub fn failure_reason(
             values: [age_ms.unwrap_or(f64::NAN), *max_age_ms],
             ..new(K::NoJointState, R::None, None)
         },
+        PlanFailure::ArmsBusy { mode } => PlanFailureReason {
+            values: [*mode as u32 as f64, 0.0],
+            ..new(K::ArmsBusy, R::None, None)
+        },
         PlanFailure::JointState { side, .. } => new(K::InvalidInput, role_of(*side), None),
         PlanFailure::GraspNotFinite { pair, role } => new(K::InvalidInput, *role, Some(*pair)),
         PlanFailure::GraspNotRotation {
@@ -1005,12 +1035,12 @@ impl Stage for PlannerStage {
         (hypothesis, state): (Msg<'_, GraspHypothesis>, Option<Msg<'_, JointState>>),
         (plan, commands): &mut (Writer<'_, HandoverPlan>, Writer<'_, ArmCommand>),
     ) -> Result<(), Self::Error> {
-        // the state's age: from its capture stamp to this step's start
-        let state = state.map(|s| {
-            (
-                s.data,
-                ctx.start_ns.saturating_sub(s.meta.header.capture_ns),
-            )
+        // the state's age: from its capture stamp to this step's start; an unknown mode is
+        // taken as a fault
+        let state = state.map(|s| Measured {
+            joints: s.data,
+            age_ns: ctx.start_ns.saturating_sub(s.meta.header.capture_ns),
+            mode: s.meta.mode().unwrap_or(ArmMode::Fault),
         });
         let planned = self.plan_from_state(hypothesis.meta, hypothesis.data, state);
         match &planned.reason {
@@ -1097,6 +1127,7 @@ mod tests {
         });
         let meta = shared_types::JointStateMeta {
             header: Header::new(1, 1),
+            mode: ArmMode::Ready.into(),
             ..Default::default()
         };
         (s, runtime::OwnedMsg::new(meta, arms.to_vec()))
@@ -1380,7 +1411,14 @@ mod tests {
             ..Default::default()
         }];
         let ms = 1_000_000;
-        for (state, age) in [(None, None), (Some((&js[..], 250 * ms)), Some(250.0))] {
+        let at = |age_ns, mode| {
+            Some(Measured {
+                joints: &js[..],
+                age_ns,
+                mode,
+            })
+        };
+        for (state, age) in [(None, None), (at(250 * ms, ArmMode::Ready), Some(250.0))] {
             let out = s.plan_from_state(&meta, &[pair], state);
             assert_eq!(out.status, PlanStatus::NoJointState);
             assert!(out.commands.is_empty());
@@ -1393,17 +1431,28 @@ mod tests {
                 Some(a) => assert_eq!(got_age, a),
             }
         }
-        let out = s.plan_from_state(&meta, &[pair], Some((&js, 20 * ms)));
+        let out = s.plan_from_state(&meta, &[pair], at(20 * ms, ArmMode::Ready));
         assert_eq!(out.status, PlanStatus::Feasible, "{:?}", out.reason);
         assert_eq!(out.body.unwrap().q_taker_start, q);
         assert!(!out.commands.is_empty());
+        // from holding arms too; not while a sequence runs, in fault or without feedback
+        let out = s.plan_from_state(&meta, &[pair], at(20 * ms, ArmMode::Holding));
+        assert_eq!(out.status, PlanStatus::Feasible, "{:?}", out.reason);
+        for mode in [ArmMode::Executing, ArmMode::Fault, ArmMode::Idle] {
+            let out = s.plan_from_state(&meta, &[pair], at(20 * ms, mode));
+            assert_eq!(out.status, PlanStatus::ArmsBusy);
+            assert!(out.commands.is_empty());
+            assert_eq!(out.failure.kind(), Ok(FailureKind::ArmsBusy));
+            assert_eq!(out.failure.values[0], mode as u32 as f64);
+            assert!(out.reason.unwrap().to_string().contains(mode.name()));
+        }
         // not executing: no state is needed, and an old one still serves
         let s = stage(false);
         assert_eq!(
             s.plan_from_state(&meta, &[pair], None).status,
             PlanStatus::Feasible
         );
-        let out = s.plan_from_state(&meta, &[pair], Some((&js, 10_000 * ms)));
+        let out = s.plan_from_state(&meta, &[pair], at(10_000 * ms, ArmMode::Executing));
         assert_eq!(out.body.unwrap().q_taker_start, q);
         // the bound must be a positive age
         for bad in [0.0, -1.0, f64::NAN] {

@@ -6,8 +6,9 @@
 //! 2. `Grasp`: the giver closes its hand.
 //! 3. `Handover`: the giver lifts the object straight up off the table (`place.lift_m`), then
 //!    both arms move at once (the giver to `q_Ropt`, the taker to a pre-grasp pose behind its
-//!    grasp at the handover, then onto it, `q_Lopt`), or one after the other, giver first,
-//!    when moving at once would collide.
+//!    grasp at the handover, then onto it, `q_Lopt`); when moving at once would collide, the
+//!    giver first and then the taker, or, where the giver's pose is in the taker's way, the
+//!    taker to its pre-grasp pose, the giver, then the taker onto the grasp.
 //! 4. `Transfer`: the taker closes its hand, then the giver opens.
 //! 5. `Retreat`: the giver backs off along its approach axis.
 //! 6. `Place`: the taker carries the object above a goal region of its side of the table
@@ -540,22 +541,51 @@ pub fn regrasp_sequence(
         let tt = b.timed(t, Step::Handover, &taker_path, t_lifted, 0.0)?;
         tg.max(tt)
     } else {
-        let gp = b.path(
-            &carrying,
-            Step::Handover,
-            g,
-            &giver_path,
-            &input.q_taker_now,
-        )?;
-        let tg = b.timed(g, Step::Handover, &then(&gp), t_grasp, 1.0)?;
-        let tp = b.approach(
-            (&carrying, &meeting),
-            Step::Handover,
-            t,
-            taker_path,
-            &input.q_giver_handover,
-        )?;
-        b.timed(t, Step::Handover, &tp, tg, 0.0)?
+        // the giver first (the taker where it is), then the taker
+        let giver_first = b
+            .path(
+                &carrying,
+                Step::Handover,
+                g,
+                &giver_path,
+                &input.q_taker_now,
+            )
+            .and_then(|gp| {
+                let tp = b.approach(
+                    (&carrying, &meeting),
+                    Step::Handover,
+                    t,
+                    taker_path,
+                    &input.q_giver_handover,
+                )?;
+                Ok((gp, tp))
+            });
+        match giver_first {
+            Ok((gp, tp)) => {
+                let tg = b.timed(g, Step::Handover, &then(&gp), t_grasp, 1.0)?;
+                b.timed(t, Step::Handover, &tp, tg, 0.0)?
+            }
+            // where the giver's handover pose is in the taker's way: the taker to its
+            // pre-grasp pose first, then the giver, then the taker onto the grasp
+            Err(first) => {
+                let to_pre = b.path(&carrying, Step::Handover, t, &taker_path[..2], &lifted);
+                let gp = b.path(&carrying, Step::Handover, g, &giver_path, &taker_pre);
+                let onto = b.path(
+                    &meeting,
+                    Step::Handover,
+                    t,
+                    &taker_path[1..],
+                    &input.q_giver_handover,
+                );
+                let (Ok(to_pre), Ok(gp), Ok(onto)) = (to_pre, gp, onto) else {
+                    return Err(first);
+                };
+                b.timed(g, Step::Handover, &lift, t_grasp, 1.0)?;
+                let t_pre = b.timed(t, Step::Handover, &to_pre, t_lifted, 0.0)?;
+                let tg = b.timed(g, Step::Handover, &gp, t_pre, 1.0)?;
+                b.timed(t, Step::Handover, &onto, tg, 0.0)?
+            }
+        }
     };
 
     // 4. Transfer: the taker closes once both have arrived, then the giver lets go.
