@@ -26,6 +26,9 @@ pub enum Component {
 /// Number of [`Component`]s, the length of [`Header::stamps`].
 pub const COMPONENT_COUNT: usize = 7;
 
+/// Host-to-host crossings a header records ([`Header::links`]): out to a second host and back.
+pub const MAX_LINKS: usize = 2;
+
 impl Component {
     /// All components in pipeline order.
     pub const ALL: [Component; COMPONENT_COUNT] = [
@@ -107,6 +110,11 @@ pub struct Header {
     pub stamps: [Stamp; COMPONENT_COUNT],
     /// `CLOCK_MONOTONIC` ns at which the message carrying this header was published.
     pub publish_ns: u64,
+    /// One stamp per crossing of the Zenoh bridge, in crossing order: from the sending bridge
+    /// taking the message out of shared memory to the receiving bridge publishing it, both in
+    /// the receiving host's clock (the bridge rebases every stamp of a message from another
+    /// host). Unset slots have `start_ns == 0`; see [`Header::add_link`].
+    pub links: [Stamp; MAX_LINKS],
 }
 
 impl Header {
@@ -134,6 +142,25 @@ impl Header {
         } else {
             *s = Stamp { start_ns, end_ns };
         }
+    }
+
+    /// Records a crossing of the bridge in the first free slot of [`Header::links`]; when every
+    /// slot is taken the last one is widened to cover this crossing too, so the total time spent
+    /// on links is never lost.
+    pub fn add_link(&mut self, start_ns: u64, end_ns: u64) {
+        match self.links.iter_mut().find(|l| !l.is_set()) {
+            Some(l) => *l = Stamp { start_ns, end_ns },
+            None => {
+                let l = &mut self.links[MAX_LINKS - 1];
+                l.start_ns = l.start_ns.min(start_ns);
+                l.end_ns = l.end_ns.max(end_ns);
+            }
+        }
+    }
+
+    /// The crossings recorded so far, in order.
+    pub fn link_stamps(&self) -> impl Iterator<Item = Stamp> + '_ {
+        self.links.iter().copied().filter(Stamp::is_set)
     }
 
     /// Nanoseconds from capture to the last end stamp (0 if nothing is stamped).
@@ -176,5 +203,16 @@ mod tests {
         );
         assert!(!h.stamp(Component::Denoising).is_set());
         assert_eq!(h.latency_ns(), 8_000);
+    }
+
+    #[test]
+    fn links_fill_in_order_and_the_last_absorbs_the_rest() {
+        let mut h = Header::new(1, 0);
+        assert_eq!(h.link_stamps().count(), 0);
+        h.add_link(10, 20);
+        h.add_link(30, 40);
+        h.add_link(50, 60);
+        let l: Vec<_> = h.link_stamps().map(|s| (s.start_ns, s.end_ns)).collect();
+        assert_eq!(l, vec![(10, 20), (30, 60)]);
     }
 }

@@ -21,7 +21,7 @@ pub mod topic;
 pub mod wire_enum;
 
 pub use geometry::{FrameId, Pose};
-pub use header::{COMPONENT_COUNT, Component, Header, Stamp};
+pub use header::{COMPONENT_COUNT, Component, Header, MAX_LINKS, Stamp};
 pub use messages::*;
 pub use names::ServiceNames;
 pub use topic::{Pod, Topic, TopicKind};

@@ -1331,25 +1331,25 @@ impl_meta!(
 // every process rebuilt), so it fails the build instead of misreading shared memory.
 const _: () = {
     use core::mem::size_of;
-    assert!(size_of::<Header>() == 144);
+    assert!(size_of::<Header>() == 176);
     assert!(size_of::<StereoCalibration>() == 48);
     assert!(size_of::<Pose>() == 96);
-    assert!(size_of::<StereoFrameMeta>() == 304);
+    assert!(size_of::<StereoFrameMeta>() == 336);
     assert!(size_of::<Point3f>() == 12);
-    assert!(size_of::<PointCloudMeta>() == 256);
+    assert!(size_of::<PointCloudMeta>() == 288);
     assert!(size_of::<HandGrasp>() == 112);
     assert!(size_of::<GraspPair>() == 232);
-    assert!(size_of::<GraspHypothesisMeta>() == 296);
+    assert!(size_of::<GraspHypothesisMeta>() == 328);
     assert!(size_of::<HandoverPlanBody>() == 336);
     assert!(size_of::<ReachFailure>() == 24);
     assert!(size_of::<CollisionBody>() == 32);
     assert!(size_of::<PlanFailureReason>() == 16 + 16 + 2 * 24 + 2 * 32);
-    assert!(size_of::<HandoverPlanMeta>() == 160 + 144);
+    assert!(size_of::<HandoverPlanMeta>() == 160 + 176);
     assert!(size_of::<JointWaypoint>() == 128);
-    assert!(size_of::<ArmCommandMeta>() == 144 + 32);
+    assert!(size_of::<ArmCommandMeta>() == 176 + 32);
     assert!(size_of::<ArmJointState>() == 184);
-    assert!(size_of::<JointStateMeta>() == 144 + 24 + 24 + 16 + 8);
-    assert!(size_of::<CameraStatusMeta>() == 144 + 8 + 8 * 11 + 8);
+    assert!(size_of::<JointStateMeta>() == 176 + 24 + 24 + 16 + 8);
+    assert!(size_of::<CameraStatusMeta>() == 176 + 8 + 8 * 11 + 8);
 };
 
 #[cfg(test)]
@@ -1360,7 +1360,7 @@ mod tests {
     #[test]
     fn layouts_are_fixed() {
         // The wire layout is part of the protocol: a change here must be deliberate.
-        assert_eq!(size_of::<Header>(), 8 * 4 + 16 * 7);
+        assert_eq!(size_of::<Header>(), 8 * 4 + 16 * (7 + 2));
         assert_eq!(size_of::<Point3f>(), 12);
         assert_eq!(align_of::<StereoFrameMeta>(), 8);
         assert_eq!(size_of::<StereoFrameMeta>() % 8, 0);

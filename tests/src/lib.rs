@@ -38,6 +38,14 @@ pub fn regrasp_bin() -> PathBuf {
                 "camera",
                 "--bin",
                 "regrasp-camera",
+                "-p",
+                "perception",
+                "--bin",
+                "regrasp-perception",
+                "-p",
+                "bridge",
+                "--bin",
+                "regrasp-zenoh",
             ]);
             if profile_release {
                 cmd.arg("--release");

@@ -161,6 +161,18 @@ pub(crate) fn merge_stamps(header: &mut Header, other: &Header) {
             header.set_stamp(c, s.start_ns, s.end_ns);
         }
     }
+    // Inputs that crossed the same bridge hop (a frame and its cloud) share its slot.
+    for (mine, theirs) in header.links.iter_mut().zip(other.links) {
+        if !theirs.is_set() {
+            continue;
+        }
+        if mine.is_set() {
+            mine.start_ns = mine.start_ns.min(theirs.start_ns);
+            mine.end_ns = mine.end_ns.max(theirs.end_ns);
+        } else {
+            *mine = theirs;
+        }
+    }
 }
 
 #[cfg(test)]

@@ -15,7 +15,11 @@ pub fn header(h: &Header) -> Value {
             )
         })
         .collect();
-    json!({"seq": h.seq, "capture_ns": h.capture_ns, "recorded_ns": h.recorded_unix_ns, "publish_ns": h.publish_ns, "stamps": stamps})
+    let links: Vec<Value> = h
+        .link_stamps()
+        .map(|s| json!({"start_ns": s.start_ns, "end_ns": s.end_ns}))
+        .collect();
+    json!({"seq": h.seq, "capture_ns": h.capture_ns, "recorded_ns": h.recorded_unix_ns, "publish_ns": h.publish_ns, "stamps": stamps, "links": links})
 }
 
 fn pose(p: &Pose) -> Value {

@@ -12,7 +12,7 @@ use std::path::PathBuf;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct ChildArgs {
-    /// `raw`, `raw-echo` or `runtime` (which also answers each frame on `sink`).
+    /// `raw`, `raw-echo`, `runtime` (which also answers each frame on `sink`) or `zenoh-raw`.
     #[arg(long)]
     pub path: String,
     #[arg(long)]
@@ -20,6 +20,12 @@ pub struct ChildArgs {
     /// Where to write the latencies (JSON array of ns).
     #[arg(long)]
     pub out: PathBuf,
+    /// `zenoh-raw`: the endpoint to listen on.
+    #[arg(long)]
+    pub endpoint: Option<String>,
+    /// `zenoh-raw`: the key expression to subscribe to.
+    #[arg(long)]
+    pub key: Option<String>,
     #[command(flatten)]
     pub process: ProcessArgs,
 }
@@ -104,6 +110,12 @@ pub fn main(a: &ChildArgs) -> Result<()> {
             let echo = crate::raw::RawPublisher::new(&node, &format!("{prefix}/raw_echo"), 1)?;
             sub.echo(&echo)
         }
-        other => anyhow::bail!("--path must be raw, raw-echo or runtime, got `{other}`"),
+        "zenoh-raw" => {
+            let (Some(endpoint), Some(key)) = (&a.endpoint, &a.key) else {
+                anyhow::bail!("--path zenoh-raw needs --endpoint and --key");
+            };
+            crate::bridged::raw_child(endpoint, key, a.samples, &a.out)
+        }
+        other => anyhow::bail!("--path must be raw, raw-echo, runtime or zenoh-raw, got `{other}`"),
     }
 }

@@ -81,6 +81,17 @@ pub struct MonitorReport {
     pub total: BudgetRow,
     /// Device processes' statuses (the camera).
     pub devices: Vec<DeviceStatus>,
+    /// Crossings of the Zenoh bridge (out to another host, back), when messages carry them:
+    /// sending bridge took the message -> receiving bridge published it.
+    pub links: Vec<LinkRow>,
+}
+
+/// The time of one bridge crossing, per frame.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LinkRow {
+    /// 1 for the first crossing, 2 for the way back.
+    pub crossing: usize,
+    pub time: Summary,
 }
 
 /// Accumulates headers as they arrive.
@@ -93,6 +104,8 @@ pub struct Tracker {
     stages: Vec<(String, Vec<Component>, Window, u64)>,
     /// The newest status of each device, and when it arrived.
     devices: Vec<(DeviceStatus, u64)>,
+    /// Per bridge crossing: its times and the last frame counted.
+    links: Vec<(Window, u64)>,
     now_ns: u64,
 }
 
@@ -147,6 +160,9 @@ impl Tracker {
             total: (Window::new(span_ns), 0),
             stages,
             devices: Vec::new(),
+            links: (0..shared_types::MAX_LINKS)
+                .map(|_| (Window::new(span_ns), 0))
+                .collect(),
             now_ns: 0,
         }
     }
@@ -182,6 +198,11 @@ impl Tracker {
                 once_per_frame(w, last_seq, h.seq, now_ns, end.saturating_sub(start));
             }
         }
+        for (s, (w, last_seq)) in h.links.iter().zip(self.links.iter_mut()) {
+            if s.is_set() {
+                once_per_frame(w, last_seq, h.seq, now_ns, s.duration_ns());
+            }
+        }
         let latency = h.latency_ns();
         if latency > 0 {
             once_per_frame(&mut self.total.0, &mut self.total.1, h.seq, now_ns, latency);
@@ -210,6 +231,9 @@ impl Tracker {
             w.prune(now_ns);
         }
         for (_, _, w, _) in self.stages.iter_mut() {
+            w.prune(now_ns);
+        }
+        for (w, _) in self.links.iter_mut() {
             w.prune(now_ns);
         }
         self.total.0.prune(now_ns);
@@ -274,6 +298,16 @@ impl Tracker {
                     d
                 })
                 .collect(),
+            links: self
+                .links
+                .iter()
+                .enumerate()
+                .map(|(i, (w, _))| LinkRow {
+                    crossing: i + 1,
+                    time: w.summary(),
+                })
+                .filter(|r| r.time.count > 0)
+                .collect(),
         }
     }
 }
@@ -331,6 +365,25 @@ impl MonitorReport {
         }
         table(&mut s, "paper component", &self.components);
         table(&mut s, "end to end", std::slice::from_ref(&self.total));
+        if !self.links.is_empty() {
+            let _ = writeln!(
+                s,
+                "\n{:<18} {:>8} {:>10} {:>10} {:>10}",
+                "zenoh bridge", "rate Hz", "p50", "p99", "max"
+            );
+            for r in &self.links {
+                let t = &r.time;
+                let _ = writeln!(
+                    s,
+                    "{:<18} {:>8.1} {:>8.2}ms {:>8.2}ms {:>8.2}ms",
+                    format!("crossing {}", r.crossing),
+                    t.rate_hz,
+                    t.p50_ms,
+                    t.p99_ms,
+                    t.max_ms
+                );
+            }
+        }
         for d in &self.devices {
             let _ = writeln!(
                 s,
@@ -416,6 +469,25 @@ components = ["acquisition"]
         assert!((r.services[0].latency.rate_hz - 10.0).abs() < 1e-6);
         assert!(r.render().contains("OVER BUDGET"));
         assert!(!r.components[Component::Optimization as usize].over_budget);
+        assert!(r.links.is_empty() && !r.render().contains("zenoh bridge"));
+    }
+
+    #[test]
+    fn bridge_crossings_are_shown_per_crossing() {
+        let c = cfg();
+        let mut t = Tracker::new(&c, &["frames".into()], 10.0);
+        for seq in 1..=10u64 {
+            let base = seq * 100_000_000;
+            let mut h = Header::new(seq, base);
+            h.add_link(base + 1_000_000, base + 3_000_000);
+            h.publish_ns = base + 3_000_000;
+            t.observe("frames", &h, base + 3_100_000);
+        }
+        let r = t.report(&c);
+        assert_eq!(r.links.len(), 1);
+        assert_eq!(r.links[0].time.count, 10);
+        assert!((r.links[0].time.p50_ms - 2.0).abs() < 1e-9);
+        assert!(r.render().contains("crossing 1"), "{}", r.render());
     }
 
     #[test]

@@ -12,15 +12,19 @@ pub enum Bench {
 
 #[derive(Debug, clap::Args)]
 pub struct IpcArgs {
-    /// Samples per payload size and path.
-    #[arg(long, default_value_t = 2000)]
-    pub samples: usize,
+    /// Samples per payload size and path (default 2000; 300 with --zenoh).
+    #[arg(long)]
+    pub samples: Option<usize>,
     /// Interleaved rounds (raw, runtime, raw, runtime, ...), so machine drift hits both alike: on a noisy host more rounds steady the p99 ratio.
     #[arg(long, default_value_t = 10)]
     pub rounds: usize,
-    /// Microseconds between samples.
-    #[arg(long, default_value_t = 1000)]
-    pub interval_us: u64,
+    /// Microseconds between samples (default 1000; 20000 with --zenoh, a fast camera's rate).
+    #[arg(long)]
+    pub interval_us: Option<u64>,
+    /// Across hosts instead: a 640x480 stereo frame (1.8 MB) through two `regrasp-zenoh`
+    /// bridges on loopback beside raw Zenoh publish/subscribe of the same bytes.
+    #[arg(long)]
+    pub zenoh: bool,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -31,9 +35,11 @@ pub struct IpcArgs {
 
 pub fn run(b: Bench) -> Result<ExitCode> {
     match b {
+        Bench::Ipc(a) if a.zenoh => zenoh(&a),
         Bench::Ipc(a) => {
+            let (samples, interval_us) = (a.samples.unwrap_or(2000), a.interval_us.unwrap_or(1000));
             anyhow::ensure!(
-                a.samples > 0 && a.rounds > 0,
+                samples > 0 && a.rounds > 0,
                 "--samples and --rounds must be at least 1"
             );
             let cmd = ipcbench::ChildCommand {
@@ -41,9 +47,9 @@ pub fn run(b: Bench) -> Result<ExitCode> {
                 leading_args: vec!["bench".into(), "ipc-child".into()],
             };
             let opts = ipcbench::HopOptions {
-                samples: a.samples,
+                samples,
                 rounds: a.rounds,
-                interval: std::time::Duration::from_micros(a.interval_us),
+                interval: std::time::Duration::from_micros(interval_us),
                 ..Default::default()
             };
             let bar = indicatif::ProgressBar::new_spinner();
@@ -89,4 +95,56 @@ pub fn run(b: Bench) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// `bench ipc --zenoh`: two bridges on loopback beside raw Zenoh.
+fn zenoh(a: &IpcArgs) -> Result<ExitCode> {
+    let (samples, interval_us) = (a.samples.unwrap_or(300), a.interval_us.unwrap_or(20_000));
+    anyhow::ensure!(
+        samples > 0 && a.rounds > 0,
+        "--samples and --rounds must be at least 1"
+    );
+    let exe = std::env::current_exe().context("locating the regrasp binary")?;
+    let bridge = exe.with_file_name("regrasp-zenoh");
+    let cmd = ipcbench::ChildCommand {
+        exe,
+        leading_args: vec!["bench".into(), "ipc-child".into()],
+    };
+    let opts = ipcbench::bridged::ZenohOptions {
+        samples,
+        rounds: a.rounds,
+        warmup: 10,
+        interval: std::time::Duration::from_micros(interval_us),
+        bridge,
+    };
+    let bar = indicatif::ProgressBar::new_spinner();
+    let report = ipcbench::bridged::run(&cmd, &opts, |m| bar.set_message(m.to_string()))?;
+    bar.finish_and_clear();
+    if let Some(path) = &a.plot {
+        let panels = [crate::plot::Panel {
+            title: format!(
+                "1.8 MB stereo frame: bridged / raw Zenoh p50 {:.2}x",
+                report.ratio_p50
+            ),
+            series: vec![
+                crate::plot::Series {
+                    name: "raw zenoh",
+                    samples_us: &report.raw_us,
+                },
+                crate::plot::Series {
+                    name: "two bridges",
+                    samples_us: &report.bridged_us,
+                },
+            ],
+        }];
+        crate::plot::latency_cdfs(path, "across hosts: Zenoh on loopback", &panels)?;
+        eprintln!("wrote {}", path.display());
+    }
+    if a.json {
+        super::common::print_json(&report)?;
+    } else {
+        print!("{}", report.render());
+        println!("target: p50 through the two bridges within 1.2x of raw Zenoh");
+    }
+    Ok(ExitCode::SUCCESS)
 }
