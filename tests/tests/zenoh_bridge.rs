@@ -286,7 +286,7 @@ impl<T: Topic> Tap<T> {
             let h = m.header();
             self.seen.push(Seen {
                 seq: h.seq,
-                checksum: bytes_of(&s),
+                checksum: bytes_of::<T>(&s),
                 source_index: source_index(m),
                 acquisition: h.stamp(Component::Acquisition),
                 denoising: h.stamp(Component::Denoising),
@@ -345,9 +345,11 @@ fn check_plan(p: &Seen) {
         p.seq
     );
     // One clock (one machine): the order in time is the order along the two hosts.
+    // The frame may cross while stereo still matches it: the link starts after the capture
+    // and ends before perception starts.
     assert!(
-        p.acquisition.end_ns <= out.start_ns,
-        "stereo on A, then the link: {p:?}"
+        p.acquisition.start_ns <= out.start_ns,
+        "capture on A, then the link: {p:?}"
     );
     assert!(
         out.start_ns <= out.end_ns && out.end_ns <= p.denoising.start_ns,
@@ -482,6 +484,44 @@ fn two_hosts_joined_by_zenoh_bridges_carry_frames_clouds_and_plans() {
         resumed.iter().map(|p| p.seq).collect::<Vec<_>>()
     );
     resumed.iter().for_each(check_plan);
+
+    // A peer that is not a bridge of this wire version is refused, by name, and B goes on.
+    {
+        use zenoh::Wait as _;
+        let mut zc = zenoh::Config::default();
+        zc.insert_json5("scouting/multicast/enabled", "false")
+            .unwrap();
+        zc.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{pb}\"]"))
+            .unwrap();
+        let session = zenoh::open(zc).wait().unwrap();
+        let key_frames = format!("{key}/stereo_frame");
+        let mut v2 = vec![0u8; 200];
+        v2[..4].copy_from_slice(b"RGZB");
+        v2[4..6].copy_from_slice(&2u16.to_le_bytes());
+        for (bytes, expect) in [
+            (
+                b"{\"not\": \"a frame\"}".to_vec(),
+                "not a regrasp bridge message",
+            ),
+            (v2, "wire version 2"),
+        ] {
+            let from = b.seen.len();
+            let end = Instant::now() + Duration::from_secs(30);
+            // Puts reach nobody until B's subscriber is known here, and a frame from A may
+            // replace one in B's one-slot queue: repeat until B says it.
+            while !b.seen[from..]
+                .iter()
+                .any(|l| l.contains("refusing") && l.contains(expect))
+            {
+                assert!(Instant::now() < end, "B never refused `{expect}`");
+                session.put(&key_frames, bytes.clone()).wait().unwrap();
+                if let Ok(l) = b.lines.recv_timeout(Duration::from_millis(100)) {
+                    b.seen.push(l);
+                }
+            }
+        }
+        drop(session);
+    }
 
     a.stop();
     b.stop();

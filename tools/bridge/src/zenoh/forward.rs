@@ -583,7 +583,7 @@ pub fn run(ctx: &Context) -> Result<()> {
         imports.push((route.service.clone(), handle));
     }
     drop(ready_tx);
-    let stop_imports = |imports: Vec<(String, std::thread::JoinHandle<Result<ImportStats>>)>| {
+    let stop_imports = |imports: Vec<ImportHandle>| {
         stop.store(true, Ordering::Relaxed);
         let mut failure = None;
         for (service, h) in imports {
@@ -632,6 +632,34 @@ pub fn run(ctx: &Context) -> Result<()> {
             return Err(e);
         }
     };
+    let failure = serve(ctx, &plan, &session, &exports, &ws, &mut imports).err();
+    for e in &exports {
+        tracing::info!("{}", e.summary());
+    }
+    let import_failure = stop_imports(imports);
+    drop(exports);
+    drop(peers);
+    if let Err(e) = session.close().wait() {
+        tracing::debug!("closing the Zenoh session: {e}");
+    }
+    match failure.or(import_failure) {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+type ImportHandle = (String, std::thread::JoinHandle<Result<ImportStats>>);
+
+/// Reports ready, then forwards the exports until SIGINT/SIGTERM, an error, or an import
+/// thread's end.
+fn serve(
+    ctx: &Context,
+    plan: &Plan,
+    session: &::zenoh::Session,
+    exports: &[Box<dyn Export>],
+    ws: &WaitSet<Ipc>,
+    imports: &mut Vec<ImportHandle>,
+) -> Result<()> {
     let guards = exports
         .iter()
         .map(|e| {
@@ -639,6 +667,11 @@ pub fn run(ctx: &Context) -> Result<()> {
                 .map_err(|e| anyhow!("WaitSet attach: {e:?}"))
         })
         .collect::<Result<Vec<_>>>()?;
+    // A WaitSet needs an attachment even when nothing is exported; the tick also paces the
+    // look at the import threads.
+    let _tick = ws
+        .attach_interval(POLL)
+        .map_err(|e| anyhow!("WaitSet interval: {e:?}"))?;
     ctx.notify_ready()?;
     tracing::info!(
         key_prefix = %plan.key_prefix,
@@ -648,7 +681,6 @@ pub fn run(ctx: &Context) -> Result<()> {
         plan.import.iter().map(|r| &r.service).collect::<Vec<_>>()
     );
 
-    let mut failure = None;
     loop {
         let mut fired = vec![false; exports.len()];
         let r = ws.wait_and_process_once_with_timeout(
@@ -664,46 +696,26 @@ pub fn run(ctx: &Context) -> Result<()> {
         );
         let r = match r {
             Ok(r) => r,
-            Err(e) => {
-                failure = Some(anyhow!("WaitSet: {e:?}"));
-                break;
-            }
+            Err(e) => return Err(anyhow!("WaitSet: {e:?}")),
         };
         for (e, f) in exports.iter().zip(&fired) {
-            if *f && let Err(err) = e.forward() {
-                failure = Some(err);
+            if *f {
+                e.forward()?;
             }
         }
-        if failure.is_some()
-            || matches!(
-                r,
-                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
-            )
-        {
-            break;
+        if matches!(
+            r,
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+        ) {
+            return Ok(());
         }
         if let Some(i) = imports.iter().position(|(_, h)| h.is_finished()) {
             let (service, h) = imports.remove(i);
-            failure = Some(match h.join() {
+            return Err(match h.join() {
                 Ok(Err(e)) => e.context(format!("import of `{service}`")),
                 _ => anyhow!("the import thread of `{service}` stopped"),
             });
-            break;
         }
-    }
-    drop(guards);
-    for e in &exports {
-        tracing::info!("{}", e.summary());
-    }
-    let import_failure = stop_imports(imports);
-    drop(exports);
-    drop(peers);
-    if let Err(e) = session.close().wait() {
-        tracing::debug!("closing the Zenoh session: {e}");
-    }
-    match failure.or(import_failure) {
-        Some(e) => Err(e),
-        None => Ok(()),
     }
 }
 

@@ -181,6 +181,13 @@ impl Settings {
                 ));
             }
         }
+        if file.is_none() {
+            // Start at once: the peer may not be up yet, Zenoh keeps dialling in the background
+            // (otherwise open() waits for it and warns).
+            for k in ["connect_scouted", "declares"] {
+                overrides.push((format!("open/return_conditions/{k}"), "false".into()));
+            }
+        }
         match (self.multicast_scouting, &file) {
             (Some(on), _) => overrides.push(("scouting/multicast/enabled".into(), on.to_string())),
             (None, None) => overrides.push(("scouting/multicast/enabled".into(), "false".into())),
