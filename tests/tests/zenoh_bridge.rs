@@ -19,6 +19,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+/// Both tests check /dev/shm for leftovers: one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 const W: u32 = 160;
 const H: u32 = 120;
 
@@ -218,6 +221,15 @@ impl Launch {
         );
     }
 
+    /// Takes the lines printed so far; returns how many were seen before.
+    fn drain(&mut self) -> usize {
+        let before = self.seen.len();
+        while let Ok(l) = self.lines.try_recv() {
+            self.seen.push(l);
+        }
+        before
+    }
+
     fn pid_of(&mut self, process: &str) -> i32 {
         let i = self.wait_line(0, &["[ready]", process], Duration::from_secs(120));
         let after = self.seen[i].split("pid").nth(1).unwrap();
@@ -367,6 +379,7 @@ fn check_plan(p: &Seen) {
 
 #[test]
 fn two_hosts_joined_by_zenoh_bridges_carry_frames_clouds_and_plans() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let shm_before = shm_files();
     let dir = tempfile::tempdir().unwrap();
     let spec = SampleSpec {
@@ -532,4 +545,138 @@ fn two_hosts_joined_by_zenoh_bridges_carry_frames_clouds_and_plans() {
         leaked.is_empty(),
         "shared memory left behind (the killed bridge's included): {leaked:?}"
     );
+}
+
+/// A `fifo` service (arm commands) crosses in order, every message intact, in bursts larger
+/// than anything a `latest` link would keep.
+#[test]
+fn fifo_arm_commands_cross_in_order_and_whole() {
+    use shared_types::{ArmCommand, ArmCommandMeta, Header, JointWaypoint};
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let shm_before = shm_files();
+    let dir = tempfile::tempdir().unwrap();
+    let key = unique_prefix("zfifo");
+    let (pa, pb) = (free_port(), free_port());
+    let services = "[services.arm_command]\ntype = \"ArmCommand\"\nqueue = \"fifo\"\ndepth = 32\nmax_elements = 64\n";
+    let write = |name: &str, export: &[&str], import: &[&str], l: u16, c: u16| {
+        let path = dir.path().join(name);
+        let text = format!(
+            "[pipeline]\nprefix = \"unused\"\nready_timeout_s = 60.0\n{services}{}",
+            bridge(&key, export, import, l, c)
+        );
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let cfg_a = write("a.toml", &["arm_command"], &[], pa, pb);
+    let cfg_b = write("b.toml", &[], &["arm_command"], pb, pa);
+    let (prefix_a, prefix_b) = (format!("{key}/a"), format!("{key}/b"));
+    let cfg = PipelineConfig::load(&cfg_a).unwrap();
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .unwrap();
+    let rx: Receiver<ArmCommand> = Receiver::open(
+        &node,
+        &cfg,
+        &ServiceNames::new(&prefix_b).unwrap(),
+        "arm_command",
+    )
+    .unwrap();
+    let tx: runtime::Sender<ArmCommand> = runtime::Sender::open(
+        &node,
+        &cfg,
+        &ServiceNames::new(&prefix_a).unwrap(),
+        "arm_command",
+    )
+    .unwrap();
+    let mut b = Launch::start("host B", &cfg_b, &prefix_b);
+    b.wait_line(0, &["process(es) ready"], Duration::from_secs(120));
+    let mut a = Launch::start("host A", &cfg_a, &prefix_a);
+    a.wait_line(0, &["process(es) ready"], Duration::from_secs(120));
+
+    let send = |seq: u64| {
+        let n = 1 + (seq % 7) as usize;
+        tx.publish(n, |m: &mut ArmCommandMeta, w: &mut [JointWaypoint]| {
+            *m = ArmCommandMeta {
+                header: Header::new(seq, 1),
+                sequence: seq,
+                count: n as u32,
+                ..Default::default()
+            };
+            for (i, p) in w.iter_mut().enumerate() {
+                *p = JointWaypoint {
+                    time_s: i as f64,
+                    hand_close: seq as f64,
+                    ..Default::default()
+                };
+            }
+            Ok::<_, std::convert::Infallible>(())
+        })
+        .unwrap()
+        .unwrap();
+    };
+    // Probes (seq 0) until the link carries them: the bridges have found each other.
+    let end = Instant::now() + Duration::from_secs(60);
+    'probe: loop {
+        assert!(Instant::now() < end, "nothing crossed the link");
+        send(0);
+        std::thread::sleep(Duration::from_millis(50));
+        while let Some(s) = rx.receive().unwrap() {
+            if s.user_header().header.seq == 0 {
+                break 'probe;
+            }
+        }
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    while rx.receive().unwrap().is_some() {}
+
+    let total = 200u64;
+    std::thread::sleep(Duration::from_millis(200));
+    let (from_a, from_b) = (a.drain(), b.drain());
+    let (from_a, from_b) = (a.seen.len().max(from_a), b.seen.len().max(from_b));
+    let mut got: Vec<(u64, usize, bool)> = Vec::new();
+    let mut take = |got: &mut Vec<(u64, usize, bool)>| {
+        while let Some(s) = rx.receive().unwrap() {
+            let m = s.user_header();
+            let w = s.payload();
+            let ok = m.count as usize == w.len()
+                && w.iter()
+                    .enumerate()
+                    .all(|(i, p)| p.time_s == i as f64 && p.hand_close == m.sequence as f64);
+            got.push((m.header.seq, w.len(), ok));
+        }
+    };
+    // Bursts of 10 (within the local queue of 32 on either side), as the planner sends a
+    // regrasp sequence.
+    for burst in 0..total / 10 {
+        for i in 0..10 {
+            send(1 + burst * 10 + i);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+        take(&mut got);
+    }
+    let end = Instant::now() + Duration::from_secs(30);
+    while got.len() < total as usize && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(10));
+        take(&mut got);
+    }
+    let seqs: Vec<u64> = got.iter().map(|g| g.0).collect();
+    assert_eq!(
+        seqs,
+        (1..=total).collect::<Vec<_>>(),
+        "every command, in order"
+    );
+    assert!(got.iter().all(|g| g.2), "every command intact");
+    assert!(
+        !b.seen
+            .iter()
+            .chain(a.seen.iter())
+            .any(|l| l.contains("lost")),
+        "no loss reported"
+    );
+    a.stop();
+    b.stop();
+    drop((rx, tx, node));
+    let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
+    assert!(leaked.is_empty(), "shared memory left behind: {leaked:?}");
 }

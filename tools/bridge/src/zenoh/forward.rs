@@ -29,7 +29,7 @@ use runtime::{Context, Ipc, Receiver, Sample, Sender};
 use shared_types::clock::{monotonic_ns, unix_ns};
 use shared_types::topic::Meta as _;
 use shared_types::*;
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::collections::BTreeSet;
 use std::io::Read as _;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -111,8 +111,46 @@ trait Export {
     fn summary(&self) -> String;
 }
 
+/// Payloads at least this big go out without a copy (below it, copying is cheaper than
+/// keeping the sample until Zenoh has serialised it).
+const ZERO_COPY_MIN: usize = 64 * 1024;
+
+/// A payload in shared memory lent to Zenoh: it sets `released` when Zenoh drops it, and the
+/// export holds the sample (so the memory stays valid and unchanged) until then.
+struct ShmView {
+    ptr: *const u8,
+    len: usize,
+    released: Arc<AtomicBool>,
+}
+
+// SAFETY: the view only reads memory that stays mapped and unwritten while the sample it
+// belongs to is held: the export holds it until `released` is set (see `ExportOf::reap`), and
+// never lets the receiver go while a view is out (`Drop for ExportOf`).
+unsafe impl Send for ShmView {}
+// SAFETY: shared reads of immutable memory, as above.
+unsafe impl Sync for ShmView {}
+
+impl AsRef<[u8]> for ShmView {
+    fn as_ref(&self) -> &[u8] {
+        // SAFETY: `ptr..ptr + len` is the payload of a held sample (see the `Send` impl).
+        unsafe { std::slice::from_raw_parts(self.ptr, self.len) }
+    }
+}
+
+impl Drop for ShmView {
+    fn drop(&mut self) {
+        self.released.store(true, Ordering::Release);
+    }
+}
+
 struct ExportOf<T: Topic> {
-    rx: Receiver<T>,
+    // ManuallyDrop: leaked, never dropped, if Zenoh kept a view of its memory at shutdown.
+    rx: std::mem::ManuallyDrop<Receiver<T>>,
+    /// Samples whose payload Zenoh may still read, with their view's release flag.
+    in_flight: RefCell<Vec<(Sample<T>, Arc<AtomicBool>)>>,
+    /// How many samples may be in flight: the service's `max_borrowed` less two (a `latest`
+    /// receive briefly holds two).
+    max_in_flight: usize,
     publisher: ::zenoh::pubsub::Publisher<'static>,
     route: Route,
     wire: WireType,
@@ -131,6 +169,11 @@ fn open_export<T: Topic>(
     me: Identity,
 ) -> Result<Box<dyn Export>> {
     let rx = ctx.receiver::<T>(&route.service)?;
+    let max_in_flight = ctx
+        .config
+        .services
+        .get(&route.service)
+        .map_or(0, |s| s.max_borrowed.saturating_sub(2));
     let congestion = match route.queue {
         QueuePolicy::Latest => CongestionControl::Drop,
         QueuePolicy::Fifo => CongestionControl::Block,
@@ -143,7 +186,9 @@ fn open_export<T: Topic>(
         .wait()
         .map_err(|e| anyhow!("declaring the Zenoh publisher on `{}`: {e}", route.key))?;
     Ok(Box::new(ExportOf::<T> {
-        rx,
+        rx: std::mem::ManuallyDrop::new(rx),
+        in_flight: RefCell::new(Vec::new()),
+        max_in_flight,
         publisher,
         route: route.clone(),
         wire: WireType::of::<T>(),
@@ -155,7 +200,41 @@ fn open_export<T: Topic>(
 }
 
 impl<T: Topic> ExportOf<T> {
-    fn send(&self, s: &Sample<T>) -> Result<()> {
+    /// Lets go of the samples Zenoh is done with.
+    fn reap(&self) {
+        self.in_flight
+            .borrow_mut()
+            .retain(|(_, released)| !released.load(Ordering::Acquire));
+    }
+
+    /// The wire message: header and meta block copied, a large payload lent from shared
+    /// memory (the sample then stays in `in_flight`), a small one copied.
+    fn payload(&self, h: WireHeader, s: Sample<T>) -> ::zenoh::bytes::ZBytes {
+        let meta = wire::meta_bytes::<T>(s.user_header());
+        let elems = wire::elem_bytes::<T>(s.payload());
+        let mut head = Vec::with_capacity(HEADER_LEN + meta.len());
+        h.encode(&mut head);
+        head.extend_from_slice(meta);
+        self.reap();
+        if elems.len() < ZERO_COPY_MIN || self.in_flight.borrow().len() >= self.max_in_flight {
+            head.extend_from_slice(elems);
+            return head.into();
+        }
+        let released = Arc::new(AtomicBool::new(false));
+        let view = ShmView {
+            ptr: elems.as_ptr(),
+            len: elems.len(),
+            released: released.clone(),
+        };
+        let mut w = ::zenoh::bytes::ZBytes::writer();
+        w.append(head.into());
+        w.append(bytes::Bytes::from_owner(view).into());
+        // Moving the sample moves its handle, not the shared memory the view points into.
+        self.in_flight.borrow_mut().push((s, released));
+        w.finish()
+    }
+
+    fn send(&self, s: Sample<T>) -> Result<()> {
         let mut h = WireHeader::new(&self.wire, s.payload().len());
         self.link_seq.set(self.link_seq.get() + 1);
         h.link_seq = self.link_seq.get();
@@ -164,7 +243,7 @@ impl<T: Topic> ExportOf<T> {
         h.sent_mono_ns = monotonic_ns();
         h.sent_unix_ns = unix_ns();
         let seq = s.user_header().header().seq;
-        let bytes = wire::encode::<T>(h, s.user_header(), s.payload());
+        let bytes = self.payload(h, s);
         if self.route.queue == QueuePolicy::Fifo {
             let matching = self
                 .publisher
@@ -197,8 +276,36 @@ impl<T: Topic> ExportOf<T> {
             .put(bytes)
             .wait()
             .map_err(|e| anyhow!("publishing `{}` on Zenoh: {e}", self.route.key))?;
+        // Zenoh serialises the payload into its batches during put: usually released now.
+        self.reap();
         self.rx.ack(seq);
         Ok(())
+    }
+}
+
+impl<T: Topic> Drop for ExportOf<T> {
+    fn drop(&mut self) {
+        let end = std::time::Instant::now() + Duration::from_secs(1);
+        loop {
+            self.reap();
+            if self.in_flight.borrow().is_empty() || std::time::Instant::now() > end {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let held = std::mem::take(self.in_flight.get_mut());
+        if held.is_empty() {
+            // SAFETY: dropped once, here; no view of its memory is out.
+            unsafe { std::mem::ManuallyDrop::drop(&mut self.rx) };
+        } else {
+            // Zenoh still reads these payloads: keep their memory mapped until the process ends.
+            tracing::warn!(
+                service = %self.route.service,
+                "{} payload(s) still lent to Zenoh at shutdown: their shared memory is left to the exit",
+                held.len()
+            );
+            std::mem::forget(held);
+        }
     }
 }
 
@@ -213,12 +320,12 @@ impl<T: Topic> Export for ExportOf<T> {
             // The newest only: what is older would reach the peer late and build a backlog.
             QueuePolicy::Latest => {
                 if let Some(s) = self.rx.next()? {
-                    self.send(&s)?;
+                    self.send(s)?;
                 }
             }
             QueuePolicy::Fifo => {
                 while let Some(s) = self.rx.receive()? {
-                    self.send(&s)?;
+                    self.send(s)?;
                 }
             }
         }
@@ -637,11 +744,12 @@ pub fn run(ctx: &Context) -> Result<()> {
         tracing::info!("{}", e.summary());
     }
     let import_failure = stop_imports(imports);
-    drop(exports);
     drop(peers);
+    // Closed first, so Zenoh lets go of every payload it was lent before the exports end.
     if let Err(e) = session.close().wait() {
         tracing::debug!("closing the Zenoh session: {e}");
     }
+    drop(exports);
     match failure.or(import_failure) {
         Some(e) => Err(e),
         None => Ok(()),
