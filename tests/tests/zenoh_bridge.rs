@@ -632,10 +632,11 @@ fn fifo_arm_commands_cross_in_order_and_whole() {
 
     let total = 200u64;
     std::thread::sleep(Duration::from_millis(200));
-    let (from_a, from_b) = (a.drain(), b.drain());
-    let (from_a, from_b) = (a.seen.len().max(from_a), b.seen.len().max(from_b));
+    a.drain();
+    b.drain();
+    let (from_a, from_b) = (a.seen.len(), b.seen.len());
     let mut got: Vec<(u64, usize, bool)> = Vec::new();
-    let mut take = |got: &mut Vec<(u64, usize, bool)>| {
+    let take = |got: &mut Vec<(u64, usize, bool)>| {
         while let Some(s) = rx.receive().unwrap() {
             let m = s.user_header();
             let w = s.payload();
@@ -667,12 +668,59 @@ fn fifo_arm_commands_cross_in_order_and_whole() {
         "every command, in order"
     );
     assert!(got.iter().all(|g| g.2), "every command intact");
-    assert!(
-        !b.seen
-            .iter()
-            .chain(a.seen.iter())
-            .any(|l| l.contains("lost")),
-        "no loss reported"
+    std::thread::sleep(Duration::from_millis(200));
+    a.drain();
+    b.drain();
+    let warnings: Vec<&String> = a.seen[from_a..]
+        .iter()
+        .chain(&b.seen[from_b..])
+        .filter(|l| l.contains("WARN") || l.contains("ERROR"))
+        .collect();
+    assert!(warnings.is_empty(), "no loss reported: {warnings:?}");
+
+    // The receiving bridge dies: what A sends meanwhile reaches nobody, and A says so; once the
+    // launcher has restarted B's bridge, commands flow again and A counts what was lost.
+    let bridge_b = b.pid_of("zenoh");
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(bridge_b),
+        nix::sys::signal::Signal::SIGKILL,
+    )
+    .unwrap();
+    a.drain();
+    let from = a.seen.len();
+    let end = Instant::now() + Duration::from_secs(30);
+    let mut seq = 1000;
+    while !a.seen[from..]
+        .iter()
+        .any(|l| l.contains("no peer bridge subscribes"))
+    {
+        assert!(
+            Instant::now() < end,
+            "A never reported commands sent to nobody"
+        );
+        seq += 1;
+        send(seq);
+        std::thread::sleep(Duration::from_millis(5));
+        a.drain();
+    }
+    b.wait_line(
+        0,
+        &["[ready]", "zenoh", "restart 1"],
+        Duration::from_secs(60),
+    );
+    let end = Instant::now() + Duration::from_secs(30);
+    let mut back = Vec::new();
+    while back.is_empty() {
+        assert!(Instant::now() < end, "no command crossed after the restart");
+        seq += 1;
+        send(seq);
+        std::thread::sleep(Duration::from_millis(20));
+        take(&mut back);
+    }
+    a.wait_line(
+        from,
+        &["subscribes to", "again", "lost meanwhile"],
+        Duration::from_secs(10),
     );
     a.stop();
     b.stop();

@@ -422,15 +422,24 @@ impl<T: Topic> Inbound<T> {
                 );
             }
             Gap::Lost(_) => {}
-            Gap::NewSender { before } => {
-                if self.last.is_some() {
-                    tracing::info!(service = %self.route.service, sender = format_args!("{:016x}", h.sender_id), "messages come from a new sending bridge (it restarted)");
+            // This bridge just started: what the sender sent before went to nobody (it
+            // reports that) or to this bridge's previous run, so it is not counted here.
+            Gap::NewSender { before } if self.last.is_none() => {
+                if fifo && before > 0 {
+                    tracing::info!(
+                        service = %self.route.service,
+                        "joining the peer bridge's stream at link sequence {}",
+                        h.link_seq
+                    );
                 }
+            }
+            Gap::NewSender { before } => {
+                tracing::info!(service = %self.route.service, sender = format_args!("{:016x}", h.sender_id), "messages come from a new sending bridge (it restarted)");
                 if fifo && before > 0 {
                     self.stats.lost += before;
                     tracing::warn!(
                         service = %self.route.service,
-                        "lost {before} fifo message(s) the peer bridge sent before this one received it"
+                        "lost {before} fifo message(s) the restarted peer bridge sent before this one received it"
                     );
                 }
             }
