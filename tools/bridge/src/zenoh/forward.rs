@@ -669,6 +669,19 @@ impl PeerWatch {
 /// Runs the bridge of `ctx` (a `[[process]]` with `command = "regrasp-zenoh"`) until
 /// SIGINT/SIGTERM.
 pub fn run(ctx: &Context) -> Result<()> {
+    for (key, ports) in [
+        ("inputs", &ctx.process.inputs),
+        ("outputs", &ctx.process.outputs),
+    ] {
+        if !ports.is_empty() {
+            return Err(runtime::ConfigError {
+                file: ctx.config.file.clone(),
+                key: format!("process `{}`.{key}", ctx.process.name),
+                message: "the bridge has no ports: list the services under settings `export` (to Zenoh) and `import` (from Zenoh)".into(),
+            }
+            .into());
+        }
+    }
     let settings: Settings = ctx.settings()?;
     let plan = settings.plan(&ctx.config, &ctx.process.name)?;
     let zconfig = plan.session.build(&ctx.config.file, &ctx.process.name)?;
