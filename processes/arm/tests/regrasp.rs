@@ -207,22 +207,9 @@ fn run_regrasp(
         }
         if ticks.is_multiple_of(25) {
             let q = r.q();
-            let rep = model
-                .collision()
-                .distances(
-                    &model,
-                    &SceneState {
-                        right: Some(&q[0]),
-                        left: Some(&q[1]),
-                        object: None,
-                    },
-                )
-                .unwrap();
-            let d = rep.min().map_or(f64::INFINITY, |p| p.distance);
-            closest = closest.min(d);
-            assert!(d >= 0.0, "collision at tick {ticks}: {:?}", rep.min());
-            // the object: never into the table; no link but the hands in its envelope
             let o = *r.lp.backend.object().unwrap();
+            // the object: never into the table (its box, below), no link but the hands in its
+            // envelope (the hands are checked against its box by the planner)
             lowest = lowest.min(bottom(&o) - table_top);
             assert!(
                 bottom(&o) >= table_top - 1e-3,
@@ -246,7 +233,21 @@ fn run_regrasp(
                     },
                 )
                 .unwrap();
-            if let Some(p) = rep.arm_object {
+            // the arms: clear of each other, the torso, the table and themselves
+            let arms = [
+                &rep.arm_arm,
+                &rep.arm_torso,
+                &rep.arm_table,
+                &rep.self_collision,
+            ];
+            let d = arms
+                .into_iter()
+                .flatten()
+                .map(|p| p.distance)
+                .fold(f64::INFINITY, f64::min);
+            closest = closest.min(d);
+            assert!(d >= 0.0, "collision at tick {ticks}: {rep:?}");
+            if let Some(p) = &rep.arm_object {
                 assert!(p.distance >= 0.0, "{p:?} at tick {ticks}");
             }
         }

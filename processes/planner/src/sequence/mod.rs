@@ -365,7 +365,6 @@ impl Builder<'_> {
 
     /// `from` → `pre` in the `far` scene (the hand clear of the object), then `pre` → `to`
     /// in the `near` one (the hand touching it); all of it `near` when there is no `pre`.
-    #[allow(clippy::too_many_arguments)]
     fn approach(
         &self,
         (far, near): (&Scene<'_>, &Scene<'_>),
