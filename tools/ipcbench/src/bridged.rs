@@ -40,6 +40,8 @@ pub struct ZenohReport {
     pub interval_us: u64,
     pub raw: Latency,
     pub bridged: Latency,
+    /// Where the bridged time goes, from the stamps in each frame's header.
+    pub segments: Segments,
     /// bridged / raw.
     pub ratio_p50: f64,
     pub ratio_p99: f64,
@@ -74,12 +76,52 @@ impl ZenohReport {
                 name, l.samples, l.p50_us, l.p99_us, l.max_us
             );
         }
+        let g = &self.segments;
+        let _ = writeln!(
+            s,
+            "  of which (p50): into bridge A {:.1}us, bridge A -> Zenoh -> into shared memory on B {:.1}us, out of bridge B {:.1}us",
+            g.into_bridge.p50_us, g.across.p50_us, g.out_of_bridge.p50_us
+        );
         let _ = writeln!(
             s,
             "bridged / raw: p50 {:.2}x, p99 {:.2}x",
             self.ratio_p50, self.ratio_p99
         );
         s
+    }
+}
+
+/// The bridged path cut at the stamps every frame carries: the publisher's capture stamp, the
+/// link stamp (bridge A taking the frame out of shared memory, bridge B having copied it into a
+/// loaned sample) and the subscriber's receive time.
+#[derive(Debug, Clone, Copy, Serialize, Default)]
+pub struct Segments {
+    /// Publish on A to bridge A taking the sample: one shared-memory hop and a wake-up.
+    pub into_bridge: Latency,
+    /// Bridge A's put to bridge B's copy into shared memory: Zenoh plus the one copy.
+    pub across: Latency,
+    /// Bridge B's publish to the subscriber on B: one shared-memory hop and a wake-up.
+    pub out_of_bridge: Latency,
+}
+
+/// One bridged frame's times, ns.
+#[derive(Debug, Clone, Copy)]
+struct BridgedSample {
+    total: u64,
+    into_bridge: u64,
+    across: u64,
+    out_of_bridge: u64,
+}
+
+impl BridgedSample {
+    fn of(h: &Header, now: u64) -> BridgedSample {
+        let link = h.link_stamps().next().unwrap_or_default();
+        BridgedSample {
+            total: now.saturating_sub(h.capture_ns),
+            into_bridge: link.start_ns.saturating_sub(h.capture_ns),
+            across: link.end_ns.saturating_sub(link.start_ns),
+            out_of_bridge: now.saturating_sub(link.end_ns),
+        }
     }
 }
 
@@ -262,7 +304,7 @@ fn stop(child: launcher::child::Child, name: &str) -> Result<()> {
     }
 }
 
-fn run_bridged(dir: &Path, samples: usize, opts: &ZenohOptions) -> Result<Vec<u64>> {
+fn run_bridged(dir: &Path, samples: usize, opts: &ZenohOptions) -> Result<Vec<BridgedSample>> {
     let prefix = unique_prefix();
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
     let config = dir.join(format!("{prefix}.toml"));
@@ -282,7 +324,14 @@ fn run_bridged(dir: &Path, samples: usize, opts: &ZenohOptions) -> Result<Vec<u6
             p,
         ]
         .map(String::from);
-        let mut c = launcher::child::spawn(&opts.bridge, &args, true)
+        let mut command = std::process::Command::new(&opts.bridge);
+        // The bridges' own reports (peers up and gone, counts) would bury the table: errors
+        // only, unless RUST_LOG asks for more.
+        command.args(args).env(
+            "RUST_LOG",
+            std::env::var("RUST_LOG").unwrap_or("error".into()),
+        );
+        let mut c = launcher::child::spawn_command(command, true)
             .with_context(|| format!("starting {}", opts.bridge.display()))?;
         wait_ready(&mut c).with_context(|| format!("bridge {name}"))?;
         Ok(c)
@@ -308,7 +357,7 @@ fn measure_bridged(
     b: &str,
     samples: usize,
     opts: &ZenohOptions,
-) -> Result<Vec<u64>> {
+) -> Result<Vec<BridgedSample>> {
     let node = NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
@@ -337,10 +386,14 @@ fn measure_bridged(
             .create::<Ipc>()
             .map_err(|e| anyhow!("node: {e:?}"))?;
         let tx: Sender<StereoFrame> = Sender::open(&node, &cfg_pub, &names, "hop")?;
+        let frame = vec![7u8; FRAME_BYTES];
         let send = |seq: u64| -> Result<()> {
             tx.publish(
                 FRAME_BYTES,
                 |meta: &mut StereoFrameMeta, data: &mut [u8]| {
+                    // Written like the raw path's frame (a camera writes its frame before it
+                    // publishes), so the bridge reads it from the cache as Zenoh does there.
+                    data.copy_from_slice(&frame);
                     data[0] = seq as u8;
                     *meta = StereoFrameMeta {
                         header: Header::new(seq, monotonic_ns()),
@@ -391,7 +444,7 @@ fn measure_bridged(
             let now = monotonic_ns();
             let h = s.user_header().header();
             if h.seq >= FIRST {
-                v.push(now.saturating_sub(h.capture_ns));
+                v.push(BridgedSample::of(h, now));
                 deadline = Instant::now() + Duration::from_secs(5);
             } else if !up {
                 up = true;
@@ -432,6 +485,13 @@ pub fn run(
         bridged.extend(run_bridged(dir.path(), per_round, opts)?);
     }
     runtime::hygiene::cleanup_dead_nodes();
+    let of = |f: fn(&BridgedSample) -> u64| Latency::of(&bridged.iter().map(f).collect::<Vec<_>>());
+    let segments = Segments {
+        into_bridge: of(|s| s.into_bridge),
+        across: of(|s| s.across),
+        out_of_bridge: of(|s| s.out_of_bridge),
+    };
+    let bridged: Vec<u64> = bridged.iter().map(|s| s.total).collect();
     let (r, b) = (Latency::of(&raw), Latency::of(&bridged));
     let to_us = |ns: &[u64]| -> Vec<f64> { ns.iter().map(|n| *n as f64 / 1e3).collect() };
     Ok(ZenohReport {
@@ -439,6 +499,7 @@ pub fn run(
         interval_us: opts.interval.as_micros() as u64,
         raw: r,
         bridged: b,
+        segments,
         ratio_p50: b.p50_us / r.p50_us.max(1e-9),
         ratio_p99: b.p99_us / r.p99_us.max(1e-9),
         raw_us: to_us(&raw),

@@ -67,6 +67,12 @@ pub fn spawn_with_stdout(
 ) -> std::io::Result<Child> {
     let mut cmd = Command::new(binary);
     cmd.args(args).stdout(stdout);
+    spawn_command(cmd, notify)
+}
+
+/// Spawns a prepared command (arguments, environment, stdio set by the caller); with
+/// `notify`, passes a pipe in `REGRASP_NOTIFY_FD`.
+pub fn spawn_command(mut cmd: Command, notify: bool) -> std::io::Result<Child> {
     let mut ready_pipe = None;
     let mut write_end = None;
     if notify {

@@ -62,7 +62,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     // The benchmark's child process stays quiet so its logs do not mix into the report.
     let quiet = matches!(cli.command, Command::Bench(cmd::bench::Bench::IpcChild(_)));
-    runtime::logging::init(if quiet { "warn" } else { "info" });
+    // Zenoh reports its sessions at info (bench ipc --zenoh opens several): warnings only.
+    runtime::logging::init(if quiet { "warn" } else { "info,zenoh=warn" });
     let result = match cli.command {
         Command::Launch(a) => cmd::launch::run(a),
         Command::Replay(a) => cmd::replay::run(a),

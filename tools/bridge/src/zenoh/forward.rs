@@ -553,41 +553,37 @@ fn run_import<T: Topic>(job: ImportJob, ready: mpsc::Sender<Result<()>>) -> Resu
         meta_buf: Vec::new(),
         stats: ImportStats::default(),
     };
+    let declare = job.session.declare_subscriber(job.route.key.clone());
     let declare_err = |e| anyhow!("declaring the Zenoh subscriber on `{}`: {e}", job.route.key);
+    let mut serve =
+        |recv: &dyn Fn(Duration) -> ::zenoh::Result<Option<::zenoh::sample::Sample>>| {
+            let _ = ready.send(Ok(()));
+            while !job.stop.load(Ordering::Relaxed) {
+                match recv(POLL) {
+                    Ok(Some(s)) => inbound.deliver(s.payload()),
+                    Ok(None) => {}
+                    Err(e) => return Err(anyhow!("Zenoh subscriber `{}`: {e}", job.route.key)),
+                }
+            }
+            Ok(())
+        };
     match job.route.queue {
         QueuePolicy::Latest => {
             // One slot: a newer frame replaces one not yet published, so nothing queues up.
-            let sub = job
-                .session
-                .declare_subscriber(job.route.key.clone())
+            let sub = declare
                 .with(RingChannel::new(1))
                 .wait()
                 .map_err(declare_err)?;
-            let _ = ready.send(Ok(()));
-            while !job.stop.load(Ordering::Relaxed) {
-                match sub.recv_timeout(POLL) {
-                    Ok(Some(s)) => inbound.deliver(s.payload()),
-                    Ok(None) => {}
-                    Err(e) => return Err(anyhow!("Zenoh subscriber `{}`: {e}", job.route.key)),
-                }
-            }
+            serve(&|t| sub.recv_timeout(t))?;
         }
         QueuePolicy::Fifo => {
             // A full queue blocks Zenoh's receive path: back-pressure to the sender, no drop.
-            let sub = job
-                .session
-                .declare_subscriber(job.route.key.clone())
-                .with(FifoChannel::new(job.route.depth.max(1)))
+            let depth = job.route.depth.max(1);
+            let sub = declare
+                .with(FifoChannel::new(depth))
                 .wait()
                 .map_err(declare_err)?;
-            let _ = ready.send(Ok(()));
-            while !job.stop.load(Ordering::Relaxed) {
-                match sub.recv_timeout(POLL) {
-                    Ok(Some(s)) => inbound.deliver(s.payload()),
-                    Ok(None) => {}
-                    Err(e) => return Err(anyhow!("Zenoh subscriber `{}`: {e}", job.route.key)),
-                }
-            }
+            serve(&|t| sub.recv_timeout(t))?;
         }
     }
     let stats = inbound.stats.clone();
