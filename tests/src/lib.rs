@@ -1,5 +1,7 @@
 //! Support for regrasp's cross-process tests (see `tests/`): building and locating binaries.
 
+pub mod launch;
+
 use std::path::PathBuf;
 use std::sync::OnceLock;
 

@@ -6,16 +6,15 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use recording::StereoPair;
 use recording::sample::{self, SampleSpec};
+use regrasp_tests::launch::Launch;
 use regrasp_tests::{regrasp_bin, shm_files, unique_prefix};
 use runtime::config::PipelineConfig;
 use runtime::{Ipc, Receiver};
 use shared_types::topic::Meta as _;
 use shared_types::{Component, ServiceNames, StereoFrame};
-use std::io::BufRead;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::Mutex;
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// The tests share /dev/shm bookkeeping: run them one at a time.
@@ -97,96 +96,11 @@ outputs = {{ frame = "frames" }}
     path
 }
 
-/// `regrasp launch` with its stdout lines on a channel; stopped (SIGTERM) when dropped.
-struct Launch {
-    child: Child,
-    lines: mpsc::Receiver<String>,
-    seen: Vec<String>,
-}
-
-impl Launch {
-    fn start(config: &Path, prefix: &str) -> Launch {
-        // The launcher finds `regrasp-passthrough` beside `regrasp`: both live in target/<profile>.
-        assert!(Path::new(env!("CARGO_BIN_EXE_regrasp-passthrough")).is_file());
-        let mut child = Command::new(regrasp_bin())
-            .args(["launch", &config.display().to_string(), "--prefix", prefix])
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let out = child.stdout.take().unwrap();
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
-                println!("launch> {line}");
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        Launch {
-            child,
-            lines,
-            seen: Vec::new(),
-        }
-    }
-
-    /// Waits for a stdout line containing all of `parts`.
-    fn wait_line(&mut self, parts: &[&str], timeout: Duration) -> String {
-        let end = Instant::now() + timeout;
-        if let Some(l) = self
-            .seen
-            .iter()
-            .find(|l| parts.iter().all(|p| l.contains(p)))
-        {
-            return l.clone();
-        }
-        while Instant::now() < end {
-            if let Ok(l) = self.lines.recv_timeout(Duration::from_millis(200)) {
-                self.seen.push(l.clone());
-                if parts.iter().all(|p| l.contains(p)) {
-                    return l;
-                }
-            }
-        }
-        panic!(
-            "no launcher line with {parts:?} within {timeout:?}; saw:\n{}",
-            self.seen.join("\n")
-        );
-    }
-
-    fn pid_of(&mut self, name: &str) -> i32 {
-        let line = self.wait_line(&["[ready]", name], Duration::from_secs(60));
-        let after = line.split("pid").nth(1).unwrap();
-        after.split_whitespace().next().unwrap().parse().unwrap()
-    }
-
-    fn stop(mut self) -> std::process::ExitStatus {
-        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
-        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
-        let end = Instant::now() + Duration::from_secs(30);
-        loop {
-            if let Some(s) = self.child.try_wait().unwrap() {
-                return s;
-            }
-            assert!(
-                Instant::now() < end,
-                "the launcher did not stop within 30 s of SIGTERM"
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Launch {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = nix::sys::signal::kill(
-                nix::unistd::Pid::from_raw(self.child.id() as i32),
-                nix::sys::signal::Signal::SIGTERM,
-            );
-            let _ = self.child.wait();
-        }
-    }
+/// `regrasp launch` of a chain config (the launcher finds `regrasp-passthrough` beside
+/// `regrasp`: both live in target/<profile>).
+fn launch(config: &Path, prefix: &str) -> Launch {
+    assert!(Path::new(env!("CARGO_BIN_EXE_regrasp-passthrough")).is_file());
+    Launch::start("launch", config, prefix, &[])
 }
 
 /// What the test sees of one frame at the end of the chain.
@@ -277,10 +191,10 @@ fn every_replayed_frame_arrives_in_order_intact_and_stamped() {
     );
     let prefix = unique_prefix("chain");
     let tail = Tail::open(&config, &prefix);
-    let mut launch = Launch::start(&config, &prefix);
-    launch.wait_line(&["process(es) ready"], Duration::from_secs(90));
+    let mut launch = launch(&config, &prefix);
+    launch.wait_for(&["process(es) ready"], Duration::from_secs(90));
     let seen = tail.collect(Duration::from_secs(90), |s| s.len() >= frames as usize);
-    launch.wait_line(
+    launch.wait_for(
         &["[exited]", "replay", "exit code 0"],
         Duration::from_secs(30),
     );
@@ -337,9 +251,9 @@ fn a_stage_killed_with_sigkill_is_restarted_and_the_chain_resumes() {
     );
     let prefix = unique_prefix("restart");
     let tail = Tail::open(&config, &prefix);
-    let mut launch = Launch::start(&config, &prefix);
+    let mut launch = launch(&config, &prefix);
     let pid = launch.pid_of("pass1");
-    launch.wait_line(&["process(es) ready"], Duration::from_secs(90));
+    launch.wait_for(&["process(es) ready"], Duration::from_secs(90));
     let before = tail.collect(Duration::from_secs(60), |s| s.len() >= 5);
     assert!(
         before.len() >= 5,
@@ -353,11 +267,11 @@ fn a_stage_killed_with_sigkill_is_restarted_and_the_chain_resumes() {
         nix::sys::signal::Signal::SIGKILL,
     )
     .unwrap();
-    launch.wait_line(
+    launch.wait_for(
         &["[exited]", "pass1", "signal 9", "restarting"],
         Duration::from_secs(30),
     );
-    let restarted = launch.wait_line(&["[ready]", "pass1", "restart 1"], Duration::from_secs(60));
+    let restarted = launch.wait_for(&["[ready]", "pass1", "restart 1"], Duration::from_secs(60));
     assert!(
         !restarted.contains(&format!("pid {pid} ")),
         "a new process: {restarted}"
@@ -444,8 +358,8 @@ outputs = {{ frame = "frames" }}
     std::fs::write(&config, text).unwrap();
     let prefix = unique_prefix("join");
     let tail = Tail::open(&config, &prefix);
-    let mut launch = Launch::start(&config, &prefix);
-    launch.wait_line(&["process(es) ready"], Duration::from_secs(90));
+    let mut launch = launch(&config, &prefix);
+    launch.wait_for(&["process(es) ready"], Duration::from_secs(90));
     let seen = tail.collect(Duration::from_secs(90), |s| s.len() >= frames as usize);
     let status = launch.stop();
     assert!(status.success(), "launcher exit: {status:?}");
@@ -517,8 +431,8 @@ outputs = {{ frame = "frames" }}
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut launch = Launch::start(&config, &prefix);
-    launch.wait_line(
+    let mut launch = launch(&config, &prefix);
+    launch.wait_for(
         &["[exited]", "replay", "exit code 0"],
         Duration::from_secs(90),
     );

@@ -7,16 +7,14 @@
 use iceoryx2::prelude::*;
 use recording::StereoPair;
 use recording::sample::{self, SampleSpec};
-use regrasp_tests::{regrasp_bin, shm_files, unique_prefix};
+use regrasp_tests::launch::Launch;
+use regrasp_tests::{shm_files, unique_prefix};
 use runtime::config::PipelineConfig;
 use runtime::{Ipc, Receiver};
 use shared_types::topic::{Meta as _, Topic};
 use shared_types::{Component, HandoverPlan, PointCloud, ServiceNames, Stamp, StereoFrame};
 use std::collections::BTreeMap;
-use std::io::BufRead;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// Both tests check /dev/shm for leftovers: one at a time.
@@ -156,104 +154,6 @@ parallel_starts = false
     let path = dir.join("host_b.toml");
     std::fs::write(&path, text).unwrap();
     path
-}
-
-/// `regrasp launch` with its stdout and stderr lines (the processes' logs) on one channel.
-struct Launch {
-    name: &'static str,
-    child: Child,
-    lines: mpsc::Receiver<String>,
-    seen: Vec<String>,
-}
-
-impl Launch {
-    fn start(name: &'static str, config: &Path, prefix: &str) -> Launch {
-        let mut child = Command::new(regrasp_bin())
-            .args(["launch", &config.display().to_string(), "--prefix", prefix])
-            .env("NO_COLOR", "1")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let (tx, lines) = mpsc::channel();
-        let out = child.stdout.take().unwrap();
-        let err = child.stderr.take().unwrap();
-        for (pipe, tx) in [
-            (Box::new(out) as Box<dyn std::io::Read + Send>, tx.clone()),
-            (Box::new(err), tx),
-        ] {
-            std::thread::spawn(move || {
-                for line in std::io::BufReader::new(pipe).lines().map_while(Result::ok) {
-                    println!("{name}> {line}");
-                    if tx.send(line).is_err() {
-                        break;
-                    }
-                }
-            });
-        }
-        Launch {
-            name,
-            child,
-            lines,
-            seen: Vec::new(),
-        }
-    }
-
-    /// Waits for an output line containing all of `parts`, seen after line `from`.
-    fn wait_line(&mut self, from: usize, parts: &[&str], timeout: Duration) -> usize {
-        let end = Instant::now() + timeout;
-        let hit = |l: &String| parts.iter().all(|p| l.contains(p));
-        if let Some(i) = self.seen.iter().skip(from).position(hit) {
-            return from + i;
-        }
-        while Instant::now() < end {
-            if let Ok(l) = self.lines.recv_timeout(Duration::from_millis(100)) {
-                self.seen.push(l);
-                if hit(self.seen.last().unwrap()) {
-                    return self.seen.len() - 1;
-                }
-            }
-        }
-        panic!(
-            "{}: no line with {parts:?} within {timeout:?}; saw:\n{}",
-            self.name,
-            self.seen.join("\n")
-        );
-    }
-
-    /// Takes the lines printed so far; returns how many were seen before.
-    fn drain(&mut self) -> usize {
-        let before = self.seen.len();
-        while let Ok(l) = self.lines.try_recv() {
-            self.seen.push(l);
-        }
-        before
-    }
-
-    fn pid_of(&mut self, process: &str) -> i32 {
-        let i = self.wait_line(0, &["[ready]", process], Duration::from_secs(120));
-        let after = self.seen[i].split("pid").nth(1).unwrap();
-        after.split_whitespace().next().unwrap().parse().unwrap()
-    }
-
-    fn stop(mut self) {
-        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
-        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
-        let status = self.child.wait().unwrap();
-        assert!(status.success(), "{}: launcher exit {status:?}", self.name);
-    }
-}
-
-impl Drop for Launch {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = nix::sys::signal::kill(
-                nix::unistd::Pid::from_raw(self.child.id() as i32),
-                nix::sys::signal::Signal::SIGTERM,
-            );
-            let _ = self.child.wait();
-        }
-    }
 }
 
 /// What the test keeps of one message.
@@ -419,9 +319,9 @@ fn two_hosts_joined_by_zenoh_bridges_carry_frames_clouds_and_plans() {
         plans_a: Tap::open(&node, &ca, &prefix_a, "handover_plan"),
     };
 
-    let mut b = Launch::start("host B", &cfg_b, &prefix_b);
+    let mut b = Launch::start("host B", &cfg_b, &prefix_b, &[]);
     b.wait_line(0, &["process(es) ready"], Duration::from_secs(180));
-    let mut a = Launch::start("host A", &cfg_a, &prefix_a);
+    let mut a = Launch::start("host A", &cfg_a, &prefix_a, &[]);
     let bridge_a = a.pid_of("zenoh");
     a.wait_line(0, &["process(es) ready"], Duration::from_secs(180));
     let up = b.wait_line(0, &["peer bridge is up"], Duration::from_secs(60));
@@ -528,16 +428,15 @@ fn two_hosts_joined_by_zenoh_bridges_carry_frames_clouds_and_plans() {
             {
                 assert!(Instant::now() < end, "B never refused `{expect}`");
                 session.put(&key_frames, bytes.clone()).wait().unwrap();
-                if let Ok(l) = b.lines.recv_timeout(Duration::from_millis(100)) {
-                    b.seen.push(l);
-                }
+                std::thread::sleep(Duration::from_millis(100));
+                b.drain();
             }
         }
         drop(session);
     }
 
-    a.stop();
-    b.stop();
+    a.stop_ok();
+    b.stop_ok();
     drop(taps);
     drop(node);
     let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
@@ -589,9 +488,9 @@ fn fifo_arm_commands_cross_in_order_and_whole() {
         "arm_command",
     )
     .unwrap();
-    let mut b = Launch::start("host B", &cfg_b, &prefix_b);
+    let mut b = Launch::start("host B", &cfg_b, &prefix_b, &[]);
     b.wait_line(0, &["process(es) ready"], Duration::from_secs(120));
-    let mut a = Launch::start("host A", &cfg_a, &prefix_a);
+    let mut a = Launch::start("host A", &cfg_a, &prefix_a, &[]);
     a.wait_line(0, &["process(es) ready"], Duration::from_secs(120));
 
     let send = |seq: u64| {
@@ -722,8 +621,8 @@ fn fifo_arm_commands_cross_in_order_and_whole() {
         &["subscribes to", "again", "lost meanwhile"],
         Duration::from_secs(10),
     );
-    a.stop();
-    b.stop();
+    a.stop_ok();
+    b.stop_ok();
     drop((rx, tx, node));
     let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
     assert!(leaked.is_empty(), "shared memory left behind: {leaked:?}");

@@ -196,6 +196,10 @@ pub struct ProcessConfig {
     #[serde(default = "default_backoff_max_ms")]
     /// Largest back-off (ms).
     pub backoff_max_ms: u64,
+    /// Seconds a restarted process must have run for its restart count and back-off to start
+    /// again from zero: crashes spread over a long day never add up to `max_restarts`.
+    #[serde(default = "default_healthy_after_s")]
+    pub healthy_after_s: f64,
     /// A required process that cannot start makes `launch` fail.
     #[serde(default = "yes")]
     pub required: bool,
@@ -219,6 +223,9 @@ fn default_backoff_ms() -> u64 {
 }
 fn default_backoff_max_ms() -> u64 {
     5_000
+}
+fn default_healthy_after_s() -> f64 {
+    10.0
 }
 fn yes() -> bool {
     true
@@ -436,6 +443,16 @@ impl PipelineConfig {
                     f,
                     format!("{at}.backoff_ms"),
                     "expected backoff_ms <= backoff_max_ms",
+                ));
+            }
+            if !(p.healthy_after_s.is_finite() && p.healthy_after_s >= 0.0) {
+                return Err(err(
+                    f,
+                    format!("{at}.healthy_after_s"),
+                    format!(
+                        "expected a finite number of seconds >= 0, got {}",
+                        p.healthy_after_s
+                    ),
                 ));
             }
         }

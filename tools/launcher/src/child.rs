@@ -72,7 +72,26 @@ pub fn spawn_with_stdout(
 
 /// Spawns a prepared command (arguments, environment, stdio set by the caller); with
 /// `notify`, passes a pipe in `REGRASP_NOTIFY_FD`.
+///
+/// The child gets SIGTERM when the thread that spawned it ends (Linux's parent-death signal),
+/// so a launcher that is SIGKILLed, or panics, takes its stages with it instead of leaving
+/// them orphaned; SIGTERM lets each stage release its shared memory on the way out. Spawn
+/// from a thread that lives as long as the child should.
 pub fn spawn_command(mut cmd: Command, notify: bool) -> std::io::Result<Child> {
+    let parent = nix::unistd::getpid();
+    // SAFETY: the hook runs in the forked child before exec and only makes two system calls
+    // (prctl, getppid) and builds an error from a raw errno: no allocation, no locks.
+    unsafe {
+        use std::os::unix::process::CommandExt as _;
+        cmd.pre_exec(move || {
+            nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)?;
+            // The parent may have died between fork and prctl: then no signal will come.
+            if nix::unistd::getppid() != parent {
+                return Err(std::io::Error::from(nix::errno::Errno::ESRCH));
+            }
+            Ok(())
+        });
+    }
     let mut ready_pipe = None;
     let mut write_end = None;
     if notify {

@@ -67,6 +67,8 @@ struct Proc {
     child: Option<Child>,
     state: State,
     restarts: u32,
+    /// When the current run reported ready (or started, without readiness).
+    ready_at: Option<Instant>,
 }
 
 struct Signals {
@@ -125,6 +127,8 @@ struct Supervisor {
     ready_timeout: Duration,
     shutdown_timeout: Duration,
     exit_with: Option<String>,
+    /// What another process's exit decided while one was starting (the first such).
+    pending: Option<LaunchOutcome>,
 }
 
 enum StartResult {
@@ -232,10 +236,19 @@ impl Supervisor {
                     if j == i {
                         return StartResult::Failed(format!("{exit} before reporting ready"));
                     }
-                    self.handle_exit(j, exit);
+                    // Another process ended meanwhile: what that decides (a required stage
+                    // failed, the `--exit-with` process ended) stops the launch as it would
+                    // have outside a start.
+                    if let Some(o) = self.handle_exit(j, exit) {
+                        self.pending.get_or_insert(o);
+                    }
+                }
+                if self.pending.is_some() {
+                    return StartResult::Stopping;
                 }
             }
         }
+        self.procs[i].ready_at = Some(Instant::now());
         let p = &self.procs[i];
         let restart = if p.restarts > 0 {
             format!(" (restart {})", p.restarts)
@@ -254,6 +267,8 @@ impl Supervisor {
     /// Decides what happens after process `i` exited.
     fn handle_exit(&mut self, i: usize, exit: Exit) -> Option<LaunchOutcome> {
         let p = &mut self.procs[i];
+        let ran = p.ready_at.take().map(|t| t.elapsed());
+        p.restarts = restarts_after_run(p.restarts, ran, p.cfg.healthy_after_s);
         if self.exit_with.as_deref() == Some(p.cfg.name.as_str()) {
             status("exited", &p.cfg.name, None, &exit.to_string());
             return Some(LaunchOutcome::ExitedWith(p.cfg.name.clone(), exit));
@@ -326,7 +341,9 @@ impl Supervisor {
                     self.procs[i].restarts += 1;
                     match self.start(i) {
                         StartResult::Ready => {}
-                        StartResult::Stopping => return LaunchOutcome::Stopped,
+                        StartResult::Stopping => {
+                            return self.pending.take().unwrap_or(LaunchOutcome::Stopped);
+                        }
                         StartResult::Failed(why) => {
                             status("failed", &self.procs[i].cfg.name, None, &why);
                             if let Some(o) = self.handle_exit(i, Exit::Code(-1)) {
@@ -458,6 +475,7 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
             child: None,
             state: State::Down,
             restarts: 0,
+            ready_at: None,
         });
     }
     runtime::hygiene::cleanup_dead_nodes();
@@ -469,6 +487,7 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
             .unwrap_or(Duration::from_secs_f64(cfg.pipeline.ready_timeout_s)),
         shutdown_timeout: Duration::from_secs_f64(cfg.pipeline.shutdown_timeout_s),
         exit_with: opts.exit_with.clone(),
+        pending: None,
     };
     println!(
         "regrasp launch: {} process(es) from {} with prefix `{prefix}`",
@@ -481,7 +500,7 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
         match sup.start(i) {
             StartResult::Ready => {}
             StartResult::Stopping => {
-                outcome = Some(LaunchOutcome::Stopped);
+                outcome = Some(sup.pending.take().unwrap_or(LaunchOutcome::Stopped));
                 break;
             }
             StartResult::Failed(why) => {
@@ -522,4 +541,28 @@ pub fn launch(cfg: &PipelineConfig, opts: &LaunchOptions) -> Result<LaunchOutcom
         LaunchOutcome::Failed(why) => eprintln!("regrasp launch: {why}"),
     }
     Ok(outcome)
+}
+
+/// The restart count after a run of `ran` (None: it never reported ready): a run of at least
+/// `healthy_after_s` seconds starts the count, and with it the back-off, again from zero.
+fn restarts_after_run(restarts: u32, ran: Option<Duration>, healthy_after_s: f64) -> u32 {
+    match ran {
+        Some(d) if d.as_secs_f64() >= healthy_after_s => 0,
+        _ => restarts,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_healthy_run_resets_the_restart_count() {
+        let s = Duration::from_secs_f64;
+        assert_eq!(restarts_after_run(4, Some(s(10.0)), 10.0), 0);
+        assert_eq!(restarts_after_run(4, Some(s(9.9)), 10.0), 4);
+        // never ready: a crash loop keeps counting
+        assert_eq!(restarts_after_run(4, None, 10.0), 4);
+        assert_eq!(restarts_after_run(0, Some(s(0.0)), 0.0), 0);
+    }
 }
