@@ -5,6 +5,9 @@ use std::process::ExitCode;
 pub enum Bench {
     /// One IPC hop through the stage runtime vs bare iceoryx2, 1 KB and 640x480 stereo frames.
     Ipc(IpcArgs),
+    /// Frame in -> HandoverPlan out through the whole process set, per paper component and in
+    /// total, beside Table I and a bare timer loop's stalls in the same run.
+    Pipeline(super::bench_pipeline::PipelineBenchArgs),
     /// (internal) the subscriber process of `bench ipc`.
     #[command(hide = true)]
     IpcChild(ipcbench::child::ChildArgs),
@@ -35,6 +38,7 @@ pub struct IpcArgs {
 
 pub fn run(b: Bench) -> Result<ExitCode> {
     match b {
+        Bench::Pipeline(a) => super::bench_pipeline::run(a),
         Bench::Ipc(a) if a.zenoh => zenoh(&a),
         Bench::Ipc(a) => {
             let (samples, interval_us) = (a.samples.unwrap_or(2000), a.interval_us.unwrap_or(1000));

@@ -30,15 +30,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<ExitCode> {
     anyhow::ensure!(a.loops > 0, "--loops must be at least 1");
     anyhow::ensure!(a.rate > 0.0, "--rate must be > 0 for the demo");
-    let source = match a.recording.clone() {
-        Some(r) => r,
-        None => {
-            if !a.sample.is_file() {
-                write_scenes(&a.sample)?;
-            }
-            a.sample.clone()
-        }
-    };
+    let source = scenes_or(a.recording.as_deref(), &a.sample)?;
     // A prefix of our own, so the demo never disturbs a running pipeline.
     let mut pipeline_args = a.pipeline.clone();
     let prefix = pipeline_args
@@ -49,35 +41,15 @@ pub fn run(a: Args) -> Result<ExitCode> {
     let p = pipeline_args.open("regrasp-demo")?;
 
     // The stages of the config, if it has any, run under a launcher child.
-    let mut launcher_child = None;
-    if !p.config.processes.is_empty() {
-        let exe = std::env::current_exe().context("locating the regrasp binary")?;
-        let args = vec![
-            "launch".to_string(),
-            p.config.file.display().to_string(),
-            "--prefix".into(),
-            prefix.clone(),
-        ];
-        // The launcher's status lines go to stderr: stdout carries the report (`--json`).
-        use std::os::fd::AsFd;
-        let stderr = std::io::stderr().as_fd().try_clone_to_owned()?;
-        let mut child = launcher::child::spawn_with_stdout(&exe, &args, true, stderr.into())?;
-        loop {
-            match child.read_ready() {
-                launcher::child::ReadyState::Ready => break,
-                launcher::child::ReadyState::Closed => {
-                    anyhow::bail!("the pipeline did not start (see above)")
-                }
-                launcher::child::ReadyState::Pending => {}
-            }
-        }
-        launcher_child = Some(child);
-    } else {
+    let launcher_child = if p.config.processes.is_empty() {
         eprintln!(
             "{} lists no stage processes yet: replaying into the monitor only",
             p.config.file.display()
         );
-    }
+        None
+    } else {
+        Some(start_launcher(&p.config.file, &prefix)?)
+    };
 
     let service = super::common::pick_service(
         &p,
@@ -86,18 +58,8 @@ pub fn run(a: Args) -> Result<ExitCode> {
         shared_types::TopicKind::StereoFrame,
         true,
     )?;
-    let frames_per_loop = {
-        let mut src = recording::FrameSource::open(&source, 10.0)?;
-        let mut pair = recording::StereoPair::default();
-        let mut n = 0u64;
-        let mut last = 0;
-        while src.next_into(&mut pair)? {
-            n += 1;
-            last = pair.time_ns;
-        }
-        (n, last as f64 / 1e9)
-    };
-    let play_s = frames_per_loop.1 * a.loops as f64 / a.rate;
+    let frames_per_loop = scan(&source)?;
+    let play_s = frames_per_loop.last_s * a.loops as f64 / a.rate;
     let opts = ReplayOptions {
         source: source.clone(),
         rate: a.rate,
@@ -106,7 +68,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
         paused: false,
         folder_fps: 10.0,
         wait_subscribers: Some(1),
-        max_frames: Some(frames_per_loop.0 * a.loops as u64),
+        max_frames: Some(frames_per_loop.frames * a.loops as u64),
         progress: false,
         mounted_pose: super::common::mounted_pose(&a.pipeline.config, None)?,
     };
@@ -139,8 +101,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
         .join()
         .map_err(|_| anyhow::anyhow!("the replay thread panicked"))?;
     if let Some(child) = launcher_child {
-        child.signal(launcher::child::Signal::SIGTERM);
-        launcher::child::wait(child.pid);
+        stop_launcher(child);
     }
     let report = report?;
     let replayed = replayed?;
@@ -155,6 +116,82 @@ pub fn run(a: Args) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `regrasp launch CONFIG --prefix PREFIX` as a child, once it reports every process ready.
+/// Its status lines go to stderr: stdout carries the caller's report (`--json`).
+pub(super) fn start_launcher(
+    config: &std::path::Path,
+    prefix: &str,
+) -> Result<launcher::child::Child> {
+    let exe = std::env::current_exe().context("locating the regrasp binary")?;
+    let args = vec![
+        "launch".to_string(),
+        config.display().to_string(),
+        "--prefix".into(),
+        prefix.to_string(),
+    ];
+    use std::os::fd::AsFd;
+    let stderr = std::io::stderr().as_fd().try_clone_to_owned()?;
+    let mut child = launcher::child::spawn_with_stdout(&exe, &args, true, stderr.into())?;
+    loop {
+        match child.read_ready() {
+            launcher::child::ReadyState::Ready => return Ok(child),
+            launcher::child::ReadyState::Closed => {
+                launcher::child::wait(child.pid);
+                anyhow::bail!("the pipeline did not start (see above)")
+            }
+            launcher::child::ReadyState::Pending => {}
+        }
+    }
+}
+
+/// Stops a launcher child (SIGTERM: it stops its processes) and reaps it.
+pub(super) fn stop_launcher(child: launcher::child::Child) {
+    child.signal(launcher::child::Signal::SIGTERM);
+    launcher::child::wait(child.pid);
+}
+
+/// What one pass over a recording holds.
+pub(super) struct Scan {
+    pub frames: u64,
+    /// Time of the last frame from the first, s.
+    pub last_s: f64,
+    pub width: u32,
+    pub height: u32,
+}
+
+/// Reads `source` once (frame count, span, size), so errors show before anything starts.
+pub(super) fn scan(source: &std::path::Path) -> Result<Scan> {
+    let mut src = recording::FrameSource::open(source, 10.0)?;
+    let mut pair = recording::StereoPair::default();
+    let mut scan = Scan {
+        frames: 0,
+        last_s: 0.0,
+        width: 0,
+        height: 0,
+    };
+    while src.next_into(&mut pair)? {
+        scan.frames += 1;
+        scan.last_s = pair.time_ns as f64 / 1e9;
+        (scan.width, scan.height) = (pair.width, pair.height);
+    }
+    anyhow::ensure!(scan.frames > 0, "{}: no frames", source.display());
+    Ok(scan)
+}
+
+/// The demo's recording (`sample`) unless `recording` is given: generated on first use.
+pub(super) fn scenes_or(recording: Option<&std::path::Path>, sample: &std::path::Path) -> Result<PathBuf> {
+    match recording {
+        Some(r) => Ok(r.to_path_buf()),
+        None => {
+            if !sample.is_file() {
+                eprintln!("generating {} (20 scenes of the paper objects, once)", sample.display());
+                write_scenes(sample)?;
+            }
+            Ok(sample.to_path_buf())
+        }
+    }
 }
 
 /// The demo's recording: 20 generated scenes of the objects in config/objects, 5 frames/s.
