@@ -163,6 +163,33 @@ pub fn run_synth(args: &SynthArgs) -> anyhow::Result<()> {
     if let Some(SynthCommand::Dataset(d)) = &args.command {
         return run_dataset(d);
     }
+    let summary = render_recording(args)?;
+    println!(
+        "wrote {} ({}); replay with `regrasp replay {}`",
+        args.output.display(),
+        describe(&summary),
+        args.output.display()
+    );
+    Ok(())
+}
+
+/// "N scenes, M messages; can 5, ...": what a recording holds.
+pub fn describe(summary: &crate::record::RecordSummary) -> String {
+    let per: Vec<String> = summary
+        .per_object
+        .iter()
+        .map(|(n, k)| format!("{n} {k}"))
+        .collect();
+    format!(
+        "{} scenes, {} messages; {}",
+        summary.frames,
+        summary.messages,
+        per.join(", ")
+    )
+}
+
+/// Renders the recording of `args` (its scene options and `-o`) without printing it.
+pub fn render_recording(args: &SynthArgs) -> anyhow::Result<crate::record::RecordSummary> {
     let (world, lib, params) = load(&args.scene)?;
     let pb = progress_bar(args.scene.scenes, args.scene.quiet, "rendering");
     let summary = write_recording(
@@ -180,20 +207,7 @@ pub fn run_synth(args: &SynthArgs) -> anyhow::Result<()> {
     )
     .with_context(|| format!("writing {}", args.output.display()))?;
     pb.finish_and_clear();
-    let per: Vec<String> = summary
-        .per_object
-        .iter()
-        .map(|(n, k)| format!("{n} {k}"))
-        .collect();
-    println!(
-        "wrote {} ({} scenes, {} messages; {}); replay with `regrasp replay {}`",
-        args.output.display(),
-        summary.frames,
-        summary.messages,
-        per.join(", "),
-        args.output.display()
-    );
-    Ok(())
+    Ok(summary)
 }
 
 /// `regrasp synth dataset`.

@@ -151,7 +151,11 @@ impl PipelineReport {
             ms(self.paper_total_ms),
             ms(self.target_p50_ms)
         );
-        let statuses: Vec<String> = self.statuses.iter().map(|(k, v)| format!("{v} {k}")).collect();
+        let statuses: Vec<String> = self
+            .statuses
+            .iter()
+            .map(|(k, v)| format!("{v} {k}"))
+            .collect();
         let _ = writeln!(s, "plans: {}", statuses.join(", "));
         let b = &self.bare_loop_lateness;
         let _ = writeln!(
@@ -213,8 +217,10 @@ pub fn run(a: PipelineBenchArgs) -> Result<ExitCode> {
         p.config.file.display()
     );
     let frame_service = super::common::pick_service(&p, &args, None, TopicKind::StereoFrame, true)?;
-    let plan_service = super::common::pick_service(&p, &args, None, TopicKind::HandoverPlan, false)?;
-    let plans: Receiver<HandoverPlan> = Receiver::open(&p.node, &p.config, &p.names, &plan_service)?;
+    let plan_service =
+        super::common::pick_service(&p, &args, None, TopicKind::HandoverPlan, false)?;
+    let plans: Receiver<HandoverPlan> =
+        Receiver::open(&p.node, &p.config, &p.names, &plan_service)?;
     let launcher = super::demo::start_launcher(&p.config.file, &prefix)?;
 
     // The recording's own pace is replaced by --rate: its time stamps scaled to that rate.

@@ -88,13 +88,15 @@ pub fn run(a: Args) -> Result<ExitCode> {
         play_s
     );
     use std::io::IsTerminal;
+    // In a terminal the table redraws in place; piped (or `--json`), only the final one prints.
+    let terminal = std::io::stdout().is_terminal();
     let mopts = MonitorOptions {
         services: vec![],
         window_s: play_s.max(1.0) + 2.0,
         refresh_s: 1.0,
         duration_s: Some(play_s + 1.5),
-        redraw: std::io::stdout().is_terminal() && !a.json,
-        quiet: a.json,
+        redraw: terminal && !a.json,
+        quiet: a.json || !terminal,
     };
     let report = monitor::monitor(&p.node, &p.config, &p.names, &mopts);
     let replayed = replayer
@@ -181,12 +183,18 @@ pub(super) fn scan(source: &std::path::Path) -> Result<Scan> {
 }
 
 /// The demo's recording (`sample`) unless `recording` is given: generated on first use.
-pub(super) fn scenes_or(recording: Option<&std::path::Path>, sample: &std::path::Path) -> Result<PathBuf> {
+pub(super) fn scenes_or(
+    recording: Option<&std::path::Path>,
+    sample: &std::path::Path,
+) -> Result<PathBuf> {
     match recording {
         Some(r) => Ok(r.to_path_buf()),
         None => {
             if !sample.is_file() {
-                eprintln!("generating {} (20 scenes of the paper objects, once)", sample.display());
+                eprintln!(
+                    "generating {} (20 scenes of the paper objects, once)",
+                    sample.display()
+                );
                 write_scenes(sample)?;
             }
             Ok(sample.to_path_buf())
@@ -211,7 +219,14 @@ fn write_scenes(path: &std::path::Path) -> Result<()> {
         "synth", "--scenes", "20", "--seed", "1", "--fps", "5", "-o", &tmp_arg,
     ];
     let synth = Synth::try_parse_from(argv).context("demo scene options")?;
-    synth::cli::run_synth(&synth.args)?;
+    // Rendered under a temporary name, so an interrupted run never leaves a half recording
+    // that the next demo would take for a finished one.
+    let summary = synth::cli::render_recording(&synth.args)?;
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    eprintln!(
+        "wrote {} ({})",
+        path.display(),
+        synth::cli::describe(&summary)
+    );
     Ok(())
 }
