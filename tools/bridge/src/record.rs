@@ -26,8 +26,43 @@ pub struct RecordOptions {
 #[derive(Debug, Clone, Default)]
 pub struct RecordReport {
     pub messages: u64,
-    pub per_service: Vec<(String, u64)>,
+    /// Per service: messages written, and sequence numbers missed (see [`SeqGaps`]).
+    pub per_service: Vec<(String, u64, SeqGaps)>,
     pub elapsed_s: f64,
+}
+
+/// Sequence numbers a service's messages skipped while recording: messages the recorder
+/// never saw (its queue overflowed, or the publisher dropped them). Each gap is logged and
+/// written into the file as `/<service>/gap` (JSON: after, next, missing).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SeqGaps {
+    pub gaps: u64,
+    pub missing: u64,
+    /// The first gap: (last sequence number before it, the next one seen).
+    pub first: Option<(u64, u64)>,
+}
+
+/// What message `seq` is after the last one seen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SeqStep {
+    /// The first message, the next in order, or another message of the same frame (a plan's
+    /// several arm commands carry its frame's number).
+    InOrder,
+    /// `missing` numbers were skipped.
+    Gap { missing: u64 },
+    /// Below the last one: the publisher started again (a replay restarted).
+    Restart,
+}
+
+pub fn seq_step(last: Option<u64>, seq: u64) -> SeqStep {
+    match last {
+        None => SeqStep::InOrder,
+        Some(l) if seq == l || seq == l + 1 => SeqStep::InOrder,
+        Some(l) if seq > l + 1 => SeqStep::Gap {
+            missing: seq - l - 1,
+        },
+        Some(_) => SeqStep::Restart,
+    }
 }
 
 /// One subscribed service and how its messages become MCAP messages.
@@ -36,6 +71,7 @@ trait Tap {
     fn listener(&self) -> &Listener<Ipc>;
     /// Writes every buffered message; returns how many.
     fn drain(&self, w: &mut RecordingWriter) -> Result<u64>;
+    fn gaps(&self) -> SeqGaps;
 }
 
 type WriteFn<T> = fn(&str, &Sample<T>, &mut RecordingWriter) -> recording::Result<()>;
@@ -43,6 +79,52 @@ type WriteFn<T> = fn(&str, &Sample<T>, &mut RecordingWriter) -> recording::Resul
 struct TapOf<T: Topic> {
     rx: Receiver<T>,
     write: WriteFn<T>,
+    /// The last sequence number seen, and the gaps so far (cells: the WaitSet guards borrow
+    /// the receiver while draining).
+    last_seq: std::cell::Cell<Option<u64>>,
+    gaps: std::cell::RefCell<SeqGaps>,
+}
+
+impl<T: Topic> TapOf<T> {
+    fn boxed(rx: Receiver<T>, write: WriteFn<T>) -> Box<dyn Tap> {
+        Box::new(TapOf {
+            rx,
+            write,
+            last_seq: Default::default(),
+            gaps: Default::default(),
+        })
+    }
+
+    /// Notes message `seq`; a gap is logged and written into the file.
+    fn track(&self, seq: u64, w: &mut RecordingWriter) -> recording::Result<()> {
+        let service = self.rx.service();
+        let last = self.last_seq.replace(Some(seq));
+        match seq_step(last, seq) {
+            SeqStep::InOrder => {}
+            SeqStep::Gap { missing } => {
+                let after = last.unwrap_or(0);
+                tracing::warn!(
+                    service,
+                    "{missing} message(s) missed after sequence number {after} (next {seq}): the recorder's queue overflowed or the publisher dropped them"
+                );
+                let mut g = self.gaps.borrow_mut();
+                g.gaps += 1;
+                g.missing += missing;
+                g.first.get_or_insert((after, seq));
+                w.write_json(
+                    &format!("/{service}/gap"),
+                    unix_ns(),
+                    &serde_json::json!({ "after": after, "next": seq, "missing": missing }),
+                )?;
+            }
+            SeqStep::Restart => tracing::info!(
+                service,
+                "sequence numbers start again at {seq} (after {}): the publisher restarted",
+                last.unwrap_or(0)
+            ),
+        }
+        Ok(())
+    }
 }
 
 impl<T: Topic> Tap for TapOf<T> {
@@ -56,10 +138,14 @@ impl<T: Topic> Tap for TapOf<T> {
         self.rx.clear_events();
         let mut n = 0;
         while let Some(s) = self.rx.receive()? {
+            self.track(shared_types::topic::Meta::header(s.user_header()).seq, w)?;
             (self.write)(self.rx.service(), &s, w)?;
             n += 1;
         }
         Ok(n)
+    }
+    fn gaps(&self) -> SeqGaps {
+        self.gaps.borrow().clone()
     }
 }
 
@@ -200,34 +286,29 @@ fn tap(
         )
     })?;
     Ok(match kind {
-        TopicKind::StereoFrame => Box::new(TapOf::<StereoFrame> {
-            rx: Receiver::open(node, cfg, names, service)?,
-            write: write_frame,
-        }),
-        TopicKind::PointCloud => Box::new(TapOf::<PointCloud> {
-            rx: Receiver::open(node, cfg, names, service)?,
-            write: write_cloud,
-        }),
-        TopicKind::GraspHypothesis => Box::new(TapOf::<GraspHypothesis> {
-            rx: Receiver::open(node, cfg, names, service)?,
-            write: write_grasps,
-        }),
-        TopicKind::HandoverPlan => Box::new(TapOf::<HandoverPlan> {
-            rx: Receiver::open(node, cfg, names, service)?,
-            write: write_plan,
-        }),
-        TopicKind::ArmCommand => Box::new(TapOf::<ArmCommand> {
-            rx: Receiver::open(node, cfg, names, service)?,
-            write: write_command,
-        }),
-        TopicKind::JointState => Box::new(TapOf::<JointState> {
-            rx: Receiver::open(node, cfg, names, service)?,
-            write: write_joints,
-        }),
-        TopicKind::CameraStatus => Box::new(TapOf::<CameraStatus> {
-            rx: Receiver::open(node, cfg, names, service)?,
-            write: write_camera_status,
-        }),
+        TopicKind::StereoFrame => {
+            TapOf::<StereoFrame>::boxed(Receiver::open(node, cfg, names, service)?, write_frame)
+        }
+        TopicKind::PointCloud => {
+            TapOf::<PointCloud>::boxed(Receiver::open(node, cfg, names, service)?, write_cloud)
+        }
+        TopicKind::GraspHypothesis => TapOf::<GraspHypothesis>::boxed(
+            Receiver::open(node, cfg, names, service)?,
+            write_grasps,
+        ),
+        TopicKind::HandoverPlan => {
+            TapOf::<HandoverPlan>::boxed(Receiver::open(node, cfg, names, service)?, write_plan)
+        }
+        TopicKind::ArmCommand => {
+            TapOf::<ArmCommand>::boxed(Receiver::open(node, cfg, names, service)?, write_command)
+        }
+        TopicKind::JointState => {
+            TapOf::<JointState>::boxed(Receiver::open(node, cfg, names, service)?, write_joints)
+        }
+        TopicKind::CameraStatus => TapOf::<CameraStatus>::new(
+            Receiver::open(node, cfg, names, service)?,
+            write_camera_status,
+        ),
     })
 }
 
@@ -330,9 +411,24 @@ pub fn record(
         messages,
         per_service: taps
             .iter()
-            .map(|t| t.service().to_string())
             .zip(counts)
+            .map(|(t, n)| (t.service().to_string(), n, t.gaps()))
             .collect(),
         elapsed_s: (monotonic_ns() - t0) as f64 / 1e9,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaps_in_sequence_numbers() {
+        assert_eq!(seq_step(None, 7), SeqStep::InOrder);
+        assert_eq!(seq_step(Some(7), 8), SeqStep::InOrder);
+        assert_eq!(seq_step(Some(7), 10), SeqStep::Gap { missing: 2 });
+        assert_eq!(seq_step(Some(7), 7), SeqStep::InOrder);
+        assert_eq!(seq_step(Some(7), 6), SeqStep::Restart);
+        assert_eq!(seq_step(Some(70), 1), SeqStep::Restart);
+    }
 }

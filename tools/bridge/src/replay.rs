@@ -186,6 +186,19 @@ fn publish(tx: &Sender<StereoFrame>, pair: &StereoPair, seq: u64, mounted: &Pose
     Ok(())
 }
 
+/// How far the timeline moves from one pass's first frame to the next pass's: the pass's span
+/// plus its mean frame period, so a loop keeps the recording's rhythm at the seam and nothing
+/// drifts over many loops. A one-frame pass (a Middlebury folder, a one-message recording)
+/// has no period of its own: it repeats at `fps` (`--fps`).
+pub fn loop_period_ns(first_ns: u64, last_ns: u64, frames: u64, fps: f64) -> u64 {
+    let span = last_ns.saturating_sub(first_ns);
+    if frames >= 2 && span > 0 {
+        span + span / (frames - 1)
+    } else {
+        (1e9 / fps.max(1e-3)) as u64
+    }
+}
+
 /// Plays `opts.source` on `service` until it ends (or forever with `looped`), or a signal.
 /// `on_ready` runs once the publisher exists (the launcher's readiness).
 pub fn replay(
@@ -207,6 +220,11 @@ pub fn replay(
         opts.start_offset_s
     );
     let source_name = opts.source.display().to_string();
+    anyhow::ensure!(
+        opts.folder_fps.is_finite() && opts.folder_fps > 0.0,
+        "--fps must be > 0, got {}",
+        opts.folder_fps
+    );
     let mut source = FrameSource::open(&opts.source, opts.folder_fps)?;
     let tx: Sender<StereoFrame> = Sender::open(node, cfg, names, service)?;
     let step_name = ServiceName::new(&names.replay_step()).map_err(|e| anyhow::anyhow!("{e:?}"))?;
@@ -283,25 +301,30 @@ pub fn replay(
     let mut seq: u64 = 0;
     let mut told_pose = false;
     let mut pacer: Option<Pacer> = None;
-    // Recording time of the source's first frame, and the offset that keeps time increasing
-    // across loops.
-    let mut first_rec: Option<u64> = None;
+    // One timeline over all passes (see `loop_period_ns`): `loop_base` is where the current
+    // pass's first played frame sits on it.
     let mut loop_base: u64 = 0;
-    let mut last_rec: u64 = 0;
     let offset_ns = (opts.start_offset_s * 1e9) as u64;
     let mut stopped = false;
     'outer: loop {
+        // The source's first frame, and this pass's first and last played ones.
+        let mut first_rec: Option<u64> = None;
+        let mut pass: Option<(u64, u64)> = None;
+        let mut pass_frames: u64 = 0;
         while source
             .next_into(&mut pair)
             .with_context(|| format!("after {seq} frame(s) were sent"))?
         {
             let first = *first_rec.get_or_insert(pair.time_ns);
-            if loop_base == 0 && pair.time_ns.saturating_sub(first) < offset_ns {
+            // Every pass starts at the offset, as `ros2 bag play --loop --start-offset` does.
+            if pair.time_ns.saturating_sub(first) < offset_ns {
                 continue;
             }
             check_size(&pair, cfg, &source_name)?;
-            let rec = loop_base + pair.time_ns.saturating_sub(first);
-            last_rec = rec;
+            let (pass_first, _) = *pass.get_or_insert((pair.time_ns, pair.time_ns));
+            pass = Some((pass_first, pair.time_ns));
+            pass_frames += 1;
+            let rec = loop_base + pair.time_ns.saturating_sub(pass_first);
             if opts.paused {
                 loop {
                     match wait_event(&step_ws, &step_listener, Duration::from_millis(500), None)? {
@@ -373,13 +396,12 @@ pub fn replay(
             break;
         }
         anyhow::ensure!(
-            seq > 0,
+            pass_frames > 0,
             "{source_name}: nothing to loop over (no frame after the start offset)"
         );
         source = FrameSource::open(&opts.source, opts.folder_fps)?;
-        // Continue the timeline one mean frame period after the last frame.
-        loop_base = last_rec + last_rec / seq.max(1);
-        first_rec = None;
+        let (pass_first, pass_last) = pass.unwrap_or_default();
+        loop_base += loop_period_ns(pass_first, pass_last, pass_frames, opts.folder_fps);
     }
     if let Some(b) = bar {
         b.finish();
@@ -390,4 +412,24 @@ pub fn replay(
         elapsed_s,
         stopped_by_signal: stopped,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::loop_period_ns;
+
+    #[test]
+    fn a_loop_keeps_the_recorded_rhythm_at_the_seam() {
+        // 5 frames 100 ms apart: the next pass starts 100 ms after the last frame
+        assert_eq!(
+            loop_period_ns(1_000, 401_000_000 - 1_000_000 + 1_000, 5, 10.0),
+            500_000_000
+        );
+        // many passes add up exactly: no drift
+        let p = loop_period_ns(0, 400_000_000, 5, 10.0);
+        assert_eq!((0..1000).map(|_| p).sum::<u64>(), 1000 * 500_000_000);
+        // a one-frame source repeats at --fps instead of flat out
+        assert_eq!(loop_period_ns(7, 7, 1, 4.0), 250_000_000);
+        assert_eq!(loop_period_ns(7, 7, 3, 4.0), 250_000_000);
+    }
 }

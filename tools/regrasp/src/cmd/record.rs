@@ -39,8 +39,14 @@ pub fn run(a: Args) -> Result<ExitCode> {
         r.elapsed_s,
         a.output.display()
     );
-    for (s, n) in r.per_service {
-        eprintln!("  {s:<20} {n}");
+    for (s, n, g) in r.per_service {
+        match g.first {
+            None => eprintln!("  {s:<20} {n}"),
+            Some((after, next)) => eprintln!(
+                "  {s:<20} {n}  ({} missed in {} gap(s), the first after {after} before {next}; see /{s}/gap in the file)",
+                g.missing, g.gaps
+            ),
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -13,16 +13,19 @@ pub struct Args {
     /// Speed factor on the recorded inter-frame timing; 0 = as fast as the first stage takes frames.
     #[arg(long, default_value_t = 1.0)]
     pub rate: f64,
-    /// Start over at the end.
+    /// Start over at the end, keeping the recorded rhythm across the seam (the next pass
+    /// begins one mean frame period after the last frame; a one-frame source repeats at --fps).
     #[arg(long = "loop")]
     pub looped: bool,
-    /// Skip the first S seconds of the recording.
+    /// Skip the first S seconds of the recording; with --loop every pass starts there, as
+    /// `ros2 bag play --loop --start-offset` does.
     #[arg(long, default_value_t = 0.0, value_name = "S")]
     pub start_offset: f64,
     /// Start paused: space/n/enter (or `regrasp step`) sends one frame.
     #[arg(long)]
     pub paused: bool,
-    /// Frame rate for folders, which carry no timestamps.
+    /// Frame rate for folders, which carry no timestamps (and the repeat rate of a looped
+    /// one-frame source).
     #[arg(long, default_value_t = 10.0)]
     pub fps: f64,
     /// Wait for N subscribers before the first frame (default 1 at --rate 0, else 0).
