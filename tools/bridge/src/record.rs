@@ -305,7 +305,7 @@ fn tap(
         TopicKind::JointState => {
             TapOf::<JointState>::boxed(Receiver::open(node, cfg, names, service)?, write_joints)
         }
-        TopicKind::CameraStatus => TapOf::<CameraStatus>::new(
+        TopicKind::CameraStatus => TapOf::<CameraStatus>::boxed(
             Receiver::open(node, cfg, names, service)?,
             write_camera_status,
         ),
