@@ -48,6 +48,10 @@ pub fn regrasp_bin() -> PathBuf {
                 "bridge",
                 "--bin",
                 "regrasp-zenoh",
+                "-p",
+                "arm",
+                "--bin",
+                "regrasp-arm",
             ]);
             if profile_release {
                 cmd.arg("--release");
