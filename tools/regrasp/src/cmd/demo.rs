@@ -72,6 +72,8 @@ pub fn run(a: Args) -> Result<ExitCode> {
         progress: false,
         mounted_pose: super::common::mounted_pose(&a.pipeline.config, None)?,
     };
+    let classes = object_classes(&p.config);
+    let scenes = super::demo_scenes::SceneCollector::start(&p.config, &p.names, classes)?;
     let (cfg, names) = (p.config.clone(), p.names.clone());
     let service_for_replay = service.clone();
     let replayer = std::thread::spawn(move || -> Result<bridge::replay::ReplayReport> {
@@ -105,19 +107,54 @@ pub fn run(a: Args) -> Result<ExitCode> {
     if let Some(child) = launcher_child {
         stop_launcher(child);
     }
+    let scenes = scenes.finish()?;
     let report = report?;
     let replayed = replayed?;
     if a.json {
-        super::common::print_json(&report)?;
+        super::common::print_json(&serde_json::json!({
+            "frames": replayed.frames,
+            "elapsed_s": replayed.elapsed_s,
+            "scenes": scenes,
+            "monitor": report,
+        }))?;
     } else {
-        println!(
-            "--- demo: {} frame(s) replayed in {:.1} s\n{}",
+        super::common::print_text(&format!(
+            "--- demo: {} frame(s) replayed in {:.1} s\n{}\n{}",
             replayed.frames,
             replayed.elapsed_s,
+            super::demo_scenes::render(&scenes),
             report.render()
-        );
+        ))?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The perception model's class names (index = the hypotheses' `object_class`), from the
+/// perception process's `grasp_model` setting; none (classes shown as `unknown`) when it
+/// cannot be read, which the perception process itself reports.
+fn object_classes(cfg: &runtime::config::PipelineConfig) -> Vec<String> {
+    let model = cfg
+        .processes
+        .iter()
+        .find_map(|p| {
+            p.settings
+                .get("grasp_model")
+                .and_then(|v| v.as_str())
+                .map(String::from)
+        })
+        .unwrap_or_else(|| "models/grasps.json".into());
+    let path = cfg
+        .file
+        .parent()
+        .unwrap_or(std::path::Path::new("."))
+        .join(model);
+    match perception::synthesis::GraspSynthesis::load(&path) {
+        Ok(g) => g.classes().to_vec(),
+        Err(e) => {
+            tracing::warn!("object names unknown: {}: {e}", path.display());
+            Vec::new()
+        }
+    }
 }
 
 /// `regrasp launch CONFIG --prefix PREFIX` as a child, once it reports every process ready.

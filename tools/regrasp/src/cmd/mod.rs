@@ -5,6 +5,7 @@ pub mod bench_pipeline;
 pub mod camera;
 pub mod common;
 pub mod demo;
+pub mod demo_scenes;
 pub mod eval;
 pub mod inspect;
 pub mod launch;
