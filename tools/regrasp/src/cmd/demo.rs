@@ -23,6 +23,10 @@ pub struct Args {
     /// Print the final report as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Where the figures go: the paper's Fig. 2 for the first scene of each object, and the
+    /// latency distribution.
+    #[arg(long, default_value = "target/regrasp/demo")]
+    pub figures: PathBuf,
     #[command(flatten)]
     pub pipeline: PipelineArgs,
 }
@@ -110,6 +114,10 @@ pub fn run(a: Args) -> Result<ExitCode> {
     let scenes = scenes.finish()?;
     let report = report?;
     let replayed = replayed?;
+    let figures = write_figures(&source, &scenes, &a.figures, &a.pipeline.config)?;
+    for f in &figures {
+        eprintln!("wrote {}", f.display());
+    }
     if a.json {
         super::common::print_json(&serde_json::json!({
             "frames": replayed.frames,
@@ -127,6 +135,69 @@ pub fn run(a: Args) -> Result<ExitCode> {
         ))?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The paper's Fig. 2 of the first scene of each object (stereo and perception run again on
+/// its frame, offline, as `regrasp inspect` does) and the scenes' latency distribution.
+fn write_figures(
+    source: &std::path::Path,
+    scenes: &[super::demo_scenes::SceneRow],
+    dir: &std::path::Path,
+    config: &std::path::Path,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut written = Vec::new();
+    let latencies: Vec<f64> = scenes
+        .iter()
+        .filter_map(|r| r.latency_ms.map(|l| l * 1e3))
+        .collect();
+    if !latencies.is_empty() {
+        let path = dir.join("latency.png");
+        let panels = [crate::plot::Panel {
+            title: format!("capture -> plan, {} scenes", latencies.len()),
+            series: vec![crate::plot::Series {
+                name: "capture -> plan",
+                samples_us: &latencies,
+            }],
+        }];
+        crate::plot::latency_cdfs(&path, "regrasp demo", &panels)?;
+        written.push(path);
+    }
+    // The first scene of each object, by frame index in the recording (seq 1 = frame 0).
+    let mut picked: Vec<(u64, &str)> = Vec::new();
+    for r in scenes {
+        if r.object != "-" && !picked.iter().any(|(_, o)| *o == r.object) {
+            picked.push((r.seq.saturating_sub(1), &r.object));
+        }
+    }
+    if picked.is_empty() {
+        return Ok(written);
+    }
+    let (stereo, perception, models) = super::perceive::load_stages(config)?;
+    let mut pipeline = eval::grasp::FramePipeline::new(stereo, perception, models)?;
+    let mut src = recording::FrameSource::open(source, 10.0)?;
+    let mut pair = recording::StereoPair::default();
+    let mut index = 0u64;
+    while src.next_into(&mut pair)? {
+        if let Some((_, object)) = picked.iter().find(|(i, _)| *i == index) {
+            let out = pipeline
+                .run(&pair)
+                .with_context(|| format!("{}: frame {index}", source.display()))?;
+            let path = dir.join(format!("fig2_scene{}_{object}.png", index + 1));
+            crate::fig2::write(
+                &path,
+                &crate::fig2::Frame::of(
+                    &pair,
+                    &out.perception,
+                    pipeline.perceiver(),
+                    pipeline.pose_of(&pair),
+                ),
+            )?;
+            written.push(path);
+        }
+        index += 1;
+    }
+    Ok(written)
 }
 
 /// The perception model's class names (index = the hypotheses' `object_class`), from the
