@@ -8,6 +8,9 @@ pub enum Bench {
     /// Frame in -> HandoverPlan out through the whole process set, per paper component and in
     /// total, beside Table I and a bare timer loop's stalls in the same run.
     Pipeline(super::bench_pipeline::PipelineBenchArgs),
+    /// SIGKILL of each process in turn while frames flow: time until the launcher has it
+    /// publishing again, and until plans come out again (target: within 1 s).
+    Faults(super::bench_faults::FaultBenchArgs),
     /// (internal) the subscriber process of `bench ipc`.
     #[command(hide = true)]
     IpcChild(ipcbench::child::ChildArgs),
@@ -39,6 +42,7 @@ pub struct IpcArgs {
 pub fn run(b: Bench) -> Result<ExitCode> {
     match b {
         Bench::Pipeline(a) => super::bench_pipeline::run(a),
+        Bench::Faults(a) => super::bench_faults::run(a),
         Bench::Ipc(a) if a.zenoh => zenoh(&a),
         Bench::Ipc(a) => {
             let (samples, interval_us) = (a.samples.unwrap_or(2000), a.interval_us.unwrap_or(1000));

@@ -1,6 +1,7 @@
 //! One module per verb: argument parsing and a call into the library that does the work.
 
 pub mod bench;
+pub mod bench_faults;
 pub mod bench_pipeline;
 pub mod camera;
 pub mod common;
