@@ -303,6 +303,10 @@ pub struct Planned {
     pub reason: Option<PlanFailure>,
     /// `reason` as the plan message carries it ([`PlanFailureReason::NONE`] when feasible).
     pub failure: PlanFailureReason,
+    /// When building the regrasp sequence began (CLOCK_MONOTONIC ns; executing only): the
+    /// optimisation component ends there, so Table I's figure is the paper's optimisation
+    /// alone.
+    pub sequence_start_ns: Option<u64>,
 }
 
 impl Planned {
@@ -315,6 +319,7 @@ impl Planned {
             commands: Vec::new(),
             reason: Some(reason),
             failure: PlanFailureReason::NONE,
+            sequence_start_ns: None,
         }
     }
 
@@ -621,6 +626,10 @@ impl PlannerStage {
             cost: e.cost,
             move_time_s,
         };
+        let sequence_start_ns = self
+            .settings
+            .execute
+            .then(shared_types::clock::monotonic_ns);
         let commands = if self.settings.execute {
             let input = SequenceInput {
                 direction,
@@ -638,6 +647,7 @@ impl PlannerStage {
                     return Planned {
                         evaluations,
                         body: Some(body),
+                        sequence_start_ns,
                         ..fail(PlanFailure::Sequence(err))
                     };
                 }
@@ -653,6 +663,7 @@ impl PlannerStage {
             commands,
             reason: None,
             failure: PlanFailureReason::NONE,
+            sequence_start_ns,
         }
     }
 }
@@ -1051,6 +1062,13 @@ impl Stage for PlannerStage {
         }
         plan.publish(1, |m| {
             *m.meta = plan_meta(*m.meta.header(), &planned);
+            // the optimisation ends where the sequence began (the runtime keeps a stamp the
+            // stage set); without a sequence it is the step's span
+            if let Some(end) = planned.sequence_start_ns {
+                m.meta
+                    .header
+                    .set_stamp(shared_types::Component::Optimization, ctx.start_ns, end);
+            }
             // all zero unless feasible; the meta's `failure` says why not
             m.data[0] = planned.wire_body();
         });
