@@ -11,6 +11,9 @@ pub enum Bench {
     /// SIGKILL of each process in turn while frames flow: time until the launcher has it
     /// publishing again, and until plans come out again (target: within 1 s).
     Faults(super::bench_faults::FaultBenchArgs),
+    /// The whole process set fed at 30 Hz for minutes: each process's memory over time, and
+    /// every service's messages and sequence gaps (a `fifo` service may lose none).
+    Soak(super::bench_soak::SoakArgs),
     /// (internal) the subscriber process of `bench ipc`.
     #[command(hide = true)]
     IpcChild(ipcbench::child::ChildArgs),
@@ -43,6 +46,7 @@ pub fn run(b: Bench) -> Result<ExitCode> {
     match b {
         Bench::Pipeline(a) => super::bench_pipeline::run(a),
         Bench::Faults(a) => super::bench_faults::run(a),
+        Bench::Soak(a) => super::bench_soak::run(a),
         Bench::Ipc(a) if a.zenoh => zenoh(&a),
         Bench::Ipc(a) => {
             let (samples, interval_us) = (a.samples.unwrap_or(2000), a.interval_us.unwrap_or(1000));

@@ -82,7 +82,7 @@ fn probe(
 
 /// The pid of the launcher child started with `--name NAME` (from /proc: parent and command
 /// line).
-fn child_pid(launcher: i32, name: &str) -> Option<i32> {
+pub(super) fn child_pid(launcher: i32, name: &str) -> Option<i32> {
     let needle = format!("\0--name\0{name}\0");
     for e in std::fs::read_dir("/proc").ok()?.flatten() {
         let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
@@ -214,27 +214,7 @@ pub fn run(a: FaultBenchArgs) -> Result<ExitCode> {
     let plans = probe(&p.node, &p.config, &p.names, &plan_service)?;
 
     let launcher = super::demo::start_launcher(&p.config.file, &prefix)?;
-    let recorded_hz = if scan.frames > 1 && scan.last_s > 0.0 {
-        (scan.frames - 1) as f64 / scan.last_s
-    } else {
-        a.rate
-    };
-    let exe = std::env::current_exe().context("locating the regrasp binary")?;
-    let replay_args: Vec<String> = [
-        "replay".to_string(),
-        source.display().to_string(),
-        "--loop".into(),
-        "--rate".into(),
-        (a.rate / recorded_hz).to_string(),
-        "--fps".into(),
-        a.rate.to_string(),
-        "--config".into(),
-        p.config.file.display().to_string(),
-        "--prefix".into(),
-        prefix.clone(),
-    ]
-    .into();
-    let replayer = launcher::child::spawn(&exe, &replay_args, false)?;
+    let replayer = start_replay(&p, &source, &scan, a.rate, &prefix)?;
     let result = kill_each(&a, &victims, &probes, plans.as_ref(), launcher.pid.as_raw());
     replayer.signal(launcher::child::Signal::SIGTERM);
     launcher::child::wait(replayer.pid);
@@ -250,6 +230,38 @@ pub fn run(a: FaultBenchArgs) -> Result<ExitCode> {
         super::common::print_text(&report.render())?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `regrasp replay SOURCE --loop` at `rate` frames per second as a child (stopped with
+/// SIGTERM by the caller).
+pub(super) fn start_replay(
+    p: &super::common::Pipeline,
+    source: &std::path::Path,
+    scan: &super::demo::Scan,
+    rate: f64,
+    prefix: &str,
+) -> Result<launcher::child::Child> {
+    let recorded_hz = if scan.frames > 1 && scan.last_s > 0.0 {
+        (scan.frames - 1) as f64 / scan.last_s
+    } else {
+        rate
+    };
+    let exe = std::env::current_exe().context("locating the regrasp binary")?;
+    let args: Vec<String> = [
+        "replay".to_string(),
+        source.display().to_string(),
+        "--loop".into(),
+        "--rate".into(),
+        (rate / recorded_hz).to_string(),
+        "--fps".into(),
+        rate.to_string(),
+        "--config".into(),
+        p.config.file.display().to_string(),
+        "--prefix".into(),
+        prefix.to_string(),
+    ]
+    .into();
+    Ok(launcher::child::spawn(&exe, &args, false)?)
 }
 
 fn sleep_draining(d: Duration, probes: &[Vec<Box<dyn Probe>>], plans: &dyn Probe) -> Result<u64> {

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bench_faults;
 pub mod bench_pipeline;
+pub mod bench_soak;
 pub mod camera;
 pub mod common;
 pub mod demo;
