@@ -92,11 +92,14 @@ fn rss_kib(pid: i32) -> Option<u64> {
 #[derive(Debug, Serialize)]
 pub struct MemoryRow {
     pub process: String,
-    /// After the first tenth of the run (start-up and caches done), MiB.
+    /// After the first tenth of the run (start-up done), MiB.
     pub early_mib: f64,
+    /// Half-way through, MiB.
+    pub mid_mib: f64,
     pub end_mib: f64,
     pub max_mib: f64,
-    /// Growth from early to end, MiB per hour.
+    /// Growth over the second half, MiB per hour: pools and caches fill early, so a leak
+    /// shows here and a warm-up does not.
     pub growth_mib_per_h: f64,
 }
 
@@ -125,14 +128,14 @@ impl SoakReport {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "soak: {:.1} min at {:.0} Hz\n{:<12} {:>10} {:>10} {:>10} {:>12}",
-            self.minutes, self.rate_hz, "process", "early MiB", "end MiB", "max MiB", "MiB/hour"
+            "soak: {:.1} min at {:.0} Hz; resident memory (MiB) at 10%, 50% and the end of the run, growth over the second half\n{:<12} {:>8} {:>8} {:>8} {:>8} {:>12}",
+            self.minutes, self.rate_hz, "process", "10%", "50%", "end", "max", "MiB/hour"
         );
         for m in &self.memory {
             let _ = writeln!(
                 s,
-                "{:<12} {:>10.1} {:>10.1} {:>10.1} {:>+12.2}",
-                m.process, m.early_mib, m.end_mib, m.max_mib, m.growth_mib_per_h
+                "{:<12} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>+12.2}",
+                m.process, m.early_mib, m.mid_mib, m.end_mib, m.max_mib, m.growth_mib_per_h
             );
         }
         let _ = writeln!(
@@ -234,15 +237,16 @@ pub fn run(a: SoakArgs) -> Result<ExitCode> {
         .zip(&samples)
         .filter(|(_, v)| !v.is_empty())
         .map(|((name, _), v)| {
-            let early = v[v.len() / 10];
+            let (early, mid) = (v[v.len() / 10], v[v.len() / 2]);
             let end = *v.last().expect("not empty");
-            let hours = (end.0 - early.0).max(1e-9) / 3600.0;
+            let hours = (end.0 - mid.0).max(1e-9) / 3600.0;
             MemoryRow {
                 process: name.clone(),
                 early_mib: mib(early.1),
+                mid_mib: mib(mid.1),
                 end_mib: mib(end.1),
                 max_mib: mib(v.iter().map(|s| s.1).max().unwrap_or(0)),
-                growth_mib_per_h: (mib(end.1) - mib(early.1)) / hours,
+                growth_mib_per_h: (mib(end.1) - mib(mid.1)) / hours,
             }
         })
         .collect();
