@@ -52,6 +52,8 @@ struct Row {
     case: String,
     channels: usize,
     ours: Stats,
+    other_weights: String,
+    other: Stats,
     opencv_32f: Option<Stats>,
     opencv_16s: Option<Stats>,
     agreement: Vec<Agreement>,
@@ -269,6 +271,28 @@ fn main() {
         RectifyMap::with_weights(&rig.left, W, H, W, H, Weights::InterTab),
         RectifyMap::with_weights(&rig.right, W, H, W, H, Weights::InterTab),
     ];
+    // the weight set that is not the default, timed too
+    let other_w = match Weights::default() {
+        Weights::PerPixel => Weights::InterTab,
+        Weights::InterTab => Weights::PerPixel,
+    };
+    let other = [
+        RectifyMap::with_weights(&rig.left, W, H, W, H, other_w),
+        RectifyMap::with_weights(&rig.right, W, H, W, H, other_w),
+    ];
+    let form = |m: &RectifyMap| {
+        if m.is_compact() {
+            format!("compact 4-byte taps, {} border pixels", m.border_pixels())
+        } else {
+            "12-byte taps".to_string()
+        }
+    };
+    println!(
+        "ours: default {:?} ({}), other {other_w:?} ({})",
+        maps[0].weights(),
+        form(&maps[0]),
+        form(&other[0])
+    );
 
     let rgb = [image(W, H, 1), image(W, H, 2)];
     let mono = [grey(&rgb[0]), grey(&rgb[1])];
@@ -291,12 +315,16 @@ fn main() {
     let mut out_mono = [vec![0u8; n], vec![0u8; n]];
     let mut t_ours_rgb = Vec::new();
     let mut t_ours_mono = Vec::new();
+    let (mut t_other_rgb, mut t_other_mono) = (Vec::new(), Vec::new());
+    let (mut other_rgb, mut other_mono) = (out_rgb.clone(), out_mono.clone());
     let mut cv: [Vec<f64>; 4] = Default::default();
     let (mut cv_init, mut cv_convert) = (None, None);
     // warm-up
     for e in 0..2 {
         maps[e].remap(&rgb[e], 3, &mut out_rgb[e]);
         maps[e].remap(&mono[e], 1, &mut out_mono[e]);
+        other[e].remap(&rgb[e], 3, &mut other_rgb[e]);
+        other[e].remap(&mono[e], 1, &mut other_mono[e]);
     }
     for round in 0..ROUNDS {
         for _ in 0..per {
@@ -314,6 +342,22 @@ fn main() {
             }
             t_ours_mono.push(s.elapsed().as_secs_f64() * 1e3);
             std::hint::black_box(&out_mono);
+        }
+        for _ in 0..per {
+            let s = Instant::now();
+            for e in 0..2 {
+                other[e].remap(&rgb[e], 3, &mut other_rgb[e]);
+            }
+            t_other_rgb.push(s.elapsed().as_secs_f64() * 1e3);
+            std::hint::black_box(&other_rgb);
+        }
+        for _ in 0..per {
+            let s = Instant::now();
+            for e in 0..2 {
+                other[e].remap(&mono[e], 1, &mut other_mono[e]);
+            }
+            t_other_mono.push(s.elapsed().as_secs_f64() * 1e3);
+            std::hint::black_box(&other_mono);
         }
         if cv_version.is_some() {
             match run_opencv(&script, &calib, &tmp, per, round == 0) {
@@ -336,26 +380,31 @@ fn main() {
     }
 
     let mut rows = Vec::new();
-    for (case, cn, ours_t, cv32, cv16) in [
-        ("rgb8 both eyes", 3usize, &t_ours_rgb, &cv[0], &cv[1]),
-        ("mono8 both eyes", 1, &t_ours_mono, &cv[2], &cv[3]),
+    for (case, cn, ours_t, other_t, cv32, cv16) in [
+        ("rgb8 both eyes", 3usize, &t_ours_rgb, &t_other_rgb, &cv[0], &cv[1]),
+        ("mono8 both eyes", 1, &t_ours_mono, &t_other_mono, &cv[2], &cv[3]),
     ] {
         let kind = if cn == 3 { "rgb" } else { "grey" };
-        let mut agree = Vec::new();
+        let cat = |a: &[u8], b: &[u8]| [a, b].concat();
+        let (ours, theirs) = if cn == 3 {
+            (cat(&out_rgb[0], &out_rgb[1]), cat(&other_rgb[0], &other_rgb[1]))
+        } else {
+            (cat(&out_mono[0], &out_mono[1]), cat(&other_mono[0], &other_mono[1]))
+        };
+        let mut agree = vec![agreement(&format!("ours {other_w:?}"), &ours, &theirs)];
         if cv_version.is_some() {
             let read = |eye: &str, mt: &str| {
                 std::fs::read(tmp.join(format!("cv_{eye}_{kind}_{mt}.u8"))).expect("cv output")
-            };
-            let cat = |a: &[u8], b: &[u8]| [a, b].concat();
-            let ours = if cn == 3 {
-                cat(&out_rgb[0], &out_rgb[1])
-            } else {
-                cat(&out_mono[0], &out_mono[1])
             };
             let c32 = cat(&read("left", "32f"), &read("right", "32f"));
             let c16 = cat(&read("left", "16s"), &read("right", "16s"));
             agree.push(agreement("OpenCV CV_32FC1 maps", &ours, &c32));
             agree.push(agreement("OpenCV CV_16SC2 maps", &ours, &c16));
+            agree.push(agreement(
+                &format!("OpenCV CV_32FC1 maps (ours {other_w:?})"),
+                &theirs,
+                &c32,
+            ));
             let src = if cn == 3 { &rgb } else { &mono };
             let mut t = [vec![0u8; n * cn], vec![0u8; n * cn]];
             for e in 0..2 {
@@ -371,6 +420,8 @@ fn main() {
             case: case.into(),
             channels: cn,
             ours: stats(ours_t),
+            other_weights: format!("{other_w:?}"),
+            other: stats(other_t),
             opencv_32f: (!cv32.is_empty()).then(|| stats(cv32)),
             opencv_16s: (!cv16.is_empty()).then(|| stats(cv16)),
             agreement: agree,
@@ -384,9 +435,10 @@ fn main() {
             "", "median", "min", "p99", "runs", "/ cv 32FC1", "/ cv 16SC2"
         );
         let sides = [
-            ("ours", Some(&r.ours)),
-            ("OpenCV CV_32FC1 maps", r.opencv_32f.as_ref()),
-            ("OpenCV CV_16SC2 maps", r.opencv_16s.as_ref()),
+            (format!("ours {:?}", maps[0].weights()), Some(&r.ours)),
+            (format!("ours {}", r.other_weights), Some(&r.other)),
+            ("OpenCV CV_32FC1 maps".to_string(), r.opencv_32f.as_ref()),
+            ("OpenCV CV_16SC2 maps".to_string(), r.opencv_16s.as_ref()),
         ];
         for (name, s) in sides {
             let Some(s) = s else { continue };

@@ -151,6 +151,69 @@ struct Tap {
     w: [u16; 4],
 }
 
+/// Low bits of a compact tap: the source window's pixel offset minus the output pixel's own
+/// index, signed (±2^20 pixels, ±1638 rows of 640: far more than any lens displaces).
+const DELTA_BITS: u32 = 21;
+/// The table entry of compact taps whose pixel is entirely outside (all weights 0); the
+/// entries below it are OpenCV's 32x32 `INTER_TAB`.
+const ZERO_ENTRY: u32 = (TAB * TAB) as u32;
+/// Entries a compact tap's high bits can name (the unused ones are zero too, so the table
+/// look-up needs no bounds check).
+const ENTRIES: usize = 1 << (32 - DELTA_BITS);
+
+/// A table entry of compact taps, in the two forms the rgb8 AVX2 kernel multiplies by: the
+/// column-major weights `[w00 w10 w01 w11]` (each at most 32767) as the i16 pairs
+/// `(w00 w10) x3, (w01 w11)` then `(w01 w11) x2, 0, 0` (see [`remap_rgb_compact_avx2`]).
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C, align(32))]
+struct Entry([i16; 16]);
+
+impl Entry {
+    fn new(w: [u16; 4]) -> Entry {
+        let [a, b, c, d] = w.map(|v| v.min(i16::MAX as u16) as i16);
+        Entry([a, b, a, b, a, b, c, d, c, d, c, d, 0, 0, 0, 0])
+    }
+
+    /// The column-major weights.
+    #[inline(always)]
+    fn weights(&self) -> [u16; 4] {
+        [self.0[0], self.0[1], self.0[6], self.0[7]].map(|v| v as u16)
+    }
+}
+
+/// The per-pixel data of a map.
+#[derive(Debug, Clone)]
+enum Taps {
+    /// 12 bytes per pixel: offset and the pixel's own weights (any [`Weights`]).
+    Full(Vec<Tap>),
+    /// 4 bytes per pixel ([`Weights::InterTab`]): `entry << DELTA_BITS | delta`, the weights
+    /// being `tab[entry]`, a table of which 33 KB are ever read (it stays in L1), so a frame
+    /// streams a third of the bytes of [`Taps::Full`]. Pixels whose window straddles the border (folded weights, not
+    /// in the table) carry [`ZERO_ENTRY`] there and are redone from `border` afterwards.
+    Compact {
+        taps: Vec<u32>,
+        tab: Box<[Entry; ENTRIES]>,
+        border: Vec<(u32, Tap)>,
+    },
+}
+
+/// The signed source-minus-output offset of a compact tap.
+#[inline(always)]
+fn delta(t: u32) -> isize {
+    ((t << (32 - DELTA_BITS)) as i32 >> (32 - DELTA_BITS)) as isize
+}
+
+/// Where a pixel's 2x2 window lies in the source ([`fold_border`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Place {
+    /// Whole window inside: the weights are the unfolded ones.
+    Inside,
+    /// Straddles the edge: weights moved into the clamped window.
+    Folded,
+    /// Entirely outside: zero weights.
+    Outside,
+}
+
 /// A rectification map built once (at start-up) for one eye: per output pixel the source
 /// offset and the fixed-point weights of its 2x2 neighbourhood.
 ///
@@ -158,9 +221,15 @@ struct Tap {
 /// entirely outside the source gets zero weights; one that straddles the edge gets its
 /// neighbourhood moved inside (the 2x2 window clamped to the image) with each inside sample's
 /// weight moved along and the outside samples' weights dropped, which is OpenCV's constant
-/// border (outside samples are 0) with every pixel on the same branch-free path. Every stored
-/// offset is such that the whole 2x2 window lies in a `src_width` x `src_height` image, which
-/// is what makes the unchecked loads in [`RectifyMap::remap`] sound.
+/// border (outside samples are 0). With [`Weights::PerPixel`] every pixel is then on the same
+/// branch-free path; with [`Weights::InterTab`] the taps are compact (4 bytes: the offset as
+/// a delta from the pixel's own index and an index into OpenCV's weight table) and the
+/// straddling pixels, whose folded weights are not in the table, are redone afterwards from
+/// a short list (a few thousand pixels on the fixture rig). A map that cannot be encoded so
+/// (a delta beyond ±2^20 pixels, as with a source far larger than the output) keeps the
+/// 12-byte taps. Every stored offset, whichever the form, is such that the whole 2x2 window
+/// lies in a `src_width` x `src_height` image, which is what makes the unchecked loads in
+/// [`RectifyMap::remap`] sound.
 #[derive(Debug, Clone)]
 pub struct RectifyMap {
     out_width: u32,
@@ -168,12 +237,12 @@ pub struct RectifyMap {
     src_width: u32,
     src_height: u32,
     weights: Weights,
-    taps: Vec<Tap>,
+    taps: Taps,
 }
 
 impl RectifyMap {
     /// The map of `eye` ([`undistort_rectify_map`]) for `out_width` x `out_height` rectified
-    /// images from `src_width` x `src_height` camera images, [`Weights::PerPixel`].
+    /// images from `src_width` x `src_height` camera images, default [`Weights`].
     pub fn new(
         eye: &EyeCalibration,
         out_width: u32,
@@ -187,7 +256,7 @@ impl RectifyMap {
             out_height,
             src_width,
             src_height,
-            Weights::PerPixel,
+            Weights::default(),
         )
     }
 
@@ -230,19 +299,20 @@ impl RectifyMap {
         );
         let tab = inter_tab();
         let (sw, sh) = (src_width as i64, src_height as i64);
-        let taps = mapx
+        // per pixel: the folded tap, where it lies, its INTER_TAB entry (InterTab only)
+        let built: Vec<(Tap, Place, u32)> = mapx
             .iter()
             .zip(mapy)
             .map(|(&sx, &sy)| {
                 if !(sx.is_finite() && sy.is_finite()) || sw < 2 || sh < 2 {
-                    return Tap::default();
+                    return (Tap::default(), Place::Outside, ZERO_ENTRY);
                 }
-                let (ix, iy, w) = match weights {
+                let (ix, iy, w, entry) = match weights {
                     Weights::PerPixel => {
                         let (fx, fy) = (floor_f32(sx), floor_f32(sy));
                         // exact in f32, as OpenCV's `sx -= ix`
                         let (a, b) = ((sx - fx) as f64, (sy - fy) as f64);
-                        (fx as i64, fy as i64, per_pixel_weights(a, b))
+                        (fx as i64, fy as i64, per_pixel_weights(a, b), ZERO_ENTRY)
                     }
                     Weights::InterTab => {
                         // OpenCV: X = cvRound(sx * INTER_TAB_SIZE) (f32 product, exact; ties
@@ -250,19 +320,24 @@ impl RectifyMap {
                         let qx = (round_even_f32(sx * TAB as f32) as f64).clamp(-2e9, 2e9) as i64;
                         let qy = (round_even_f32(sy * TAB as f32) as f64).clamp(-2e9, 2e9) as i64;
                         let idx = ((qy & (TAB - 1)) * TAB + (qx & (TAB - 1))) as usize;
-                        (qx >> INTER_BITS, qy >> INTER_BITS, tab[idx])
+                        (qx >> INTER_BITS, qy >> INTER_BITS, tab[idx], idx as u32)
                     }
                 };
-                fold_border(ix, iy, w, sw, sh)
+                let (t, place) = fold_border(ix, iy, w, sw, sh);
+                (t, place, entry)
             })
             .collect();
+        let compact = match weights {
+            Weights::InterTab if sw >= 2 && sh >= 2 => compact(&built, &tab, sw, sh),
+            _ => None,
+        };
         RectifyMap {
             out_width,
             out_height,
             src_width,
             src_height,
             weights,
-            taps,
+            taps: compact.unwrap_or_else(|| Taps::Full(built.iter().map(|b| b.0).collect())),
         }
     }
 
@@ -291,6 +366,20 @@ impl RectifyMap {
         self.weights
     }
 
+    /// Whether the map has the compact 4-byte taps (a [`Weights::InterTab`] map whose offsets
+    /// fit, see [`RectifyMap`]) rather than the 12-byte ones.
+    pub fn is_compact(&self) -> bool {
+        matches!(self.taps, Taps::Compact { .. })
+    }
+
+    /// Pixels redone after the main loop (compact maps: those straddling the border).
+    pub fn border_pixels(&self) -> usize {
+        match &self.taps {
+            Taps::Full(_) => 0,
+            Taps::Compact { border, .. } => border.len(),
+        }
+    }
+
     /// Rectifies one image: `src` is `src_width * src_height * channels` bytes (channels
     /// interleaved, rows packed), `dst` `out_width * out_height * channels`. Any channel count
     /// from 1 to 4 (rgb8 = 3, mono8 = 1); each output sample is
@@ -312,9 +401,10 @@ impl RectifyMap {
             self.src_width,
             self.src_height
         );
+        let n = self.out_width as usize * self.out_height as usize;
         assert_eq!(
             dst.len(),
-            self.taps.len() * channels,
+            n * channels,
             "dst length for {}x{}x{channels}",
             self.out_width,
             self.out_height
@@ -326,30 +416,125 @@ impl RectifyMap {
             return;
         }
         let stride = self.src_width as usize * channels;
-        match channels {
-            1 => remap_cn::<1>(&self.taps, src, stride, dst),
-            2 => remap_cn::<2>(&self.taps, src, stride, dst),
-            3 => remap_rgb(&self.taps, src, stride, dst),
-            _ => remap_cn::<4>(&self.taps, src, stride, dst),
+        match &self.taps {
+            Taps::Full(taps) => {
+                let it = taps.iter().map(|t| (t.off as usize, t.w));
+                // SAFETY: `from_maps` stores only window offsets (see `fold_border`) for this
+                // source size, which `src` has (asserted above).
+                unsafe { remap_any(it, src, channels, stride, dst) }
+            }
+            Taps::Compact { taps, tab, border } => {
+                #[cfg(target_arch = "x86_64")]
+                let simd = channels == 3 && std::arch::is_x86_feature_detected!("avx2");
+                #[cfg(not(target_arch = "x86_64"))]
+                let simd = false;
+                if simd {
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: the CPU has AVX2 (detected just above), all it asks for.
+                    unsafe {
+                        remap_rgb_compact_avx2(taps, tab, src, stride, dst)
+                    }
+                } else {
+                    let it = taps.iter().enumerate().map(|(i, &t)| {
+                        // `tab` has an entry for every value of the high bits
+                        let e = &tab[(t >> DELTA_BITS) as usize];
+                        (i.wrapping_add_signed(delta(t)), e.weights())
+                    });
+                    // SAFETY: `compact` stores only taps whose i + delta is a window offset of
+                    // this source size, which `src` has (asserted above).
+                    unsafe { remap_any(it, src, channels, stride, dst) }
+                }
+                for &(i, t) in border {
+                    let d = &mut dst[i as usize * channels..][..channels];
+                    scalar_pixel(t.off as usize * channels, t.w, src, stride, channels, d);
+                }
+            }
         }
     }
 }
 
-/// The hot loop. Precondition (checked by [`RectifyMap::remap`]): `src` is exactly
-/// `src_width * src_height * CN` bytes with `src_width, src_height >= 2` and
-/// `stride = src_width * CN`, for the `src_width` x `src_height` the taps were built for (each
-/// tap's 2x2 window lies inside, see [`fold_border`]).
+/// The compact form of `built` (see [`Taps::Compact`]), `None` when a delta does not fit or
+/// the pixel indices do not fit in u32. The source is at least 2x2.
+fn compact(built: &[(Tap, Place, u32)], tab: &[[u16; 4]], sw: i64, sh: i64) -> Option<Taps> {
+    if built.len() > u32::MAX as usize {
+        return None; // `border` keeps pixel indices in u32
+    }
+    let last = (sh - 2) * sw + (sw - 2); // the largest window offset
+    let range = -(1i64 << (DELTA_BITS - 1))..(1i64 << (DELTA_BITS - 1));
+    let mut taps = Vec::with_capacity(built.len());
+    let mut border = Vec::new();
+    for (i, &(t, place, entry)) in built.iter().enumerate() {
+        let i = i as i64;
+        let (off, entry) = match place {
+            Place::Inside => (i64::from(t.off), entry),
+            Place::Folded => {
+                border.push((i as u32, t));
+                (i64::from(t.off), ZERO_ENTRY)
+            }
+            // any window offset will do (zero weights): the one nearest the pixel's index,
+            // so the delta stays small
+            Place::Outside => {
+                let c = i.min(last);
+                (if c % sw == sw - 1 { c - 1 } else { c }, ZERO_ENTRY)
+            }
+        };
+        let d = off - i;
+        if !range.contains(&d) {
+            return None;
+        }
+        taps.push((entry << DELTA_BITS) | (d as u32 & ((1 << DELTA_BITS) - 1)));
+    }
+    let mut full = Box::new([Entry::default(); ENTRIES]);
+    for (e, w) in full.iter_mut().zip(tab) {
+        // column-major and at most 32767, as `fold_border` stores an inside window's weights
+        *e = Entry::new([w[0], w[2], w[1], w[3]]);
+    }
+    Some(Taps::Compact {
+        taps,
+        tab: full,
+        border,
+    })
+}
+
+/// The kernel for `channels`.
+///
+/// # Safety
+/// `src` is exactly `src_width * src_height * channels` bytes with `src_width, src_height >= 2`
+/// and `stride = src_width * channels`, and every offset `taps` yields is a window offset
+/// `y * src_width + x` with x <= src_width - 2 and y <= src_height - 2; `taps` yields one tap
+/// per output pixel of `dst`.
+unsafe fn remap_any<I>(taps: I, src: &[u8], channels: usize, stride: usize, dst: &mut [u8])
+where
+    I: Iterator<Item = (usize, [u16; 4])>,
+{
+    // SAFETY: the caller's precondition is each kernel's.
+    unsafe {
+        match channels {
+            1 => remap_cn::<1, I>(taps, src, stride, dst),
+            2 => remap_cn::<2, I>(taps, src, stride, dst),
+            3 => remap_rgb(taps, src, stride, dst),
+            _ => remap_cn::<4, I>(taps, src, stride, dst),
+        }
+    }
+}
+
+/// The hot loop for any channel count.
+///
+/// # Safety
+/// As [`remap_any`] with `channels = CN`.
 #[inline(never)]
-fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
-    for (t, d) in taps.iter().zip(dst.chunks_exact_mut(CN)) {
-        let o = t.off as usize * CN;
+unsafe fn remap_cn<const CN: usize, I>(taps: I, src: &[u8], stride: usize, dst: &mut [u8])
+where
+    I: Iterator<Item = (usize, [u16; 4])>,
+{
+    for ((off, w), d) in taps.zip(dst.chunks_exact_mut(CN)) {
+        let o = off * CN;
         // column-major: (x, y), (x, y+1), (x+1, y), (x+1, y+1)
-        let [w0, w2, w1, w3] = t.w.map(u32::from);
-        // `fold_border` only stores offsets `y * src_width + x` with x <= src_width - 2 and
-        // y <= src_height - 2 (zero-weight taps store 0, which is such an offset because
-        // `remap` does not get here for sources under 2x2), so the largest index read, o + stride + 2 * CN - 1 =
-        // ((y + 1) * src_width + x + 1) * CN + CN - 1, is at most
-        // src_width * src_height * CN - 1 < src.len(), which `remap` asserted.
+        let [w0, w2, w1, w3] = w.map(u32::from);
+        // The precondition (off = y * src_width + x, x <= src_width - 2, y <= src_height - 2)
+        // bounds the largest index read, o + stride + 2 * CN - 1 =
+        // ((y + 1) * src_width + x + 1) * CN + CN - 1, by src_width * src_height * CN - 1 <
+        // src.len().
         debug_assert!(o + stride + 2 * CN <= src.len());
         for (c, out) in d.iter_mut().enumerate() {
             // SAFETY: o + c, o + CN + c, o + stride + c and o + stride + CN + c are all at most
@@ -379,9 +564,13 @@ fn remap_cn<const CN: usize>(taps: &[Tap], src: &[u8], stride: usize, dst: &mut 
 /// product sums `p_top * w_top + p_bottom * w_bottom` for one channel; the two columns added,
 /// then the same rounding shift as the scalar loop (so bit-identical output). Taps whose
 /// 8-byte loads would pass the end of the source (the last row's last windows) take the
-/// scalar path. Same precondition as [`remap_cn`].
+/// scalar path, whose loads are checked. So this is sound for any taps (`unsafe` only to share
+/// [`remap_any`]'s signature); a bad offset would panic in the scalar path.
 #[cfg(target_arch = "x86_64")]
-fn remap_rgb(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+unsafe fn remap_rgb<I>(taps: I, src: &[u8], stride: usize, dst: &mut [u8])
+where
+    I: Iterator<Item = (usize, [u16; 4])>,
+{
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (detected just above), all `remap_rgb_avx2` asks for.
         return unsafe { remap_rgb_avx2(taps, src, stride, dst) };
@@ -391,12 +580,21 @@ fn remap_rgb(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
     unsafe { remap_rgb_sse2(taps, src, stride, dst) }
 }
 
+/// The weights as one little-endian u64 (lane order kept).
+#[inline(always)]
+fn pack(w: [u16; 4]) -> u64 {
+    u64::from(w[0]) | (u64::from(w[1]) << 16) | (u64::from(w[2]) << 32) | (u64::from(w[3]) << 48)
+}
+
 /// [`remap_rgb_sse2`] two pixels at a time: each pixel's 2x2 window in one 128-bit lane of a
 /// 256-bit `vpmaddwd`, the same products, sums and rounding, so bit-identical output. Pairs
 /// with a tap whose 8-byte loads would pass the end of the source take the scalar path.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn remap_rgb_avx2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+fn remap_rgb_avx2<I>(mut taps: I, src: &[u8], stride: usize, dst: &mut [u8])
+where
+    I: Iterator<Item = (usize, [u16; 4])>,
+{
     use std::arch::x86_64::*;
     const CN: usize = 3;
     let round = _mm256_set1_epi32((ONE >> 1) as i32);
@@ -406,22 +604,23 @@ fn remap_rgb_avx2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
     let pick_right = _mm256_setr_epi32(1, 1, 1, 1, 3, 3, 3, 3);
     let p = src.as_ptr();
     let end = src.len();
-    let mut pairs = taps.chunks_exact(2);
     let mut out = dst.chunks_exact_mut(2 * CN);
-    for (t, d) in (&mut pairs).zip(&mut out) {
-        let (a, b) = (t[0].off as usize * CN, t[1].off as usize * CN);
+    for d in &mut out {
+        let (Some((oa, wa)), Some((ob, wb))) = (taps.next(), taps.next()) else {
+            break;
+        };
+        let (a, b) = (oa * CN, ob * CN);
         // the furthest read of each is 8 bytes from o + stride + CN
         if a.max(b) + stride + CN + 8 > end {
             let (da, db) = d.split_at_mut(CN);
-            scalar_pixel::<CN>(&t[0], src, stride, da);
-            scalar_pixel::<CN>(&t[1], src, stride, db);
+            scalar_pixel(a, wa, src, stride, CN, da);
+            scalar_pixel(b, wb, src, stride, CN, db);
             continue;
         }
         // SAFETY: a + stride + CN + 8 <= src.len() and the same for b (checked just above), so
         // every 8-byte read below, at a, a + CN, a + stride, a + stride + CN (and b's), is
-        // inside `src`; `_mm_loadl_epi64` reads exactly 8 bytes, unaligned. The weight loads
-        // read the 8 bytes of each tap's `w: [u16; 4]`.
-        let (tla, tra, bla, bra, tlb, trb, blb, brb, wa, wb) = unsafe {
+        // inside `src`; `_mm_loadl_epi64` reads exactly 8 bytes, unaligned.
+        let (tla, tra, bla, bra, tlb, trb, blb, brb) = unsafe {
             let l = |o: usize| _mm_loadl_epi64(p.add(o) as *const __m128i);
             (
                 l(a),
@@ -432,8 +631,6 @@ fn remap_rgb_avx2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
                 l(b + CN),
                 l(b + stride),
                 l(b + stride + CN),
-                _mm_loadl_epi64(t[0].w.as_ptr() as *const __m128i),
-                _mm_loadl_epi64(t[1].w.as_ptr() as *const __m128i),
             )
         };
         // (top, bottom) byte pairs of each column, A in the low 8 bytes and B in the high,
@@ -447,7 +644,7 @@ fn remap_rgb_avx2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
             _mm_unpacklo_epi8(trb, brb),
         ));
         // [w00 w10 | w01 w11] of A then B as i32 lanes 0..3
-        let w = _mm256_castsi128_si256(_mm_unpacklo_epi64(wa, wb));
+        let w = _mm256_castsi128_si256(_mm_set_epi64x(pack(wb) as i64, pack(wa) as i64));
         let w_left = _mm256_permutevar8x32_epi32(w, pick_left);
         let w_right = _mm256_permutevar8x32_epi32(w, pick_right);
         let sum = _mm256_add_epi32(
@@ -462,28 +659,28 @@ fn remap_rgb_avx2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
         d[..CN].copy_from_slice(&pa.to_le_bytes()[..CN]);
         d[CN..].copy_from_slice(&pb.to_le_bytes()[..CN]);
     }
-    for (t, d) in pairs
-        .remainder()
-        .iter()
-        .zip(out.into_remainder().chunks_exact_mut(CN))
-    {
-        scalar_pixel::<CN>(t, src, stride, d);
+    // an odd pixel count leaves one tap and one pixel
+    for ((o, w), d) in taps.zip(out.into_remainder().chunks_exact_mut(CN)) {
+        scalar_pixel(o * CN, w, src, stride, CN, d);
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "sse2")]
-fn remap_rgb_sse2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
+fn remap_rgb_sse2<I>(taps: I, src: &[u8], stride: usize, dst: &mut [u8])
+where
+    I: Iterator<Item = (usize, [u16; 4])>,
+{
     use std::arch::x86_64::*;
     const CN: usize = 3;
     let zero = _mm_setzero_si128();
     let round = _mm_set1_epi32((ONE >> 1) as i32);
     let p = src.as_ptr();
-    for (t, d) in taps.iter().zip(dst.chunks_exact_mut(CN)) {
-        let o = t.off as usize * CN;
+    for ((off, w), d) in taps.zip(dst.chunks_exact_mut(CN)) {
+        let o = off * CN;
         // the furthest read is 8 bytes from o + stride + CN
         if o + stride + CN + 8 > src.len() {
-            scalar_pixel::<CN>(t, src, stride, d);
+            scalar_pixel(o, w, src, stride, CN, d);
             continue;
         }
         // SAFETY: o + stride + CN + 8 <= src.len() (checked just above), so the four 8-byte
@@ -497,13 +694,9 @@ fn remap_rgb_sse2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
                 _mm_loadl_epi64(p.add(o + stride + CN) as *const __m128i),
             )
         };
-        let w = u64::from(t.w[0])
-            | (u64::from(t.w[1]) << 16)
-            | (u64::from(t.w[2]) << 32)
-            | (u64::from(t.w[3]) << 48);
         // [w00 w10 w01 w11] as i16 (weights are at most 32767): lane 0 the left column's
         // (top, bottom) pair, lane 1 the right column's
-        let wv = _mm_cvtsi64_si128(w as i64);
+        let wv = _mm_cvtsi64_si128(pack(w) as i64);
         let w_left = _mm_shuffle_epi32::<0b00_00_00_00>(wv);
         let w_right = _mm_shuffle_epi32::<0b01_01_01_01>(wv);
         // R0 R0' G0 G0' B0 B0' . . as i16 (top, bottom of the left column), same for the right
@@ -516,22 +709,123 @@ fn remap_rgb_sse2(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
     }
 }
 
-/// [`remap_cn`] for 3 channels (no SIMD path on this architecture).
-#[cfg(not(target_arch = "x86_64"))]
-fn remap_rgb(taps: &[Tap], src: &[u8], stride: usize, dst: &mut [u8]) {
-    remap_cn::<3>(taps, src, stride, dst)
+/// The rgb8 kernel of compact taps, four pixels A B C D at a time. Each pixel's window is two
+/// 8-byte loads, its top and bottom rows (left pixel in bytes 0..3, right in 3..6); top and
+/// bottom interleaved bytewise give per channel the (top, bottom) pairs of the left column
+/// then of the right one, which widened to i16 and `vpmaddwd`ed with the entry's pairs
+/// `(w00 w10) x3, (w01 w11)` and `(w01 w11) x2, 0, 0` sum to `R G B` of the left column and
+/// `R` then `G B` of the right, one `palignr` aligning the latter. A and C share a 256-bit
+/// register (one per 128-bit lane), B and D another. Same products, sums and rounding as
+/// [`remap_cn`], so bit-identical output. Groups whose loads would pass the end of the source,
+/// and the last group (its 8-byte stores would pass the end of `dst`), take the scalar path.
+/// Sound for any taps: every unchecked load is checked against `src.len()` first.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn remap_rgb_compact_avx2(
+    taps: &[u32],
+    tab: &[Entry; ENTRIES],
+    src: &[u8],
+    stride: usize,
+    dst: &mut [u8],
+) {
+    use std::arch::x86_64::*;
+    const CN: usize = 3;
+    let round = _mm256_set1_epi32((ONE >> 1) as i32);
+    let zero = _mm256_setzero_si256();
+    // per 128-bit lane after the packs: R G B _ R G B _ of its two pixels into 6 bytes
+    let gather = _mm256_setr_epi8(
+        0, 1, 2, 4, 5, 6, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, 0, 1, 2, 4, 5, 6, -1, -1, -1,
+        -1, -1, -1, -1, -1, -1, -1,
+    );
+    let p = src.as_ptr();
+    // the largest pixel offset whose two 8-byte loads, at 3 * o and 3 * o + stride, end in
+    // `src` (none when the source is too small)
+    let lim = src.len().checked_sub(stride + 8).map(|r| r / CN);
+    let scalar = |i: usize, t: u32, d: &mut [u8]| {
+        let o = i.wrapping_add_signed(delta(t));
+        let w = tab[(t >> DELTA_BITS) as usize].weights();
+        scalar_pixel(o.wrapping_mul(CN), w, src, stride, CN, d);
+    };
+    let groups = taps.len() / 4;
+    for (g, t) in taps.chunks_exact(4).enumerate() {
+        let i = 4 * g;
+        let t = [t[0], t[1], t[2], t[3]];
+        let o = [0, 1, 2, 3].map(|k| (i + k).wrapping_add_signed(delta(t[k])));
+        let fits = lim.is_some_and(|l| o.iter().all(|&o| o <= l));
+        // 14 bytes written: the 12 of the group and 2 the next pixel's overwrite (so not for
+        // the last group)
+        let (true, Some(d)) = (fits, dst.get_mut(i * CN..i * CN + 14)) else {
+            for (k, dk) in dst[i * CN..i * CN + 4 * CN].chunks_exact_mut(CN).enumerate() {
+                scalar(i + k, t[k], dk);
+            }
+            continue;
+        };
+        // SAFETY: each o[k] <= lim, so 3 * o[k] + stride + 8 <= src.len(): the 8-byte reads
+        // at 3 * o[k] and 3 * o[k] + stride are inside `src` (unaligned reads).
+        let (top, bottom) = unsafe {
+            let r = |o: usize| (p.add(o) as *const i64).read_unaligned();
+            let [a, b, c, e] = o.map(|o| o * CN);
+            (
+                _mm256_set_epi64x(r(e), r(c), r(b), r(a)),
+                _mm256_set_epi64x(r(e + stride), r(c + stride), r(b + stride), r(a + stride)),
+            )
+        };
+        let ac = _mm256_unpacklo_epi8(top, bottom);
+        let bd = _mm256_unpackhi_epi8(top, bottom);
+        let e = t.map(|t| &tab[(t >> DELTA_BITS) as usize].0);
+        // SAFETY: each entry is 16 i16 (32 bytes, 32-aligned): lo half at 0, hi half at 8.
+        let w = |x: &[i16; 16], y: &[i16; 16], h: usize| unsafe {
+            _mm256_set_m128i(
+                _mm_load_si128(y.as_ptr().add(h) as *const __m128i),
+                _mm_load_si128(x.as_ptr().add(h) as *const __m128i),
+            )
+        };
+        let px = |u: __m256i, x: &[i16; 16], y: &[i16; 16]| {
+            let lo = _mm256_madd_epi16(_mm256_unpacklo_epi8(u, zero), w(x, y, 0));
+            let hi = _mm256_madd_epi16(_mm256_unpackhi_epi8(u, zero), w(x, y, 8));
+            let sum = _mm256_add_epi32(lo, _mm256_alignr_epi8::<12>(hi, lo));
+            _mm256_srli_epi32::<15>(_mm256_add_epi32(sum, round))
+        };
+        let v = _mm256_packs_epi32(px(ac, e[0], e[2]), px(bd, e[1], e[3]));
+        let v = _mm256_shuffle_epi8(_mm256_packus_epi16(v, v), gather);
+        let ab = _mm_cvtsi128_si64(_mm256_castsi256_si128(v)) as u64;
+        let cd = _mm_cvtsi128_si64(_mm256_extracti128_si256::<1>(v)) as u64;
+        d[..8].copy_from_slice(&ab.to_le_bytes());
+        d[6..14].copy_from_slice(&cd.to_le_bytes());
+    }
+    let done = 4 * groups;
+    for (k, (&t, d)) in taps[done..]
+        .iter()
+        .zip(dst[done * CN..].chunks_exact_mut(CN))
+        .enumerate()
+    {
+        scalar(done + k, t, d);
+    }
 }
 
-/// One pixel of [`remap_cn`] (same precondition).
-#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-fn scalar_pixel<const CN: usize>(t: &Tap, src: &[u8], stride: usize, d: &mut [u8]) {
-    let o = t.off as usize * CN;
-    let [w0, w2, w1, w3] = t.w.map(u32::from);
+/// [`remap_cn`] for 3 channels (no SIMD path on this architecture).
+///
+/// # Safety
+/// As [`remap_any`] with `channels = 3`.
+#[cfg(not(target_arch = "x86_64"))]
+unsafe fn remap_rgb<I>(taps: I, src: &[u8], stride: usize, dst: &mut [u8])
+where
+    I: Iterator<Item = (usize, [u16; 4])>,
+{
+    // SAFETY: the caller's precondition is remap_cn's.
+    unsafe { remap_cn::<3, I>(taps, src, stride, dst) }
+}
+
+/// One pixel of `cn` channels whose window starts at byte `o`, with checked loads (the edge
+/// cases of the SIMD kernel and the border pixels of compact maps).
+#[inline(always)]
+fn scalar_pixel(o: usize, w: [u16; 4], src: &[u8], stride: usize, cn: usize, d: &mut [u8]) {
+    let [w0, w2, w1, w3] = w.map(u32::from);
     for (c, out) in d.iter_mut().enumerate() {
         let acc = u32::from(src[o + c]) * w0
-            + u32::from(src[o + CN + c]) * w1
+            + u32::from(src[o + cn + c]) * w1
             + u32::from(src[o + stride + c]) * w2
-            + u32::from(src[o + stride + CN + c]) * w3
+            + u32::from(src[o + stride + cn + c]) * w3
             + (ONE >> 1);
         *out = (acc >> INTER_REMAP_COEF_BITS) as u8;
     }
@@ -608,17 +902,19 @@ fn inter_tab() -> Vec<[u16; 4]> {
 }
 
 /// The tap of a 2x2 neighbourhood at (ix, iy) with weights `w` in a `sw` x `sh` (>= 2x2)
-/// image with a constant 0 border: entirely outside (OpenCV's `ix < -1 || ix >= w || …`)
-/// gives zero weights; otherwise the window is clamped inside and each inside sample's weight
-/// moves to its position in the clamped window (outside samples contribute 0 = the border).
-fn fold_border(ix: i64, iy: i64, w: [u16; 4], sw: i64, sh: i64) -> Tap {
+/// image with a constant 0 border, and where the window lies: entirely outside (OpenCV's
+/// `ix < -1 || ix >= w || …`) gives zero weights; otherwise the window is clamped inside and
+/// each inside sample's weight moves to its position in the clamped window (outside samples
+/// contribute 0 = the border).
+fn fold_border(ix: i64, iy: i64, w: [u16; 4], sw: i64, sh: i64) -> (Tap, Place) {
     if ix < -1 || ix >= sw || iy < -1 || iy >= sh {
-        return Tap::default();
+        return (Tap::default(), Place::Outside);
     }
     let (cx, cy) = (ix.clamp(0, sw - 2), iy.clamp(0, sh - 2));
     let mut nw = [0u16; 4];
-    if cx == ix && cy == iy {
+    let place = if cx == ix && cy == iy {
         nw = w;
+        Place::Inside
     } else {
         for dy in 0..2 {
             for dx in 0..2 {
@@ -628,12 +924,14 @@ fn fold_border(ix: i64, iy: i64, w: [u16; 4], sw: i64, sh: i64) -> Tap {
                 }
             }
         }
-    }
-    Tap {
+        Place::Folded
+    };
+    let tap = Tap {
         off: (cy * sw + cx) as u32,
         // A weight of 32768 is alone (they sum to at most 32768), and then 32767 gives the
         // same result for any 8-bit sample, (p * 32767 + 2^14) >> 15 = p, while fitting the
         // signed 16-bit lanes of the SSE2 path's `pmaddwd`.
         w: [nw[0], nw[2], nw[1], nw[3]].map(|v| v.min(i16::MAX as u16)),
-    }
+    };
+    (tap, place)
 }
