@@ -134,10 +134,10 @@ fn inverse3(m: &[[f64; 3]; 3]) -> Option<[f64; 9]> {
 pub enum Weights {
     /// `cv2.remap` with `CV_32FC1` maps in OpenCV ≥ 4.11: weights from the exact fractional
     /// position, rounded to 2^-15 (near-exact: rare ±1).
-    #[default]
     PerPixel,
     /// `cv2.remap` with `CV_16SC2` maps (and float maps before OpenCV 4.11): position
     /// quantised to 1/32 pixel, weights from OpenCV's `initInterTab2D` table (exact).
+    #[default]
     InterTab,
 }
 

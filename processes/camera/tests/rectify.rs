@@ -318,3 +318,85 @@ fn rgb_equals_three_grey_planes() {
         }
     }
 }
+
+/// A small LCG in [0, 1).
+fn lcg(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// `out_w` x `out_h` maps of random positions on the 1/32 grid, from `lo` to `hi` (so some
+/// windows are inside, some straddle each edge, some are outside), with NaN and infinities.
+fn grid_maps(out_w: u32, out_h: u32, lo: f64, hi: [f64; 2], seed: u64) -> (Vec<f32>, Vec<f32>) {
+    let mut rnd = lcg(seed);
+    let n = (out_w * out_h) as usize;
+    let mut q = |hi: f64| ((lo + rnd() * (hi - lo)) * 32.0).round() as f32 / 32.0;
+    let (mut mx, mut my): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (q(hi[0]), q(hi[1]))).unzip();
+    mx[3] = f32::NAN;
+    my[5] = f32::INFINITY;
+    mx[8] = f32::NEG_INFINITY;
+    (mx, my)
+}
+
+/// Every channel count: `a` and `b` give the same image of random samples.
+fn same_output(a: &RectifyMap, b: &RectifyMap, seed: u64) {
+    let mut rnd = lcg(seed);
+    let (sw, sh) = (a.src_width() as usize, a.src_height() as usize);
+    let n = (a.out_width() * a.out_height()) as usize;
+    for cn in 1..=4 {
+        let src: Vec<u8> = (0..sw * sh * cn).map(|_| (rnd() * 256.0) as u8).collect();
+        let (mut da, mut db) = (vec![1u8; n * cn], vec![2u8; n * cn]);
+        a.remap(&src, cn, &mut da);
+        b.remap(&src, cn, &mut db);
+        assert_eq!(da, db, "{cn} channel(s)");
+    }
+}
+
+#[test]
+fn compact_taps_agree_with_the_per_pixel_taps() {
+    // On the 1/32 grid both weight sets are the exact products (multiples of 2^-10), so the
+    // compact InterTab map (table weights, border list, 4-pixel rgb kernel) must give what
+    // the 12-byte PerPixel map gives, sample for sample, borders and NaN included. 41x29 is
+    // not a multiple of 4 pixels; the source is smaller and larger than the output.
+    for (k, (sw, sh)) in [(37u32, 23u32), (64, 48), (2, 2), (3, 7)].into_iter().enumerate() {
+        let (w, h) = (41, 29);
+        let (mx, my) = grid_maps(w, h, -2.0, [sw as f64 + 1.0, sh as f64 + 1.0], k as u64);
+        let compact = RectifyMap::from_maps(&mx, &my, w, h, sw, sh, Weights::InterTab);
+        let full = RectifyMap::from_maps(&mx, &my, w, h, sw, sh, Weights::PerPixel);
+        assert!(compact.is_compact() && !full.is_compact());
+        assert!(compact.border_pixels() > 0, "{sw}x{sh}: no border pixel tested");
+        same_output(&compact, &full, 100 + k as u64);
+    }
+    // windows in the last rows and columns only: the SIMD loads' end-of-source fallback
+    let (mx, my) = grid_maps(16, 16, 34.0, [36.0, 22.0], 9);
+    let compact = RectifyMap::from_maps(&mx, &my, 16, 16, 37, 23, Weights::InterTab);
+    let full = RectifyMap::from_maps(&mx, &my, 16, 16, 37, 23, Weights::PerPixel);
+    same_output(&compact, &full, 9);
+}
+
+#[test]
+fn compact_taps_fall_back_when_an_offset_does_not_fit() {
+    // a 1100x1000 source (over 2^20 pixels): output pixel 0 reading the bottom-right corner
+    // is a delta beyond ±2^20, so the map keeps 12-byte taps, and still gives the same image
+    let (sw, sh) = (1100u32, 1000u32);
+    let (w, h) = (8u32, 4u32);
+    let (mut mx, mut my) = grid_maps(w, h, 0.0, [8.0, 4.0], 3);
+    mx[0] = 1090.25;
+    my[0] = 995.5;
+    let far = RectifyMap::from_maps(&mx, &my, w, h, sw, sh, Weights::InterTab);
+    assert!(!far.is_compact());
+    let full = RectifyMap::from_maps(&mx, &my, w, h, sw, sh, Weights::PerPixel);
+    same_output(&far, &full, 4);
+    // the same map without that pixel fits
+    mx[0] = 1.0;
+    my[0] = 1.0;
+    let near = RectifyMap::from_maps(&mx, &my, w, h, sw, sh, Weights::InterTab);
+    assert!(near.is_compact());
+    let full = RectifyMap::from_maps(&mx, &my, w, h, sw, sh, Weights::PerPixel);
+    same_output(&near, &full, 5);
+}
