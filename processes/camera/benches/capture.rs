@@ -6,6 +6,11 @@
 //! alone, rectify alone), beside a bare baseline in the same run: the same bytes copied into a
 //! loaned sample of the same service and published (what any camera process pays at least).
 //!
+//! The parts alone run hot, back to back; the real path runs once per 33 ms with the caches
+//! taken by whatever ran in between, so rectification is also timed cold (64 MB written
+//! before each run), with both weight sets: the default [`Weights::InterTab`] (4-byte taps)
+//! and [`Weights::PerPixel`] (12-byte taps).
+//!
 //! No V4L2 device is involved (none on CI machines): the driver's own transfer time comes on
 //! top on a robot.
 //!
@@ -17,7 +22,7 @@ use camera::capture::Capture;
 use camera::config::{CaptureConfig, PixelFormat};
 use camera::decode::Decoder;
 use camera::live::{Publisher, percentile};
-use camera::rectify::RectifyMap;
+use camera::rectify::{RectifyMap, Weights};
 use camera::source::{MemoryOpener, MemorySource};
 use iceoryx2::prelude::*;
 use runtime::config::PipelineConfig;
@@ -193,6 +198,25 @@ fn main() {
             while rx.receive().expect("receive").is_some() {}
         }
 
+        // Rectification cold, as in the real path: both eyes' maps, each weight set.
+        let mut evict = vec![0u8; 64 << 20];
+        let mut t_cold = Vec::new();
+        for w in [Weights::InterTab, Weights::PerPixel] {
+            let maps =
+                [&rig.left, &rig.right].map(|e| RectifyMap::with_weights(e, 640, 480, 640, 480, w));
+            let mut t = Vec::new();
+            for k in 0..frames.min(60) {
+                evict.fill(k as u8);
+                std::hint::black_box(&evict);
+                let s = Instant::now();
+                maps[0].remap(&l, 3, &mut out);
+                maps[1].remap(&r, 3, &mut out);
+                t.push(s.elapsed().as_nanos() as u64);
+            }
+            t_cold.push((w, t));
+        }
+        drop(evict);
+
         // The whole path through the capture thread, eyes in parallel (2) and on one core (1).
         let mut whole_runs = Vec::new();
         for threads in [2, 1] {
@@ -247,6 +271,9 @@ fn main() {
         }
         let d = row("  decode + split alone (one thread)", &t_dec);
         let rr = row("  rectify both eyes alone (one thread)", &t_rect);
+        for (w, t) in &t_cold {
+            row(&format!("  ... cold caches, {w:?}"), t);
+        }
         let b = row("  bare: copy both eyes into a sample + publish", &t_bare);
         println!(
             "  ratio capture->publish p50 (2 threads) / bare publish p50: {:.1}x",

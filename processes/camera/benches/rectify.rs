@@ -381,15 +381,35 @@ fn main() {
 
     let mut rows = Vec::new();
     for (case, cn, ours_t, other_t, cv32, cv16) in [
-        ("rgb8 both eyes", 3usize, &t_ours_rgb, &t_other_rgb, &cv[0], &cv[1]),
-        ("mono8 both eyes", 1, &t_ours_mono, &t_other_mono, &cv[2], &cv[3]),
+        (
+            "rgb8 both eyes",
+            3usize,
+            &t_ours_rgb,
+            &t_other_rgb,
+            &cv[0],
+            &cv[1],
+        ),
+        (
+            "mono8 both eyes",
+            1,
+            &t_ours_mono,
+            &t_other_mono,
+            &cv[2],
+            &cv[3],
+        ),
     ] {
         let kind = if cn == 3 { "rgb" } else { "grey" };
         let cat = |a: &[u8], b: &[u8]| [a, b].concat();
         let (ours, theirs) = if cn == 3 {
-            (cat(&out_rgb[0], &out_rgb[1]), cat(&other_rgb[0], &other_rgb[1]))
+            (
+                cat(&out_rgb[0], &out_rgb[1]),
+                cat(&other_rgb[0], &other_rgb[1]),
+            )
         } else {
-            (cat(&out_mono[0], &out_mono[1]), cat(&other_mono[0], &other_mono[1]))
+            (
+                cat(&out_mono[0], &out_mono[1]),
+                cat(&other_mono[0], &other_mono[1]),
+            )
         };
         let mut agree = vec![agreement(&format!("ours {other_w:?}"), &ours, &theirs)];
         if cv_version.is_some() {

@@ -734,10 +734,12 @@ fn remap_rgb_compact_avx2(
     let zero = _mm256_setzero_si256();
     // per 128-bit lane after the packs: R G B _ R G B _ of its two pixels into 6 bytes
     let gather = _mm256_setr_epi8(
-        0, 1, 2, 4, 5, 6, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, 0, 1, 2, 4, 5, 6, -1, -1, -1,
-        -1, -1, -1, -1, -1, -1, -1,
+        0, 1, 2, 4, 5, 6, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, 0, 1, 2, 4, 5, 6, -1, -1, -1, -1,
+        -1, -1, -1, -1, -1, -1,
     );
     let p = src.as_ptr();
+    // pixels ahead whose source windows are prefetched: the frame arrives with cold caches
+    const AHEAD: usize = 64;
     // the largest pixel offset whose two 8-byte loads, at 3 * o and 3 * o + stride, end in
     // `src` (none when the source is too small)
     let lim = src.len().checked_sub(stride + 8).map(|r| r / CN);
@@ -750,12 +752,21 @@ fn remap_rgb_compact_avx2(
     for (g, t) in taps.chunks_exact(4).enumerate() {
         let i = 4 * g;
         let t = [t[0], t[1], t[2], t[3]];
+        if let Some(&ta) = taps.get(i + AHEAD) {
+            let o = (i + AHEAD).wrapping_add_signed(delta(ta)).wrapping_mul(CN);
+            // a hint, never a fault, whatever the address (computed with wrapping_add)
+            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(o) as *const i8);
+            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(o + stride) as *const i8);
+        }
         let o = [0, 1, 2, 3].map(|k| (i + k).wrapping_add_signed(delta(t[k])));
         let fits = lim.is_some_and(|l| o.iter().all(|&o| o <= l));
         // 14 bytes written: the 12 of the group and 2 the next pixel's overwrite (so not for
         // the last group)
         let (true, Some(d)) = (fits, dst.get_mut(i * CN..i * CN + 14)) else {
-            for (k, dk) in dst[i * CN..i * CN + 4 * CN].chunks_exact_mut(CN).enumerate() {
+            for (k, dk) in dst[i * CN..i * CN + 4 * CN]
+                .chunks_exact_mut(CN)
+                .enumerate()
+            {
                 scalar(i + k, t[k], dk);
             }
             continue;

@@ -363,13 +363,19 @@ fn compact_taps_agree_with_the_per_pixel_taps() {
     // compact InterTab map (table weights, border list, 4-pixel rgb kernel) must give what
     // the 12-byte PerPixel map gives, sample for sample, borders and NaN included. 41x29 is
     // not a multiple of 4 pixels; the source is smaller and larger than the output.
-    for (k, (sw, sh)) in [(37u32, 23u32), (64, 48), (2, 2), (3, 7)].into_iter().enumerate() {
+    for (k, (sw, sh)) in [(37u32, 23u32), (64, 48), (2, 2), (3, 7)]
+        .into_iter()
+        .enumerate()
+    {
         let (w, h) = (41, 29);
         let (mx, my) = grid_maps(w, h, -2.0, [sw as f64 + 1.0, sh as f64 + 1.0], k as u64);
         let compact = RectifyMap::from_maps(&mx, &my, w, h, sw, sh, Weights::InterTab);
         let full = RectifyMap::from_maps(&mx, &my, w, h, sw, sh, Weights::PerPixel);
         assert!(compact.is_compact() && !full.is_compact());
-        assert!(compact.border_pixels() > 0, "{sw}x{sh}: no border pixel tested");
+        assert!(
+            compact.border_pixels() > 0,
+            "{sw}x{sh}: no border pixel tested"
+        );
         same_output(&compact, &full, 100 + k as u64);
     }
     // windows in the last rows and columns only: the SIMD loads' end-of-source fallback
