@@ -105,11 +105,70 @@ fn yuyv_row_to_rgb(line: &[u8], out: &mut [u8]) {
     yuyv_row_to_rgb_any(line, out)
 }
 
-/// [`yuyv_row_to_rgb_any`] compiled for AVX2 (the same code, vectorised 8 lanes wide).
+/// [`yuyv_row_to_rgb_any`] with AVX2, 8 pixels (16 bytes of YUYV) at a time: the same i32
+/// arithmetic in 8 lanes (so the same bytes), Y and the duplicated U V of each pair gathered
+/// with one `pshufb` each, and the clamped R G B bytes interleaved with one more. The
+/// compiler's vectorisation of the portable loop is held back by its byte-wise interleaving
+/// stores (3 per pixel); here a block is two 16-byte stores. Blocks whose second store would
+/// pass the end of `out` (the row's last 2 or 3) go through the portable loop.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn yuyv_row_to_rgb_avx2(line: &[u8], out: &mut [u8]) {
-    yuyv_row_to_rgb_any(line, out)
+    use std::arch::x86_64::*;
+    // bytes of 4 YUYV pairs: Y at 0 2 4 .., U at 1 5 9 13, V at 3 7 11 15; -1 = zero
+    let pick_y = _mm_setr_epi8(0, 2, 4, 6, 8, 10, 12, 14, -1, -1, -1, -1, -1, -1, -1, -1);
+    let pick_u = _mm_setr_epi8(1, 1, 5, 5, 9, 9, 13, 13, -1, -1, -1, -1, -1, -1, -1, -1);
+    let pick_v = _mm_setr_epi8(3, 3, 7, 7, 11, 11, 15, 15, -1, -1, -1, -1, -1, -1, -1, -1);
+    // after the packs each 128-bit lane is r0..3 g0..3 b0..3 b0..3 of its 4 pixels
+    let interleave = _mm256_setr_epi8(
+        0, 4, 8, 1, 5, 9, 2, 6, 10, 3, 7, 11, -1, -1, -1, -1, 0, 4, 8, 1, 5, 9, 2, 6, 10, 3, 7, 11,
+        -1, -1, -1, -1,
+    );
+    let c = |v: i32| _mm256_set1_epi32(v);
+    let (cy, cvr, cvg, cug, cub) = (c(CY), c(CVR), c(CVG), c(CUG), c(CUB));
+    let (k16, k128, half, zero) = (c(16), c(128), c(HALF), _mm256_setzero_si256());
+    let blocks = line.len() / 16;
+    let mut done = 0;
+    for k in 0..blocks {
+        // the second 16-byte store ends at 24 * k + 28
+        let (Some(q), Some(o)) = (
+            line.get(16 * k..16 * k + 16),
+            out.get_mut(24 * k..24 * k + 28),
+        ) else {
+            break;
+        };
+        // SAFETY: `q` is 16 bytes, all `_mm_loadu_si128` reads (unaligned).
+        let q = unsafe { _mm_loadu_si128(q.as_ptr() as *const __m128i) };
+        let widen = |m: __m128i| _mm256_cvtepu8_epi32(_mm_shuffle_epi8(q, m));
+        let y = _mm256_mullo_epi32(
+            _mm256_max_epi32(_mm256_sub_epi32(widen(pick_y), k16), zero),
+            cy,
+        );
+        let y = _mm256_add_epi32(y, half);
+        let u = _mm256_sub_epi32(widen(pick_u), k128);
+        let v = _mm256_sub_epi32(widen(pick_v), k128);
+        let shift = |x: __m256i| _mm256_srai_epi32::<SHIFT>(x);
+        let r = shift(_mm256_add_epi32(y, _mm256_mullo_epi32(cvr, v)));
+        let g = shift(_mm256_add_epi32(
+            _mm256_add_epi32(y, _mm256_mullo_epi32(cvg, v)),
+            _mm256_mullo_epi32(cug, u),
+        ));
+        let b = shift(_mm256_add_epi32(y, _mm256_mullo_epi32(cub, u)));
+        // saturating packs: the values fit i16, then clamp to 0..=255 as `clamp_u8`
+        let rgb = _mm256_packus_epi16(_mm256_packs_epi32(r, g), _mm256_packs_epi32(b, b));
+        let rgb = _mm256_shuffle_epi8(rgb, interleave);
+        // SAFETY: `o` is 28 bytes: the stores write o[0..16] and o[12..28] (unaligned); the
+        // second overwrites the first's 4 spare bytes.
+        unsafe {
+            _mm_storeu_si128(o.as_mut_ptr() as *mut __m128i, _mm256_castsi256_si128(rgb));
+            _mm_storeu_si128(
+                o.as_mut_ptr().add(12) as *mut __m128i,
+                _mm256_extracti128_si256::<1>(rgb),
+            );
+        }
+        done = k + 1;
+    }
+    yuyv_row_to_rgb_any(&line[16 * done..], &mut out[24 * done..])
 }
 
 /// Pairs of pixels this many at a time: the components are first gathered into arrays so the
@@ -360,6 +419,25 @@ mod tests {
         let mut grey = [0u8; 4];
         yuyv_window(&src, 8, 0, 4, 1, ImageEncoding::Mono8, &mut grey);
         assert_eq!(grey, [16, 235, 82, 82]);
+    }
+
+    #[test]
+    fn simd_rows_equal_the_portable_loop() {
+        // every Y, U and V value, rows of every length from 0 to 40 pixel pairs
+        let mut state = 7u32;
+        let mut rnd = move || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 24) as u8
+        };
+        let mut line: Vec<u8> = (0..=255u8).flat_map(|v| [v, v, 255 - v, v]).collect();
+        line.extend((0..4 * 40).map(|_| rnd()));
+        for pairs in (0..=40).chain([64, 104, line.len() / 4]) {
+            let q = &line[..4 * pairs];
+            let (mut a, mut b) = (vec![1u8; 6 * pairs], vec![2u8; 6 * pairs]);
+            yuyv_row_to_rgb(q, &mut a);
+            yuyv_row_to_rgb_any(q, &mut b);
+            assert_eq!(a, b, "{pairs} pairs");
+        }
     }
 
     #[test]
