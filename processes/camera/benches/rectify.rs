@@ -4,7 +4,9 @@
 //! made by `tests/fixtures/make_rectify_fixture.py`) and procedural textured images generated
 //! here (no large files).
 //!
-//! Ours: [`RectifyMap::remap`] with [`Weights::PerPixel`] (the default). OpenCV runs in
+//! Ours: [`RectifyMap::remap`] with the default [`Weights::InterTab`] (4-byte taps) and
+//! with [`Weights::PerPixel`] (12-byte taps), each timed, and compared with each other (so
+//! the bench says something without OpenCV too). OpenCV runs in
 //! `benches/opencv_remap.py` as a subprocess (timing each call with `perf_counter_ns` after a
 //! warm-up, `cv2.setNumThreads(1)`), with (a) the `CV_32FC1` maps of
 //! `cv2.initUndistortRectifyMap` and (b) their `CV_16SC2` form from `cv2.convertMaps` (its

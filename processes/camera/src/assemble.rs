@@ -26,8 +26,11 @@ pub struct Assembler {
     swap_eyes: bool,
     /// One per eye, so the eyes decode in parallel.
     decoders: [Decoder; 2],
-    /// 2: the left eye is decoded and rectified on a second thread.
-    threads: usize,
+    /// With `threads = 2`: the thread that decodes and rectifies the left eye. A pool kept
+    /// for the process, not a thread spawned per frame: a new thread starts on the spawning
+    /// core (measured on a 2-core VM: ~1.7 ms late, after the other eye), a parked one wakes
+    /// where it last ran. `None` also when the thread could not be started (then one thread).
+    pool: Option<rayon::ThreadPool>,
     encoding: ImageEncoding,
     width: u32,
     height: u32,
@@ -48,7 +51,16 @@ impl Assembler {
             format: cfg.format,
             swap_eyes: cfg.swap_eyes,
             decoders: [decoder(), decoder()],
-            threads: cfg.threads,
+            pool: (cfg.threads >= 2)
+                .then(|| {
+                    rayon::ThreadPoolBuilder::new()
+                        .num_threads(1)
+                        .thread_name(|_| "camera-eye".into())
+                        .build()
+                        .map_err(|e| tracing::warn!("camera: second thread not started: {e}"))
+                        .ok()
+                })
+                .flatten(),
             encoding: cfg.encoding,
             width: w,
             height: h,
@@ -80,7 +92,7 @@ impl Assembler {
         let [d0, d1] = &mut self.decoders;
         let [r0, r1] = &mut self.raw;
         let [m0, m1] = &self.maps;
-        let threads = self.threads;
+        let pool = self.pool.as_ref();
         // Which part of the device frame(s) each eye is.
         let (first, second) = if self.swap_eyes { (1, 0) } else { (0, 1) };
         match frames {
@@ -91,14 +103,14 @@ impl Assembler {
                 } else {
                     d0.decode_split(&f.data, r0, r1)?;
                 }
-                both(threads, || m0.remap(r0, ch, lo), || m1.remap(r1, ch, ro));
+                both(pool, || m0.remap(r0, ch, lo), || m1.remap(r1, ch, ro));
                 Ok(())
             }
             // Each eye decodes its own half (or its own device's frame) and rectifies it.
             Frames::One(f) => {
                 let half = self.width as usize;
                 let (ra, rb) = both(
-                    threads,
+                    pool,
                     || {
                         d0.decode_window(&f.data, first * half, half, r0)?;
                         m0.remap(r0, ch, lo);
@@ -115,7 +127,7 @@ impl Assembler {
             Frames::Two(l, r) => {
                 let (fa, fb) = if self.swap_eyes { (r, l) } else { (l, r) };
                 let (ra, rb) = both(
-                    threads,
+                    pool,
                     || {
                         d0.decode(&fa.data, r0)?;
                         m0.remap(r0, ch, lo);
@@ -149,19 +161,21 @@ impl Assembler {
     }
 }
 
-/// Runs `a` and `b`, on two threads when `threads >= 2` (`a` on a scoped thread, `b` here).
+/// Runs `a` and `b`: `a` on the pool's thread and `b` here when there is a pool (a panic in
+/// `a` resumes here), else one after the other.
 fn both<A: Send, B: Send>(
-    threads: usize,
+    pool: Option<&rayon::ThreadPool>,
     a: impl FnOnce() -> A + Send,
     b: impl FnOnce() -> B + Send,
 ) -> (A, B) {
-    if threads < 2 {
+    let Some(pool) = pool else {
         return (a(), b());
-    }
-    std::thread::scope(|s| {
-        let h = s.spawn(a);
-        let rb = b();
-        let ra = h.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
-        (ra, rb)
-    })
+    };
+    let mut ra = None;
+    let rb = pool.in_place_scope(|s| {
+        s.spawn(|_| ra = Some(a()));
+        b()
+    });
+    // the scope ends after the spawned job (or resumes its panic), so `ra` is set
+    (ra.expect("in_place_scope returns after its jobs"), rb)
 }

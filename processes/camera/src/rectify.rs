@@ -3,14 +3,15 @@
 //! [`undistort_rectify_map`] is OpenCV's `initUndistortRectifyMap(K, D, R, P, size, CV_32FC1)`
 //! (the formula and order of operations of its scalar loop, in f64, stored f32; OpenCV's SIMD
 //! loop differs by fused multiply-adds, ~1e-13 px, so the f32 maps agree to the last bit
-//! almost everywhere): for each rectified pixel the distorted source position. [`RectifyMap`] turns such a map, once at start-up, into what
+//! almost everywhere): for each rectified pixel the distorted source position. [`RectifyMap`]
+//! turns such a map, once at start-up, into what
 //! `cv2.remap(src, mapx, mapy, INTER_LINEAR, BORDER_CONSTANT, 0)` needs per output pixel: the
 //! source offset of the 2x2 neighbourhood and its four weights in OpenCV's fixed point
 //! (`INTER_REMAP_COEF_BITS` = 15: weights summing to 32768, result `(Σ p·w + 2^14) >> 15`).
 //! Per frame [`RectifyMap::remap`] is then only loads, four multiply-adds per channel and a
-//! rounding shift, with no branch: the constant border is folded into the weights at build
-//! time (see [`RectifyMap`]). rgb8 on x86_64 does each pixel with one SSE2 `pmaddwd` pair
-//! (bit-identical to the scalar loop, which the other channel counts and architectures use).
+//! rounding shift: the constant border is folded into the weights at build time (see
+//! [`RectifyMap`]). rgb8 on x86_64 uses `pmaddwd` (AVX2 where the CPU has it, else SSE2),
+//! bit-identical to the scalar loop, which the other channel counts and architectures use.
 //!
 //! Why fixed point at all when OpenCV ≥ 4.11 interpolates float maps in f32: the 8-bit sum of
 //! four 16-bit products is exact integer arithmetic, a quarter of the per-frame work of four
@@ -18,17 +19,27 @@
 //! positions it lands on the same integer as the f32 lerp except within ~1e-4 of a tie.
 //!
 //! Two weight sets ([`Weights`]), because OpenCV has two bilinear remaps for 8-bit images:
-//! - [`Weights::PerPixel`] (the default): OpenCV ≥ 4.11 (and 5.x; checked against 5.1)
-//!   interpolates float maps (`CV_32FC1`) in f32 from the exact fractional position, without
-//!   the 1/32 quantisation. The weights here are that
-//!   position's, rounded to 2^-15, which reproduces its output up to rare ±1 where the f32
-//!   result is within ~1e-4 of a half level (measured on the fixtures: mean absolute
-//!   difference ~1e-4, see `tests/rectify.rs`).
-//! - [`Weights::InterTab`]: OpenCV's classic fixed-point remap, used for `CV_16SC2` maps
-//!   (`cv2.convertMaps`, OpenCV's fastest path) and, before 4.11, for float maps too: the
-//!   position is quantised to 1/32 pixel (`INTER_BITS` = 5) and the weights come from the
-//!   same 32x32 table as OpenCV's `initInterTab2D`, so the output is bit-identical to that
-//!   path.
+//! - [`Weights::InterTab`] (the default): OpenCV's classic fixed-point remap, used for
+//!   `CV_16SC2` maps (`cv2.convertMaps`, OpenCV's fastest path) and, before 4.11, for float
+//!   maps too: the position is quantised to 1/32 pixel (`INTER_BITS` = 5) and the weights
+//!   come from the same 32x32 table as OpenCV's `initInterTab2D`, so the output is
+//!   bit-identical to that path (and within 0.13–0.23 grey levels mean absolute difference of
+//!   the float path on the fixtures, `tests/rectify.rs`).
+//! - [`Weights::PerPixel`]: OpenCV ≥ 4.11 (and 5.x; checked against 5.1) interpolates float
+//!   maps (`CV_32FC1`) in f32 from the exact fractional position, without the 1/32
+//!   quantisation. The weights here are that position's, rounded to 2^-15, which reproduces
+//!   its output up to rare ±1 where the f32 result is within ~1e-4 of a half level (measured
+//!   on the fixtures: mean absolute difference ~1e-4, see `tests/rectify.rs`).
+//!
+//! Why InterTab is the default: its weights are one of 1024 table entries, so a tap is 4
+//! bytes (an offset delta and a table index, see [`RectifyMap`]) instead of PerPixel's 12,
+//! and a frame streams 2.4 MB of taps for both 640x480 eyes instead of 7.4 MB. Hot in cache
+//! the two run alike (rgb8 both eyes ~1.2–1.3 ms, `benches/rectify.rs`), but the camera
+//! process rectifies once per frame with cold caches, where that stream is what costs:
+//! `benches/capture.rs` measures ~1.9 ms cold for InterTab against ~3.4 ms for PerPixel
+//! (2-core VM, ~5 GB/s memcpy). Both are well within 0.5 grey levels of either OpenCV path;
+//! PerPixel stays available ([`RectifyMap::with_weights`]) where the closest match to
+//! OpenCV ≥ 4.11's float maps matters more than the time.
 //!
 //! ```no_run
 //! use camera::calib::StereoRig;
