@@ -26,10 +26,10 @@ pub struct Assembler {
     swap_eyes: bool,
     /// One per eye, so the eyes decode in parallel.
     decoders: [Decoder; 2],
-    /// With `threads = 2`: the thread that decodes and rectifies the left eye. A pool kept
-    /// for the process, not a thread spawned per frame: a new thread starts on the spawning
-    /// core (measured on a 2-core VM: ~1.7 ms late, after the other eye), a parked one wakes
-    /// where it last ran. `None` also when the thread could not be started (then one thread).
+    /// With `threads = 2`: the thread that decodes and rectifies the left eye, kept for the
+    /// process rather than spawned per frame (measured on a 2-core VM: a thread spawned per
+    /// frame started ~1.7 ms late, about when the other eye was done; the kept one ~0.06 ms).
+    /// `None` also when the thread could not be started (then the eyes run one after the other).
     pool: Option<rayon::ThreadPool>,
     encoding: ImageEncoding,
     width: u32,
