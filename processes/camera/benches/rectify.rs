@@ -14,6 +14,9 @@
 //! (a), ours vs (b), and ours with [`Weights::InterTab`] vs (b) (which should be identical).
 //! Start-up: [`RectifyMap::new`] for both eyes vs `initUndistortRectifyMap` for both.
 //!
+//! Cold: rgb8 both eyes again, each run after 64 MB of writes, as the camera process runs
+//! (once per frame, caches taken by whatever ran in between), for both weight sets.
+//!
 //! Timing: per case `ROUNDS` interleaved rounds (ours, then OpenCV) of `repeat / ROUNDS` runs
 //! each; medians, minima and p99 over all runs; ratios are of medians.
 //!
@@ -487,6 +490,33 @@ fn main() {
             );
         }
     }
+    // Cold: the camera process rectifies once per frame after other work took the caches,
+    // so also time runs each after 64 MB of writes (rgb8 both eyes, each weight set).
+    let mut evict = vec![0u8; 64 << 20];
+    println!("\nrgb8 both eyes, cold caches (64 MB written before each run):");
+    for (m, name) in [(&maps, "ours default"), (&other, "ours other")] {
+        let mut t = Vec::new();
+        for k in 0..repeat.min(60) {
+            evict.fill(k as u8);
+            std::hint::black_box(&evict);
+            let s = Instant::now();
+            for e in 0..2 {
+                m[e].remap(&rgb[e], 3, &mut out_rgb[e]);
+            }
+            t.push(s.elapsed().as_secs_f64() * 1e3);
+        }
+        let st = stats(&t);
+        println!(
+            "  {:<22} {:>9.3} {:>9.3} {:>9.3} {:>6}   ({:?})",
+            name,
+            st.median_ms,
+            st.min_ms,
+            st.p99_ms,
+            st.runs,
+            m[0].weights()
+        );
+    }
+    drop(evict);
     let new_stats = stats(&t_new);
     println!(
         "\nstart-up, both eyes: RectifyMap::new median {:.2} ms (min {:.2}, {} runs); OpenCV initUndistortRectifyMap {} ms, + convertMaps {} ms",
