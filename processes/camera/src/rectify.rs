@@ -750,7 +750,7 @@ fn remap_rgb_compact_avx2(
     );
     let p = src.as_ptr();
     // pixels ahead whose source windows are prefetched: the frame arrives with cold caches
-    const AHEAD: usize = 64;
+    const AHEAD: usize = 192;
     // the largest pixel offset whose two 8-byte loads, at 3 * o and 3 * o + stride, end in
     // `src` (none when the source is too small)
     let lim = src.len().checked_sub(stride + 8).map(|r| r / CN);
