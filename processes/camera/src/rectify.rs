@@ -198,9 +198,10 @@ enum Taps {
     /// 12 bytes per pixel: offset and the pixel's own weights (any [`Weights`]).
     Full(Vec<Tap>),
     /// 4 bytes per pixel ([`Weights::InterTab`]): `entry << DELTA_BITS | delta`, the weights
-    /// being `tab[entry]`, a table of which 33 KB are ever read (it stays in L1), so a frame
-    /// streams a third of the bytes of [`Taps::Full`]. Pixels whose window straddles the border (folded weights, not
-    /// in the table) carry [`ZERO_ENTRY`] there and are redone from `border` afterwards.
+    /// being `tab[entry]`, a table of which 33 KB are ever read (it fits in L1), so a frame
+    /// streams a third of the bytes of [`Taps::Full`]. Pixels whose window straddles the
+    /// border (folded weights, not in the table) carry [`ZERO_ENTRY`] there and are redone
+    /// from `border` afterwards.
     Compact {
         taps: Vec<u32>,
         tab: Box<[Entry; ENTRIES]>,
@@ -236,7 +237,8 @@ enum Place {
 /// branch-free path; with [`Weights::InterTab`] the taps are compact (4 bytes: the offset as
 /// a delta from the pixel's own index and an index into OpenCV's weight table) and the
 /// straddling pixels, whose folded weights are not in the table, are redone afterwards from
-/// a short list (a few thousand pixels on the fixture rig). A map that cannot be encoded so
+/// a list (a thin band along the image's edge where the view leaves it; none on the fixture
+/// rig, whose rectified view lies inside the camera image). A map that cannot be encoded so
 /// (a delta beyond ±2^20 pixels, as with a source far larger than the output) keeps the
 /// 12-byte taps. Every stored offset, whichever the form, is such that the whole 2x2 window
 /// lies in a `src_width` x `src_height` image, which is what makes the unchecked loads in
