@@ -368,6 +368,34 @@ pub struct PlannerStage {
     model: RobotModel,
     seeds: Option<SeedDatabase>,
     settings: PlannerSettings,
+    warnings: WarnLimit,
+}
+
+/// Infeasible plans are logged at most once a second per status (at 30 Hz a scene without a
+/// feasible handover would otherwise print a warning every frame); the next one says how
+/// many were left out.
+#[derive(Debug, Default)]
+struct WarnLimit {
+    last: Option<(PlanStatus, u64)>,
+    skipped: u64,
+}
+
+impl WarnLimit {
+    const PERIOD_NS: u64 = 1_000_000_000;
+
+    /// Whether to log a plan of `status` at `now_ns`, and how many were left out before it.
+    fn admit(&mut self, status: PlanStatus, now_ns: u64) -> Option<u64> {
+        let fresh = self
+            .last
+            .is_none_or(|(s, at)| s != status || now_ns.saturating_sub(at) >= Self::PERIOD_NS);
+        if fresh {
+            self.last = Some((status, now_ns));
+            Some(std::mem::take(&mut self.skipped))
+        } else {
+            self.skipped += 1;
+            None
+        }
+    }
 }
 
 impl PlannerStage {
@@ -421,6 +449,7 @@ impl PlannerStage {
             model,
             seeds,
             settings,
+            warnings: WarnLimit::default(),
         })
     }
 
@@ -1057,7 +1086,16 @@ impl Stage for PlannerStage {
         match &planned.reason {
             None => tracing::debug!(seq = ctx.seq, evaluations = planned.evaluations, "plan"),
             Some(why) => {
-                tracing::warn!(seq = ctx.seq, status = ?planned.status, "no feasible plan: {why}")
+                if let Some(skipped) = self.warnings.admit(planned.status, ctx.start_ns) {
+                    let before = if skipped > 0 {
+                        format!(" ({skipped} more infeasible plan(s) not logged before this one)")
+                    } else {
+                        String::new()
+                    };
+                    tracing::warn!(seq = ctx.seq, status = ?planned.status, "no feasible plan: {why}{before}")
+                } else {
+                    tracing::debug!(seq = ctx.seq, status = ?planned.status, "no feasible plan: {why}")
+                }
             }
         }
         plan.publish(1, |m| {
@@ -1503,6 +1541,18 @@ mod tests {
         .err()
         .unwrap();
         assert!(e.to_string().contains("settings.robot"));
+    }
+
+    #[test]
+    fn infeasible_plans_are_logged_once_a_second_per_status() {
+        let mut w = WarnLimit::default();
+        let s = 1_000_000_000;
+        assert_eq!(w.admit(PlanStatus::Collision, 0), Some(0));
+        assert_eq!(w.admit(PlanStatus::Collision, s / 2), None);
+        assert_eq!(w.admit(PlanStatus::Collision, s / 2 + 1), None);
+        // another status is news at once
+        assert_eq!(w.admit(PlanStatus::NoHypothesis, s / 2 + 2), Some(2));
+        assert_eq!(w.admit(PlanStatus::NoHypothesis, 2 * s), Some(0));
     }
 
     #[test]

@@ -336,6 +336,14 @@ impl MonitorReport {
                 r.hop.p50_ms
             );
         }
+        // budgets: whole milliseconds, but a sub-millisecond target keeps its decimal
+        let budget = |ms: f64| {
+            if ms < 10.0 && ms.fract() != 0.0 {
+                format!("{ms:.1}ms")
+            } else {
+                format!("{ms:.0}ms")
+            }
+        };
         let table = |s: &mut String, title: &str, rows: &[BudgetRow]| {
             let _ = writeln!(
                 s,
@@ -348,14 +356,26 @@ impl MonitorReport {
                 if t.count == 0 {
                     let _ = writeln!(
                         s,
-                        "{:<18} {:>8} {:>10} {:>10} {:>10} {:>8.0}ms {:>8.0}ms",
-                        r.name, "-", "-", "-", "-", r.target_ms, r.paper_ms
+                        "{:<18} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}",
+                        r.name,
+                        "-",
+                        "-",
+                        "-",
+                        "-",
+                        budget(r.target_ms),
+                        budget(r.paper_ms)
                     );
                 } else {
                     let _ = writeln!(
                         s,
-                        "{:<18} {:>8.1} {:>8.2}ms {:>8.2}ms {:>8.2}ms {:>8.0}ms {:>8.0}ms{flag}",
-                        r.name, t.rate_hz, t.p50_ms, t.p99_ms, t.max_ms, r.target_ms, r.paper_ms
+                        "{:<18} {:>8.1} {:>8.2}ms {:>8.2}ms {:>8.2}ms {:>10} {:>10}{flag}",
+                        r.name,
+                        t.rate_hz,
+                        t.p50_ms,
+                        t.p99_ms,
+                        t.max_ms,
+                        budget(r.target_ms),
+                        budget(r.paper_ms)
                     );
                 }
             }
