@@ -175,15 +175,13 @@ pub fn run(a: FaultBenchArgs) -> Result<ExitCode> {
         a.settle_s >= 0.5 && a.timeout_s > 0.0,
         "--settle-s must be >= 0.5 and --timeout-s > 0"
     );
-    let source = super::demo::scenes_or(a.recording.as_deref(), &a.sample)?;
-    let scan = super::demo::scan(&source)?;
-    let mut args = a.pipeline.clone();
-    let prefix = args
-        .prefix
-        .clone()
-        .unwrap_or_else(|| format!("faults_{}", std::process::id()));
-    args.prefix = Some(prefix.clone());
-    let p = args.open("regrasp-bench-faults")?;
+    let super::demo::BenchSetup {
+        source,
+        scan,
+        prefix,
+        p,
+        ..
+    } = super::demo::bench_setup(a.recording.as_deref(), &a.sample, &a.pipeline, "faults")?;
     let victims: Vec<_> = p
         .config
         .processes
@@ -241,11 +239,7 @@ pub(super) fn start_replay(
     rate: f64,
     prefix: &str,
 ) -> Result<launcher::child::Child> {
-    let recorded_hz = if scan.frames > 1 && scan.last_s > 0.0 {
-        (scan.frames - 1) as f64 / scan.last_s
-    } else {
-        rate
-    };
+    let recorded_hz = scan.rate_hz(rate);
     let exe = std::env::current_exe().context("locating the regrasp binary")?;
     let args: Vec<String> = [
         "replay".to_string(),

@@ -202,15 +202,13 @@ pub fn run(a: PipelineBenchArgs) -> Result<ExitCode> {
         a.rate.is_finite() && a.rate > 0.0 && a.rate <= 1000.0,
         "--rate must be in (0, 1000] frames per second"
     );
-    let source = super::demo::scenes_or(a.recording.as_deref(), &a.sample)?;
-    let scan = super::demo::scan(&source)?;
-    let mut args = a.pipeline.clone();
-    let prefix = args
-        .prefix
-        .clone()
-        .unwrap_or_else(|| format!("bench_{}", std::process::id()));
-    args.prefix = Some(prefix.clone());
-    let p = args.open("regrasp-bench")?;
+    let super::demo::BenchSetup {
+        source,
+        scan,
+        args,
+        prefix,
+        p,
+    } = super::demo::bench_setup(a.recording.as_deref(), &a.sample, &a.pipeline, "bench")?;
     anyhow::ensure!(
         !p.config.processes.is_empty(),
         "{}: no [[process]] entries: nothing to measure",
@@ -224,11 +222,7 @@ pub fn run(a: PipelineBenchArgs) -> Result<ExitCode> {
     let launcher = super::demo::start_launcher(&p.config.file, &prefix)?;
 
     // The recording's own pace is replaced by --rate: its time stamps scaled to that rate.
-    let recorded_hz = if scan.frames > 1 && scan.last_s > 0.0 {
-        (scan.frames - 1) as f64 / scan.last_s
-    } else {
-        a.rate
-    };
+    let recorded_hz = scan.rate_hz(a.rate);
     let frames_in = a.frames + a.warmup;
     let opts = ReplayOptions {
         source: source.clone(),

@@ -170,15 +170,13 @@ pub fn run(a: SoakArgs) -> Result<ExitCode> {
         a.rate.is_finite() && a.rate > 0.0 && a.rate <= 1000.0,
         "--rate must be in (0, 1000]"
     );
-    let source = super::demo::scenes_or(a.recording.as_deref(), &a.sample)?;
-    let scan = super::demo::scan(&source)?;
-    let mut args = a.pipeline.clone();
-    let prefix = args
-        .prefix
-        .clone()
-        .unwrap_or_else(|| format!("soak_{}", std::process::id()));
-    args.prefix = Some(prefix.clone());
-    let p = args.open("regrasp-bench-soak")?;
+    let super::demo::BenchSetup {
+        source,
+        scan,
+        prefix,
+        p,
+        ..
+    } = super::demo::bench_setup(a.recording.as_deref(), &a.sample, &a.pipeline, "soak")?;
     let services: Vec<String> = p.config.services.keys().cloned().collect();
     let mut counters = services
         .iter()

@@ -271,6 +271,52 @@ pub(super) struct Scan {
     pub height: u32,
 }
 
+impl Scan {
+    /// The recording's own frame rate (`fallback` for a one-frame source).
+    pub fn rate_hz(&self, fallback: f64) -> f64 {
+        if self.frames > 1 && self.last_s > 0.0 {
+            (self.frames - 1) as f64 / self.last_s
+        } else {
+            fallback
+        }
+    }
+}
+
+/// What a whole-pipeline bench starts from: its recording, scanned, and the pipeline opened
+/// under a prefix of its own (`TAG_<pid>` unless `--prefix` names one), so it never disturbs a
+/// running pipeline.
+pub(super) struct BenchSetup {
+    pub source: PathBuf,
+    pub scan: Scan,
+    pub args: super::common::PipelineArgs,
+    pub prefix: String,
+    pub p: super::common::Pipeline,
+}
+
+pub(super) fn bench_setup(
+    recording: Option<&std::path::Path>,
+    sample: &std::path::Path,
+    pipeline: &super::common::PipelineArgs,
+    tag: &str,
+) -> Result<BenchSetup> {
+    let source = scenes_or(recording, sample)?;
+    let scan = scan(&source)?;
+    let mut args = pipeline.clone();
+    let prefix = args
+        .prefix
+        .clone()
+        .unwrap_or_else(|| format!("{tag}_{}", std::process::id()));
+    args.prefix = Some(prefix.clone());
+    let p = args.open(&format!("regrasp-{tag}"))?;
+    Ok(BenchSetup {
+        source,
+        scan,
+        args,
+        prefix,
+        p,
+    })
+}
+
 /// Reads `source` once (frame count, span, size), so errors show before anything starts.
 pub(super) fn scan(source: &std::path::Path) -> Result<Scan> {
     let mut src = recording::FrameSource::open(source, 10.0)?;
