@@ -5,6 +5,7 @@
 //! * [`control`]: the control core, a pure clock-injected state machine.
 //! * [`safety`]: the checks every command and sequence passes before the arms move.
 //! * [`track`]: a checked sequence as the loop runs it.
+//! * [`offline`]: the adapter and the simulated robot on a simulated clock, for whole runs.
 //! * [`backend`]: the simulated robot and the networked controller.
 //! * [`settings`]: the process settings, key by key.
 //! * [`bench`](mod@bench), [`request`]: `regrasp-arm bench`, `regrasp-arm estop | reset | hold`.
@@ -14,6 +15,7 @@
 pub mod backend;
 pub mod bench;
 pub mod control;
+pub mod offline;
 pub mod process;
 pub mod request;
 pub mod rt;

@@ -8,11 +8,7 @@
 mod common;
 
 use common::*;
-use nalgebra::{Matrix3, Vector3};
 use planner::stage::{PlannerSettings, PlannerStage, encode_command, example_hypothesis};
-use robot::Side;
-use robot::collision::{HeldObject, ObjectPlacement, SceneState};
-use robot::math::Frame;
 use shared_types::{
     ArmCommandMeta, ArmId, ArmJointState, ArmMode, Direction, GraspHypothesisMeta, GraspPair,
     HandGrasp, Header, JointWaypoint, PlanStatus, Pose, Rejection,
@@ -120,14 +116,6 @@ enum Outcome {
     Refused(Rejection),
 }
 
-/// The lowest point of a box (m).
-fn bottom(o: &arm::backend::sim::ObjectState) -> f64 {
-    let h: f64 = (0..3)
-        .map(|k| o.half_extents[k] * o.pose.r[(2, k)].abs())
-        .sum();
-    o.pose.p.z - h
-}
-
 /// Plans the hypothesis from the simulated arms' state and runs it.
 fn run_regrasp(
     stage: &PlannerStage,
@@ -136,14 +124,8 @@ fn run_regrasp(
     direction: Direction,
 ) -> Outcome {
     let mut rig = Rig::new(settings());
-    let pose = &meta.object_pose;
-    rig.lp.backend.place_object(
-        Vector3::from(meta.object_half_extents),
-        Frame {
-            r: Matrix3::from_row_slice(&pose.rotation),
-            p: Vector3::from(pose.translation),
-        },
-    );
+    assert_eq!(rig.mode(), ArmMode::Ready);
+    rig.place_object(meta.object_half_extents, &meta.object_pose);
     // the planner plans from the measured joint state
     let s = rig.status();
     let joints: Vec<ArmJointState> = (0..2)
@@ -164,7 +146,6 @@ fn run_regrasp(
         }
         _ => return Outcome::Infeasible,
     }
-    let start_pose = rig.lp.backend.object().unwrap().pose;
     let count = planned.commands.len();
     let cmds: Vec<Cmd> = planned
         .commands
@@ -181,124 +162,33 @@ fn run_regrasp(
         })
         .collect();
     let before = rig.q();
-    rig.send(&cmds);
-    if let Some(r) = rig.adapter.last_refusal().copied() {
+    let ex = arm::offline::execute(&mut rig, &cmds, 120.0, 25);
+    if let Some(r) = ex.refused {
         // refused whole: nothing moves
         rig.run_for(1.0);
-        assert!(max_diff(&before, &rig.q()) < 1e-9, "moved after {r}");
+        assert!(max_diff(&before, &rig.q()) < 1e-9, "moved after {r:?}");
         assert_ne!(rig.mode(), ArmMode::Executing);
-        return Outcome::Refused(r.reason);
+        return Outcome::Refused(r);
     }
-    let (giver, taker) = (direction.giver().index(), direction.taker().index());
-    let model = rig.model.clone();
-    let table = *model.collision().table().unwrap();
-    let table_top = table.center.z + table.half_extents.z;
-    let mut ticks = 0u64;
-    let mut closest = f64::INFINITY;
-    let mut lowest = f64::INFINITY;
-    let finished = rig.run_until(120.0, |r| {
-        ticks += 1;
-        let sp = r.lp.core.setpoints();
-        for (i, side) in Side::BOTH.into_iter().enumerate() {
-            assert!(
-                model.arm(side).within_limits(&sp.arms[i].q),
-                "set-point out of the limits"
-            );
-        }
-        if ticks.is_multiple_of(25) {
-            let q = r.q();
-            let o = *r.lp.backend.object().unwrap();
-            // the object: never into the table (its box, below), no link but the hands in its
-            // envelope (the hands are checked against its box by the planner)
-            lowest = lowest.min(bottom(&o) - table_top);
-            assert!(
-                bottom(&o) >= table_top - 1e-3,
-                "into the table at tick {ticks}"
-            );
-            let mut env = HeldObject::from_bounding_box(
-                o.half_extents,
-                o.pose.to_isometry(),
-                ObjectPlacement::World,
-            )
-            .unwrap();
-            env.grasped_by = vec![Side::Right, Side::Left];
-            let rep = model
-                .collision()
-                .distances(
-                    &model,
-                    &SceneState {
-                        right: Some(&q[0]),
-                        left: Some(&q[1]),
-                        object: Some(&env),
-                    },
-                )
-                .unwrap();
-            // the arms: clear of each other, the torso, the table and themselves
-            let arms = [
-                &rep.arm_arm,
-                &rep.arm_torso,
-                &rep.arm_table,
-                &rep.self_collision,
-            ];
-            let d = arms
-                .into_iter()
-                .flatten()
-                .map(|p| p.distance)
-                .fold(f64::INFINITY, f64::min);
-            closest = closest.min(d);
-            assert!(d >= 0.0, "collision at tick {ticks}: {rep:?}");
-            if let Some(p) = &rep.arm_object {
-                assert!(p.distance >= 0.0, "{p:?} at tick {ticks}");
-            }
-        }
-        r.status().sequences_done == 1
-    });
-    assert!(finished, "the sequence ran to its end");
     assert_eq!(rig.mode(), ArmMode::Ready);
     assert_eq!(rig.status().sequence, 77);
-    rig.run_for(1.0);
-    let arms = *rig.lp.backend.arms();
-    let o = *rig.lp.backend.object().unwrap();
-    assert_eq!(
-        (o.drops, o.placements),
-        (0, 1),
-        "set down once, never dropped"
-    );
-    assert!(o.attached.is_none(), "held by nothing");
-    // in the taker's goal region, standing as it stood
     let region = stage
         .settings()
         .sequence
         .place
         .region(direction.taker().into());
-    assert!(
-        region.contains(o.pose.p.x, o.pose.p.y, 1e-3),
-        "{}",
-        o.pose.p
+    assert_eq!(
+        ex.failure(|x, y| region.contains(x, y, 1e-3)),
+        None,
+        "{ex:?}"
     );
-    assert!((bottom(&o) - table_top).abs() < 1e-6, "on the table");
-    // standing as it stood: turned about the vertical only (the vertical is the same axis of
-    // the object's own frame)
-    let up = (o.pose.r.transpose() * Vector3::z()).dot(&(start_pose.r.transpose() * Vector3::z()));
+    let o = ex.object.unwrap();
+    let table = *rig.model.collision().table().unwrap();
+    let table_top = table.center.z + table.half_extents.z;
     assert!(
-        up > (1f64).to_radians().cos(),
-        "tilted by {}°",
-        up.acos().to_degrees()
+        (arm::offline::bottom(&o) - table_top).abs() < 1e-6,
+        "on the table"
     );
-    // both hands open and empty, both arms home
-    for (i, side) in Side::BOTH.into_iter().enumerate() {
-        assert!(
-            !arms[i].holding && arms[i].hand < 1e-6,
-            "{side:?} {:?}",
-            arms[i]
-        );
-        assert!(
-            max_diff(&[arms[i].q; 2], &[model.arm(side).home; 2]) < 1e-3,
-            "{side:?} home"
-        );
-    }
-    let _ = (giver, taker);
-    assert!(closest.is_finite() && lowest.is_finite());
     Outcome::Ran
 }
 

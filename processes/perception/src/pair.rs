@@ -124,6 +124,109 @@ pub fn select_pair(c: &[Candidate], order: &mut Vec<(f32, u32)>) -> Option<Pair>
     best
 }
 
+/// How [`alternatives`] picks pairs beyond the paper's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlternativeParams {
+    /// Pairs wanted besides the best one.
+    pub count: usize,
+    /// The two points at least this far apart (m): two hands need room between their grasps.
+    pub min_separation_m: f32,
+    /// An alternative moves at least one hand at least this far (px) from its grasp in every
+    /// pair chosen before it (a plain second-best pair is the best one shifted by a pixel).
+    pub min_shift_px: f32,
+    /// At most this many candidates are paired (the best of each cell of a grid coarse enough).
+    pub max_candidates: usize,
+}
+
+impl Default for AlternativeParams {
+    fn default() -> Self {
+        AlternativeParams {
+            count: 7,
+            min_separation_m: 0.08,
+            min_shift_px: 12.0,
+            max_candidates: 600,
+        }
+    }
+}
+
+/// Pairs for the planner to fall back on when `best` (the paper's pair) cannot be grasped by
+/// both hands at once: by falling score, with the two points `min_separation_m` apart, each
+/// moving a hand `min_shift_px` from every pair before it (`best` included).
+///
+/// Candidates are thinned to at most `max_candidates` (the most probable of each grid cell),
+/// then every pair of those is scored: O(M²) for M ≤ `max_candidates`, under a millisecond.
+pub fn alternatives(c: &[Candidate], best: Option<Pair>, p: &AlternativeParams) -> Vec<Pair> {
+    if p.count == 0 || c.len() < 2 {
+        return Vec::new();
+    }
+    let kept = thin(c, p.max_candidates);
+    let sep2 = p.min_separation_m * p.min_separation_m;
+    let mut scored: Vec<Pair> = Vec::new();
+    for (x, &i) in kept.iter().enumerate() {
+        for &j in &kept[x + 1..] {
+            if c[i].point.distance_squared(c[j].point) >= sep2 {
+                scored.push(Pair {
+                    a: i.min(j),
+                    b: i.max(j),
+                    score: score(c, i, j),
+                });
+            }
+        }
+    }
+    scored.sort_unstable_by(|x, y| {
+        y.score
+            .total_cmp(&x.score)
+            .then((x.a, x.b).cmp(&(y.a, y.b)))
+    });
+    let px = |i: usize, j: usize| {
+        let dx = c[i].pixel[0] as f32 - c[j].pixel[0] as f32;
+        let dy = c[i].pixel[1] as f32 - c[j].pixel[1] as f32;
+        (dx * dx + dy * dy).sqrt()
+    };
+    // how far the hands move from pair q to pair r, the hands matched the closer way round
+    let shift = |q: &Pair, r: &Pair| {
+        let straight = px(q.a, r.a).max(px(q.b, r.b));
+        let crossed = px(q.a, r.b).max(px(q.b, r.a));
+        straight.min(crossed)
+    };
+    let mut chosen: Vec<Pair> = best.into_iter().collect();
+    let before = chosen.len();
+    for r in scored {
+        if chosen.len() - before >= p.count {
+            break;
+        }
+        if chosen.iter().all(|q| shift(q, &r) >= p.min_shift_px) {
+            chosen.push(r);
+        }
+    }
+    chosen.split_off(before)
+}
+
+/// Indices of at most `max` candidates: all of them when few, else the most probable in each
+/// cell of the coarsest-needed power-of-two pixel grid.
+fn thin(c: &[Candidate], max: usize) -> Vec<usize> {
+    if c.len() <= max.max(2) {
+        return (0..c.len()).collect();
+    }
+    let mut cell = 2u32;
+    loop {
+        let mut best: std::collections::HashMap<(u32, u32), usize> = Default::default();
+        for (i, x) in c.iter().enumerate() {
+            let key = (x.pixel[0] / cell, x.pixel[1] / cell);
+            let e = best.entry(key).or_insert(i);
+            if x.probability > c[*e].probability {
+                *e = i;
+            }
+        }
+        if best.len() <= max || cell >= 1 << 12 {
+            let mut v: Vec<usize> = best.into_values().collect();
+            v.sort_unstable();
+            return v;
+        }
+        cell *= 2;
+    }
+}
+
 /// Indices of the convex hull's vertices (Andrew's monotone chain; collinear points dropped).
 fn convex_hull(c: &[Candidate]) -> Vec<usize> {
     let mut idx: Vec<usize> = (0..c.len()).collect();
@@ -213,6 +316,59 @@ mod tests {
         let p = select_pair(&line, &mut order).unwrap();
         assert_eq!((p.a, p.b), (0, 29));
         assert!(select_pair(&line[..1], &mut order).is_none());
+    }
+
+    fn at(pixel: [u32; 2], x: f32) -> Candidate {
+        Candidate {
+            pixel,
+            probability: 0.95,
+            point: Vec3::new(x, 0.0, 0.0),
+        }
+    }
+
+    #[test]
+    fn alternatives_are_far_enough_apart_and_move_a_hand() {
+        // a row of points 1 cm apart (1 px per cm)
+        let c: Vec<Candidate> = (0..40).map(|k| at([k, 0], k as f32 * 0.01)).collect();
+        let mut order = vec![];
+        let best = select_pair(&c, &mut order);
+        assert_eq!(best.map(|b| (b.a, b.b)), Some((0, 39)));
+        let p = AlternativeParams {
+            count: 2,
+            min_separation_m: 0.30,
+            min_shift_px: 5.0,
+            max_candidates: 600,
+        };
+        let alt = alternatives(&c, best, &p);
+        assert_eq!(alt.len(), 2);
+        let mut all = vec![best.unwrap()];
+        for r in &alt {
+            assert!(c[r.a].point.distance(c[r.b].point) >= 0.30 - 1e-6);
+            for q in &all {
+                let moved =
+                    |i: usize, j: usize| (c[i].pixel[0] as i64 - c[j].pixel[0] as i64).abs();
+                let m = moved(q.a, r.a)
+                    .max(moved(q.b, r.b))
+                    .min(moved(q.a, r.b).max(moved(q.b, r.a)));
+                assert!(m >= 5, "{q:?} {r:?}");
+            }
+            assert!(r.score <= all.last().unwrap().score);
+            all.push(*r);
+        }
+        // none far enough apart: none
+        let none = alternatives(&c[..10], select_pair(&c[..10], &mut order), &p);
+        assert!(none.is_empty());
+        assert!(alternatives(&c, best, &AlternativeParams { count: 0, ..p }).is_empty());
+    }
+
+    #[test]
+    fn thinning_keeps_the_most_probable_of_each_cell() {
+        let mut c: Vec<Candidate> = (0..1000).map(|k| at([k % 100, k / 100], 0.0)).collect();
+        c[5].probability = 0.99;
+        let kept = thin(&c, 300);
+        assert!(kept.len() <= 300 && kept.len() > 50, "{}", kept.len());
+        assert!(kept.contains(&5));
+        assert_eq!(thin(&c[..10], 300), (0..10).collect::<Vec<_>>());
     }
 
     #[test]

@@ -175,6 +175,9 @@ pub struct Perception {
     pub object_box: Option<orientation::ObjectBox>,
     /// The grasps, when `status` is `Ok`.
     pub grasps: Option<Grasps>,
+    /// Further pairs with their orientations, by falling score, for the planner to fall back
+    /// on (see `PixelParams::alternative_pairs`); those whose orientation failed are left out.
+    pub alternatives: Vec<Grasps>,
     /// Component times.
     pub timings: Timings,
 }
@@ -271,7 +274,7 @@ impl Perceiver {
 
         let t1 = monotonic_ns();
         let left_base = Vec3::from_array(self.settings.left_arm_base);
-        let sel = select_pixels(
+        let mut sel = select_pixels(
             PixelInput {
                 image: f.image,
                 channels: f.channels,
@@ -287,6 +290,7 @@ impl Perceiver {
         out.timings
             .push((Component::PixelSelection, t1, monotonic_ns()));
         let pair = sel.pair;
+        let alternatives = std::mem::take(&mut sel.alternatives);
         out.selection = Some(sel);
 
         // Grasp synthesis, split so each paper component gets its own stamp. The object's class
@@ -343,6 +347,14 @@ impl Perceiver {
         };
         let r = g.orient(&analysis, right.point, Hand::Right);
         let l = g.orient(&analysis, left.point, Hand::Left);
+        let alternatives: Vec<_> = alternatives
+            .into_iter()
+            .filter_map(|(ra, la, s)| {
+                let r = g.orient(&analysis, ra.point, Hand::Right).ok()?;
+                let l = g.orient(&analysis, la.point, Hand::Left).ok()?;
+                Some((ra, la, s, r, l))
+            })
+            .collect();
         out.timings
             .push((Component::NearestNeighbour, t4, monotonic_ns()));
         let (right_rotation, left_rotation) = match (r, l) {
@@ -373,6 +385,19 @@ impl Perceiver {
             left_rotation,
             direction,
         });
+        out.alternatives = alternatives
+            .into_iter()
+            .map(
+                |(right, left, score, right_rotation, left_rotation)| Grasps {
+                    right,
+                    left,
+                    score,
+                    right_rotation,
+                    left_rotation,
+                    direction,
+                },
+            )
+            .collect();
         out
     }
 }

@@ -7,7 +7,7 @@ use crate::classifier::FoldedModel;
 use crate::crop::{Channels, Crop, Rect, cut, object_rect};
 use crate::features::{FeatureMaps, FeatureSpec};
 use crate::object::ObjectCloud;
-use crate::pair::{Candidate, assign_hands, select_pair};
+use crate::pair::{AlternativeParams, Candidate, alternatives, assign_hands, select_pair};
 use crate::region::edge_windows;
 use glam::Vec3;
 use serde::Deserialize;
@@ -31,6 +31,13 @@ pub struct PixelParams {
     /// ... and not on its outline: C^G's mask is eroded by this many pixels first, since stereo
     /// fattens foreground edges onto the table behind them.
     pub erode_px: u32,
+    /// Pairs offered besides the paper's best one, for the planner to fall back on when both
+    /// hands cannot hold that one at once (0: the paper's pair alone).
+    pub alternative_pairs: usize,
+    /// The two points of an alternative pair at least this far apart (m).
+    pub alternative_min_separation_m: f32,
+    /// An alternative moves a hand at least this far (px) from every pair before it.
+    pub alternative_shift_px: f32,
 }
 
 impl Default for PixelParams {
@@ -43,6 +50,9 @@ impl Default for PixelParams {
             min_height_m: 0.05,
             on_object_only: true,
             erode_px: 1,
+            alternative_pairs: AlternativeParams::default().count,
+            alternative_min_separation_m: AlternativeParams::default().min_separation_m,
+            alternative_shift_px: AlternativeParams::default().min_shift_px,
         }
     }
 }
@@ -93,6 +103,8 @@ pub struct PixelSelection {
     pub space: SearchSpace,
     /// `(right hand, left hand)` and the pair score, or why not.
     pub pair: Result<(Candidate, Candidate, f32), PixelFailure>,
+    /// Further pairs by falling score, as `pair` (see [`PixelParams::alternative_pairs`]).
+    pub alternatives: Vec<(Candidate, Candidate, f32)>,
 }
 
 /// Buffers of [`select_pixels`], kept across frames; after a call they hold the crop, its
@@ -150,6 +162,7 @@ pub fn select_pixels(
             rect: Rect::default(),
             space,
             pair: Err(PixelFailure::EmptyObject),
+            alternatives: Vec::new(),
         };
     };
     space.crop = rect.area();
@@ -178,6 +191,7 @@ pub fn select_pixels(
                 width: rect.width,
                 height: rect.height,
             }),
+            alternatives: Vec::new(),
         };
     }
     s.maps
@@ -217,17 +231,34 @@ pub fn select_pixels(
         }
     }
     space.good = s.candidates.len();
-    let pair = match select_pair(&s.candidates, &mut s.order) {
-        Some(p) => {
-            let (r, l) = assign_hands(s.candidates[p.a], s.candidates[p.b], input.left_base);
-            Ok((r, l, p.score))
-        }
-        None => Err(PixelFailure::TooFewGoodPoints {
-            good: s.candidates.len(),
-            region: s.region.len(),
-        }),
+    let best = select_pair(&s.candidates, &mut s.order);
+    let hands = |p: crate::pair::Pair| {
+        let (r, l) = assign_hands(s.candidates[p.a], s.candidates[p.b], input.left_base);
+        (r, l, p.score)
     };
-    PixelSelection { rect, space, pair }
+    let alternatives = alternatives(
+        &s.candidates,
+        best,
+        &AlternativeParams {
+            count: params.alternative_pairs,
+            min_separation_m: params.alternative_min_separation_m,
+            min_shift_px: params.alternative_shift_px,
+            ..AlternativeParams::default()
+        },
+    )
+    .into_iter()
+    .map(hands)
+    .collect();
+    let pair = best.map(hands).ok_or(PixelFailure::TooFewGoodPoints {
+        good: s.candidates.len(),
+        region: s.region.len(),
+    });
+    PixelSelection {
+        rect,
+        space,
+        pair,
+        alternatives,
+    }
 }
 
 /// One step of 4-neighbour erosion of a mask (the border counts as outside); `tmp` is scratch.

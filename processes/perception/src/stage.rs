@@ -140,8 +140,13 @@ fn pose_of(rotation: Mat3, translation: Vec3) -> Pose {
     }
 }
 
-/// The hypothesis meta block and pair of a perception result (header left to the caller).
-pub fn hypothesis(p: &Perception, object_points: u32) -> (GraspHypothesisMeta, Option<GraspPair>) {
+/// The hypothesis meta block and pairs of a perception result (header left to the caller):
+/// the paper's pair first, then the alternatives by falling score, at most `max_pairs`.
+pub fn hypothesis(
+    p: &Perception,
+    object_points: u32,
+    max_pairs: usize,
+) -> (GraspHypothesisMeta, Vec<GraspPair>) {
     let space = p.selection.as_ref().map(|s| s.space).unwrap_or_default();
     let mut meta = GraspHypothesisMeta {
         status: p.status.into(),
@@ -154,20 +159,26 @@ pub fn hypothesis(p: &Perception, object_points: u32) -> (GraspHypothesisMeta, O
         meta.object_half_extents = b.half_extents.to_array().map(|v| v as f64);
         meta.object_pose = pose_of(b.axes, b.center);
     }
-    let pair = p.grasps.as_ref().map(|g| {
+    if let Some(g) = &p.grasps {
         meta.direction = g.direction.into();
-        let hand = |c: &crate::pair::Candidate, o: &crate::synthesis::GraspOrientation| HandGrasp {
-            pose: pose_of(o.matrix(), c.point),
-            probability: c.probability as f64,
-            pixel: c.pixel,
-        };
-        GraspPair {
+    }
+    let hand = |c: &crate::pair::Candidate, o: &crate::synthesis::GraspOrientation| HandGrasp {
+        pose: pose_of(o.matrix(), c.point),
+        probability: c.probability as f64,
+        pixel: c.pixel,
+    };
+    let pairs = p
+        .grasps
+        .iter()
+        .chain(&p.alternatives)
+        .take(max_pairs)
+        .map(|g| GraspPair {
             right: hand(&g.right, &g.right_rotation),
             left: hand(&g.left, &g.left_rotation),
             score: g.score as f64,
-        }
-    });
-    (meta, pair)
+        })
+        .collect();
+    (meta, pairs)
 }
 
 impl Stage for PerceptionStage {
@@ -192,16 +203,14 @@ impl Stage for PerceptionStage {
                 "no grasp pair: {r}"
             ),
         }
-        let (meta, pair) = hypothesis(&p, object_points);
-        out.publish(pair.is_some() as usize, |m| {
+        let (meta, pairs) = hypothesis(&p, object_points, out.max_elements());
+        out.publish(pairs.len(), |m| {
             let header = m.meta.header;
             *m.meta = GraspHypothesisMeta { header, ..meta };
             for &(c, start, end) in &p.timings {
                 m.meta.header.set_stamp(c, start, end);
             }
-            if let Some(pair) = pair {
-                m.data[0] = pair;
-            }
+            m.data.copy_from_slice(&pairs);
         });
         Ok(())
     }

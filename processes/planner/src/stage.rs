@@ -36,7 +36,7 @@ use crate::plan::{Optimizer, optimize_from};
 use crate::pose::isometry_of;
 use crate::problem::{
     CostMetric, CostOptions, Direction, Grasp, ObjectBox, Problem, ProblemError, ProblemSpec,
-    ROTATION_TOLERANCE, rotation_deviation,
+    rotation_deviation,
 };
 use crate::seed_file::SeedFileError;
 use crate::seeds::SeedDatabase;
@@ -123,7 +123,7 @@ impl Default for PlannerSettings {
             starts: MultiStartOptions::default().starts,
             parallel_starts: MultiStartOptions::default().parallel,
             max_evaluations: 5000,
-            max_pairs: 3,
+            max_pairs: 8,
             execute: false,
             joint_state_max_age_ms: 100.0,
             sequence: SequenceOptions::default(),
@@ -297,6 +297,8 @@ pub struct Planned {
     pub evaluations: u32,
     /// The handover (also when the sequence failed: the inputs it had).
     pub body: Option<HandoverPlanBody>,
+    /// Index of the hypothesis's pair the handover was planned for.
+    pub pair: Option<usize>,
     /// The regrasp sequence (empty unless executing a feasible plan).
     pub commands: Vec<ArmStep>,
     /// Why the plan is not feasible.
@@ -316,6 +318,7 @@ impl Planned {
             direction,
             evaluations: 0,
             body: None,
+            pair: None,
             commands: Vec::new(),
             reason: Some(reason),
             failure: PlanFailureReason::NONE,
@@ -676,6 +679,7 @@ impl PlannerStage {
                     return Planned {
                         evaluations,
                         body: Some(body),
+                        pair: Some(pair),
                         sequence_start_ns,
                         ..fail(PlanFailure::Sequence(err))
                     };
@@ -689,6 +693,7 @@ impl PlannerStage {
             direction,
             evaluations,
             body: Some(body),
+            pair: Some(pair),
             commands,
             reason: None,
             failure: PlanFailureReason::NONE,
@@ -721,6 +726,18 @@ fn rotation_of(p: &Pose) -> Matrix3<f64> {
     Matrix3::from_row_slice(&p.rotation)
 }
 
+/// Largest `|RᵀR − I|` and `|det R − 1|` of a rotation in a hypothesis. Perception computes in
+/// f32, whose products of rotations drift by a few 1e-7 per operation, so this is looser than
+/// the problem's [`ROTATION_TOLERANCE`]; a rotation within it is made exact by
+/// [`nearest_rotation`] before anything uses it.
+pub const WIRE_ROTATION_TOLERANCE: f64 = 1e-4;
+
+/// The rotation matrix nearest `r` (which is within [`WIRE_ROTATION_TOLERANCE`] of one).
+fn nearest_rotation(r: &Matrix3<f64>) -> Matrix3<f64> {
+    nalgebra::Rotation3::from_matrix_eps(r, 1e-12, 100, nalgebra::Rotation3::identity())
+        .into_inner()
+}
+
 fn pose_of(iso: &Isometry3<f64>) -> Pose {
     let r = iso.rotation.to_rotation_matrix();
     let m = r.matrix();
@@ -731,14 +748,15 @@ fn pose_of(iso: &Isometry3<f64>) -> Pose {
 }
 
 /// The grasp of a hand (pair `pair`, `role`'s): its pose must be finite, its rotation
-/// orthonormal within [`ROTATION_TOLERANCE`] (checked before any IK sees it).
+/// orthonormal within [`WIRE_ROTATION_TOLERANCE`] (checked before any IK sees it), then made
+/// exact.
 fn grasp_of(h: &HandGrasp, pair: usize, role: FailureRole) -> Result<Grasp, PlanFailure> {
     if !h.pose.is_finite() {
         return Err(PlanFailure::GraspNotFinite { pair, role });
     }
     let rotation = rotation_of(&h.pose);
     let (deviation, det) = rotation_deviation(&rotation);
-    if !(deviation <= ROTATION_TOLERANCE && (det - 1.0).abs() <= ROTATION_TOLERANCE) {
+    if !(deviation <= WIRE_ROTATION_TOLERANCE && (det - 1.0).abs() <= WIRE_ROTATION_TOLERANCE) {
         return Err(PlanFailure::GraspNotRotation {
             pair,
             role,
@@ -748,7 +766,7 @@ fn grasp_of(h: &HandGrasp, pair: usize, role: FailureRole) -> Result<Grasp, Plan
     }
     Ok(Grasp {
         position: Vector3::from(h.pose.translation),
-        rotation,
+        rotation: nearest_rotation(&rotation),
     })
 }
 
@@ -767,9 +785,10 @@ fn object_box(
         }
         let r = rotation_of(&meta.object_pose);
         let (deviation, det) = rotation_deviation(&r);
-        if !(deviation <= ROTATION_TOLERANCE && (det - 1.0).abs() <= ROTATION_TOLERANCE) {
+        if !(deviation <= WIRE_ROTATION_TOLERANCE && (det - 1.0).abs() <= WIRE_ROTATION_TOLERANCE) {
             return Err(PlanFailure::ObjectNotRotation { deviation, det });
         }
+        let r = nearest_rotation(&r);
         let in_hand = giver_inv.mul(&Frame {
             r,
             p: Vector3::from(meta.object_pose.translation),
@@ -1157,6 +1176,7 @@ pub fn example_hypothesis(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::problem::ROTATION_TOLERANCE;
     use serde::Deserialize as _;
 
     fn stage(execute: bool) -> PlannerStage {
@@ -1311,6 +1331,27 @@ mod tests {
         assert!(
             out.reason.unwrap().to_string().contains("left arm"),
             "names the arm"
+        );
+    }
+
+    #[test]
+    fn a_rotation_rounded_through_f32_is_accepted() {
+        // perception's rotations come from f32 arithmetic: off by ~1e-6, which must not make
+        // a pair invalid
+        let s = stage(false);
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        let mut rounded = pair;
+        for v in &mut rounded.left.pose.rotation {
+            *v = (*v as f32 * (1.0 + 6e-7)) as f64;
+        }
+        let (deviation, _) =
+            rotation_deviation(&Matrix3::from_row_slice(&rounded.left.pose.rotation));
+        assert!(deviation > ROTATION_TOLERANCE && deviation < WIRE_ROTATION_TOLERANCE);
+        let out = s.plan(&meta, &[rounded], None);
+        assert!(
+            !matches!(out.reason, Some(PlanFailure::GraspNotRotation { .. })),
+            "{:?}",
+            out.reason
         );
     }
 

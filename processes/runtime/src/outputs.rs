@@ -55,6 +55,16 @@ impl<T: Topic> Writer<'_, T> {
         !matches!(self.target, Target::Unmapped)
     }
 
+    /// The most elements a message of this port may carry (the service's `max_elements`;
+    /// unbounded in memory, 0 when unmapped).
+    pub fn max_elements(&self) -> usize {
+        match &self.target {
+            Target::Ipc(tx) => tx.max_elements(),
+            Target::Memory(_) => usize::MAX,
+            Target::Unmapped => 0,
+        }
+    }
+
     /// Loans a message of `len` elements, lets `fill` write its meta block (header pre-filled
     /// from the input; keep it) and elements, stamps and sends it. Returns whether it was sent:
     /// not when the port is unmapped, or when publishing failed (the loop then ends after this

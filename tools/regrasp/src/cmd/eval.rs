@@ -17,6 +17,42 @@ pub enum Eval {
     /// points in graspable regions, class accuracy, hand-orientation error, isolation quality,
     /// search space and component times against the budgets.
     Grasp(GraspArgs),
+    /// Whole regrasps in the simulation: generated scenes of each object in each direction
+    /// through stereo, perception, the planner and the arm adapter on the simulated robot;
+    /// success per object and direction, and the stage and reason of every failure.
+    Regrasp(RegraspArgs),
+}
+
+/// `regrasp eval regrasp`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RegraspArgs {
+    /// Scenes per object and direction (the paper ran 10 per object on the robot).
+    #[arg(long, default_value_t = 10)]
+    pub scenes_per_object: u32,
+    /// Base seed of the scenes (apart from the training's seeds).
+    #[arg(long, default_value_t = 52_000)]
+    pub seed: u64,
+    /// Only this direction (default: both).
+    #[arg(long)]
+    pub direction: Option<shared_types::Direction>,
+    /// Print the report (with every scene) as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Pipeline config whose stereo, perception, planner and arm settings and models are used.
+    #[arg(long, default_value = "config/pipeline.toml", env = "REGRASP_CONFIG")]
+    pub config: PathBuf,
+    /// Object files or folders of the objects to hand over.
+    #[arg(long, value_delimiter = ',', default_value = "config/objects")]
+    pub objects: Vec<PathBuf>,
+    /// Root that mesh paths of object files are relative to.
+    #[arg(long, default_value = "../shared/data")]
+    pub data_root: PathBuf,
+    /// Where the rendered scenes are kept (one recording per object and direction, reused).
+    #[arg(long, default_value = "target/regrasp/eval_regrasp")]
+    pub scene_dir: PathBuf,
+    /// Simulated seconds a regrasp sequence may take.
+    #[arg(long, default_value_t = 120.0)]
+    pub timeout_s: f64,
 }
 
 /// `regrasp eval grasp`.
@@ -251,6 +287,7 @@ pub fn run(e: Eval) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Eval::Grasp(a) => grasp(a),
+        Eval::Regrasp(a) => regrasp(a),
     }
 }
 
@@ -288,6 +325,102 @@ fn grasp(a: GraspArgs) -> Result<ExitCode> {
         },
     )?;
     bar.finish_and_clear();
+    let text = if a.json {
+        format!("{}\n", serde_json::to_string_pretty(&report)?)
+    } else {
+        report.to_string()
+    };
+    super::common::print_text(&text)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn regrasp(a: RegraspArgs) -> Result<ExitCode> {
+    use shared_types::Direction;
+    anyhow::ensure!(
+        a.scenes_per_object > 0,
+        "--scenes-per-object must be at least 1"
+    );
+    anyhow::ensure!(
+        a.timeout_s.is_finite() && a.timeout_s > 0.0,
+        "--timeout-s must be a positive number of seconds"
+    );
+    let scene_args = synth::cli::SceneArgs {
+        objects: a.objects.clone(),
+        data_root: a.data_root.clone(),
+        camera: None,
+        robot: None,
+        scenes: a.scenes_per_object,
+        seed: a.seed,
+        direction: Direction::RightToLeft,
+        clutter: 0,
+        placement: None,
+        noise: None,
+        blur: None,
+        scale: 1.0,
+        quiet: true,
+    };
+    let (world, lib, params) = synth::cli::load(&scene_args)?;
+    anyhow::ensure!(
+        !lib.objects.is_empty(),
+        "--objects {:?}: no object files",
+        a.objects
+    );
+    let (stereo, perception, models) = super::perceive::load_stages(&a.config)?;
+    let cfg = runtime::PipelineConfig::load(&a.config)?;
+    let base = a.config.parent().unwrap_or(std::path::Path::new("."));
+    let planner_settings = planner::stage::PlannerSettings {
+        execute: true,
+        ..super::perceive::settings::<planner::stage::PlannerSettings>(&cfg, "planner")?
+            .resolve_paths(base)
+    };
+    let planner = planner::stage::PlannerStage::new(planner_settings)
+        .with_context(|| format!("{}: the planner", a.config.display()))?;
+    let mut arm = super::perceive::settings::<arm::settings::ArmSettings>(&cfg, "arm")?;
+    arm.realtime.enabled = false;
+    let mut runner = eval::regrasp::RegraspRunner {
+        pipeline: eval::grasp::FramePipeline::new(stereo, perception, models)?,
+        planner,
+        arm,
+        timeout_s: a.timeout_s,
+    };
+    let directions: Vec<Direction> = match a.direction {
+        Some(d) => vec![d],
+        None => vec![Direction::RightToLeft, Direction::LeftToRight],
+    };
+    let set = eval::regrasp::SceneSet {
+        dir: a.scene_dir.clone(),
+        per_object: a.scenes_per_object,
+        seed: a.seed,
+    };
+    let libraries = [lib.clone()];
+    let total = lib.objects.len() * directions.len() * a.scenes_per_object as usize;
+    let bar = indicatif::ProgressBar::new(total as u64);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{msg:<34} [{bar:30}] {pos}/{len} scenes, {elapsed} (eta {eta})",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    let mut scenes = Vec::with_capacity(total);
+    let mut recordings = Vec::new();
+    for (k, object) in lib.objects.iter().enumerate() {
+        for &d in &directions {
+            bar.set_message(format!("rendering {} {}", object.name, d.name()));
+            let path = eval::regrasp::scene_recording(&set, &world, &params, object, k, d)?;
+            recordings.push(path.display().to_string());
+            bar.set_message(format!("regrasping {} {}", object.name, d.name()));
+            scenes.extend(eval::regrasp::evaluate_scenes(
+                &path,
+                &mut runner,
+                object,
+                &libraries,
+                d,
+                &mut || bar.inc(1),
+            )?);
+        }
+    }
+    bar.finish_and_clear();
+    let report =
+        eval::regrasp::RegraspReport::new(a.scenes_per_object as usize, recordings, scenes);
     let text = if a.json {
         format!("{}\n", serde_json::to_string_pretty(&report)?)
     } else {

@@ -43,7 +43,7 @@ pub struct Args {
     pub output: Option<PathBuf>,
 }
 
-fn settings<T: for<'de> Deserialize<'de> + Default>(
+pub(crate) fn settings<T: for<'de> Deserialize<'de> + Default>(
     cfg: &runtime::PipelineConfig,
     name: &str,
 ) -> Result<T> {
@@ -127,7 +127,9 @@ pub fn run(a: Args) -> Result<ExitCode> {
         eprintln!("wrote {}", path.display());
     }
     let perceiver = pipeline.perceiver();
-    let (hyp, pair) = perception::stage::hypothesis(&p, perceiver.object().points.len() as u32);
+    let (hyp, pairs) =
+        perception::stage::hypothesis(&p, perceiver.object().points.len() as u32, usize::MAX);
+    let pair = pairs.first();
     let times: serde_json::Map<String, serde_json::Value> = p
         .timings
         .iter()
@@ -145,6 +147,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
             "search_space": {"image": hyp.search_space[0], "crop": hyp.search_space[1], "region": hyp.search_space[2], "good": hyp.search_space[3]},
             "right": pair.as_ref().map(|p| hand(&p.right)),
             "left": pair.as_ref().map(|p| hand(&p.left)),
+            "alternatives": pairs.iter().skip(1).map(|p| json!({"right": hand(&p.right), "left": hand(&p.left), "score": p.score})).collect::<Vec<_>>(),
             "object_box": {"half_extents_m": hyp.object_half_extents, "pose_torso": pose_json(&hyp.object_pose)},
             "camera_to_torso": pose_json(&pose),
             "times_ms": times,
@@ -165,6 +168,12 @@ pub fn run(a: Args) -> Result<ExitCode> {
         "search space    {image} px -> {crop} (crop) -> {region} (edge windows) -> {good} good points"
     );
     println!("object points   {}", hyp.object_points);
+    if pairs.len() > 1 {
+        println!(
+            "alternatives    {} more pair(s) for the planner",
+            pairs.len() - 1
+        );
+    }
     if let Some(pair) = &pair {
         for (name, g) in [("right hand", &pair.right), ("left hand", &pair.left)] {
             let t = g.pose.translation;

@@ -1,0 +1,127 @@
+//! `regrasp eval regrasp`: simulated regrasp success over generated scenes, per object and
+//! direction, with the stage and reason of each failure (paper Sec. V: 10 trials per object on
+//! the robot, 87.5% with the optimizer alone, 75% end to end).
+//!
+//! The scenes of each object and direction are rendered by the scene generator (object in the
+//! giving arm's reach, seeds apart from the training's) into one recording each, kept and reused
+//! so a failing scene can be replayed or inspected.
+
+mod report;
+mod run;
+
+pub use report::{RegraspReport, Tally};
+pub use run::{RegraspOutcome, RegraspRunner, Stage, true_box};
+
+use anyhow::{Context, Result, ensure};
+use recording::StereoPair;
+use shared_types::Direction;
+use std::path::{Path, PathBuf};
+use synth::record::{RecordOptions, write_recording};
+use synth::{ObjectLibrary, SceneParams, World};
+
+/// Where and what to render.
+#[derive(Debug, Clone)]
+pub struct SceneSet {
+    /// Folder of the recordings.
+    pub dir: PathBuf,
+    /// Scenes per object and direction.
+    pub per_object: u32,
+    /// Base seed (each object and direction adds its own offset).
+    pub seed: u64,
+}
+
+/// The recording of `object`'s scenes in `direction`, rendered when not there yet.
+pub fn scene_recording(
+    set: &SceneSet,
+    world: &World,
+    params: &SceneParams,
+    object: &synth::ObjectModel,
+    object_index: usize,
+    direction: Direction,
+) -> Result<PathBuf> {
+    let path = set.dir.join(format!(
+        "{}_{}_seed{}_n{}.mcap",
+        object.name,
+        direction.name(),
+        set.seed,
+        set.per_object
+    ));
+    if path.is_file() {
+        return Ok(path);
+    }
+    std::fs::create_dir_all(&set.dir).with_context(|| format!("creating {}", set.dir.display()))?;
+    let lib = ObjectLibrary::from_objects(vec![object.clone()]);
+    let params = SceneParams {
+        direction,
+        ..params.clone()
+    };
+    let dir_offset = match direction {
+        Direction::RightToLeft => 0,
+        Direction::LeftToRight => 1,
+    };
+    // Under a temporary name, so an interrupted run never leaves a half recording behind
+    // that the next run would take for a finished one.
+    let tmp = path.with_extension("mcap.part");
+    write_recording(
+        &tmp,
+        world,
+        &lib,
+        &params,
+        &RecordOptions {
+            scenes: set.per_object,
+            seed: set.seed + 1000 * object_index as u64 + 100 * dir_offset,
+            fps: 10.0,
+            compression: recording::mcap_write::Compression::Lz4,
+        },
+        |_| {},
+    )
+    .with_context(|| format!("rendering {}", path.display()))?;
+    std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+/// Runs every scene of `recording` (one object's, one direction's) through `runner`;
+/// `progress()` after each.
+pub fn evaluate_scenes(
+    recording: &Path,
+    runner: &mut RegraspRunner,
+    object: &synth::ObjectModel,
+    libraries: &[ObjectLibrary],
+    direction: Direction,
+    progress: &mut dyn FnMut(),
+) -> Result<Vec<RegraspOutcome>> {
+    let frames = synth::gt::read_ground_truth(recording)?;
+    ensure!(
+        !frames.is_empty(),
+        "{}: no ground truth in the recording",
+        recording.display()
+    );
+    let mut source = recording::FrameSource::open(recording, 10.0)
+        .with_context(|| format!("{}: opening the stereo pairs", recording.display()))?;
+    let mut pair = StereoPair::default();
+    let mut out = Vec::with_capacity(frames.len());
+    for (i, frame) in frames.iter().enumerate() {
+        let more = source
+            .next_into(&mut pair)
+            .with_context(|| format!("{}: reading stereo pair {i}", recording.display()))?;
+        ensure!(
+            more,
+            "{}: {} ground-truth frames but only {i} stereo pairs",
+            recording.display(),
+            frames.len()
+        );
+        let o = runner
+            .run(&pair, frame, object, libraries, direction)
+            .with_context(|| format!("{}: scene {i}", recording.display()))?;
+        tracing::debug!(
+            object = %o.object,
+            direction = o.direction,
+            success = o.success,
+            "scene {i}: {:?}",
+            o.failure
+        );
+        out.push(o);
+        progress();
+    }
+    Ok(out)
+}
