@@ -167,9 +167,25 @@ fn bench(c: &mut Criterion) {
         weights: vec![1e-3; saxena.len()],
         bias: 0.0,
     };
-    for (name, spec, model) in [
-        ("pixel_selection", &shipped, &folded),
-        ("pixel_selection_saxena459", &saxena, &saxena_folded),
+    // The paper's pair alone, for the cost of the alternative pairs offered to the planner.
+    let paper_pair_only = PixelParams {
+        alternative_pairs: 0,
+        ..PixelParams::default()
+    };
+    for (name, spec, model, params) in [
+        ("pixel_selection", &shipped, &folded, PixelParams::default()),
+        (
+            "pixel_selection_paper_pair_only",
+            &shipped,
+            &folded,
+            paper_pair_only,
+        ),
+        (
+            "pixel_selection_saxena459",
+            &saxena,
+            &saxena_folded,
+            PixelParams::default(),
+        ),
     ] {
         let mut s = PixelScratch::default();
         g.bench_function(name, |b| {
@@ -184,7 +200,7 @@ fn bench(c: &mut Criterion) {
                     object: &objects[i],
                     left_base: Vec3::new(0.351, 0.216, 0.913),
                 };
-                black_box(select_pixels(input, spec, model, &PixelParams::default(), &mut s).space)
+                black_box(select_pixels(input, spec, model, &params, &mut s).space)
             })
         });
     }

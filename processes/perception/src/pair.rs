@@ -144,7 +144,7 @@ impl Default for AlternativeParams {
             count: 7,
             min_separation_m: 0.08,
             min_shift_px: 12.0,
-            max_candidates: 600,
+            max_candidates: 300,
         }
     }
 }
