@@ -17,7 +17,7 @@ use nalgebra::{Matrix3, Vector3};
 use robot::collision::{HeldObject, ObjectPlacement, SceneState};
 use robot::math::Frame;
 use robot::{JointVector, RobotModel, Side};
-use shared_types::{ArmCommandMeta, ArmMode, JointWaypoint, Pose, Rejection};
+use shared_types::{ArmCommandMeta, ArmId, ArmJointState, ArmMode, JointWaypoint, Pose, Rejection};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -38,6 +38,12 @@ pub struct Cmd {
     pub meta: ArmCommandMeta,
     /// Its waypoints.
     pub waypoints: Vec<JointWaypoint>,
+}
+
+impl From<(ArmCommandMeta, Vec<JointWaypoint>)> for Cmd {
+    fn from((meta, waypoints): (ArmCommandMeta, Vec<JointWaypoint>)) -> Self {
+        Cmd { meta, waypoints }
+    }
 }
 
 /// The adapter's settings for an offline run: a state message every period, no real-time
@@ -158,6 +164,20 @@ impl Rig {
     /// The home of `side`.
     pub fn home(&self, side: Side) -> JointVector {
         self.model.arm(side).home
+    }
+
+    /// Both arms' measured state as the adapter publishes it (what a planner plans from).
+    pub fn joint_states(&self) -> Vec<ArmJointState> {
+        let s = self.status();
+        (0..2)
+            .map(|i| ArmJointState {
+                arm: ArmId::ALL[i].into(),
+                q: s.measured[i].q,
+                qd: s.measured[i].qd,
+                hand: s.measured[i].hand,
+                ..Default::default()
+            })
+            .collect()
     }
 
     /// Puts a box-shaped object at `pose` (torso frame), as it stands in the world.

@@ -8,10 +8,10 @@
 mod common;
 
 use common::*;
-use planner::stage::{PlannerSettings, PlannerStage, encode_command, example_hypothesis};
+use planner::stage::{PlannerSettings, PlannerStage, encode_commands, example_hypothesis};
 use shared_types::{
-    ArmCommandMeta, ArmId, ArmJointState, ArmMode, Direction, GraspHypothesisMeta, GraspPair,
-    HandGrasp, Header, JointWaypoint, PlanStatus, Pose, Rejection,
+    ArmMode, Direction, GraspHypothesisMeta, GraspPair, HandGrasp, Header, PlanStatus, Pose,
+    Rejection,
 };
 
 fn mirror_pose(p: &Pose) -> Pose {
@@ -127,16 +127,7 @@ fn run_regrasp(
     assert_eq!(rig.mode(), ArmMode::Ready);
     rig.place_object(meta.object_half_extents, &meta.object_pose);
     // the planner plans from the measured joint state
-    let s = rig.status();
-    let joints: Vec<ArmJointState> = (0..2)
-        .map(|i| ArmJointState {
-            arm: ArmId::ALL[i].into(),
-            q: s.measured[i].q,
-            qd: s.measured[i].qd,
-            hand: s.measured[i].hand,
-            ..Default::default()
-        })
-        .collect();
+    let joints = rig.joint_states();
     let planned = stage.plan(meta, &[pair], Some(&joints));
     match planned.status {
         PlanStatus::Feasible => {}
@@ -146,20 +137,9 @@ fn run_regrasp(
         }
         _ => return Outcome::Infeasible,
     }
-    let count = planned.commands.len();
-    let cmds: Vec<Cmd> = planned
-        .commands
-        .iter()
-        .enumerate()
-        .map(|(i, step)| {
-            let mut m = ArmCommandMeta::default();
-            let mut w = vec![JointWaypoint::default(); step.waypoints.len()];
-            encode_command(Header::new(1, 0), step, (77, i, count), &mut m, &mut w);
-            Cmd {
-                meta: m,
-                waypoints: w,
-            }
-        })
+    let cmds: Vec<Cmd> = encode_commands(&planned, Header::new(1, 0), 77)
+        .into_iter()
+        .map(Cmd::from)
         .collect();
     let before = rig.q();
     let ex = arm::offline::execute(&mut rig, &cmds, 120.0, 25);

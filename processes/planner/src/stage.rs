@@ -734,8 +734,13 @@ pub const WIRE_ROTATION_TOLERANCE: f64 = 1e-4;
 
 /// The rotation matrix nearest `r` (which is within [`WIRE_ROTATION_TOLERANCE`] of one).
 fn nearest_rotation(r: &Matrix3<f64>) -> Matrix3<f64> {
-    nalgebra::Rotation3::from_matrix_eps(r, 1e-12, 100, nalgebra::Rotation3::identity())
-        .into_inner()
+    // the orthogonal polar factor U Vᵀ (the closest orthonormal matrix in Frobenius norm); r
+    // is within the tolerance of a rotation, so its determinant is positive
+    let svd = r.svd(true, true);
+    match (svd.u, svd.v_t) {
+        (Some(u), Some(v_t)) => u * v_t,
+        _ => *r,
+    }
 }
 
 fn pose_of(iso: &Isometry3<f64>) -> Pose {
@@ -1050,6 +1055,33 @@ fn reach_failure(e: &IkError) -> ReachFailure {
     }
 }
 
+/// The whole regrasp sequence of `planned` as ArmCommands (meta block and waypoints each), as
+/// the stage publishes them: sequence number `sequence`, `header` on each.
+pub fn encode_commands(
+    planned: &Planned,
+    header: Header,
+    sequence: u64,
+) -> Vec<(ArmCommandMeta, Vec<JointWaypoint>)> {
+    let count = planned.commands.len();
+    planned
+        .commands
+        .iter()
+        .enumerate()
+        .map(|(i, step)| {
+            let mut meta = ArmCommandMeta::default();
+            let mut waypoints = vec![JointWaypoint::default(); step.waypoints.len()];
+            encode_command(
+                header,
+                step,
+                (sequence, i, count),
+                &mut meta,
+                &mut waypoints,
+            );
+            (meta, waypoints)
+        })
+        .collect()
+}
+
 /// Writes one step of the regrasp sequence as an ArmCommand: its meta block and waypoints
 /// (`waypoints` has `step.waypoints.len()` elements). The step is command `index` of the
 /// `count` commands of sequence `sequence` (non-zero, the same for all of them).
@@ -1353,6 +1385,20 @@ mod tests {
             "{:?}",
             out.reason
         );
+        // made exact, and still the rotation it was
+        let r = Matrix3::from_row_slice(&pair.left.pose.rotation);
+        let exact = nearest_rotation(&Matrix3::from_row_slice(&rounded.left.pose.rotation));
+        assert!(rotation_deviation(&exact).0 < 1e-12);
+        assert!((exact - r).norm() < 1e-5, "{}", (exact - r).norm());
+        for (k, angle) in [(0usize, 3.1), (1, 1.7), (2, -2.9)] {
+            let axis = [
+                nalgebra::Vector3::x_axis(),
+                nalgebra::Vector3::y_axis(),
+                nalgebra::Vector3::z_axis(),
+            ][k];
+            let big = nalgebra::Rotation3::from_axis_angle(&axis, angle).into_inner();
+            assert!((nearest_rotation(&big) - big).norm() < 1e-12);
+        }
     }
 
     #[test]

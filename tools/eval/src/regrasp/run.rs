@@ -9,13 +9,10 @@ use anyhow::{Context, Result};
 use arm::offline::{Cmd, Rig, execute};
 use arm::settings::ArmSettings;
 use nalgebra::{Isometry3, Point3};
-use planner::stage::{PlannerStage, encode_command};
+use planner::stage::{PlannerStage, encode_commands};
 use recording::StereoPair;
 use serde::Serialize;
-use shared_types::{
-    ArmCommandMeta, ArmId, ArmJointState, Direction, Header, JointWaypoint, PerceptionStatus,
-    PlanStatus, Pose,
-};
+use shared_types::{Direction, Header, PerceptionStatus, PlanStatus, Pose};
 use synth::gt::GroundTruthFrame;
 use synth::{ObjectLibrary, ObjectModel};
 
@@ -181,16 +178,7 @@ impl RegraspRunner {
         });
         let (half, pose) = true_box(frame, object);
         rig.place_object(half, &pose);
-        let s = rig.status();
-        let joints: Vec<ArmJointState> = (0..2)
-            .map(|i| ArmJointState {
-                arm: ArmId::ALL[i].into(),
-                q: s.measured[i].q,
-                qd: s.measured[i].qd,
-                hand: s.measured[i].hand,
-                ..Default::default()
-            })
-            .collect();
+        let joints = rig.joint_states();
         let t1 = std::time::Instant::now();
         let planned = self.planner.plan(&meta, &pairs, Some(&joints));
         o.plan_ms = t1.elapsed().as_secs_f64() * 1e3;
@@ -221,23 +209,9 @@ impl RegraspRunner {
             o.both_in_region = graspable(pairs[k].right.pixel) && graspable(pairs[k].left.pixel);
         }
         o.pair = planned.pair;
-        let count = planned.commands.len();
-        let cmds: Vec<Cmd> = planned
-            .commands
-            .iter()
-            .enumerate()
-            .map(|(i, step)| {
-                let mut meta = ArmCommandMeta::default();
-                let mut waypoints = vec![JointWaypoint::default(); step.waypoints.len()];
-                encode_command(
-                    Header::new(1, 0),
-                    step,
-                    (1, i, count),
-                    &mut meta,
-                    &mut waypoints,
-                );
-                Cmd { meta, waypoints }
-            })
+        let cmds: Vec<Cmd> = encode_commands(&planned, Header::new(1, 0), 1)
+            .into_iter()
+            .map(Cmd::from)
             .collect();
         let ex = execute(&mut rig, &cmds, self.timeout_s, 25);
         let region = self
