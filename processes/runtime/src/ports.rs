@@ -157,12 +157,47 @@ impl<T: Topic> Sender<T> {
         &self.consumed
     }
 
-    /// Loans `len` elements in shared memory, lets `fill` write the meta block and the elements,
-    /// stamps the publish time, sends and wakes the subscribers. `fill` returning an error drops
-    /// the loan unsent.
+    /// Loans `len` elements in shared memory, zeroed, lets `fill` write the meta block and the
+    /// elements, stamps the publish time, sends and wakes the subscribers. `fill` returning an
+    /// error drops the loan unsent.
+    ///
+    /// The chunk is zeroed first because shared memory is reused: without that, a stage would
+    /// be handed a previous message's bytes as its output (and anything it left unwritten would
+    /// go out again). Zeroing costs about 0.1 ms per MB; a caller that overwrites every element
+    /// can skip it with [`Sender::publish_overwriting`].
     pub fn publish<R, E>(
         &self,
         len: usize,
+        fill: impl FnOnce(&mut T::Meta, &mut [T::Elem]) -> Result<R, E>,
+    ) -> Result<Result<R, E>, PublishError> {
+        // SAFETY: the payload is zeroed before `fill` sees it.
+        unsafe { self.publish_with(len, true, fill) }
+    }
+
+    /// [`Sender::publish`] without zeroing the loaned elements first: `fill` sees whatever
+    /// bytes the chunk held (a valid value of a [`shared_types::Pod`] element, but a previous
+    /// message's).
+    ///
+    /// # Safety
+    /// Not memory safety (the elements are `Pod`) but confidentiality and correctness: `fill`
+    /// must overwrite every element before it returns `Ok` and must not read any it has not
+    /// written, so no byte of an earlier message is read or sent again.
+    pub unsafe fn publish_overwriting<R, E>(
+        &self,
+        len: usize,
+        fill: impl FnOnce(&mut T::Meta, &mut [T::Elem]) -> Result<R, E>,
+    ) -> Result<Result<R, E>, PublishError> {
+        // SAFETY: the caller's contract.
+        unsafe { self.publish_with(len, false, fill) }
+    }
+
+    /// # Safety
+    /// With `zero` false, the caller's `fill` overwrites every element (see
+    /// [`Sender::publish_overwriting`]).
+    unsafe fn publish_with<R, E>(
+        &self,
+        len: usize,
+        zero: bool,
         fill: impl FnOnce(&mut T::Meta, &mut [T::Elem]) -> Result<R, E>,
     ) -> Result<Result<R, E>, PublishError> {
         if len > self.max_elements {
@@ -172,7 +207,7 @@ impl<T: Topic> Sender<T> {
                 max: self.max_elements,
             });
         }
-        let sample =
+        let mut sample =
             self.publisher
                 .loan_slice_uninit(len)
                 .map_err(|source| PublishError::Loan {
@@ -180,8 +215,13 @@ impl<T: Topic> Sender<T> {
                     len,
                     source,
                 })?;
-        // SAFETY: `T::Elem: Pod`, so any bytes in the shared-memory chunk are a valid value; the
-        // stage overwrites what it publishes. This avoids zeroing megabytes per frame.
+        if zero {
+            let payload = sample.payload_mut();
+            // SAFETY: `len` elements of writable memory; all-zero bytes are a valid `Pod`.
+            unsafe { std::ptr::write_bytes(payload.as_mut_ptr(), 0, payload.len()) };
+        }
+        // SAFETY: `T::Elem: Pod`, so any bytes in the chunk are a valid value: zeroed above,
+        // or (`zero` false) overwritten by `fill` as the caller promised.
         let mut sample = unsafe { sample.assume_init() };
         *sample.user_header_mut() = T::Meta::default();
         let (meta, data) = {

@@ -165,23 +165,27 @@ fn check_size(pair: &StereoPair, cfg: &PipelineConfig, source: &str) -> Result<(
 fn publish(tx: &Sender<StereoFrame>, pair: &StereoPair, seq: u64, mounted: &Pose) -> Result<()> {
     let n = pair.image_len();
     let capture_ns = monotonic_ns();
-    tx.publish(2 * n, |meta: &mut StereoFrameMeta, data: &mut [u8]| {
-        data[..n].copy_from_slice(&pair.left);
-        data[n..].copy_from_slice(&pair.right);
-        let mut header = Header::new(seq, capture_ns);
-        header.recorded_unix_ns = pair.time_ns;
-        header.set_stamp(Component::Acquisition, capture_ns, monotonic_ns());
-        *meta = StereoFrameMeta {
-            header,
-            width: pair.width,
-            height: pair.height,
-            encoding: pair.encoding as u32,
-            source_index: pair.index as u32,
-            calibration: pair.calibration,
-            camera_to_torso: pair.camera_to_torso.unwrap_or(*mounted),
-        };
-        Ok::<(), std::convert::Infallible>(())
-    })?
+    // SAFETY: the two eyes are copied over the whole payload (2n bytes, the pair checked to
+    // hold n per eye) before anything reads it; no byte of an earlier frame is left.
+    unsafe {
+        tx.publish_overwriting(2 * n, |meta: &mut StereoFrameMeta, data: &mut [u8]| {
+            data[..n].copy_from_slice(&pair.left);
+            data[n..].copy_from_slice(&pair.right);
+            let mut header = Header::new(seq, capture_ns);
+            header.recorded_unix_ns = pair.time_ns;
+            header.set_stamp(Component::Acquisition, capture_ns, monotonic_ns());
+            *meta = StereoFrameMeta {
+                header,
+                width: pair.width,
+                height: pair.height,
+                encoding: pair.encoding as u32,
+                source_index: pair.index as u32,
+                calibration: pair.calibration,
+                camera_to_torso: pair.camera_to_torso.unwrap_or(*mounted),
+            };
+            Ok::<(), std::convert::Infallible>(())
+        })
+    }?
     .map_err(|e| match e {})?;
     Ok(())
 }

@@ -388,23 +388,26 @@ fn measure_bridged(
         let tx: Sender<StereoFrame> = Sender::open(&node, &cfg_pub, &names, "hop")?;
         let frame = vec![7u8; FRAME_BYTES];
         let send = |seq: u64| -> Result<()> {
-            tx.publish(
-                FRAME_BYTES,
-                |meta: &mut StereoFrameMeta, data: &mut [u8]| {
-                    // Written like the raw path's frame (a camera writes its frame before it
-                    // publishes), so the bridge reads it from the cache as Zenoh does there.
-                    data.copy_from_slice(&frame);
-                    data[0] = seq as u8;
-                    *meta = StereoFrameMeta {
-                        header: Header::new(seq, monotonic_ns()),
-                        width: 640,
-                        height: 480,
-                        encoding: ImageEncoding::Rgb8 as u32,
-                        ..Default::default()
-                    };
-                    Ok::<(), std::convert::Infallible>(())
-                },
-            )?
+            // SAFETY: the whole frame is copied over the payload first.
+            unsafe {
+                tx.publish_overwriting(
+                    FRAME_BYTES,
+                    |meta: &mut StereoFrameMeta, data: &mut [u8]| {
+                        // Written like the raw path's frame (a camera writes its frame before it
+                        // publishes), so the bridge reads it from the cache as Zenoh does there.
+                        data.copy_from_slice(&frame);
+                        data[0] = seq as u8;
+                        *meta = StereoFrameMeta {
+                            header: Header::new(seq, monotonic_ns()),
+                            width: 640,
+                            height: 480,
+                            encoding: ImageEncoding::Rgb8 as u32,
+                            ..Default::default()
+                        };
+                        Ok::<(), std::convert::Infallible>(())
+                    },
+                )
+            }?
             .map_err(|e| match e {})?;
             Ok(())
         };

@@ -162,19 +162,23 @@ fn run_once(
                     (case.bytes as u32 / 6, 1)
                 };
                 for seq in 1..=total as u64 {
-                    tx.publish(case.bytes, |meta: &mut StereoFrameMeta, data: &mut [u8]| {
-                        data[0] = seq as u8;
-                        let last = data.len() - 1;
-                        data[last] = seq as u8;
-                        *meta = StereoFrameMeta {
-                            header: Header::new(seq, monotonic_ns()),
-                            width: w,
-                            height: h,
-                            encoding: ImageEncoding::Rgb8 as u32,
-                            ..Default::default()
-                        };
-                        Ok::<(), std::convert::Infallible>(())
-                    })?
+                    // SAFETY: the whole frame is written (before the stamp, as on the raw path).
+                    unsafe {
+                        tx.publish_overwriting(
+                            case.bytes,
+                            |meta: &mut StereoFrameMeta, data: &mut [u8]| {
+                                data.fill(seq as u8);
+                                *meta = StereoFrameMeta {
+                                    header: Header::new(seq, monotonic_ns()),
+                                    width: w,
+                                    height: h,
+                                    encoding: ImageEncoding::Rgb8 as u32,
+                                    ..Default::default()
+                                };
+                                Ok::<(), std::convert::Infallible>(())
+                            },
+                        )
+                    }?
                     .map_err(|e| match e {})?;
                     std::thread::sleep(opts.interval);
                 }

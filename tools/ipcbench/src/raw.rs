@@ -78,10 +78,9 @@ impl RawPublisher {
             .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?;
         // SAFETY: u8 has no invalid bit patterns.
         let mut sample = unsafe { sample.assume_init() };
-        let p = sample.payload_mut();
-        p[0] = seq as u8;
-        let last = p.len() - 1;
-        p[last] = seq as u8;
+        // The whole frame written before the stamp, as a camera writes its frame and as the
+        // runtime's publisher in this bench does, so both paths leave the caches alike.
+        sample.payload_mut().fill(seq as u8);
         *sample.user_header_mut() = RawHeader {
             seq,
             send_ns: monotonic_ns(),

@@ -474,16 +474,19 @@ impl<T: Topic> Inbound<T> {
             .expect("the meta buffer has the meta block's size");
         rebase(&mut meta, offset);
         let link_start = (h.sent_mono_ns as i128 + offset as i128).max(1) as u64;
-        let published = self
-            .tx
-            .publish(h.elem_count as usize, |m, data| {
-                reader.read_exact(wire::elem_bytes_mut::<T>(data))?;
-                *m = meta;
-                // The hop ends here, in this host's clock; the runtime stamps publish_ns next.
-                m.header_mut().add_link(link_start, monotonic_ns());
-                Ok::<_, std::io::Error>(())
-            })
-            .map_err(|e| (sender, e.into()))?;
+        // SAFETY: `read_exact` fills every byte of the payload or fails, and a failure drops
+        // the loan unsent; nothing reads the payload before.
+        let published = unsafe {
+            self.tx
+                .publish_overwriting(h.elem_count as usize, |m, data| {
+                    reader.read_exact(wire::elem_bytes_mut::<T>(data))?;
+                    *m = meta;
+                    // The hop ends here, in this host's clock; the runtime stamps publish_ns next.
+                    m.header_mut().add_link(link_start, monotonic_ns());
+                    Ok::<_, std::io::Error>(())
+                })
+        }
+        .map_err(|e| (sender, e.into()))?;
         published.map_err(|e| (sender, DeliverError::Read(e)))
     }
 }

@@ -130,8 +130,8 @@ impl fmt::Display for RegraspReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{:<4} {:<14} {:<14} {:<16} {:<6} {:<12} result",
-            "#", "object", "direction", "perception", "in", "plan"
+            "{:<4} {:<14} {:<14} {:<16} {:>5} {:>7} {:<6} {:<12} result",
+            "#", "object", "direction", "perception", "pairs", "apart", "in", "plan"
         )?;
         for o in &self.scenes {
             let result = match &o.failure {
@@ -140,11 +140,14 @@ impl fmt::Display for RegraspReport {
             };
             writeln!(
                 f,
-                "{:<4} {:<14} {:<14} {:<16} {:<6} {:<12} {result}",
+                "{:<4} {:<14} {:<14} {:<16} {:>5} {:>7} {:<6} {:<12} {result}",
                 o.index,
                 o.object,
                 o.direction,
                 o.perception,
+                o.pairs,
+                o.separation_m
+                    .map_or("-".to_string(), |d| format!("{:.0} cm", d * 100.0)),
                 if o.both_in_region { "yes" } else { "no" },
                 o.plan.as_deref().unwrap_or("-"),
             )?;
@@ -221,6 +224,8 @@ mod tests {
             perception: "ok".into(),
             both_in_region: true,
             pair: Some(0),
+            pairs: 1,
+            separation_m: Some(0.1),
             plan: Some("Feasible".into()),
             executed: Some(failure.is_none()),
             success: failure.is_none(),

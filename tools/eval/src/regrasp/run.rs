@@ -59,6 +59,10 @@ pub struct RegraspOutcome {
     pub both_in_region: bool,
     /// Index of the hypothesis's pair the handover was planned for (0: the paper's).
     pub pair: Option<usize>,
+    /// Pairs perception offered (the paper's and the alternatives).
+    pub pairs: usize,
+    /// Distance between the two grasp points of the paper's pair (m).
+    pub separation_m: Option<f64>,
     /// Plan status (absent when perception gave no pair).
     pub plan: Option<String>,
     /// The sequence ran whole in the simulation (absent when not executed).
@@ -138,6 +142,8 @@ impl RegraspRunner {
             perception: p.status.name().to_string(),
             both_in_region: score.both_in_region,
             pair: None,
+            pairs: 0,
+            separation_m: None,
             plan: None,
             executed: None,
             success: false,
@@ -171,6 +177,11 @@ impl RegraspRunner {
         let n = self.pipeline.perceiver().object().points.len() as u32;
         let (mut meta, pairs) = perception::stage::hypothesis(p, n, usize::MAX);
         meta.direction = direction.into();
+        o.pairs = pairs.len();
+        o.separation_m = pairs.first().map(|p| {
+            let (a, b) = (p.right.pose.translation, p.left.pose.translation);
+            (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+        });
 
         let mut rig = Rig::new(ArmSettings {
             publish_divisor: 1,
