@@ -29,5 +29,6 @@ pub mod live;
 pub mod pairing;
 pub mod process;
 pub mod rectify;
+pub mod rows;
 pub mod source;
 pub mod v4l2;

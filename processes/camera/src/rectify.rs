@@ -251,6 +251,8 @@ pub struct RectifyMap {
     src_height: u32,
     weights: Weights,
     taps: Taps,
+    /// Per output row, the source rows from the top its taps read ([`RectifyMap::src_rows`]).
+    src_rows: Vec<u32>,
 }
 
 impl RectifyMap {
@@ -344,13 +346,20 @@ impl RectifyMap {
             Weights::InterTab if sw >= 2 && sh >= 2 => compact(&built, &tab, sw, sh),
             _ => None,
         };
+        let taps = compact.unwrap_or_else(|| Taps::Full(built.iter().map(|b| b.0).collect()));
         RectifyMap {
             out_width,
             out_height,
             src_width,
             src_height,
             weights,
-            taps: compact.unwrap_or_else(|| Taps::Full(built.iter().map(|b| b.0).collect())),
+            // a source smaller than 2x2 is never read (see `remap_rows`)
+            src_rows: if sw < 2 || sh < 2 {
+                vec![0; out_height as usize]
+            } else {
+                rows_read(&taps, out_width as usize, src_width as usize)
+            },
+            taps,
         }
     }
 
@@ -414,13 +423,53 @@ impl RectifyMap {
             self.src_width,
             self.src_height
         );
-        let n = self.out_width as usize * self.out_height as usize;
+        self.remap_rows(src, channels, 0..self.out_height as usize, dst);
+    }
+
+    /// Source rows, from the top, that rectifying output rows `rows` reads: those rows can be
+    /// rectified as soon as that many rows of the camera image are decoded.
+    pub fn src_rows(&self, rows: std::ops::Range<usize>) -> usize {
+        self.src_rows[rows].iter().max().map_or(0, |&r| r as usize)
+    }
+
+    /// [`RectifyMap::remap`] of output rows `rows` only, into `dst` (those rows'
+    /// `rows.len() * out_width * channels` bytes), from a source of which only the top rows
+    /// need to be there: `src` holds at least [`RectifyMap::src_rows`] whole rows (and at
+    /// most the whole image). The same bytes as the rows of a whole-image remap.
+    ///
+    /// # Panics
+    /// When `channels` is not 1..=4, `rows` is not within the image, `src` is not whole rows
+    /// or too few of them, or `dst` has the wrong length.
+    pub fn remap_rows(
+        &self,
+        src: &[u8],
+        channels: usize,
+        rows: std::ops::Range<usize>,
+        dst: &mut [u8],
+    ) {
+        assert!(
+            (1..=4).contains(&channels),
+            "channels {channels}: expected 1 to 4"
+        );
+        let (ow, oh) = (self.out_width as usize, self.out_height as usize);
+        assert!(
+            rows.start <= rows.end && rows.end <= oh,
+            "rows {rows:?} of {oh}"
+        );
+        let stride = self.src_width as usize * channels;
+        let src_len = stride * self.src_height as usize;
+        let need = self.src_rows(rows.clone()) * stride;
+        assert!(
+            src.len() <= src_len && src.len() >= need && src.len() % stride.max(1) == 0,
+            "src of {} bytes for rows {rows:?}: expected whole rows of {stride}, at least {need} bytes and at most {src_len}",
+            src.len()
+        );
+        let n = rows.len() * ow;
         assert_eq!(
             dst.len(),
             n * channels,
-            "dst length for {}x{}x{channels}",
-            self.out_width,
-            self.out_height
+            "dst length for {} rows of {ow}x{channels}",
+            rows.len()
         );
         if self.src_width < 2 || self.src_height < 2 {
             // no 2x2 window fits: every tap is zero-weight (black), and the loop's loads
@@ -428,15 +477,19 @@ impl RectifyMap {
             dst.fill(0);
             return;
         }
-        let stride = self.src_width as usize * channels;
+        // the pixel index of the first output pixel
+        let base = rows.start * ow;
+        let pixels = base..base + n;
         match &self.taps {
             Taps::Full(taps) => {
-                let it = taps.iter().map(|t| (t.off as usize, t.w));
+                let it = taps[pixels].iter().map(|t| (t.off as usize, t.w));
                 // SAFETY: `from_maps` stores only window offsets (see `fold_border`) for this
-                // source size, which `src` has (asserted above).
+                // source size, and those of these rows lie in their `src_rows`, which `src`
+                // has (asserted above).
                 unsafe { remap_any(it, src, channels, stride, dst) }
             }
             Taps::Compact { taps, tab, border } => {
+                let taps = &taps[pixels.clone()];
                 #[cfg(target_arch = "x86_64")]
                 let simd = channels == 3 && std::arch::is_x86_feature_detected!("avx2");
                 #[cfg(not(target_arch = "x86_64"))]
@@ -445,23 +498,57 @@ impl RectifyMap {
                     #[cfg(target_arch = "x86_64")]
                     // SAFETY: the CPU has AVX2 (detected just above), all it asks for.
                     unsafe {
-                        remap_rgb_compact_avx2(taps, tab, src, stride, dst)
+                        remap_rgb_compact_avx2(taps, base, tab, src, stride, dst)
                     }
                 } else {
                     let it = taps.iter().enumerate().map(|(i, &t)| {
                         // `tab` has an entry for every value of the high bits
                         let e = &tab[(t >> DELTA_BITS) as usize];
-                        (i.wrapping_add_signed(delta(t)), e.weights())
+                        ((base + i).wrapping_add_signed(delta(t)), e.weights())
                     });
                     // SAFETY: `compact` stores only taps whose i + delta is a window offset of
-                    // this source size, which `src` has (asserted above).
+                    // this source size, and those of these rows lie in their `src_rows`,
+                    // which `src` has (asserted above).
                     unsafe { remap_any(it, src, channels, stride, dst) }
                 }
-                for &(i, t) in border {
-                    let d = &mut dst[i as usize * channels..][..channels];
+                // `border` is in pixel order
+                let from = border.partition_point(|&(i, _)| (i as usize) < pixels.start);
+                let to = border.partition_point(|&(i, _)| (i as usize) < pixels.end);
+                for &(i, t) in &border[from..to] {
+                    let d = &mut dst[(i as usize - base) * channels..][..channels];
                     scalar_pixel(t.off as usize * channels, t.w, src, stride, channels, d);
                 }
             }
+        }
+    }
+}
+
+/// Per output row of `taps` (`out_width` pixels a row, from a source `src_width` pixels
+/// wide), the number of source rows from the top that its 2x2 windows reach into: one more
+/// than the lowest window's bottom row. Every stored offset counts, zero-weight ones too,
+/// since the kernels load them.
+fn rows_read(taps: &Taps, out_width: usize, src_width: usize) -> Vec<u32> {
+    let bottom = |off: usize| (off / src_width.max(1) + 2) as u32;
+    let rows = |offs: &mut dyn Iterator<Item = usize>| -> Vec<u32> {
+        let offs: Vec<u32> = offs.map(bottom).collect();
+        offs.chunks(out_width.max(1))
+            .map(|r| r.iter().copied().max().unwrap_or(0))
+            .collect()
+    };
+    match taps {
+        Taps::Full(t) => rows(&mut t.iter().map(|t| t.off as usize)),
+        Taps::Compact { taps, border, .. } => {
+            let mut need = rows(
+                &mut taps
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &t)| i.wrapping_add_signed(delta(t))),
+            );
+            for &(i, t) in border {
+                let r = &mut need[i as usize / out_width.max(1)];
+                *r = (*r).max(bottom(t.off as usize));
+            }
+            need
         }
     }
 }
@@ -731,11 +818,13 @@ where
 /// register (one per 128-bit lane), B and D another. Same products, sums and rounding as
 /// [`remap_cn`], so bit-identical output. Groups whose loads would pass the end of the source,
 /// and the last group (its 8-byte stores would pass the end of `dst`), take the scalar path.
+/// `taps` are those of the pixels from index `base` on, `dst` theirs.
 /// Sound for any taps: every unchecked load is checked against `src.len()` first.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn remap_rgb_compact_avx2(
     taps: &[u32],
+    base: usize,
     tab: &[Entry; ENTRIES],
     src: &[u8],
     stride: usize,
@@ -757,7 +846,7 @@ fn remap_rgb_compact_avx2(
     // `src` (none when the source is too small)
     let lim = src.len().checked_sub(stride + 8).map(|r| r / CN);
     let scalar = |i: usize, t: u32, d: &mut [u8]| {
-        let o = i.wrapping_add_signed(delta(t));
+        let o = (base + i).wrapping_add_signed(delta(t));
         let w = tab[(t >> DELTA_BITS) as usize].weights();
         scalar_pixel(o.wrapping_mul(CN), w, src, stride, CN, d);
     };
@@ -766,12 +855,14 @@ fn remap_rgb_compact_avx2(
         let i = 4 * g;
         let t = [t[0], t[1], t[2], t[3]];
         if let Some(&ta) = taps.get(i + AHEAD) {
-            let o = (i + AHEAD).wrapping_add_signed(delta(ta)).wrapping_mul(CN);
+            let o = (base + i + AHEAD)
+                .wrapping_add_signed(delta(ta))
+                .wrapping_mul(CN);
             // a hint, never a fault, whatever the address (computed with wrapping_add)
             _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(o) as *const i8);
             _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(o + stride) as *const i8);
         }
-        let o = [0, 1, 2, 3].map(|k| (i + k).wrapping_add_signed(delta(t[k])));
+        let o = [0, 1, 2, 3].map(|k| (base + i + k).wrapping_add_signed(delta(t[k])));
         let fits = lim.is_some_and(|l| o.iter().all(|&o| o <= l));
         // 14 bytes written: the 12 of the group and 2 the next pixel's overwrite (so not for
         // the last group)

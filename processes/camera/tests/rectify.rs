@@ -406,3 +406,62 @@ fn compact_taps_fall_back_when_an_offset_does_not_fit() {
     let full = RectifyMap::from_maps(&mx, &my, w, h, sw, sh, Weights::PerPixel);
     same_output(&near, &full, 5);
 }
+
+/// `a` rectified in bands of `band` rows, each from only the source rows it needs, gives the
+/// whole-image remap, for every channel count.
+fn bands_equal_whole(a: &RectifyMap, band: usize, seed: u64) {
+    let mut rnd = lcg(seed);
+    let (sw, sh) = (a.src_width() as usize, a.src_height() as usize);
+    let (ow, oh) = (a.out_width() as usize, a.out_height() as usize);
+    for cn in 1..=4 {
+        let src: Vec<u8> = (0..sw * sh * cn).map(|_| (rnd() * 256.0) as u8).collect();
+        let mut whole = vec![1u8; ow * oh * cn];
+        a.remap(&src, cn, &mut whole);
+        let mut banded = vec![2u8; ow * oh * cn];
+        for (k, d) in banded.chunks_mut(band * ow * cn).enumerate() {
+            let rows = k * band..(k * band + band).min(oh);
+            let need = a.src_rows(rows.clone());
+            assert!(need <= sh, "{need} rows of {sh}");
+            a.remap_rows(&src[..need * sw * cn], cn, rows, d);
+        }
+        assert_eq!(banded, whole, "{cn} channel(s), bands of {band}");
+    }
+}
+
+#[test]
+fn row_bands_from_partial_sources_equal_the_whole_image() {
+    // the fixture rig at full size, both weight sets, bands that do and do not divide it
+    let r = rig();
+    for eye in [&r.left, &r.right] {
+        for weights in [Weights::InterTab, Weights::PerPixel] {
+            let m = RectifyMap::with_weights(eye, 640, 480, 640, 480, weights);
+            // a rectified row reads around its own row: far less than the whole image
+            assert!(m.src_rows(0..16) < 240, "{}", m.src_rows(0..16));
+            assert_eq!(
+                m.src_rows(0..480),
+                m.src_rows(464..480).max(m.src_rows(0..464))
+            );
+            for band in [16, 7] {
+                bands_equal_whole(&m, band, band as u64);
+            }
+        }
+    }
+    // borders, NaN, outside pixels and the SIMD end-of-source fallback
+    for (k, (sw, sh)) in [(37u32, 23u32), (64, 48), (3, 7)].into_iter().enumerate() {
+        let (mx, my) = grid_maps(41, 29, -2.0, [sw as f64 + 1.0, sh as f64 + 1.0], k as u64);
+        for weights in [Weights::InterTab, Weights::PerPixel] {
+            let m = RectifyMap::from_maps(&mx, &my, 41, 29, sw, sh, weights);
+            bands_equal_whole(&m, 3, k as u64);
+        }
+    }
+}
+
+#[test]
+#[should_panic(expected = "at least")]
+fn too_few_source_rows_panics() {
+    let r = rig();
+    let m = RectifyMap::new(&r.left, 640, 480, 640, 480);
+    let need = m.src_rows(100..116);
+    let src = vec![0u8; (need - 1) * 640 * 3];
+    m.remap_rows(&src, 3, 100..116, &mut vec![0u8; 16 * 640 * 3]);
+}
