@@ -2,7 +2,8 @@
 //! 1280x480 frame (YUYV and MJPEG) delivered by an in-memory source at 30 fps and stamped at
 //! delivery as a driver stamps its buffer → capture thread → latest-frame slot → decode, split,
 //! rectify both eyes (the 640x480 rig of `tests/fixtures/rectify`) into a loaned iceoryx2
-//! sample → publish. Measured: buffer timestamp to publish, p50/p99/max, and its parts (decode
+//! sample → publish (MJPEG rectified in bands straight from the decoded frame, `camera::bands`,
+//! and for comparison with the eyes copied out first, the path before). Measured: buffer timestamp to publish, p50/p99/max, and its parts (decode
 //! alone, rectify alone), beside a bare baseline in the same run: the same bytes copied into a
 //! loaned sample of the same service and published (what any camera process pays at least).
 //!
@@ -125,7 +126,7 @@ fn row(name: &str, v: &[u64]) -> [f64; 3] {
         ms(v.iter().copied().max().unwrap_or(0)),
     ];
     println!(
-        "{name:<44} {:>9.3} {:>9.3} {:>9.3} {:>7}",
+        "{name:<60} {:>9.3} {:>9.3} {:>9.3} {:>7}",
         r[0],
         r[1],
         r[2],
@@ -156,7 +157,7 @@ fn main() {
         "capture to publish, side-by-side {W}x{H} at 30 fps, two 640x480 rgb8 eyes rectified, {frames} frames per format"
     );
     println!(
-        "{:<44} {:>9} {:>9} {:>9} {:>7}",
+        "{:<60} {:>9} {:>9} {:>9} {:>7}",
         "ms", "p50", "p99", "max", "n"
     );
     let mut summary = Vec::new();
@@ -217,11 +218,20 @@ fn main() {
         }
         drop(evict);
 
-        // The whole path through the capture thread, eyes in parallel (2) and on one core (1).
+        // The whole path through the capture thread, two threads and one; MJPEG also with the
+        // eyes copied out of the decoded frame before rectifying (the path before `bands`).
         let mut whole_runs = Vec::new();
-        for threads in [2, 1] {
+        let in_frames: &[bool] = if fmt == "MJPG" {
+            &[true, false]
+        } else {
+            &[true]
+        };
+        for (threads, in_frame) in in_frames.iter().flat_map(|&o| [(2, o), (1, o)]) {
             let cfg = camera_file(dir.path(), fmt, threads, &fixtures);
             let mut assembler = Assembler::new(&cfg, &rig, cfg.pose);
+            if !in_frame {
+                assembler.copy_eyes_out();
+            }
             let src =
                 MemorySource::new("memory", []).repeating(data.clone(), Duration::from_millis(33));
             let mut capture = Capture::start(
@@ -246,20 +256,21 @@ fn main() {
             }
             let report = publisher.report(&capture);
             capture.stop();
-            whole_runs.push((threads, report, arrival));
+            whole_runs.push((threads, in_frame, report, arrival));
         }
         println!("{fmt}:");
         let mut whole = [0.0; 3];
-        for (threads, report, arrival) in &whole_runs {
+        for (threads, in_frame, report, arrival) in &whole_runs {
+            let how = if *in_frame { "" } else { ", eyes copied out" };
             let r = row(
-                &format!("  buffer timestamp -> published, {threads} thread(s)"),
+                &format!("  buffer timestamp -> published, {threads} thread(s){how}"),
                 &report.latency_ns,
             );
             row(
-                &format!("  ... -> received by a subscriber, {threads}"),
+                &format!("  ... -> received by a subscriber, {threads}{how}"),
                 arrival,
             );
-            if *threads == 2 {
+            if *threads == 2 && *in_frame {
                 whole = r;
             }
             if report.counters.overwritten + report.counters.stale > 0 {

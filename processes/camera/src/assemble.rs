@@ -1,9 +1,10 @@
 //! From captured frames to a StereoFrame payload: decode each eye, rectify it straight into the
 //! loaned shared-memory sample, and fill the meta block with the rectified calibration.
 
+use crate::bands;
 use crate::calib::{CalibrationError, StereoRig};
 use crate::capture::Frames;
-use crate::config::{CalibrationFormat, CaptureConfig, PixelFormat};
+use crate::config::{CalibrationFormat, CaptureConfig, Layout, PixelFormat};
 use crate::decode::{DecodeError, Decoder};
 use crate::rectify::RectifyMap;
 use shared_types::{Component, Header, ImageEncoding, Pose, StereoCalibration, StereoFrameMeta};
@@ -39,6 +40,10 @@ pub struct Assembler {
     raw: [Vec<u8>; 2],
     calibration: StereoCalibration,
     pose: Pose,
+    /// Side-by-side MJPEG: the maps moved into the frame's two windows (left eye first), to
+    /// rectify the eyes where they are decoded ([`bands`]); `None` when they do not fit, or
+    /// for comparisons ([`Assembler::copy_eyes_out`]): then the eyes are copied out first.
+    in_frame: Option<[RectifyMap; 2]>,
 }
 
 impl Assembler {
@@ -47,6 +52,20 @@ impl Assembler {
         let (w, h) = cfg.eye_size();
         let decoder = || Decoder::new(cfg.format, cfg.width, cfg.height, cfg.encoding);
         let n = decoder().eye_len(w, h);
+        let maps = [
+            RectifyMap::new(&rig.left, w, h, w, h),
+            RectifyMap::new(&rig.right, w, h, w, h),
+        ];
+        // the left eye's window: the frame's left half unless the eyes are swapped
+        let x0 = |eye: u32| if (eye == 1) != cfg.swap_eyes { w } else { 0 };
+        let in_frame = (cfg.layout == Layout::SideBySide && cfg.format == PixelFormat::Mjpg)
+            .then(|| {
+                Some([
+                    maps[0].in_frame(cfg.width, x0(0))?,
+                    maps[1].in_frame(cfg.width, x0(1))?,
+                ])
+            })
+            .flatten();
         Assembler {
             format: cfg.format,
             swap_eyes: cfg.swap_eyes,
@@ -64,14 +83,18 @@ impl Assembler {
             encoding: cfg.encoding,
             width: w,
             height: h,
-            maps: [
-                RectifyMap::new(&rig.left, w, h, w, h),
-                RectifyMap::new(&rig.right, w, h, w, h),
-            ],
+            maps,
             raw: [vec![0; n], vec![0; n]],
             calibration: rig.rectified(),
             pose,
+            in_frame,
         }
+    }
+
+    /// Side-by-side MJPEG: copy the eyes out of the decoded frame, then rectify them (the
+    /// path before [`bands`], kept to compare against: benches/capture.rs). The same bytes.
+    pub fn copy_eyes_out(&mut self) {
+        self.in_frame = None;
     }
 
     /// Bytes of the payload (both rectified images).
@@ -96,7 +119,12 @@ impl Assembler {
         // Which part of the device frame(s) each eye is.
         let (first, second) = if self.swap_eyes { (1, 0) } else { (0, 1) };
         match frames {
-            // One JPEG holds both eyes: decode it once, then rectify the eyes side by side.
+            // One JPEG holds both eyes: decode it once, rectifying both straight from it.
+            Frames::One(f) if self.format == PixelFormat::Mjpg && self.in_frame.is_some() => {
+                let [f0, f1] = self.in_frame.as_ref().expect("checked just above");
+                bands::decode_and_rectify(pool, d0, &f.data, [f0, f1], ch, [lo, ro])
+            }
+            // The same with the eyes copied out first, then rectified side by side.
             Frames::One(f) if self.format == PixelFormat::Mjpg => {
                 if self.swap_eyes {
                     d0.decode_split(&f.data, r1, r0)?;

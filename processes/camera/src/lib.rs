@@ -13,6 +13,8 @@
 //! - [`capture`]: the capture threads (latest frame only, stale and corrupt frames dropped,
 //!   re-open with back-off);
 //! - [`assemble`]: decode and rectify straight into the loaned shared-memory sample;
+//! - [`bands`]: a side-by-side MJPEG frame's eyes rectified in bands straight from the decoded
+//!   frame, as its rows are decoded;
 //! - [`live`]: the publishing loop and its `CameraStatus`;
 //! - [`check`]: `regrasp camera check`;
 //! - [`process`]: the process itself, a thin shell over the above (bin `regrasp-camera`).
@@ -20,6 +22,7 @@
 #![warn(missing_docs)]
 
 pub mod assemble;
+pub mod bands;
 pub mod calib;
 pub mod capture;
 pub mod check;
@@ -29,6 +32,5 @@ pub mod live;
 pub mod pairing;
 pub mod process;
 pub mod rectify;
-pub mod rows;
 pub mod source;
 pub mod v4l2;

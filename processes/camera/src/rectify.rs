@@ -249,6 +249,9 @@ pub struct RectifyMap {
     out_height: u32,
     src_width: u32,
     src_height: u32,
+    /// Pixels per row of the image the map reads: `src_width`, or more when the camera image
+    /// is a column window of a wider frame ([`RectifyMap::in_frame`]).
+    frame_width: u32,
     weights: Weights,
     taps: Taps,
     /// Per output row, the source rows from the top its taps read ([`RectifyMap::src_rows`]).
@@ -352,6 +355,7 @@ impl RectifyMap {
             out_height,
             src_width,
             src_height,
+            frame_width: src_width,
             weights,
             // a source smaller than 2x2 is never read (see `remap_rows`)
             src_rows: if sw < 2 || sh < 2 {
@@ -383,6 +387,85 @@ impl RectifyMap {
         self.src_height
     }
 
+    /// Pixels per row of the image [`RectifyMap::remap`] reads: [`RectifyMap::src_width`]
+    /// unless the map is [`RectifyMap::in_frame`].
+    pub fn frame_width(&self) -> u32 {
+        self.frame_width
+    }
+
+    /// The same map reading its camera image as columns `x0 .. x0 + src_width` of a frame
+    /// `frame_width` pixels wide (one eye of a side-by-side frame, rectified where it was
+    /// decoded rather than from a copy): the same output, the border still the eye's own.
+    /// `None` when the offsets no longer fit (compact deltas beyond ±2^20 pixels, or a frame
+    /// over 2^32 pixels).
+    ///
+    /// # Panics
+    /// When the window is not inside the frame.
+    pub fn in_frame(&self, frame_width: u32, x0: u32) -> Option<RectifyMap> {
+        assert!(
+            u64::from(x0) + u64::from(self.src_width) <= u64::from(frame_width),
+            "columns {x0}..+{} outside a frame {frame_width} wide",
+            self.src_width
+        );
+        if u64::from(frame_width) * u64::from(self.src_height) > u64::from(u32::MAX) {
+            return None;
+        }
+        let (sw, fw, x0) = (
+            self.frame_width.max(1) as usize,
+            frame_width as usize,
+            x0 as usize,
+        );
+        // a window offset in this map's image to the same pixel in the frame
+        let moved = |off: usize| off / sw * fw + x0 + off % sw;
+        let taps = match &self.taps {
+            Taps::Full(t) => Taps::Full(
+                t.iter()
+                    .map(|t| Tap {
+                        off: moved(t.off as usize) as u32,
+                        w: t.w,
+                    })
+                    .collect(),
+            ),
+            Taps::Compact { taps, tab, border } => {
+                let range = -(1isize << (DELTA_BITS - 1))..(1isize << (DELTA_BITS - 1));
+                let mask = (1u32 << DELTA_BITS) - 1;
+                let taps = taps
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &t)| {
+                        let d = moved(i.wrapping_add_signed(delta(t))) as isize - i as isize;
+                        range
+                            .contains(&d)
+                            .then_some((t & !mask) | (d as u32 & mask))
+                    })
+                    .collect::<Option<Vec<u32>>>()?;
+                let border = border
+                    .iter()
+                    .map(|&(i, t)| {
+                        let off = moved(t.off as usize) as u32;
+                        (i, Tap { off, w: t.w })
+                    })
+                    .collect();
+                Taps::Compact {
+                    taps,
+                    tab: tab.clone(),
+                    border,
+                }
+            }
+        };
+        let small = self.src_width < 2 || self.src_height < 2;
+        Some(RectifyMap {
+            frame_width,
+            src_rows: if small {
+                self.src_rows.clone()
+            } else {
+                rows_read(&taps, self.out_width as usize, fw)
+            },
+            taps,
+            ..*self
+        })
+    }
+
     /// The weight set the map was built with.
     pub fn weights(&self) -> Weights {
         self.weights
@@ -402,8 +485,9 @@ impl RectifyMap {
         }
     }
 
-    /// Rectifies one image: `src` is `src_width * src_height * channels` bytes (channels
-    /// interleaved, rows packed), `dst` `out_width * out_height * channels`. Any channel count
+    /// Rectifies one image: `src` is `frame_width * src_height * channels` bytes (channels
+    /// interleaved, rows packed; [`RectifyMap::frame_width`] is `src_width` unless the map is
+    /// [`RectifyMap::in_frame`]), `dst` `out_width * out_height * channels`. Any channel count
     /// from 1 to 4 (rgb8 = 3, mono8 = 1); each output sample is
     /// `(p00·w0 + p01·w1 + p10·w2 + p11·w3 + 2^14) >> 15`, OpenCV's fixed-point form.
     ///
@@ -415,12 +499,12 @@ impl RectifyMap {
             (1..=4).contains(&channels),
             "channels {channels}: expected 1 to 4"
         );
-        let src_len = self.src_width as usize * self.src_height as usize * channels;
+        let src_len = self.frame_width as usize * self.src_height as usize * channels;
         assert_eq!(
             src.len(),
             src_len,
             "src length for {}x{}x{channels}",
-            self.src_width,
+            self.frame_width,
             self.src_height
         );
         self.remap_rows(src, channels, 0..self.out_height as usize, dst);
@@ -456,11 +540,11 @@ impl RectifyMap {
             rows.start <= rows.end && rows.end <= oh,
             "rows {rows:?} of {oh}"
         );
-        let stride = self.src_width as usize * channels;
+        let stride = self.frame_width as usize * channels;
         let src_len = stride * self.src_height as usize;
         let need = self.src_rows(rows.clone()) * stride;
         assert!(
-            src.len() <= src_len && src.len() >= need && src.len() % stride.max(1) == 0,
+            src.len() <= src_len && src.len() >= need && src.len().is_multiple_of(stride.max(1)),
             "src of {} bytes for rows {rows:?}: expected whole rows of {stride}, at least {need} bytes and at most {src_len}",
             src.len()
         );
@@ -483,9 +567,10 @@ impl RectifyMap {
         match &self.taps {
             Taps::Full(taps) => {
                 let it = taps[pixels].iter().map(|t| (t.off as usize, t.w));
-                // SAFETY: `from_maps` stores only window offsets (see `fold_border`) for this
-                // source size, and those of these rows lie in their `src_rows`, which `src`
-                // has (asserted above).
+                // SAFETY: `from_maps` stores only window offsets (see `fold_border`) of an
+                // image `frame_width` pixels wide (`in_frame` moves them into the wider frame,
+                // staying windows), those of these rows lie in their `src_rows`, and `src` is
+                // whole rows of that width, at least that many (asserted above).
                 unsafe { remap_any(it, src, channels, stride, dst) }
             }
             Taps::Compact { taps, tab, border } => {
@@ -506,9 +591,10 @@ impl RectifyMap {
                         let e = &tab[(t >> DELTA_BITS) as usize];
                         ((base + i).wrapping_add_signed(delta(t)), e.weights())
                     });
-                    // SAFETY: `compact` stores only taps whose i + delta is a window offset of
-                    // this source size, and those of these rows lie in their `src_rows`,
-                    // which `src` has (asserted above).
+                    // SAFETY: `compact` (and `in_frame`) store only taps whose i + delta is a
+                    // window offset of an image `frame_width` pixels wide, those of these rows
+                    // lie in their `src_rows`, and `src` is whole rows of that width, at least
+                    // that many (asserted above).
                     unsafe { remap_any(it, src, channels, stride, dst) }
                 }
                 // `border` is in pixel order
@@ -599,10 +685,9 @@ fn compact(built: &[(Tap, Place, u32)], tab: &[[u16; 4]], sw: i64, sh: i64) -> O
 /// The kernel for `channels`.
 ///
 /// # Safety
-/// `src` is exactly `src_width * src_height * channels` bytes with `src_width, src_height >= 2`
-/// and `stride = src_width * channels`, and every offset `taps` yields is a window offset
-/// `y * src_width + x` with x <= src_width - 2 and y <= src_height - 2; `taps` yields one tap
-/// per output pixel of `dst`.
+/// `src` is whole rows of an image `width >= 2` pixels wide, `stride = width * channels`,
+/// and every offset `taps` yields is a window offset `y * width + x` with x <= width - 2
+/// whose rows y and y + 1 are in `src`; `taps` yields one tap per output pixel of `dst`.
 unsafe fn remap_any<I>(taps: I, src: &[u8], channels: usize, stride: usize, dst: &mut [u8])
 where
     I: Iterator<Item = (usize, [u16; 4])>,
@@ -631,10 +716,9 @@ where
         let o = off * CN;
         // column-major: (x, y), (x, y+1), (x+1, y), (x+1, y+1)
         let [w0, w2, w1, w3] = w.map(u32::from);
-        // The precondition (off = y * src_width + x, x <= src_width - 2, y <= src_height - 2)
+        // The precondition (off = y * width + x, x <= width - 2, rows y and y + 1 in src)
         // bounds the largest index read, o + stride + 2 * CN - 1 =
-        // ((y + 1) * src_width + x + 1) * CN + CN - 1, by src_width * src_height * CN - 1 <
-        // src.len().
+        // ((y + 1) * width + x + 1) * CN + CN - 1, by (y + 2) * width * CN - 1 < src.len().
         debug_assert!(o + stride + 2 * CN <= src.len());
         for (c, out) in d.iter_mut().enumerate() {
             // SAFETY: o + c, o + CN + c, o + stride + c and o + stride + CN + c are all at most

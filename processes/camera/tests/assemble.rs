@@ -106,3 +106,102 @@ fn two_devices_each_give_one_eye() {
     );
     assert!(a.assemble(&bad, &mut out).is_err());
 }
+
+/// A side-by-side 1280x480 MJPEG camera file with the fixture rig (its lens and rotation move
+/// rows, so each band reads other rows than its own).
+fn mjpeg_camera(dir: &std::path::Path, extra: &str) -> CaptureConfig {
+    let fixtures = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/rectify");
+    let p = dir.join("camera.toml");
+    std::fs::write(
+        &p,
+        format!(
+            r#"
+[pose]
+position = [0.2, -0.15, 1.3]
+look_at = [0.85, -0.45, 0.55]
+[capture]
+layout = "side-by-side"
+device = "memory"
+format = "MJPG"
+width = 1280
+height = 480
+fps = 30
+{extra}
+[capture.calibration]
+format = "ros"
+files = [{:?}, {:?}]
+"#,
+            fixtures.join("ros_left.yaml"),
+            fixtures.join("ros_right.yaml")
+        ),
+    )
+    .unwrap();
+    CaptureConfig::load(&p).unwrap()
+}
+
+#[test]
+fn mjpeg_rectified_in_the_frame_equals_eyes_copied_out() {
+    // texture that differs per row, column and eye, so a band from the wrong rows shows
+    let (w, h) = (1280usize, 480usize);
+    let rgb: Vec<u8> = (0..w * h)
+        .flat_map(|i| {
+            let (x, y) = (i % w, i / w);
+            [
+                (x * 7 + y) as u8,
+                (y * 3 + x / 640 * 90) as u8,
+                ((x ^ y) * 5) as u8,
+            ]
+        })
+        .collect();
+    let mut jpeg = Vec::new();
+    jpeg_encoder::Encoder::new(&mut jpeg, 90)
+        .encode(&rgb, w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
+        .unwrap();
+    let frame = |data: Vec<u8>| {
+        Frames::One(RawFrame {
+            data,
+            ..RawFrame::default()
+        })
+    };
+    let dir = tempfile::tempdir().unwrap();
+    for extra in [
+        "threads = 1",
+        "threads = 2",
+        "threads = 1\nswap_eyes = true",
+        "threads = 2\nswap_eyes = true",
+        "threads = 1\nencoding = \"mono8\"",
+        "threads = 2\nencoding = \"mono8\"",
+    ] {
+        let cfg = mjpeg_camera(dir.path(), extra);
+        let rig = camera::assemble::load_rig(&cfg).unwrap();
+        let mut copying = Assembler::new(&cfg, &rig, cfg.pose);
+        copying.copy_eyes_out();
+        let mut a = Assembler::new(&cfg, &rig, cfg.pose);
+        let (mut want, mut got) = (vec![1u8; a.payload_len()], vec![2u8; a.payload_len()]);
+        copying.assemble(&frame(jpeg.clone()), &mut want).unwrap();
+        for _ in 0..3 {
+            got.fill(3);
+            a.assemble(&frame(jpeg.clone()), &mut got).unwrap();
+            assert!(got == want, "{extra}");
+        }
+        // truncated or corrupt: an error, on either thread count, and the next frame is whole
+        assert!(
+            a.assemble(&frame(jpeg[..jpeg.len() / 3].to_vec()), &mut got)
+                .is_err()
+        );
+        let mut bad = jpeg.clone();
+        bad[2..60].fill(0x5A);
+        assert!(a.assemble(&frame(bad), &mut got).is_err(), "{extra}");
+        let mut cut = jpeg[..jpeg.len() / 2].to_vec();
+        cut.extend_from_slice(&[0xFF, 0xD9]);
+        let (mut c1, mut c2) = (got.clone(), got.clone());
+        let r1 = copying.assemble(&frame(cut.clone()), &mut c1).map(|()| c1);
+        let r2 = a.assemble(&frame(cut), &mut c2).map(|()| c2);
+        assert_eq!(
+            r1, r2,
+            "{extra}: a scan cut short, as the decoder has it either way"
+        );
+        a.assemble(&frame(jpeg.clone()), &mut got).unwrap();
+        assert!(got == want, "{extra}");
+    }
+}

@@ -465,3 +465,47 @@ fn too_few_source_rows_panics() {
     let src = vec![0u8; (need - 1) * 640 * 3];
     m.remap_rows(&src, 3, 100..116, &mut vec![0u8; 16 * 640 * 3]);
 }
+
+#[test]
+fn maps_moved_into_a_wider_frame_read_their_window_only() {
+    // each eye's window of a side-by-side frame, rectified in place, equals its copy's
+    // rectification; borders stay the eye's own (random maps reach past every edge)
+    let r = rig();
+    let mut rnd = lcg(11);
+    for weights in [Weights::InterTab, Weights::PerPixel] {
+        let (mx, my) = grid_maps(41, 29, -2.0, [38.0, 24.0], 5);
+        let small = RectifyMap::from_maps(&mx, &my, 41, 29, 37, 23, weights);
+        let eye = RectifyMap::with_weights(&r.left, 640, 480, 640, 480, weights);
+        for (m, fw, x0s) in [(&small, 80u32, [0u32, 37, 43]), (&eye, 1280, [0, 640, 320])] {
+            let (sw, sh) = (m.src_width() as usize, m.src_height() as usize);
+            for cn in [1, 3] {
+                let frame: Vec<u8> = (0..fw as usize * sh * cn)
+                    .map(|_| (rnd() * 256.0) as u8)
+                    .collect();
+                for x0 in x0s {
+                    let moved = m.in_frame(fw, x0).expect("fits");
+                    assert_eq!(moved.frame_width(), fw);
+                    let window: Vec<u8> = frame
+                        .chunks_exact(fw as usize * cn)
+                        .flat_map(|row| &row[x0 as usize * cn..(x0 as usize + sw) * cn])
+                        .copied()
+                        .collect();
+                    let n = (m.out_width() * m.out_height()) as usize * cn;
+                    let (mut want, mut got) = (vec![1u8; n], vec![2u8; n]);
+                    m.remap(&window, cn, &mut want);
+                    moved.remap(&frame, cn, &mut got);
+                    assert!(want == got, "{weights:?} {fw} {x0} {cn}");
+                    // and in bands from the rows decoded so far
+                    let oh = m.out_height() as usize;
+                    let row = m.out_width() as usize * cn;
+                    for (k, d) in got.chunks_mut(5 * row).enumerate() {
+                        let rows = 5 * k..(5 * k + 5).min(oh);
+                        let need = moved.src_rows(rows.clone()) * fw as usize * cn;
+                        moved.remap_rows(&frame[..need], cn, rows, d);
+                    }
+                    assert!(want == got, "bands {weights:?} {fw} {x0} {cn}");
+                }
+            }
+        }
+    }
+}
