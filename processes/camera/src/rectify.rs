@@ -41,6 +41,13 @@
 //! PerPixel stays available ([`RectifyMap::with_weights`]) where the closest match to
 //! OpenCV ≥ 4.11's float maps matters more than the time.
 //!
+//! A map can also rectify part of an image: [`RectifyMap::remap_rows`] makes a band of output
+//! rows from only the camera rows it reads ([`RectifyMap::src_rows`]: the top of the image,
+//! so a band can run while the rows below it are still being decoded), and
+//! [`RectifyMap::in_frame`] reads the camera image as a column window of a wider frame (one
+//! eye of a side-by-side frame, without copying it out); both give the same bytes as
+//! [`RectifyMap::remap`] of the whole image.
+//!
 //! ```no_run
 //! use camera::calib::StereoRig;
 //! use camera::rectify::RectifyMap;
