@@ -7,9 +7,6 @@
 
 use crate::config::PixelFormat;
 use shared_types::ImageEncoding;
-use std::cell::Cell;
-use std::ops::Range;
-use std::rc::Rc;
 use zune_jpeg::JpegDecoder;
 use zune_jpeg::zune_core::bytestream::ZCursor;
 use zune_jpeg::zune_core::colorspace::ColorSpace;
@@ -231,12 +228,10 @@ pub struct Decoder {
     width: u32,
     height: u32,
     encoding: ImageEncoding,
-    /// A whole decoded frame, before the split (MJPEG, and YUYV for `decode_rows`).
+    /// A whole decoded frame, before the split (MJPEG, and YUYV for `decode_frame`).
     jpeg: Vec<u8>,
     /// A table-less MJPEG frame with the AVI1 marker added.
     marked: Vec<u8>,
-    /// Frames decoded in steps so far: moves the cuts between steps (see `decode_jpeg`).
-    stepped: u32,
 }
 
 /// Whether the JPEG `frame` has no Huffman table (DHT) before its scan and no AVI1 marker:
@@ -271,7 +266,6 @@ impl Decoder {
             encoding,
             jpeg: Vec::new(),
             marked: Vec::new(),
-            stepped: 0,
         }
     }
 
@@ -309,34 +303,22 @@ impl Decoder {
         self.decode_windows(frame, &mut [(0, half, left), (half, half, right)])
     }
 
-    /// Decodes a whole frame into the decoder's own image ([`Decoder::image`]), calling
-    /// `rows(image, rows)` for each band of rows as it is done: an MJPEG frame in `steps`
-    /// parts of its data (see `decode_jpeg`), so the first rows can be used before the
-    /// last are decoded; YUYV in one. `image` holds the rows up to `rows.end`.
-    pub fn decode_rows(
-        &mut self,
-        frame: &[u8],
-        steps: usize,
-        mut rows: impl FnMut(&[u8], Range<usize>),
-    ) -> Result<(), DecodeError> {
+    /// Decodes a whole frame into the decoder's own image and returns it (whole frame width,
+    /// `width * height * channels` bytes): for taking the eyes from it where they are rather
+    /// than from copies.
+    pub fn decode_frame(&mut self, frame: &[u8]) -> Result<&[u8], DecodeError> {
         match self.format {
-            PixelFormat::Mjpg => self.decode_jpeg(frame, steps, rows),
+            PixelFormat::Mjpg => self.decode_jpeg(frame)?,
             PixelFormat::Yuyv => {
                 let (w, h) = (self.width as usize, self.height as usize);
-                self.jpeg.resize(w * h * self.encoding.channels(), 0);
                 let mut image = std::mem::take(&mut self.jpeg);
+                image.resize(w * h * self.encoding.channels(), 0);
                 let res = self.decode(frame, &mut image);
                 self.jpeg = image;
                 res?;
-                rows(&self.jpeg, 0..h);
-                Ok(())
             }
         }
-    }
-
-    /// The image of the last frame [`Decoder::decode_rows`] decoded (whole frame width).
-    pub fn image(&self) -> &[u8] {
-        &self.jpeg
+        Ok(&self.jpeg)
     }
 
     fn decode_windows(
@@ -362,7 +344,7 @@ impl Decoder {
                 }
             }
             PixelFormat::Mjpg => {
-                self.decode_jpeg(frame, 1, |_, _| {})?;
+                self.decode_jpeg(frame)?;
                 let ch = self.encoding.channels();
                 for (x0, ww, out) in windows.iter_mut() {
                     copy_window(&self.jpeg, w * ch, *x0, *ww, ch, out);
@@ -373,17 +355,7 @@ impl Decoder {
     }
 
     /// One JPEG into `self.jpeg`; every failure is an error, never a panic.
-    ///
-    /// With `steps > 1` the decoder sees the entropy-coded data grow in `steps` equal parts
-    /// (zune-jpeg's incremental mode: it stops where the data ends and resumes there), and
-    /// after each part `rows(jpeg, rows)` gets the rows it completed, final bytes that later
-    /// parts do not touch. The output is the same as in one step.
-    fn decode_jpeg(
-        &mut self,
-        frame: &[u8],
-        steps: usize,
-        mut rows: impl FnMut(&[u8], Range<usize>),
-    ) -> Result<(), DecodeError> {
+    fn decode_jpeg(&mut self, frame: &[u8]) -> Result<(), DecodeError> {
         if !frame.starts_with(&[0xFF, 0xD8]) {
             return Err(DecodeError::Truncated {
                 len: frame.len(),
@@ -415,14 +387,11 @@ impl Decoder {
             frame
         };
         let (width, height) = (self.width, self.height);
-        let end = Rc::new(Cell::new(frame.len()));
-        let input = Prefix {
-            data: frame,
-            end: Rc::clone(&end),
-        };
-        let mut d = JpegDecoder::new_with_options(ZCursor::new(input), options);
-        let start = guard(|| {
-            d.decode_headers().map_err(jpeg_error)?;
+        let out = &mut self.jpeg;
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            let mut d = JpegDecoder::new_with_options(ZCursor::new(frame), options);
+            d.decode_headers()
+                .map_err(|e| DecodeError::Jpeg(format!("{e:?}")))?;
             let info = d
                 .info()
                 .ok_or_else(|| DecodeError::Jpeg("no header".into()))?;
@@ -437,85 +406,15 @@ impl Decoder {
             let n = d
                 .output_buffer_size()
                 .ok_or_else(|| DecodeError::Jpeg("no size".into()))?;
-            self.jpeg.resize(n, 0);
-            // where the entropy-coded data starts
-            Ok(d.inner_reader().position().map_or(0, |p| p as usize))
-        })?;
-        let steps = steps.max(1);
-        if steps > 1 {
-            d.set_incremental_mode(true);
+            out.resize(n, 0);
+            d.decode_into(out)
+                .map_err(|e| DecodeError::Jpeg(format!("{e:?}")))
+        }));
+        match result {
+            Ok(r) => r,
+            Err(_) => Err(DecodeError::Jpeg("the decoder failed on this frame".into())),
         }
-        let cuts = cuts(start.min(frame.len()), frame.len(), steps, self.stepped);
-        self.stepped = self.stepped.wrapping_add(1);
-        let mut done = 0;
-        for (k, cut) in (1..=steps).zip(cuts) {
-            end.set(cut);
-            let out = &mut self.jpeg;
-            let result = guard(|| match d.decode_into(out) {
-                Ok(()) => Ok(true),
-                Err(e) if k < steps && e.is_recoverable_eof() => Ok(false),
-                Err(e) => Err(jpeg_error(e)),
-            })?;
-            let now = if result {
-                height as usize
-            } else {
-                d.decoded_scanlines().unwrap_or(0).min(height as usize)
-            };
-            if now > done {
-                rows(&self.jpeg, done..now);
-                done = now;
-            }
-            if result {
-                return Ok(());
-            }
-        }
-        Err(DecodeError::Jpeg("the scan ends early".into()))
     }
-}
-
-/// Where the data of a JPEG whose scan starts at `start` ends for each of `steps` steps (the
-/// last at `len`), for the `n`th frame so decoded: equal parts, all shifted by a fraction of
-/// a part that changes from frame to frame (the golden ratio's, evenly spread).
-///
-/// Why shifted: zune-jpeg 0.5.16-rc3 resumes a step where its data ran out, except when the
-/// data of an MCU row ends in the last few bytes before the cut, which it finishes from
-/// zero padding and then redoes from the start of the scan on the next step (seen at about
-/// 1 % of cut positions, costing up to a whole decode). Fixed cuts would hit such a row in
-/// every frame of a still scene; moving them makes it a rare frame's cost.
-fn cuts(start: usize, len: usize, steps: usize, n: u32) -> impl Iterator<Item = usize> {
-    // n * (golden ratio - 1) mod 1, in 1/2^16
-    let shift = u64::from(n.wrapping_mul(40_503) & 0xFFFF);
-    let span = (len - start) as u64;
-    (1..=steps as u64).map(move |k| {
-        if k == steps as u64 {
-            len
-        } else {
-            start + (span * ((k << 16) - shift) / ((steps as u64) << 16)) as usize
-        }
-    })
-}
-
-/// A JPEG seen up to a moving end, so the decoder reads it in steps.
-#[derive(Debug, Clone)]
-struct Prefix<'a> {
-    data: &'a [u8],
-    end: Rc<Cell<usize>>,
-}
-
-impl AsRef<[u8]> for Prefix<'_> {
-    fn as_ref(&self) -> &[u8] {
-        &self.data[..self.end.get().min(self.data.len())]
-    }
-}
-
-fn jpeg_error(e: zune_jpeg::errors::DecodeErrors) -> DecodeError {
-    DecodeError::Jpeg(format!("{e:?}"))
-}
-
-/// `f()`, a panic in the decoder made an error.
-fn guard<R>(f: impl FnOnce() -> Result<R, DecodeError>) -> Result<R, DecodeError> {
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
-        .unwrap_or_else(|_| Err(DecodeError::Jpeg("the decoder failed on this frame".into())))
 }
 
 #[cfg(test)]
@@ -576,22 +475,6 @@ mod tests {
         assert_eq!(rt, [56, 66, 76, 86, 57, 67, 77, 87]);
         let e = d.decode_split(&src[..20], &mut l, &mut rt).unwrap_err();
         assert!(matches!(e, DecodeError::Short { got: 20, .. }), "{e}");
-    }
-
-    #[test]
-    fn step_cuts_rise_to_the_end_and_move_between_frames() {
-        for n in 0..50 {
-            for steps in [1, 2, 8] {
-                let c: Vec<usize> = cuts(600, 58_000, steps, n).collect();
-                assert_eq!(c.len(), steps);
-                assert_eq!(c[steps - 1], 58_000);
-                assert!(c.windows(2).all(|w| w[0] <= w[1]) && c[0] >= 600, "{c:?}");
-            }
-        }
-        let firsts: Vec<usize> = (0..4)
-            .map(|n| cuts(0, 8000, 8, n).next().unwrap())
-            .collect();
-        assert!(firsts.windows(2).all(|w| w[0] != w[1]), "{firsts:?}");
     }
 
     #[test]

@@ -14,7 +14,7 @@
 //!   re-open with back-off);
 //! - [`assemble`]: decode and rectify straight into the loaned shared-memory sample;
 //! - [`bands`]: a side-by-side MJPEG frame's eyes rectified in bands straight from the decoded
-//!   frame, as its rows are decoded;
+//!   frame, both threads taking bands;
 //! - [`live`]: the publishing loop and its `CameraStatus`;
 //! - [`check`]: `regrasp camera check`;
 //! - [`process`]: the process itself, a thin shell over the above (bin `regrasp-camera`).

@@ -92,6 +92,23 @@ fn whole_and_table_less_jpegs_decode_into_both_eyes() {
 }
 
 #[test]
+fn a_whole_frame_decodes_into_the_decoders_own_image() {
+    let rgb = test_image();
+    let j = jpeg(&rgb);
+    for (enc, ch) in [(ImageEncoding::Rgb8, 3), (ImageEncoding::Mono8, 1)] {
+        let mut d = Decoder::new(PixelFormat::Mjpg, W.into(), H.into(), enc);
+        let mut want = vec![0u8; W as usize * H as usize * ch];
+        d.decode(&j, &mut want).unwrap();
+        assert_eq!(d.decode_frame(&j).unwrap(), &want[..], "{enc:?}");
+        assert!(d.decode_frame(&j[..j.len() / 2]).is_err());
+    }
+    let mut y = Decoder::new(PixelFormat::Yuyv, 4, 1, ImageEncoding::Mono8);
+    let frame = [16u8, 128, 17, 128, 18, 128, 19, 128];
+    assert_eq!(y.decode_frame(&frame).unwrap(), &[16u8, 17, 18, 19][..]);
+    assert!(y.decode_frame(&frame[..6]).is_err());
+}
+
+#[test]
 fn truncated_corrupt_and_wrong_size_frames_are_errors() {
     let rgb = test_image();
     let j = jpeg(&rgb);
@@ -151,74 +168,4 @@ fn yuyv_matches_opencv() {
     let mut out = vec![0u8; (w * h) as usize];
     d.decode(&yuyv, &mut out).unwrap();
     assert_eq!(out, grey);
-}
-
-/// `frame` decoded whole in `steps` steps: the image, how many times rows came, and whether
-/// they came top to bottom without gaps.
-fn in_steps(d: &mut Decoder, frame: &[u8], steps: usize) -> Result<(Vec<u8>, usize), DecodeError> {
-    let mut calls = 0;
-    let mut next = 0;
-    d.decode_rows(frame, steps, |image, rows| {
-        assert_eq!(rows.start, next, "rows in order");
-        assert!(image.len() >= rows.end * W as usize);
-        next = rows.end;
-        calls += 1;
-    })?;
-    assert_eq!(next, H as usize);
-    Ok((d.image().to_vec(), calls))
-}
-
-#[test]
-fn decoding_in_steps_gives_the_same_bytes_and_errors() {
-    let rgb = test_image();
-    let j = jpeg(&rgb);
-    for (enc, ch) in [(ImageEncoding::Rgb8, 3), (ImageEncoding::Mono8, 1)] {
-        let n = W as usize * H as usize * ch;
-        let mut d = Decoder::new(PixelFormat::Mjpg, W.into(), H.into(), enc);
-        for frame in [j.clone(), strip_huffman_tables(&j)] {
-            let mut want = vec![0u8; n];
-            d.decode(&frame, &mut want).unwrap();
-            for steps in [1, 2, 3, 8, 40] {
-                let (got, calls) = in_steps(&mut d, &frame, steps).unwrap();
-                assert!(got == want, "{enc:?} in {steps} steps");
-                assert!((1..=steps).contains(&calls), "{calls} of {steps}");
-            }
-        }
-        // 40 steps of a 48-row image: rows come before the end
-        assert!(in_steps(&mut d, &j, 40).unwrap().1 > 1);
-    }
-    // a scan cut short (no EOI): an error whatever the steps; cut with an EOI put back, or
-    // corrupt entropy data, as in one step (the decoder's verdict: zune-jpeg ends such a scan
-    // at the marker, grey below), never a panic
-    let mut d = Decoder::new(PixelFormat::Mjpg, W.into(), H.into(), ImageEncoding::Rgb8);
-    let mut cut = j[..j.len() / 2].to_vec();
-    cut.extend_from_slice(&[0xFF, 0xD9]);
-    let mut noisy = j.clone();
-    let mid = noisy.len() / 2;
-    for b in &mut noisy[mid..mid + 64] {
-        *b = 0xA5;
-    }
-    let want_cut = in_steps(&mut d, &cut, 1).map(|r| r.0);
-    let want_noisy = in_steps(&mut d, &noisy, 1).map(|r| r.0);
-    for steps in [2, 4, 8] {
-        let e = in_steps(&mut d, &j[..j.len() / 2], steps);
-        assert!(matches!(e, Err(DecodeError::Truncated { .. })), "{e:?}");
-        assert_eq!(in_steps(&mut d, &cut, steps).map(|r| r.0), want_cut);
-        assert_eq!(in_steps(&mut d, &noisy, steps).map(|r| r.0), want_noisy);
-    }
-    // YUYV: one step, the whole frame
-    let mut y = Decoder::new(PixelFormat::Yuyv, 4, 2, ImageEncoding::Mono8);
-    let frame = [
-        16u8, 128, 17, 128, 18, 128, 19, 128, 20, 128, 21, 128, 22, 128, 23, 128,
-    ];
-    let mut calls = 0;
-    y.decode_rows(&frame, 4, |_, rows| {
-        assert_eq!(rows, 0..2);
-        calls += 1;
-    })
-    .unwrap();
-    assert_eq!(
-        (y.image(), calls),
-        (&[16u8, 17, 18, 19, 20, 21, 22, 23][..], 1)
-    );
 }
