@@ -221,12 +221,17 @@ fn main() {
         // The whole path through the capture thread, two threads and one; MJPEG also with the
         // eyes copied out of the decoded frame before rectifying (the path before `bands`).
         let mut whole_runs = Vec::new();
+        // (each pair back to back, the reference first, so a load that comes and goes on a
+        // shared machine weighs on both alike)
         let in_frames: &[bool] = if fmt == "MJPG" {
-            &[true, false]
+            &[false, true]
         } else {
             &[true]
         };
-        for (threads, in_frame) in in_frames.iter().flat_map(|&o| [(2, o), (1, o)]) {
+        for (threads, in_frame) in [2, 1]
+            .into_iter()
+            .flat_map(|t| in_frames.iter().map(move |&o| (t, o)))
+        {
             let cfg = camera_file(dir.path(), fmt, threads, &fixtures);
             let mut assembler = Assembler::new(&cfg, &rig, cfg.pose);
             if !in_frame {
