@@ -228,7 +228,7 @@ pub struct Decoder {
     width: u32,
     height: u32,
     encoding: ImageEncoding,
-    /// A whole decoded MJPEG frame, before the split.
+    /// A whole decoded frame, before the split (MJPEG, and YUYV for `decode_frame`).
     jpeg: Vec<u8>,
     /// A table-less MJPEG frame with the AVI1 marker added.
     marked: Vec<u8>,
@@ -301,6 +301,24 @@ impl Decoder {
     ) -> Result<(), DecodeError> {
         let half = self.width as usize / 2;
         self.decode_windows(frame, &mut [(0, half, left), (half, half, right)])
+    }
+
+    /// Decodes a whole frame into the decoder's own image and returns it (whole frame width,
+    /// `width * height * channels` bytes): for taking the eyes from it where they are rather
+    /// than from copies.
+    pub fn decode_frame(&mut self, frame: &[u8]) -> Result<&[u8], DecodeError> {
+        match self.format {
+            PixelFormat::Mjpg => self.decode_jpeg(frame)?,
+            PixelFormat::Yuyv => {
+                let (w, h) = (self.width as usize, self.height as usize);
+                let mut image = std::mem::take(&mut self.jpeg);
+                image.resize(w * h * self.encoding.channels(), 0);
+                let res = self.decode(frame, &mut image);
+                self.jpeg = image;
+                res?;
+            }
+        }
+        Ok(&self.jpeg)
     }
 
     fn decode_windows(

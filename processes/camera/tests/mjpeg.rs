@@ -92,6 +92,23 @@ fn whole_and_table_less_jpegs_decode_into_both_eyes() {
 }
 
 #[test]
+fn a_whole_frame_decodes_into_the_decoders_own_image() {
+    let rgb = test_image();
+    let j = jpeg(&rgb);
+    for (enc, ch) in [(ImageEncoding::Rgb8, 3), (ImageEncoding::Mono8, 1)] {
+        let mut d = Decoder::new(PixelFormat::Mjpg, W.into(), H.into(), enc);
+        let mut want = vec![0u8; W as usize * H as usize * ch];
+        d.decode(&j, &mut want).unwrap();
+        assert_eq!(d.decode_frame(&j).unwrap(), &want[..], "{enc:?}");
+        assert!(d.decode_frame(&j[..j.len() / 2]).is_err());
+    }
+    let mut y = Decoder::new(PixelFormat::Yuyv, 4, 1, ImageEncoding::Mono8);
+    let frame = [16u8, 128, 17, 128, 18, 128, 19, 128];
+    assert_eq!(y.decode_frame(&frame).unwrap(), &[16u8, 17, 18, 19][..]);
+    assert!(y.decode_frame(&frame[..6]).is_err());
+}
+
+#[test]
 fn truncated_corrupt_and_wrong_size_frames_are_errors() {
     let rgb = test_image();
     let j = jpeg(&rgb);
