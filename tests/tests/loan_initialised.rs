@@ -33,8 +33,6 @@ queue = "fifo"
     let tx: Sender<StereoFrame> = Sender::open(&node, &cfg, &names, "frames").unwrap();
     let rx: Receiver<StereoFrame> = Receiver::open(&node, &cfg, &names, "frames").unwrap();
     let send = |seq: u64, byte: Option<u8>| {
-        // SAFETY: every byte is written when `byte` is given; otherwise nothing is (the
-        // zeroing path is the one under test then).
         let fill = |m: &mut shared_types::StereoFrameMeta, d: &mut [u8]| {
             m.header = Header::new(seq, 1);
             if let Some(b) = byte {
@@ -43,6 +41,7 @@ queue = "fifo"
             Ok::<_, std::convert::Infallible>(())
         };
         match byte {
+            // SAFETY: with a byte given, `fill` writes every byte of the payload.
             Some(_) => unsafe { tx.publish_overwriting(BYTES, fill) },
             None => tx.publish(BYTES, fill),
         }

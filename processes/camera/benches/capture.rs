@@ -188,11 +188,14 @@ fn main() {
             t_rect.push(t.elapsed().as_nanos() as u64);
             // Bare baseline: the decoded eyes copied into a loaned sample and published.
             let t = Instant::now();
-            tx.publish(2 * n, |_, d: &mut [u8]| {
-                d[..n].copy_from_slice(&l);
-                d[n..].copy_from_slice(&r);
-                Ok::<_, std::convert::Infallible>(())
-            })
+            // SAFETY: both eyes are copied over the whole payload.
+            unsafe {
+                tx.publish_overwriting(2 * n, |_, d: &mut [u8]| {
+                    d[..n].copy_from_slice(&l);
+                    d[n..].copy_from_slice(&r);
+                    Ok::<_, std::convert::Infallible>(())
+                })
+            }
             .expect("publish")
             .expect("fill");
             t_bare.push(t.elapsed().as_nanos() as u64);

@@ -61,11 +61,16 @@ impl Publisher {
         };
         let capture_ns = frames.timestamp_ns();
         let seq = self.seq + 1;
-        let result = tx.publish(assembler.payload_len(), |meta, data| {
-            assembler.assemble(&frames, data)?;
-            *meta = assembler.meta(seq, capture_ns, monotonic_ns());
-            Ok::<_, crate::decode::DecodeError>(())
-        });
+        // SAFETY: `assemble` writes both rectified eyes whole (every output pixel of each map,
+        // borders included, over the `payload_len()` bytes) or fails, and a failure drops the
+        // loan unsent; nothing reads the payload before. This saves zeroing 1.8 MB a frame.
+        let result = unsafe {
+            tx.publish_overwriting(assembler.payload_len(), |meta, data| {
+                assembler.assemble(&frames, data)?;
+                *meta = assembler.meta(seq, capture_ns, monotonic_ns());
+                Ok::<_, crate::decode::DecodeError>(())
+            })
+        };
         capture.recycle(frames);
         let now = monotonic_ns();
         let published = match result? {
