@@ -8,6 +8,7 @@ use crate::isolate::{
     IsolationFailure, IsolationParams, IsolationScratch, IsolationStats, isolate,
 };
 use crate::object::ObjectCloud;
+use crate::pair::Candidate;
 use crate::pixels::{
     PixelFailure, PixelInput, PixelParams, PixelScratch, PixelSelection, select_pixels,
 };
@@ -345,25 +346,6 @@ impl Perceiver {
             frame,
             cloud: prepared,
         };
-        let r = g.orient(&analysis, right.point, Hand::Right);
-        let l = g.orient(&analysis, left.point, Hand::Left);
-        let alternatives: Vec<_> = alternatives
-            .into_iter()
-            .filter_map(|(ra, la, s)| {
-                let r = g.orient(&analysis, ra.point, Hand::Right).ok()?;
-                let l = g.orient(&analysis, la.point, Hand::Left).ok()?;
-                Some((ra, la, s, r, l))
-            })
-            .collect();
-        out.timings
-            .push((Component::NearestNeighbour, t4, monotonic_ns()));
-        let (right_rotation, left_rotation) = match (r, l) {
-            (Ok(r), Ok(l)) => (r, l),
-            (Err(e), _) | (_, Err(e)) => {
-                fail(&mut out, PerceptionStatus::NoOrientation, e.to_string());
-                return out;
-            }
-        };
         let direction = match self.settings.direction {
             DirectionChoice::RightToLeft => Direction::RightToLeft,
             DirectionChoice::LeftToRight => Direction::LeftToRight,
@@ -377,27 +359,33 @@ impl Perceiver {
                 }
             }
         };
-        out.grasps = Some(Grasps {
-            right,
-            left,
-            score,
-            right_rotation,
-            left_rotation,
-            direction,
-        });
-        out.alternatives = alternatives
+        // R_Rini and R_Lini of a pair from the class's database
+        let orient = |(right, left, score): (Candidate, Candidate, f32)| {
+            Ok::<_, SynthesisError>(Grasps {
+                right,
+                left,
+                score,
+                right_rotation: g.orient(&analysis, right.point, Hand::Right)?,
+                left_rotation: g.orient(&analysis, left.point, Hand::Left)?,
+                direction,
+            })
+        };
+        let best = orient((right, left, score));
+        // an alternative without orientations is left out
+        let alternatives: Vec<Grasps> = alternatives
             .into_iter()
-            .map(
-                |(right, left, score, right_rotation, left_rotation)| Grasps {
-                    right,
-                    left,
-                    score,
-                    right_rotation,
-                    left_rotation,
-                    direction,
-                },
-            )
+            .filter_map(|p| orient(p).ok())
             .collect();
+        out.timings
+            .push((Component::NearestNeighbour, t4, monotonic_ns()));
+        match best {
+            Ok(b) => out.grasps = Some(b),
+            Err(e) => {
+                fail(&mut out, PerceptionStatus::NoOrientation, e.to_string());
+                return out;
+            }
+        }
+        out.alternatives = alternatives;
         out
     }
 }

@@ -137,6 +137,15 @@ pub fn print_text(text: &str) -> Result<()> {
     }
 }
 
+/// A report on stdout: pretty JSON with `json`, else its table.
+pub fn print_report<T: serde::Serialize + std::fmt::Display>(report: &T, json: bool) -> Result<()> {
+    if json {
+        print_json(report)
+    } else {
+        print_text(&report.to_string())
+    }
+}
+
 /// `value` as pretty JSON on stdout, through [`print_text`].
 pub fn print_json<T: serde::Serialize + ?Sized>(value: &T) -> Result<()> {
     print_text(&format!("{}\n", serde_json::to_string_pretty(value)?))

@@ -325,12 +325,7 @@ fn grasp(a: GraspArgs) -> Result<ExitCode> {
         },
     )?;
     bar.finish_and_clear();
-    let text = if a.json {
-        format!("{}\n", serde_json::to_string_pretty(&report)?)
-    } else {
-        report.to_string()
-    };
-    super::common::print_text(&text)?;
+    super::common::print_report(&report, a.json)?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -421,12 +416,7 @@ fn regrasp(a: RegraspArgs) -> Result<ExitCode> {
     bar.finish_and_clear();
     let report =
         eval::regrasp::RegraspReport::new(a.scenes_per_object as usize, recordings, scenes);
-    let text = if a.json {
-        format!("{}\n", serde_json::to_string_pretty(&report)?)
-    } else {
-        report.to_string()
-    };
-    super::common::print_text(&text)?;
+    super::common::print_report(&report, a.json)?;
     Ok(ExitCode::SUCCESS)
 }
 
