@@ -728,8 +728,8 @@ fn rotation_of(p: &Pose) -> Matrix3<f64> {
 
 /// Largest `|RᵀR − I|` and `|det R − 1|` of a rotation in a hypothesis. Perception computes in
 /// f32, whose products of rotations drift by a few 1e-7 per operation, so this is looser than
-/// the problem's [`ROTATION_TOLERANCE`]; a rotation within it is made exact by
-/// [`nearest_rotation`] before anything uses it.
+/// the problem's [`ROTATION_TOLERANCE`](crate::problem::ROTATION_TOLERANCE); a rotation within
+/// it is made exact (its polar factor) before anything uses it.
 pub const WIRE_ROTATION_TOLERANCE: f64 = 1e-4;
 
 /// The rotation matrix nearest `r` (which is within [`WIRE_ROTATION_TOLERANCE`] of one).
