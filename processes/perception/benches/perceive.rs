@@ -116,6 +116,7 @@ fn bench(c: &mut Criterion) {
                     cloud: &f.cloud,
                     object: &objects[i],
                     left_base: Vec3::new(0.351, 0.216, 0.913),
+                    oracle: None,
                 },
                 &models.grasp_points.features,
                 &models.grasp_points.folded(),
@@ -199,6 +200,7 @@ fn bench(c: &mut Criterion) {
                     cloud: &frames[i].cloud,
                     object: &objects[i],
                     left_base: Vec3::new(0.351, 0.216, 0.913),
+                    oracle: None,
                 };
                 black_box(select_pixels(input, spec, model, &params, &mut s).space)
             })
@@ -219,6 +221,7 @@ fn bench(c: &mut Criterion) {
                         height: 480,
                         cloud: &f.cloud,
                         viewpoint: f.viewpoint,
+                        oracle: None,
                     })
                     .status,
             )

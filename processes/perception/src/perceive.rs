@@ -137,6 +137,9 @@ pub struct FrameInput<'a> {
     pub cloud: &'a [Vec3],
     /// The camera's position in the torso frame.
     pub viewpoint: Vec3,
+    /// Ground-truth grasp labels in place of the classifier (see `PixelInput::oracle`); `None`
+    /// outside evaluation.
+    pub oracle: Option<&'a [u8]>,
 }
 
 /// (start, end) monotonic ns of each component that ran.
@@ -282,6 +285,7 @@ impl Perceiver {
                 cloud: f.cloud,
                 object: &self.object,
                 left_base,
+                oracle: f.oracle,
             },
             &self.models.grasp_points.features,
             &self.models.folded,

@@ -31,6 +31,14 @@ pub struct PixelParams {
     /// ... and not on its outline: C^G's mask is eroded by this many pixels first, since stereo
     /// fattens foreground edges onto the table behind them.
     pub erode_px: u32,
+    /// A good point needs its neighbours' agreement: at least `min_support` of the pixels of R
+    /// within `support_radius_px` (a square window) must be good points too (0 radius: the
+    /// paper's test alone). The paper's pair score pulls both points to the extremes of the good
+    /// region, where a lone misclassified pixel or the rim of a graspable part sits; this drops
+    /// isolated points and keeps the pair a few pixels inside the part.
+    pub support_radius_px: u32,
+    /// The share of R's pixels around a good point that must be good (see `support_radius_px`).
+    pub min_support: f32,
     /// Pairs offered besides the paper's best one, for the planner to fall back on when both
     /// hands cannot hold that one at once (0: the paper's pair alone).
     pub alternative_pairs: usize,
@@ -50,6 +58,8 @@ impl Default for PixelParams {
             min_height_m: 0.05,
             on_object_only: true,
             erode_px: 1,
+            support_radius_px: 0,
+            min_support: 0.7,
             alternative_pairs: AlternativeParams::default().count,
             alternative_min_separation_m: AlternativeParams::default().min_separation_m,
             alternative_shift_px: AlternativeParams::default().min_shift_px,
@@ -126,6 +136,7 @@ pub struct PixelScratch {
     maps: FeatureMaps,
     on_object: Vec<bool>,
     order: Vec<(f32, u32)>,
+    support: SupportCounts,
 }
 
 /// What [`select_pixels`] reads.
@@ -141,6 +152,10 @@ pub struct PixelInput<'a> {
     pub object: &'a ObjectCloud,
     /// The left arm's base (torso frame), for the hand assignment.
     pub left_base: Vec3,
+    /// Ground-truth grasp labels (one per pixel, > 0 = graspable) taken as P in place of the
+    /// classifier's: evaluation's upper bound on what perfect grasp points give. `None` in the
+    /// process.
+    pub oracle: Option<&'a [u8]>,
 }
 
 /// Runs pixel selection with a folded model of `spec`'s features.
@@ -215,9 +230,27 @@ pub fn select_pixels(
     }
     for &i in &s.region {
         let (x, y) = (i as usize % cw, i as usize / cw);
-        let p = model.probability(&s.maps, x, y);
+        let p = match input.oracle {
+            Some(labels) => {
+                let (ix, iy) = (x + rect.x as usize, y + rect.y as usize);
+                f32::from(labels.get(iy * w + ix).is_some_and(|&l| l > 0))
+            }
+            None => model.probability(&s.maps, x, y),
+        };
         s.probabilities.push(p);
-        if p <= params.min_probability || !s.on_object[i as usize] {
+    }
+    let good =
+        |k: usize| s.probabilities[k] > params.min_probability && s.on_object[s.region[k] as usize];
+    if params.support_radius_px > 0 {
+        s.support.count(cw, ch, &s.region, good);
+    }
+    for (k, &i) in s.region.iter().enumerate() {
+        let (x, y) = (i as usize % cw, i as usize / cw);
+        if !good(k)
+            || !s
+                .support
+                .agrees(x, y, params.support_radius_px, params.min_support)
+        {
             continue;
         }
         let (ix, iy) = (x as u32 + rect.x, y as u32 + rect.y);
@@ -225,7 +258,7 @@ pub fn select_pixels(
         if point.is_finite() && object.table.height(point) >= params.min_height_m {
             s.candidates.push(Candidate {
                 pixel: [ix, iy],
-                probability: p,
+                probability: s.probabilities[k],
                 point,
             });
         }
@@ -261,6 +294,59 @@ pub fn select_pixels(
     }
 }
 
+/// Summed-area tables of R and of its good points over the crop, so the support of a point
+/// (good pixels of R around it over all pixels of R around it) costs four lookups.
+#[derive(Debug, Default)]
+struct SupportCounts {
+    width: usize,
+    height: usize,
+    /// `(width + 1) × (height + 1)` prefix sums: pixels of R, good pixels of R.
+    region: Vec<u32>,
+    good: Vec<u32>,
+}
+
+impl SupportCounts {
+    fn count(&mut self, w: usize, h: usize, region: &[u32], good: impl Fn(usize) -> bool) {
+        let stride = w + 1;
+        self.width = w;
+        self.height = h;
+        for t in [&mut self.region, &mut self.good] {
+            t.clear();
+            t.resize(stride * (h + 1), 0);
+        }
+        for (k, &i) in region.iter().enumerate() {
+            let (x, y) = (i as usize % w, i as usize / w);
+            self.region[(y + 1) * stride + x + 1] = 1;
+            self.good[(y + 1) * stride + x + 1] = good(k) as u32;
+        }
+        for t in [&mut self.region, &mut self.good] {
+            for y in 1..=h {
+                for x in 1..=w {
+                    let i = y * stride + x;
+                    t[i] += t[i - 1] + t[i - stride] - t[i - stride - 1];
+                }
+            }
+        }
+    }
+
+    /// Whether at least `min_share` of R's pixels in the window of `radius` around `(x, y)`
+    /// (clipped to the crop) are good; always true with radius 0.
+    fn agrees(&self, x: usize, y: usize, radius: u32, min_share: f32) -> bool {
+        if radius == 0 {
+            return true;
+        }
+        let r = radius as usize;
+        let (x0, y0) = (x.saturating_sub(r), y.saturating_sub(r));
+        let (x1, y1) = ((x + r + 1).min(self.width), (y + r + 1).min(self.height));
+        let stride = self.width + 1;
+        let sum = |t: &[u32]| {
+            t[y1 * stride + x1] + t[y0 * stride + x0] - t[y0 * stride + x1] - t[y1 * stride + x0]
+        };
+        let region = sum(&self.region);
+        region > 0 && sum(&self.good) as f32 >= min_share * region as f32
+    }
+}
+
 /// One step of 4-neighbour erosion of a mask (the border counts as outside); `tmp` is scratch.
 fn erode(mask: &mut [bool], w: usize, h: usize, tmp: &mut Vec<bool>) {
     tmp.clear();
@@ -292,5 +378,25 @@ mod tests {
         super::erode(&mut m, w, h, &mut vec![]);
         let kept: Vec<usize> = (0..w * h).filter(|&i| m[i]).collect();
         assert_eq!(kept, vec![2 * w + 2, 2 * w + 3]);
+    }
+
+    #[test]
+    fn support_drops_lone_points_and_keeps_the_core() {
+        // R is the whole 9x9 crop; good points: a 5x5 block at (1..6, 1..6) and one lone pixel.
+        let (w, h) = (9usize, 9usize);
+        let region: Vec<u32> = (0..(w * h) as u32).collect();
+        let lone = 7 * w + 7;
+        let good = |k: usize| ((1..6).contains(&(k % w)) && (1..6).contains(&(k / w))) || k == lone;
+        let mut s = super::SupportCounts::default();
+        s.count(w, h, &region, good);
+        // The block's centre: 9 of its 9 neighbours good; its corner (1, 1): 4 of 9.
+        assert!(s.agrees(3, 3, 1, 0.6));
+        assert!(!s.agrees(1, 1, 1, 0.6));
+        assert!(s.agrees(1, 1, 1, 0.4));
+        assert!(!s.agrees(7, 7, 1, 0.2));
+        // Radius 0 is the paper's test alone.
+        assert!(s.agrees(7, 7, 0, 1.0));
+        // Clipped at the crop's corner: the window (0..2, 0..2) holds 1 good of 4.
+        assert!(s.agrees(0, 0, 1, 0.25) && !s.agrees(0, 0, 1, 0.3));
     }
 }

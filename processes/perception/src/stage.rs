@@ -113,6 +113,7 @@ impl PerceptionStage {
             height: h,
             cloud: &self.cloud,
             viewpoint: t,
+            oracle: None,
         });
         let n = self.perceiver.object().points.len() as u32;
         (p, n)

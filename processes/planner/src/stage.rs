@@ -89,6 +89,10 @@ pub struct PlannerSettings {
     /// Grasp pairs tried, best first, until one is reachable by the giver and its two hands
     /// keep clear of each other and of the object at their grasps.
     pub max_pairs: usize,
+    /// Of those, the pairs whose handover is optimised (and, executing, whose sequence is
+    /// built) before the plan gives up: a pair whose best handover is infeasible or whose
+    /// sequence cannot be built hands over to the next. Each costs an optimisation.
+    pub max_optimized_pairs: usize,
     /// Publish the regrasp sequence's arm commands with each feasible plan.
     pub execute: bool,
     /// With `execute`, plan only from a joint state at most this old (ms, from its capture
@@ -124,6 +128,7 @@ impl Default for PlannerSettings {
             parallel_starts: MultiStartOptions::default().parallel,
             max_evaluations: 5000,
             max_pairs: 8,
+            max_optimized_pairs: 3,
             execute: false,
             joint_state_max_age_ms: 100.0,
             sequence: SequenceOptions::default(),
@@ -414,6 +419,7 @@ impl PlannerStage {
         for (key, value) in [
             ("max_evaluations", settings.max_evaluations),
             ("max_pairs", settings.max_pairs),
+            ("max_optimized_pairs", settings.max_optimized_pairs),
         ] {
             if value == 0 {
                 return Err(PlannerSetupError::Setting {
@@ -537,11 +543,14 @@ impl PlannerStage {
             metric: self.settings.metric,
             ..CostOptions::default()
         };
-        // The best pair whose grasps are rotations, whose giving grasp the giver reaches, and
-        // whose hands keep clear of each other and of the object (the same at every handover
-        // pose, so a pair that fails this is not optimised).
+        // Pairs by rank: one whose grasps are rotations, whose giving grasp the giver reaches,
+        // and whose hands keep clear of each other and of the object (the same at every
+        // handover pose, so a pair that fails this is not optimised) is optimised; when its
+        // best handover is infeasible or its regrasp sequence cannot be built, the next one is,
+        // up to `max_optimized_pairs`.
         let mut last_err = PlanFailure::NoPairs;
-        let mut chosen = None;
+        let mut last: Option<Planned> = None;
+        let (mut evaluations, mut optimized) = (0u32, 0usize);
         for (i, pair) in pairs.iter().take(self.settings.max_pairs).enumerate() {
             let (giver, taker) = match direction {
                 Direction::RightToLeft => (&pair.right, &pair.left),
@@ -590,14 +599,40 @@ impl PlannerStage {
                 last_err = PlanFailure::GraspsCollide { pair: i, contact };
                 continue;
             }
-            chosen = Some((i, q_giver, problem));
-            break;
+            let mut planned =
+                self.optimize_pair(direction, i, q_giver, &problem, q_giver_now, q_taker_now);
+            evaluations = evaluations.saturating_add(planned.evaluations);
+            planned.evaluations = evaluations;
+            if planned.status == PlanStatus::Feasible {
+                return planned;
+            }
+            last = Some(planned);
+            optimized += 1;
+            if optimized >= self.settings.max_optimized_pairs {
+                break;
+            }
         }
-        let Some((pair, q_giver, problem)) = chosen else {
-            return fail(last_err);
-        };
+        match last {
+            Some(planned) => planned,
+            None => fail(last_err),
+        }
+    }
+
+    /// Optimises the handover of pair `pair` (its giving grasp reached at `q_giver`) and, when
+    /// executing, builds its regrasp sequence.
+    fn optimize_pair(
+        &self,
+        direction: Direction,
+        pair: usize,
+        q_giver: [f64; 7],
+        problem: &Problem<'_>,
+        q_giver_now: [f64; 7],
+        q_taker_now: [f64; 7],
+    ) -> Planned {
+        let fail = |reason| Planned::failed(direction, reason);
+        let g = Side::from(direction.giver());
         let guesses = match &self.seeds {
-            Some(db) => db.guesses(&problem, self.settings.candidates),
+            Some(db) => db.guesses(problem, self.settings.candidates),
             None => vec![problem.default_guess()],
         };
         let cmaes = CmaesOptions {
@@ -631,7 +666,7 @@ impl PlannerStage {
                 Optimizer::NelderMeadThenCmaes(nelder_mead, cmaes)
             }
         };
-        let p = optimize_from(&problem, &guesses, &optimizer);
+        let p = optimize_from(problem, &guesses, &optimizer);
         let evaluations = p.evaluations.min(u32::MAX as usize) as u32;
         let e = &p.evaluation;
         let (Some(q_giver_opt), Some(q_taker_opt), true) = (e.q_giver, e.q_taker, e.feasible)
@@ -1312,6 +1347,41 @@ mod tests {
         let out = s.plan(&meta, &[pair], None);
         assert_eq!(out.status, PlanStatus::Feasible);
         assert!(out.commands.is_empty());
+    }
+
+    #[test]
+    fn a_pair_without_a_feasible_handover_hands_over_to_the_next() {
+        let (meta, pair) = example_hypothesis(stage(false).model()).unwrap();
+        // The taker's grasp 1.5 m from the giver's: both hands clear of each other and of the
+        // object, the giver reaches its grasp, and no handover pose brings the taker there.
+        let mut stretched = pair;
+        stretched.left.pose.translation[1] += 1.5;
+        let tries = |max_optimized_pairs| {
+            PlannerStage::new(PlannerSettings {
+                max_optimized_pairs,
+                ..Default::default()
+            })
+            .unwrap()
+            .plan(&meta, &[stretched, pair], None)
+        };
+        let alone = tries(1);
+        assert_eq!(alone.status, PlanStatus::Unreachable, "{:?}", alone.reason);
+        assert_eq!(alone.pair, None);
+        assert!(
+            matches!(alone.reason, Some(PlanFailure::Infeasible { pair: 0, .. })),
+            "{:?}",
+            alone.reason
+        );
+        let out = tries(2);
+        assert_eq!(out.status, PlanStatus::Feasible, "{:?}", out.reason);
+        assert_eq!(out.pair, Some(1));
+        // the evaluations of both optimisations are counted
+        assert!(
+            out.evaluations > alone.evaluations,
+            "{} {}",
+            out.evaluations,
+            alone.evaluations
+        );
     }
 
     #[test]

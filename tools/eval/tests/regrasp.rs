@@ -33,6 +33,7 @@ fn runner() -> RegraspRunner {
         planner,
         arm,
         timeout_s: 120.0,
+        oracle: false,
     }
 }
 
@@ -103,4 +104,18 @@ fn generated_drill_scenes_are_regrasped_in_the_simulation() {
     assert_eq!(report.overall.scenes, 4);
     assert_eq!(report.per_object["drill"]["right-to-left"].scenes, 4);
     assert!(report.to_string().contains("over 4 scenes"));
+    assert!(!report.to_string().contains("oracle"));
+
+    // With the ground truth as the classifier, every pair offered is graspable.
+    runner.oracle = true;
+    let scenes = evaluate_scenes(&path, &mut runner, drill, &libs, d, &mut || ()).unwrap();
+    let offered: Vec<_> = scenes.iter().filter(|o| o.pairs > 0).collect();
+    assert!(!offered.is_empty(), "{scenes:#?}");
+    for o in offered {
+        assert!(o.both_in_region, "{o:?}");
+        assert!(!matches!(o.failure, Some((Stage::Perception, _))), "{o:?}");
+    }
+    let mut report = RegraspReport::new(4, vec![path.display().to_string()], scenes);
+    report.oracle_grasp_points = true;
+    assert!(report.to_string().contains("--oracle-grasp-points"));
 }

@@ -66,6 +66,16 @@ impl FramePipeline {
 
     /// Stereo then perception on `pair`.
     pub fn run(&mut self, pair: &StereoPair) -> Result<FrameOutcome> {
+        self.run_with_oracle(pair, None)
+    }
+
+    /// As [`FramePipeline::run`], with ground-truth grasp labels (one per pixel) in place of
+    /// the classifier's P when `oracle` is given: the upper bound perfect grasp points give.
+    pub fn run_with_oracle(
+        &mut self,
+        pair: &StereoPair,
+        oracle: Option<&[u8]>,
+    ) -> Result<FrameOutcome> {
         pair.check().map_err(anyhow::Error::msg)?;
         let channels = match pair.encoding {
             ImageEncoding::Rgb8 => Channels::Rgb,
@@ -100,6 +110,7 @@ impl FramePipeline {
             height: h,
             cloud: &self.cloud,
             viewpoint,
+            oracle,
         });
         Ok(FrameOutcome {
             perception,

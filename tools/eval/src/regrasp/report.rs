@@ -62,6 +62,8 @@ pub struct RegraspReport {
     pub reasons: Vec<(String, usize)>,
     /// Every scene.
     pub scenes: Vec<RegraspOutcome>,
+    /// The grasp points came from the ground truth, not the classifier (an upper bound).
+    pub oracle_grasp_points: bool,
 }
 
 /// A reason with its figures stripped, so equal causes group: "pair 0: at the grasps fingers
@@ -114,6 +116,7 @@ impl RegraspReport {
             per_object,
             reasons,
             scenes,
+            oracle_grasp_points: false,
         }
     }
 }
@@ -193,6 +196,13 @@ impl fmt::Display for RegraspReport {
                 writeln!(f, "  {n:>4}  {why}")?;
             }
             writeln!(f)?;
+        }
+        if self.oracle_grasp_points {
+            writeln!(
+                f,
+                "grasp points: the ground truth's graspable pixels in place of the classifier's \
+                 (--oracle-grasp-points), an upper bound on what perception can give"
+            )?;
         }
         writeln!(
             f,

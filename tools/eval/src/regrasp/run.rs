@@ -112,6 +112,9 @@ pub struct RegraspRunner {
     pub arm: ArmSettings,
     /// Simulated seconds a sequence may take.
     pub timeout_s: f64,
+    /// Ground-truth grasp labels in place of the classifier (perfect grasp points): the share
+    /// the planner, the hands and the simulation reach when perception's points are right.
+    pub oracle: bool,
 }
 
 impl RegraspRunner {
@@ -125,7 +128,11 @@ impl RegraspRunner {
         direction: Direction,
     ) -> Result<RegraspOutcome> {
         let t0 = std::time::Instant::now();
-        let out = self.pipeline.run(pair).context("stereo and perception")?;
+        let oracle = self.oracle.then_some(frame.grasp.as_slice());
+        let out = self
+            .pipeline
+            .run_with_oracle(pair, oracle)
+            .context("stereo and perception")?;
         let perception_ms = t0.elapsed().as_secs_f64() * 1e3;
         let p = &out.perception;
         let score = score_frame(

@@ -53,6 +53,11 @@ pub struct RegraspArgs {
     /// Simulated seconds a regrasp sequence may take.
     #[arg(long, default_value_t = 120.0)]
     pub timeout_s: f64,
+    /// Take the ground truth's graspable pixels as the classifier's output (P = 1 inside the
+    /// annotated regions, 0 elsewhere): what the rest of the pipeline reaches with perfect
+    /// grasp points, to tell perception's share of the failures from the planner's and hands'.
+    #[arg(long)]
+    pub oracle_grasp_points: bool,
 }
 
 /// `regrasp eval grasp`.
@@ -377,6 +382,7 @@ fn regrasp(a: RegraspArgs) -> Result<ExitCode> {
         planner,
         arm,
         timeout_s: a.timeout_s,
+        oracle: a.oracle_grasp_points,
     };
     let directions: Vec<Direction> = match a.direction {
         Some(d) => vec![d],
@@ -414,8 +420,9 @@ fn regrasp(a: RegraspArgs) -> Result<ExitCode> {
         }
     }
     bar.finish_and_clear();
-    let report =
+    let mut report =
         eval::regrasp::RegraspReport::new(a.scenes_per_object as usize, recordings, scenes);
+    report.oracle_grasp_points = a.oracle_grasp_points;
     super::common::print_report(&report, a.json)?;
     Ok(ExitCode::SUCCESS)
 }
