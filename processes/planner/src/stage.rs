@@ -14,7 +14,7 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
-use robot::collision::{Body, CollisionModel};
+use robot::collision::{Body, CollisionModel, OrientedBox};
 use robot::ik::Unreachable;
 use robot::math::Frame;
 use robot::{IkError, IkOptions, JointError, JointVector, RobotModel, Side};
@@ -40,7 +40,9 @@ use crate::problem::{
 };
 use crate::seed_file::SeedFileError;
 use crate::seeds::SeedDatabase;
-use crate::sequence::{ArmStep, SequenceError, SequenceInput, SequenceOptions, regrasp_sequence};
+use crate::sequence::{
+    ArmStep, SequenceError, SequenceInput, SequenceOptions, blocked_grasp, regrasp_sequence,
+};
 
 /// The optimiser the stage runs from the trained seeds. `regrasp eval optimizer` measured one
 /// Algorithm 1 run from the nearest seed to miss the paper grid's optimum on most problems
@@ -93,6 +95,9 @@ pub struct PlannerSettings {
     /// built) before the plan gives up: a pair whose best handover is infeasible or whose
     /// sequence cannot be built hands over to the next. Each costs an optimisation.
     pub max_optimized_pairs: usize,
+    /// How far (m) a hand may be backed off along its approach so that its palm does not enter
+    /// the perceived object box at the grasp (0: grasps as perceived).
+    pub max_palm_standoff_m: f64,
     /// Publish the regrasp sequence's arm commands with each feasible plan.
     pub execute: bool,
     /// With `execute`, plan only from a joint state at most this old (ms, from its capture
@@ -129,6 +134,7 @@ impl Default for PlannerSettings {
             max_evaluations: 5000,
             max_pairs: 8,
             max_optimized_pairs: 3,
+            max_palm_standoff_m: 0.03,
             execute: false,
             joint_state_max_age_ms: 100.0,
             sequence: SequenceOptions::default(),
@@ -190,6 +196,18 @@ pub enum PlanFailure {
         pair: usize,
         /// The tightest pair.
         contact: Contact,
+    },
+    /// The giver's arm at its grasp on the object standing on the table touches or enters
+    /// something (the table, the object, the other arm): the grasp has no reach.
+    #[error(
+        "pair {pair}: at the giving grasp on the table {} and {} are {:.4} m apart",
+        contact.a, contact.b, contact.distance
+    )]
+    GraspBlocked {
+        /// Index of the pair in the hypothesis.
+        pair: usize,
+        /// The closest contact.
+        contact: robot::collision::Proximity,
     },
     /// The giver cannot reach its grasp on any of the pairs tried (the last one's reason).
     #[error("pair {pair}: giver grasp unreachable: {source}")]
@@ -257,6 +275,7 @@ impl PlanFailure {
             PlanFailure::ArmsBusy { .. } => PlanStatus::ArmsBusy,
             PlanFailure::GiverUnreachable { .. } => PlanStatus::Unreachable,
             PlanFailure::GraspsCollide { .. }
+            | PlanFailure::GraspBlocked { .. }
             | PlanFailure::Infeasible {
                 reason: Some(Infeasibility::Collision { .. }),
                 ..
@@ -428,6 +447,13 @@ impl PlannerStage {
                 });
             }
         }
+        let standoff = settings.max_palm_standoff_m;
+        if !(standoff.is_finite() && standoff >= 0.0) {
+            return Err(PlannerSetupError::Setting {
+                key: "max_palm_standoff_m",
+                message: format!("expected a finite distance >= 0 m, got {standoff}"),
+            });
+        }
         let age = settings.joint_state_max_age_ms;
         if !(age.is_finite() && age > 0.0) {
             return Err(PlannerSetupError::Setting {
@@ -558,13 +584,19 @@ impl PlannerStage {
             };
             let grasps = grasp_of(giver, i, FailureRole::Giver)
                 .and_then(|g| Ok((g, grasp_of(taker, i, FailureRole::Taker)?)));
-            let (giver, taker) = match grasps {
+            let (mut giver, mut taker) = match grasps {
                 Ok(g) => g,
                 Err(why) => {
                     last_err = why;
                     continue;
                 }
             };
+            if let Some(b) = perceived_box(meta) {
+                let col = self.model.collision();
+                let standoff = self.settings.max_palm_standoff_m;
+                seat_palm(col, g, &mut giver, &b, standoff);
+                seat_palm(col, t, &mut taker, &b, standoff);
+            }
             let q_giver = match self.model.solve_ik(
                 g,
                 &giver.frame().to_isometry(),
@@ -597,6 +629,18 @@ impl PlannerStage {
                 && contact.slack() < 0.0
             {
                 last_err = PlanFailure::GraspsCollide { pair: i, contact };
+                continue;
+            }
+            let s = problem.spec();
+            if let Some(contact) = blocked_grasp(
+                &self.model,
+                g,
+                &q_giver,
+                &q_taker_now,
+                &s.object.half_extents,
+                &s.object.pose_in_giver_hand,
+            ) {
+                last_err = PlanFailure::GraspBlocked { pair: i, contact };
                 continue;
             }
             let mut planned =
@@ -734,6 +778,54 @@ impl PlannerStage {
             failure: PlanFailureReason::NONE,
             sequence_start_ns,
         }
+    }
+}
+
+/// The hypothesis's object box in the torso frame, when it carries a valid one.
+fn perceived_box(meta: &GraspHypothesisMeta) -> Option<OrientedBox> {
+    let he = Vector3::from(meta.object_half_extents);
+    let r = rotation_of(&meta.object_pose);
+    let (deviation, det) = rotation_deviation(&r);
+    (he.iter().all(|v| v.is_finite() && *v > 0.0)
+        && meta.object_pose.is_finite()
+        && deviation <= WIRE_ROTATION_TOLERANCE
+        && (det - 1.0).abs() <= WIRE_ROTATION_TOLERANCE)
+        .then(|| OrientedBox {
+            center: Vector3::from(meta.object_pose.translation),
+            rotation: nearest_rotation(&r),
+            half_extents: he,
+        })
+}
+
+/// Backs the hand of `side` off along its approach until its palm no longer enters the
+/// object's box, by at most `max_standoff` (m): the grasp point is a surface point and the
+/// approach the surface's normal there, so on a curved or tilted face the palm's edge can dip
+/// into the box the planner holds. The fingers reach past the point and still close on it.
+/// A palm deeper than that is left for the grasp check to reject.
+fn seat_palm(
+    col: &CollisionModel,
+    side: Side,
+    grasp: &mut Grasp,
+    object: &OrientedBox,
+    max_standoff: f64,
+) {
+    let approach = grasp.rotation.column(2).into_owned();
+    let start = grasp.position;
+    // a few steps: the depth along the approach can exceed the signed distance on a slant
+    for _ in 0..4 {
+        let hand = col.pose_hand(side, &grasp.frame().to_isometry());
+        let Some(p) = col.holding_hand_object(&hand, object) else {
+            return;
+        };
+        if p.distance >= 0.0 {
+            return;
+        }
+        let next = grasp.position - approach * (1e-3 - p.distance);
+        if (next - start).norm() > max_standoff {
+            grasp.position = start;
+            return;
+        }
+        grasp.position = next;
     }
 }
 
@@ -925,6 +1017,13 @@ pub fn failure_reason(
             new(K::Collision, R::None, Some(*pair)),
             (&contact.a, &contact.b),
             [contact.distance, contact.required],
+        ),
+        PlanFailure::GraspBlocked { pair, contact } => collision(
+            col,
+            role_of,
+            new(K::Collision, R::Giver, Some(*pair)),
+            (&contact.a, &contact.b),
+            [contact.distance, 0.0],
         ),
         PlanFailure::Problem { pair, source } => match source {
             ProblemError::NotRotation {
@@ -1347,6 +1446,40 @@ mod tests {
         let out = s.plan(&meta, &[pair], None);
         assert_eq!(out.status, PlanStatus::Feasible);
         assert!(out.commands.is_empty());
+    }
+
+    #[test]
+    fn a_palm_dipping_into_the_box_is_backed_off_along_the_approach() {
+        let m = RobotModel::default_herb();
+        let col = m.collision();
+        // the hand at the origin approaching along +z; the object fills z >= top
+        let boxed = |top: f64| OrientedBox {
+            center: Vector3::new(0.0, 0.0, top + 0.5),
+            rotation: Matrix3::identity(),
+            half_extents: Vector3::new(0.3, 0.3, 0.5),
+        };
+        let palm = |g: &Grasp, b: &OrientedBox| {
+            col.holding_hand_object(&col.pose_hand(Side::Right, &g.frame().to_isometry()), b)
+                .unwrap()
+                .distance
+        };
+        let at_origin = Grasp {
+            position: Vector3::zeros(),
+            rotation: Matrix3::identity(),
+        };
+        let shallow = boxed(-0.035);
+        let mut g = at_origin;
+        let before = palm(&g, &shallow);
+        assert!(before < -0.005, "{before}");
+        seat_palm(col, Side::Right, &mut g, &shallow, 0.03);
+        assert!(palm(&g, &shallow) >= 0.0, "{g:?}");
+        assert!(g.position.x == 0.0 && g.position.y == 0.0);
+        assert!(g.position.z < 0.0 && g.position.z > before - 0.002, "{g:?}");
+        // deeper than the standoff allows: left as perceived, for the grasp check to reject
+        let deep = boxed(-0.08);
+        let mut g = at_origin;
+        seat_palm(col, Side::Right, &mut g, &deep, 0.03);
+        assert_eq!(g.position, Vector3::zeros());
     }
 
     #[test]

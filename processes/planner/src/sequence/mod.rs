@@ -406,6 +406,36 @@ impl Builder<'_> {
 }
 
 /// The commands of the whole regrasp, in execution order.
+/// The closest contact of the giver's arm at its grasp on the object standing on the table
+/// (the scene the reach ends in), when it touches or enters something there (distance < 0):
+/// such a grasp has no reach step, at any handover pose, so a planner can skip it before
+/// optimising. `None` when clear (or outside the limits: the sequence says so itself).
+pub fn blocked_grasp(
+    model: &RobotModel,
+    giver: Side,
+    q_giver_grasp: &JointVector,
+    q_taker_now: &JointVector,
+    object_half_extents: &Vector3<f64>,
+    object_in_giver_hand: &Isometry3<f64>,
+) -> Option<robot::collision::Proximity> {
+    let on_table = model
+        .arm(giver)
+        .hand_frame_unchecked(q_giver_grasp)
+        .to_isometry()
+        * object_in_giver_hand;
+    let scene = Scene::new(
+        model,
+        object_half_extents,
+        ObjectAt::Table(on_table),
+        &[giver],
+        0.0,
+    )
+    .ok()?;
+    scene
+        .closest(&scene::both(giver, q_giver_grasp, q_taker_now))
+        .filter(|p| p.distance < 0.0)
+}
+
 pub fn regrasp_sequence(
     model: &RobotModel,
     input: &SequenceInput,
