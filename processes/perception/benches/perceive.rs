@@ -167,6 +167,12 @@ fn bench(c: &mut Criterion) {
     let saxena_folded = perception::classifier::FoldedModel {
         weights: vec![1e-3; saxena.len()],
         bias: 0.0,
+        shape: folded.shape.clone(),
+    };
+    // The shipped filters without the shape features, for what those cost.
+    let image_only = perception::classifier::FoldedModel {
+        shape: Vec::new(),
+        ..folded.clone()
     };
     // The paper's pair alone, for the cost of the alternative pairs offered to the planner.
     let paper_pair_only = PixelParams {
@@ -180,6 +186,12 @@ fn bench(c: &mut Criterion) {
             &shipped,
             &folded,
             paper_pair_only,
+        ),
+        (
+            "pixel_selection_image_features_only",
+            &shipped,
+            &image_only,
+            PixelParams::default(),
         ),
         (
             "pixel_selection_saxena459",

@@ -2,6 +2,7 @@
 //! standardised features, and its model file (`config/models/grasp_points.json`).
 
 use crate::features::{FeatureMaps, FeatureSpec};
+use crate::shape::SHAPE_FEATURES;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -46,8 +47,23 @@ pub struct GraspPointModel {
     pub weights: Vec<f32>,
     /// Intercept.
     pub intercept: f32,
+    /// The shape features' part of θ ([`crate::shape`]), when the model uses them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shape: Option<ShapeTerm>,
     /// Provenance and test figures.
     pub training: TrainingInfo,
+}
+
+/// θ of the shape features (one value per [`crate::shape::SHAPE_NAMES`]), standardised as the
+/// image features are.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShapeTerm {
+    /// Per-feature mean of the training data.
+    pub mean: Vec<f32>,
+    /// Per-feature standard deviation (> 0).
+    pub std: Vec<f32>,
+    /// θ on the standardised features.
+    pub weights: Vec<f32>,
 }
 
 /// A model file that cannot be used.
@@ -131,6 +147,26 @@ impl GraspPointModel {
         if self.std.iter().any(|&s| s <= 0.0) {
             return Err("std has a value ≤ 0".into());
         }
+        if let Some(s) = &self.shape {
+            for (name, v) in [
+                ("shape.mean", &s.mean),
+                ("shape.std", &s.std),
+                ("shape.weights", &s.weights),
+            ] {
+                if v.len() != SHAPE_FEATURES {
+                    return Err(format!(
+                        "{name} has {} values, the shape features {SHAPE_FEATURES}",
+                        v.len()
+                    ));
+                }
+                if v.iter().any(|x| !x.is_finite()) {
+                    return Err(format!("{name} has a non-finite value"));
+                }
+            }
+            if s.std.iter().any(|&v| v <= 0.0) {
+                return Err("shape.std has a value ≤ 0".into());
+            }
+        }
         if !self.intercept.is_finite() {
             return Err("intercept is not finite".into());
         }
@@ -153,7 +189,19 @@ impl GraspPointModel {
                 .zip(&self.mean)
                 .map(|((t, s), m)| t * m / s)
                 .sum::<f32>();
-        FoldedModel { weights, bias }
+        let (shape, shape_bias) = match &self.shape {
+            Some(s) => {
+                let w: Vec<f32> = s.weights.iter().zip(&s.std).map(|(t, d)| t / d).collect();
+                let b: f32 = w.iter().zip(&s.mean).map(|(w, m)| w * m).sum();
+                (w, b)
+            }
+            None => (Vec::new(), 0.0),
+        };
+        FoldedModel {
+            weights,
+            bias: bias - shape_bias,
+            shape,
+        }
     }
 }
 
@@ -162,15 +210,30 @@ impl GraspPointModel {
 pub struct FoldedModel {
     /// `θ / σ`.
     pub weights: Vec<f32>,
-    /// `b − Σ θ μ / σ`.
+    /// `b − Σ θ μ / σ`, over the image and the shape features.
     pub bias: f32,
+    /// `θ / σ` of the shape features; empty when the model has none.
+    pub shape: Vec<f32>,
 }
 
 impl FoldedModel {
-    /// P(good grasp point) of crop pixel (x, y).
+    /// Whether the model reads shape features ([`crate::shape`]).
+    pub fn uses_shape(&self) -> bool {
+        !self.shape.is_empty()
+    }
+
+    /// P(good grasp point) of crop pixel (x, y), with its shape features when the model uses
+    /// them (ignored otherwise).
     #[inline]
-    pub fn probability(&self, maps: &FeatureMaps, x: usize, y: usize) -> f32 {
-        sigmoid(maps.dot(x, y, &self.weights) + self.bias)
+    pub fn probability(
+        &self,
+        maps: &FeatureMaps,
+        x: usize,
+        y: usize,
+        shape: &[f32; SHAPE_FEATURES],
+    ) -> f32 {
+        let s: f32 = self.shape.iter().zip(shape).map(|(w, v)| w * v).sum();
+        sigmoid(maps.dot(x, y, &self.weights) + s + self.bias)
     }
 }
 
@@ -200,6 +263,7 @@ mod tests {
             std: vec![4.0],
             weights: vec![8.0],
             intercept: 1.0,
+            shape: None,
             training: TrainingInfo {
                 data_seed: 1,
                 train_scenes: 0,

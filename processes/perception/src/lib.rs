@@ -25,6 +25,7 @@ pub mod pair;
 pub mod perceive;
 pub mod pixels;
 pub mod region;
+pub mod shape;
 pub mod stage;
 pub mod synthesis;
 

@@ -9,6 +9,7 @@ use crate::features::{FeatureMaps, FeatureSpec};
 use crate::object::ObjectCloud;
 use crate::pair::{AlternativeParams, Candidate, alternatives, assign_hands, select_pair};
 use crate::region::edge_windows;
+use crate::shape::{NEUTRAL, ObjectShape};
 use glam::Vec3;
 use serde::Deserialize;
 
@@ -58,7 +59,7 @@ impl Default for PixelParams {
             min_height_m: 0.05,
             on_object_only: true,
             erode_px: 1,
-            support_radius_px: 0,
+            support_radius_px: 2,
             min_support: 0.7,
             alternative_pairs: AlternativeParams::default().count,
             alternative_min_separation_m: AlternativeParams::default().min_separation_m,
@@ -228,14 +229,23 @@ pub fn select_pixels(
     } {
         erode(&mut s.on_object, cw, ch, &mut s.mark);
     }
+    let shape = model
+        .uses_shape()
+        .then(|| ObjectShape::of(object))
+        .flatten();
+    let mut shape_features = NEUTRAL;
     for &i in &s.region {
         let (x, y) = (i as usize % cw, i as usize / cw);
+        if let Some(sh) = &shape {
+            let (ix, iy) = (x + rect.x as usize, y + rect.y as usize);
+            shape_features = sh.features(input.cloud, w, h, ix, iy);
+        }
         let p = match input.oracle {
             Some(labels) => {
                 let (ix, iy) = (x + rect.x as usize, y + rect.y as usize);
                 f32::from(labels.get(iy * w + ix).is_some_and(|&l| l > 0))
             }
-            None => model.probability(&s.maps, x, y),
+            None => model.probability(&s.maps, x, y, &shape_features),
         };
         s.probabilities.push(p);
     }

@@ -17,11 +17,12 @@ use linfa::prelude::*;
 use linfa_logistic::LogisticRegression;
 use ndarray::{Array1, Array2};
 use perception::canny::{CannyParams, CannyScratch, canny};
-use perception::classifier::{GraspPointModel, MODEL_VERSION, TrainingInfo, sigmoid};
+use perception::classifier::{GraspPointModel, MODEL_VERSION, ShapeTerm, TrainingInfo};
 use perception::crop::{Channels, Crop, cut, object_rect};
 use perception::features::{Energy, FILTER_NAMES, FeatureMaps, FeatureSpec, Neighbourhood};
 use perception::pixels::PixelParams;
 use perception::region::edge_windows;
+use perception::shape::{NEUTRAL, ObjectShape, SHAPE_FEATURES, SHAPE_NAMES};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
@@ -55,6 +56,8 @@ pub struct TrainGraspPointsOptions {
     pub augment: bool,
     /// Square roots of the energies ([`FeatureSpec::sqrt`]).
     pub sqrt: bool,
+    /// The shape features of C^G (`perception::shape`) beside the image filters.
+    pub shape: bool,
     /// Worker threads (0: one per core).
     pub threads: usize,
     /// Output file.
@@ -73,6 +76,7 @@ impl Default for TrainGraspPointsOptions {
             l2: 1e-3,
             augment: true,
             sqrt: true,
+            shape: true,
             threads: 0,
             output: PathBuf::from(DEFAULT_MODEL_PATH),
         }
@@ -108,6 +112,8 @@ pub struct Report {
     pub selected: Scores,
     /// The written model on its own training pixels (a fit that failed shows here).
     pub train_fit: Scores,
+    /// The selected filters without the shape features (when the model has them).
+    pub without_shape: Option<Scores>,
     /// The filters selected, best first, with their weight share in the full model.
     pub ranking: Vec<(String, f64)>,
     /// Scenes whose isolation failed (skipped), train and test.
@@ -118,6 +124,8 @@ pub struct Report {
 struct Labelled {
     crop: Crop,
     pixels: Vec<(u32, u32, bool)>,
+    /// The shape features of each pixel (`perception::shape`), in `pixels`' order.
+    shape: Vec<[f32; SHAPE_FEATURES]>,
 }
 
 /// Renders `count` scenes of `seed` and keeps, per scene, the crop and up to `per_scene`
@@ -206,7 +214,7 @@ fn collect(
                         }
                     }
                     let mut rng = StdRng::seed_from_u64(view.scene.seed);
-                    let pixels = if per_scene == 0 {
+                    let pixels: Vec<(u32, u32, bool)> = if per_scene == 0 {
                         pos.into_iter().chain(neg).collect()
                     } else {
                         pos.shuffle(&mut rng);
@@ -217,7 +225,25 @@ fn collect(
                         neg.truncate(nn);
                         pos.into_iter().chain(neg).collect()
                     };
-                    out.push(Some(Labelled { crop, pixels }));
+                    let frame = ObjectShape::of(object);
+                    let shape = pixels
+                        .iter()
+                        .map(|&(x, y, _)| match &frame {
+                            Some(f) => f.features(
+                                &view.cloud,
+                                view.pair.width,
+                                view.pair.height,
+                                (x + rect.x) as usize,
+                                (y + rect.y) as usize,
+                            ),
+                            None => NEUTRAL,
+                        })
+                        .collect();
+                    out.push(Some(Labelled {
+                        crop,
+                        pixels,
+                        shape,
+                    }));
                 }
                 Ok(out)
             })
@@ -236,16 +262,20 @@ fn collect(
     Ok((scenes, skipped))
 }
 
-/// The feature matrix and labels of `scenes` under `spec`.
-fn design(scenes: &[Labelled], spec: &FeatureSpec) -> (Vec<f32>, Vec<bool>) {
+/// The feature matrix and labels of `scenes` under `spec`, each row followed by the pixel's
+/// shape features when `shape`.
+fn design(scenes: &[Labelled], spec: &FeatureSpec, shape: bool) -> (Vec<f32>, Vec<bool>) {
     let mut maps = FeatureMaps::default();
     let mut x = vec![];
     let mut y = vec![];
     for s in scenes {
         let (w, h) = (s.crop.rect.width as usize, s.crop.rect.height as usize);
         maps.compute(spec, w, h, &s.crop.y, &s.crop.cb, &s.crop.cr);
-        for &(px, py, label) in &s.pixels {
+        for (&(px, py, label), f) in s.pixels.iter().zip(&s.shape) {
             maps.gather(px as usize, py as usize, &mut x);
+            if shape {
+                x.extend_from_slice(f);
+            }
             y.push(label);
         }
     }
@@ -331,8 +361,8 @@ fn score(model: &GraspPointModel, scenes: &[Labelled]) -> Scores {
     for s in scenes {
         let (w, h) = (s.crop.rect.width as usize, s.crop.rect.height as usize);
         maps.compute(&model.features, w, h, &s.crop.y, &s.crop.cb, &s.crop.cr);
-        for &(x, y, label) in &s.pixels {
-            let p = sigmoid(maps.dot(x as usize, y as usize, &folded.weights) + folded.bias);
+        for (&(x, y, label), f) in s.pixels.iter().zip(&s.shape) {
+            let p = folded.probability(&maps, x as usize, y as usize, f);
             total += 1;
             pos += label as usize;
             right += ((p > 0.5) == label) as usize;
@@ -398,14 +428,21 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
         test_recall_at_0_9: test.recall_at_0_9,
         notes,
     };
-    let build = |spec: FeatureSpec| -> Result<(GraspPointModel, usize)> {
-        let (x, y) = design(&train_set, &spec);
+    let build = |spec: FeatureSpec, with_shape: bool| -> Result<(GraspPointModel, usize)> {
+        let (x, y) = design(&train_set, &spec, with_shape);
+        let n = spec.len();
+        let extra = if with_shape { SHAPE_FEATURES } else { 0 };
         let Fitted {
-            mean,
-            std,
-            weights,
+            mut mean,
+            mut std,
+            mut weights,
             intercept,
-        } = fit(&x, &y, spec.len(), opts.l2)?;
+        } = fit(&x, &y, n + extra, opts.l2)?;
+        let shape = with_shape.then(|| ShapeTerm {
+            mean: mean.split_off(n),
+            std: std.split_off(n),
+            weights: weights.split_off(n),
+        });
         let placeholder = Scores {
             features: 0,
             accuracy: 0.0,
@@ -422,15 +459,19 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
                 std,
                 weights,
                 intercept,
+                shape,
                 training: info(y.len(), &placeholder, vec![]),
             },
             y.len(),
         ))
     };
-    let (mut full, n_full) = build(FeatureSpec {
-        sqrt: opts.sqrt,
-        ..FeatureSpec::saxena()
-    })?;
+    let (mut full, n_full) = build(
+        FeatureSpec {
+            sqrt: opts.sqrt,
+            ..FeatureSpec::saxena()
+        },
+        opts.shape,
+    )?;
     let full_scores = score(&full, &test_set);
 
     // Rank filters by their share of the full model's |θ|.
@@ -455,8 +496,14 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
         neighbourhood: Neighbourhood::Cross,
         sqrt: opts.sqrt,
     };
-    let (mut selected, n_sel) = build(selected_spec)?;
+    let (mut selected, n_sel) = build(selected_spec.clone(), opts.shape)?;
     let selected_scores = score(&selected, &test_set);
+    // what the shape features add: the selected filters alone
+    let without_shape = if opts.shape {
+        Some(score(&build(selected_spec, false)?.0, &test_set))
+    } else {
+        None
+    };
     let ranking: Vec<(String, f64)> = ranking
         .iter()
         .map(|&(f, s)| (FILTER_NAMES[spec.filters[f] as usize].to_string(), s))
@@ -465,7 +512,7 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
         .iter()
         .map(|(n, _)| n.as_str())
         .collect();
-    let notes = vec![
+    let mut notes = vec![
         format!(
             "features: Saxena's 459 (test accuracy {:.4}, precision@0.9 {:.4}) against {} selected ({:.4}, {:.4})",
             full_scores.accuracy,
@@ -488,6 +535,18 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
         ),
         format!("scenes skipped (isolation failed): {skipped_train} train, {skipped_test} test"),
     ];
+    if let Some(w) = &without_shape {
+        notes.push(format!(
+            "shape features ({}) beside the filters: selected filters alone test accuracy {:.4}, precision@0.9 {:.4}, recall@0.9 {:.4}; with them {:.4}, {:.4}, {:.4}",
+            SHAPE_NAMES.join(", "),
+            w.accuracy,
+            w.precision_at_0_9,
+            w.recall_at_0_9,
+            selected_scores.accuracy,
+            selected_scores.precision_at_0_9,
+            selected_scores.recall_at_0_9
+        ));
+    }
     let prefer_selected = selected_scores.accuracy + opts.max_accuracy_loss >= full_scores.accuracy;
     full.training = info(n_full, &full_scores, notes.clone());
     selected.training = info(n_sel, &selected_scores, notes);
@@ -504,6 +563,7 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
         full: full_scores,
         selected: selected_scores,
         train_fit,
+        without_shape,
         ranking,
         skipped: (skipped_train, skipped_test),
     })

@@ -43,6 +43,12 @@ fn a_small_training_run_writes_a_model_that_beats_chance() {
     // The fit separates its own (balanced) pixels: a sign or label-order slip would not.
     assert!(r.train_fit.balanced_accuracy > 0.65, "{:?}", r.train_fit);
     assert_eq!(r.ranking.len(), 17);
+    // The shape features are fitted beside the filters, and the filters alone scored too.
+    let shape = loaded.shape.as_ref().expect("shape features in the model");
+    assert_eq!(shape.weights.len(), perception::shape::SHAPE_FEATURES);
+    assert!(shape.weights.iter().any(|w| *w != 0.0));
+    assert!(r.without_shape.is_some());
+    assert!(info.notes.iter().any(|n| n.starts_with("shape features")));
     // A bad option is refused before any rendering.
     let bad = TrainGraspPointsOptions {
         selected_filters: 0,

@@ -50,6 +50,10 @@ pub struct GraspPointsArgs {
     /// Raw energies instead of their square roots (Saxena's original features).
     #[arg(long)]
     pub raw_energies: bool,
+    /// Image filters only: leave out the shape features of the isolated cloud (position along
+    /// its principal axis, height, surface normal against the axis and the table).
+    #[arg(long)]
+    pub no_shape_features: bool,
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -71,6 +75,7 @@ impl From<&GraspPointsArgs> for TrainGraspPointsOptions {
             selected_filters: a.selected_filters,
             augment: !a.no_augment,
             sqrt: !a.raw_energies,
+            shape: !a.no_shape_features,
             threads: a.threads,
             output: a.output.clone(),
             ..TrainGraspPointsOptions::default()
@@ -103,6 +108,9 @@ fn grasp_points(a: &GraspPointsArgs) -> Result<()> {
     );
     row("saxena", &r.full);
     row("selected", &r.selected);
+    if let Some(w) = &r.without_shape {
+        row("no shape", w);
+    }
     println!(
         "  graspable share of the test pixels: {:.3}",
         r.full.positive_share
