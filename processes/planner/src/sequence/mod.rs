@@ -753,6 +753,46 @@ mod tests {
         (m, input, steps)
     }
 
+    #[test]
+    fn a_giving_grasp_down_in_the_table_is_blocked_and_the_example_is_not() {
+        let (m, input, _) = example_sequence();
+        let blocked = |q: &JointVector| {
+            blocked_grasp(
+                &m,
+                Side::Right,
+                q,
+                &input.q_taker_now,
+                &input.object_half_extents,
+                &input.object_in_giver_hand,
+            )
+        };
+        assert_eq!(blocked(&input.q_giver_grasp), None);
+        // the hand lowered to the table top: its fingers go into the table
+        let table = m.collision().table().unwrap();
+        let top = table.center.z + table.half_extents.z;
+        let hand = m
+            .arm(Side::Right)
+            .hand_frame_unchecked(&input.q_giver_grasp);
+        let low = shifted(
+            &m,
+            Side::Right,
+            &input.q_giver_grasp,
+            Vector3::new(0.0, 0.0, top - hand.p.z),
+        );
+        let lowered = m.arm(Side::Right).hand_frame_unchecked(&low).p.z;
+        assert!(
+            lowered < hand.p.z - 0.05,
+            "IK did not lower the hand: {lowered} from {} (table top {top})",
+            hand.p.z
+        );
+        let contact = blocked(&low).expect("a blocked grasp");
+        assert!(contact.distance < 0.0, "{contact:?}");
+        assert!(
+            [&contact.a, &contact.b].contains(&&robot::collision::Body::Table),
+            "{contact:?}"
+        );
+    }
+
     /// The joined waypoints of one arm.
     fn track(steps: &[ArmStep], side: Side) -> Vec<Waypoint> {
         let mut out: Vec<Waypoint> = Vec::new();
