@@ -132,40 +132,14 @@ impl GraspPointModel {
         }
         self.features.validate().map_err(|e| e.to_string())?;
         let n = self.features.len();
-        for (name, v) in [
-            ("mean", &self.mean),
-            ("std", &self.std),
-            ("weights", &self.weights),
-        ] {
-            if v.len() != n {
-                return Err(format!("{name} has {} values, the features {n}", v.len()));
-            }
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err(format!("{name} has a non-finite value"));
-            }
-        }
-        if self.std.iter().any(|&s| s <= 0.0) {
-            return Err("std has a value ≤ 0".into());
-        }
+        check_standardised("", "features", n, [&self.mean, &self.std, &self.weights])?;
         if let Some(s) = &self.shape {
-            for (name, v) in [
-                ("shape.mean", &s.mean),
-                ("shape.std", &s.std),
-                ("shape.weights", &s.weights),
-            ] {
-                if v.len() != SHAPE_FEATURES {
-                    return Err(format!(
-                        "{name} has {} values, the shape features {SHAPE_FEATURES}",
-                        v.len()
-                    ));
-                }
-                if v.iter().any(|x| !x.is_finite()) {
-                    return Err(format!("{name} has a non-finite value"));
-                }
-            }
-            if s.std.iter().any(|&v| v <= 0.0) {
-                return Err("shape.std has a value ≤ 0".into());
-            }
+            check_standardised(
+                "shape.",
+                "shape features",
+                SHAPE_FEATURES,
+                [&s.mean, &s.std, &s.weights],
+            )?;
         }
         if !self.intercept.is_finite() {
             return Err("intercept is not finite".into());
@@ -203,6 +177,31 @@ impl GraspPointModel {
             shape,
         }
     }
+}
+
+/// Checks a standardised linear term: `mean`, `std` and `weights` each `n` finite values, every
+/// `std` > 0; errors name the field with `prefix`.
+fn check_standardised(
+    prefix: &str,
+    what: &str,
+    n: usize,
+    [mean, std, weights]: [&Vec<f32>; 3],
+) -> Result<(), String> {
+    for (name, v) in [("mean", mean), ("std", std), ("weights", weights)] {
+        if v.len() != n {
+            return Err(format!(
+                "{prefix}{name} has {} values, the {what} {n}",
+                v.len()
+            ));
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(format!("{prefix}{name} has a non-finite value"));
+        }
+    }
+    if std.iter().any(|&s| s <= 0.0) {
+        return Err(format!("{prefix}std has a value ≤ 0"));
+    }
+    Ok(())
 }
 
 /// Weights on raw features: one dot product per pixel.

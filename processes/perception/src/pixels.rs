@@ -9,7 +9,7 @@ use crate::features::{FeatureMaps, FeatureSpec};
 use crate::object::ObjectCloud;
 use crate::pair::{AlternativeParams, Candidate, alternatives, assign_hands, select_pair};
 use crate::region::edge_windows;
-use crate::shape::{NEUTRAL, ObjectShape};
+use crate::shape::{ObjectShape, features_or_neutral};
 use glam::Vec3;
 use serde::Deserialize;
 
@@ -233,19 +233,15 @@ pub fn select_pixels(
         .uses_shape()
         .then(|| ObjectShape::of(object))
         .flatten();
-    let mut shape_features = NEUTRAL;
     for &i in &s.region {
         let (x, y) = (i as usize % cw, i as usize / cw);
-        if let Some(sh) = &shape {
-            let (ix, iy) = (x + rect.x as usize, y + rect.y as usize);
-            shape_features = sh.features(input.cloud, w, h, ix, iy);
-        }
+        let (ix, iy) = (x + rect.x as usize, y + rect.y as usize);
         let p = match input.oracle {
-            Some(labels) => {
-                let (ix, iy) = (x + rect.x as usize, y + rect.y as usize);
-                f32::from(labels.get(iy * w + ix).is_some_and(|&l| l > 0))
+            Some(labels) => f32::from(labels.get(iy * w + ix).is_some_and(|&l| l > 0)),
+            None => {
+                let f = features_or_neutral(shape.as_ref(), input.cloud, w, h, ix, iy);
+                model.probability(&s.maps, x, y, &f)
             }
-            None => model.probability(&s.maps, x, y, &shape_features),
         };
         s.probabilities.push(p);
     }

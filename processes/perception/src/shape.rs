@@ -96,6 +96,19 @@ impl ObjectShape {
     }
 }
 
+/// The shape features of pixel `(x, y)` on the object whose frame is `shape`, [`NEUTRAL`] when
+/// it has none: the one rule training and pixel selection share.
+pub fn features_or_neutral(
+    shape: Option<&ObjectShape>,
+    cloud: &[Vec3],
+    width: usize,
+    height: usize,
+    x: usize,
+    y: usize,
+) -> [f32; SHAPE_FEATURES] {
+    shape.map_or(NEUTRAL, |s| s.features(cloud, width, height, x, y))
+}
+
 /// The unit surface normal at `(x, y)` from central differences of the organised cloud.
 fn normal(cloud: &[Vec3], width: usize, height: usize, x: usize, y: usize) -> Option<Vec3> {
     let s = NORMAL_STEP;

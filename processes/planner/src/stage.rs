@@ -564,6 +564,10 @@ impl PlannerStage {
             Err(why) => return fail(why),
         };
         let (q_giver_now, q_taker_now) = (now[g.index()], now[t.index()]);
+        let perceived = match perceived_box(meta) {
+            Ok(b) => b,
+            Err(why) => return fail(why),
+        };
 
         let options = CostOptions {
             metric: self.settings.metric,
@@ -591,11 +595,11 @@ impl PlannerStage {
                     continue;
                 }
             };
-            if let Some(b) = perceived_box(meta) {
+            if let Some(b) = &perceived {
                 let col = self.model.collision();
                 let standoff = self.settings.max_palm_standoff_m;
-                seat_palm(col, g, &mut giver, &b, standoff);
-                seat_palm(col, t, &mut taker, &b, standoff);
+                seat_palm(col, g, &mut giver, b, standoff);
+                seat_palm(col, t, &mut taker, b, standoff);
             }
             let q_giver = match self.model.solve_ik(
                 g,
@@ -609,10 +613,7 @@ impl PlannerStage {
                     continue;
                 }
             };
-            let object = match object_box(meta, &giver, &taker) {
-                Ok(o) => o,
-                Err(why) => return fail(why),
-            };
+            let object = object_box(perceived.as_ref(), &giver, &taker);
             let spec = ProblemSpec {
                 direction,
                 giver_grasp: giver,
@@ -781,22 +782,6 @@ impl PlannerStage {
     }
 }
 
-/// The hypothesis's object box in the torso frame, when it carries a valid one.
-fn perceived_box(meta: &GraspHypothesisMeta) -> Option<OrientedBox> {
-    let he = Vector3::from(meta.object_half_extents);
-    let r = rotation_of(&meta.object_pose);
-    let (deviation, det) = rotation_deviation(&r);
-    (he.iter().all(|v| v.is_finite() && *v > 0.0)
-        && meta.object_pose.is_finite()
-        && deviation <= WIRE_ROTATION_TOLERANCE
-        && (det - 1.0).abs() <= WIRE_ROTATION_TOLERANCE)
-        .then(|| OrientedBox {
-            center: Vector3::from(meta.object_pose.translation),
-            rotation: nearest_rotation(&r),
-            half_extents: he,
-        })
-}
-
 /// Backs the hand of `side` off along its approach until its palm no longer enters the
 /// object's box, by at most `max_standoff` (m): the grasp point is a surface point and the
 /// approach the surface's normal there, so on a curved or tilted face the palm's edge can dip
@@ -902,33 +887,41 @@ fn grasp_of(h: &HandGrasp, pair: usize, role: FailureRole) -> Result<Grasp, Plan
     })
 }
 
-/// The held object's box in the giver's hand frame: from the hypothesis when perception sent
-/// one, else a 6 cm thick bar between the two grasp points (stopping 2 cm short of each hand).
-fn object_box(
-    meta: &GraspHypothesisMeta,
-    giver: &Grasp,
-    taker: &Grasp,
-) -> Result<ObjectBox, PlanFailure> {
-    let giver_inv = giver.frame().inverse();
+/// The hypothesis's object box in the torso frame: `None` when perception sent none (all
+/// half extents zero), an error when what it sent is not a box.
+fn perceived_box(meta: &GraspHypothesisMeta) -> Result<Option<OrientedBox>, PlanFailure> {
     let he = meta.object_half_extents;
-    if he.iter().any(|v| *v != 0.0) {
-        if !(he.iter().all(|v| v.is_finite() && *v > 0.0) && meta.object_pose.is_finite()) {
-            return Err(PlanFailure::ObjectBox(he));
-        }
-        let r = rotation_of(&meta.object_pose);
-        let (deviation, det) = rotation_deviation(&r);
-        if !(deviation <= WIRE_ROTATION_TOLERANCE && (det - 1.0).abs() <= WIRE_ROTATION_TOLERANCE) {
-            return Err(PlanFailure::ObjectNotRotation { deviation, det });
-        }
-        let r = nearest_rotation(&r);
+    if he.iter().all(|v| *v == 0.0) {
+        return Ok(None);
+    }
+    if !(he.iter().all(|v| v.is_finite() && *v > 0.0) && meta.object_pose.is_finite()) {
+        return Err(PlanFailure::ObjectBox(he));
+    }
+    let r = rotation_of(&meta.object_pose);
+    let (deviation, det) = rotation_deviation(&r);
+    if !(deviation <= WIRE_ROTATION_TOLERANCE && (det - 1.0).abs() <= WIRE_ROTATION_TOLERANCE) {
+        return Err(PlanFailure::ObjectNotRotation { deviation, det });
+    }
+    Ok(Some(OrientedBox {
+        center: Vector3::from(meta.object_pose.translation),
+        rotation: nearest_rotation(&r),
+        half_extents: Vector3::from(he),
+    }))
+}
+
+/// The held object's box in the giver's hand frame: the perceived one when perception sent
+/// one, else a 6 cm thick bar between the two grasp points (stopping 2 cm short of each hand).
+fn object_box(perceived: Option<&OrientedBox>, giver: &Grasp, taker: &Grasp) -> ObjectBox {
+    let giver_inv = giver.frame().inverse();
+    if let Some(b) = perceived {
         let in_hand = giver_inv.mul(&Frame {
-            r,
-            p: Vector3::from(meta.object_pose.translation),
+            r: b.rotation,
+            p: b.center,
         });
-        return Ok(ObjectBox {
-            half_extents: Vector3::from(he),
+        return ObjectBox {
+            half_extents: b.half_extents,
             pose_in_giver_hand: in_hand.to_isometry(),
-        });
+        };
     }
     let along = taker.position - giver.position;
     let length = along.norm();
@@ -942,10 +935,10 @@ fn object_box(
     });
     let centre = giver.position + 0.5 * along;
     let in_torso = Isometry3::from_parts(Translation3::from(centre), rotation);
-    Ok(ObjectBox {
+    ObjectBox {
         half_extents: Vector3::new((0.5 * length - 0.02).max(0.01), 0.03, 0.03),
         pose_in_giver_hand: giver_inv.to_isometry() * in_torso,
-    })
+    }
 }
 
 /// The meta block of the plan message of `planned`.

@@ -22,7 +22,7 @@ use perception::crop::{Channels, Crop, cut, object_rect};
 use perception::features::{Energy, FILTER_NAMES, FeatureMaps, FeatureSpec, Neighbourhood};
 use perception::pixels::PixelParams;
 use perception::region::edge_windows;
-use perception::shape::{NEUTRAL, ObjectShape, SHAPE_FEATURES, SHAPE_NAMES};
+use perception::shape::{ObjectShape, SHAPE_FEATURES, SHAPE_NAMES, features_or_neutral};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
@@ -228,15 +228,15 @@ fn collect(
                     let frame = ObjectShape::of(object);
                     let shape = pixels
                         .iter()
-                        .map(|&(x, y, _)| match &frame {
-                            Some(f) => f.features(
+                        .map(|&(x, y, _)| {
+                            features_or_neutral(
+                                frame.as_ref(),
                                 &view.cloud,
                                 view.pair.width,
                                 view.pair.height,
                                 (x + rect.x) as usize,
                                 (y + rect.y) as usize,
-                            ),
-                            None => NEUTRAL,
+                            )
                         })
                         .collect();
                     out.push(Some(Labelled {
