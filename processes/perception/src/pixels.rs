@@ -47,6 +47,11 @@ pub struct PixelParams {
     pub alternative_min_separation_m: f32,
     /// An alternative moves a hand at least this far (px) from every pair before it.
     pub alternative_shift_px: f32,
+    /// Alternatives may also use points whose P is only above this (with the same support
+    /// and height tests at this level): the paper's 0.9 leaves the good region of a part
+    /// narrower than the part, too narrow for two hands side by side. The paper's pair
+    /// always takes `min_probability`; at or above it, alternatives do too.
+    pub alternative_min_probability: f32,
 }
 
 impl Default for PixelParams {
@@ -64,6 +69,7 @@ impl Default for PixelParams {
             alternative_pairs: AlternativeParams::default().count,
             alternative_min_separation_m: AlternativeParams::default().min_separation_m,
             alternative_shift_px: AlternativeParams::default().min_shift_px,
+            alternative_min_probability: 0.7,
         }
     }
 }
@@ -132,6 +138,10 @@ pub struct PixelScratch {
     pub probabilities: Vec<f32>,
     /// The good points.
     pub candidates: Vec<Candidate>,
+    /// The good points, then the points good at `alternative_min_probability` only: what
+    /// alternatives pair.
+    fallback: Vec<Candidate>,
+    level: Vec<Candidate>,
     canny: CannyScratch,
     mark: Vec<bool>,
     maps: FeatureMaps,
@@ -245,38 +255,37 @@ pub fn select_pixels(
         };
         s.probabilities.push(p);
     }
-    let good =
-        |k: usize| s.probabilities[k] > params.min_probability && s.on_object[s.region[k] as usize];
-    if params.support_radius_px > 0 {
-        s.support.count(cw, ch, &s.region, good);
-    }
-    for (k, &i) in s.region.iter().enumerate() {
-        let (x, y) = (i as usize % cw, i as usize / cw);
-        if !good(k)
-            || !s
-                .support
-                .agrees(x, y, params.support_radius_px, params.min_support)
-        {
-            continue;
-        }
-        let (ix, iy) = (x as u32 + rect.x, y as u32 + rect.y);
-        let point = input.cloud[iy as usize * w + ix as usize];
-        if point.is_finite() && object.table.height(point) >= params.min_height_m {
-            s.candidates.push(Candidate {
-                pixel: [ix, iy],
-                probability: s.probabilities[k],
-                point,
-            });
-        }
-    }
+    let tests = GoodPointTests {
+        region: &s.region,
+        probabilities: &s.probabilities,
+        on_object: &s.on_object,
+        cloud: input.cloud,
+        object,
+        rect,
+        crop_width: cw,
+        crop_height: ch,
+        params,
+    };
+    tests.collect(params.min_probability, &mut s.support, &mut s.candidates);
     space.good = s.candidates.len();
     let best = select_pair(&s.candidates, &mut s.order);
+    // The alternatives' points: the good ones, then those good at the fallback level only.
+    s.fallback.clear();
+    s.fallback.extend_from_slice(&s.candidates);
+    if params.alternative_pairs > 0 && params.alternative_min_probability < params.min_probability {
+        tests.collect(
+            params.alternative_min_probability,
+            &mut s.support,
+            &mut s.level,
+        );
+        append_new_points(&s.candidates, &s.level, &mut s.fallback);
+    }
     let hands = |p: crate::pair::Pair| {
-        let (r, l) = assign_hands(s.candidates[p.a], s.candidates[p.b], input.left_base);
+        let (r, l) = assign_hands(s.fallback[p.a], s.fallback[p.b], input.left_base);
         (r, l, p.score)
     };
     let alternatives = alternatives(
-        &s.candidates,
+        &s.fallback,
         best,
         &AlternativeParams {
             count: params.alternative_pairs,
@@ -297,6 +306,64 @@ pub fn select_pixels(
         space,
         pair,
         alternatives,
+    }
+}
+
+/// Appends to `out` the points of `level` that are not in `good`. A point good at 0.9 is good
+/// at any lower level too (its P passes, and its neighbours good at 0.9 are good there, so its
+/// support can only grow), so `good` is a subsequence of `level`, both in R's order: one merge.
+/// Appended after the good points, the pair indices of [`select_pair`] on `good` stay valid.
+fn append_new_points(good: &[Candidate], level: &[Candidate], out: &mut Vec<Candidate>) {
+    let mut good = good.iter().peekable();
+    for c in level {
+        if good.peek().is_some_and(|g| g.pixel == c.pixel) {
+            good.next();
+        } else {
+            out.push(*c);
+        }
+    }
+}
+
+/// The good-point tests of one frame: P above a level, on C^G (eroded), the support of the
+/// neighbours at that level, and the height above the table.
+struct GoodPointTests<'a> {
+    region: &'a [u32],
+    probabilities: &'a [f32],
+    on_object: &'a [bool],
+    cloud: &'a [Vec3],
+    object: &'a ObjectCloud,
+    rect: Rect,
+    crop_width: usize,
+    crop_height: usize,
+    params: &'a PixelParams,
+}
+
+impl GoodPointTests<'_> {
+    /// The pixels of R good at P > `level`, in R's order, into `out`.
+    fn collect(&self, level: f32, support: &mut SupportCounts, out: &mut Vec<Candidate>) {
+        let (cw, p) = (self.crop_width, self.params);
+        let good =
+            |k: usize| self.probabilities[k] > level && self.on_object[self.region[k] as usize];
+        if p.support_radius_px > 0 {
+            support.count(cw, self.crop_height, self.region, good);
+        }
+        let w = self.object.width as usize;
+        out.clear();
+        for (k, &i) in self.region.iter().enumerate() {
+            let (x, y) = (i as usize % cw, i as usize / cw);
+            if !good(k) || !support.agrees(x, y, p.support_radius_px, p.min_support) {
+                continue;
+            }
+            let (ix, iy) = (x as u32 + self.rect.x, y as u32 + self.rect.y);
+            let point = self.cloud[iy as usize * w + ix as usize];
+            if point.is_finite() && self.object.table.height(point) >= p.min_height_m {
+                out.push(Candidate {
+                    pixel: [ix, iy],
+                    probability: self.probabilities[k],
+                    point,
+                });
+            }
+        }
     }
 }
 
@@ -375,6 +442,21 @@ fn erode(mask: &mut [bool], w: usize, h: usize, tmp: &mut Vec<bool>) {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_fallback_level_adds_its_new_points_after_the_good_ones() {
+        let c = |x: u32, p: f32| super::Candidate {
+            pixel: [x, 0],
+            probability: p,
+            point: glam::Vec3::new(x as f32, 0.0, 0.0),
+        };
+        let good = [c(2, 0.95), c(5, 0.97)];
+        let level = [c(1, 0.8), c(2, 0.95), c(3, 0.75), c(5, 0.97), c(6, 0.71)];
+        let mut out = good.to_vec();
+        super::append_new_points(&good, &level, &mut out);
+        let pixels: Vec<u32> = out.iter().map(|c| c.pixel[0]).collect();
+        assert_eq!(pixels, [2, 5, 1, 3, 6]);
+    }
+
     #[test]
     fn erosion_peels_one_pixel() {
         let (w, h) = (6, 5);

@@ -174,6 +174,19 @@ fn generated_scenes_give_grasps_on_the_object_in_both_directions() {
                 }
             }
         }
+        // The alternatives: points good at the fallback level, far enough apart for two hands.
+        let pixels = &shipped_settings().pixels;
+        for alt in &out[0].data[1..] {
+            for hand in [&alt.right, &alt.left] {
+                assert!(hand.probability > f64::from(pixels.alternative_min_probability));
+            }
+            let (a, b) = (alt.right.pose.translation, alt.left.pose.translation);
+            let d = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+            assert!(
+                d >= f64::from(pixels.alternative_min_separation_m) - 1e-6,
+                "scene {index}: an alternative's points are {d} m apart"
+            );
+        }
         for c in COMPONENTS {
             assert!(m.header.stamp(c).is_set(), "{c:?}");
         }
