@@ -1,6 +1,7 @@
 //! `regrasp bench faults`: each process of the set killed with SIGKILL in turn while frames
 //! flow; how long until the launcher's restart has it publishing again (a message on one of
-//! its outputs captured after the kill) and until plans come out again.
+//! its outputs captured after the kill) and until plans come out again, and what the arms did
+//! meanwhile (modes, speed, motion, commands received).
 
 use super::common::PipelineArgs;
 use anyhow::{Context as _, Result};
@@ -116,6 +117,104 @@ pub struct FaultRow {
     pub own_output_ms: Option<f64>,
     /// SIGKILL to the first plan captured after it (ms).
     pub plans_ms: Option<f64>,
+    /// What the arms did from the SIGKILL until the process (or the plans) were back.
+    pub arms: ArmsDuringOutage,
+}
+
+/// The arms from a SIGKILL until the process publishes again (or plans come out again), from the adapter's joint states and the
+/// arm commands on the wire: with the planner down nothing may command them, and they hold
+/// (or finish the sequence they had, which the adapter checked whole before starting it).
+#[derive(Debug, Default, Clone, Serialize)]
+pub struct ArmsDuringOutage {
+    /// Joint states received.
+    pub states: u64,
+    /// Modes reported (snake_case names, in the order first seen).
+    pub modes: Vec<String>,
+    /// Largest joint speed reported (rad/s).
+    pub max_speed_rad_s: f64,
+    /// Largest joint displacement from the first state after the SIGKILL (rad).
+    pub max_motion_rad: f64,
+    /// Arm commands published.
+    pub commands: u64,
+}
+
+impl ArmsDuringOutage {
+    fn add_state(
+        &mut self,
+        mode: Result<ArmMode, UnknownValue>,
+        arms: &[ArmJointState],
+        first: &mut Option<Vec<ArmJointState>>,
+    ) {
+        self.states += 1;
+        let name = mode.map_or("unknown", ArmMode::name).to_string();
+        if !self.modes.contains(&name) {
+            self.modes.push(name);
+        }
+        let start = first.get_or_insert_with(|| arms.to_vec());
+        for (a, s) in arms.iter().zip(start.iter()) {
+            for j in 0..a.q.len() {
+                self.max_speed_rad_s = self.max_speed_rad_s.max(a.qd[j].abs());
+                self.max_motion_rad = self.max_motion_rad.max((a.q[j] - s.q[j]).abs());
+            }
+        }
+    }
+
+    fn summary(&self) -> String {
+        if self.states == 0 {
+            return format!("no joint state, {} cmds", self.commands);
+        }
+        format!(
+            "{} ≤{:.3} rad/s Δq {:.3} rad, {} cmds",
+            self.modes.join("/"),
+            self.max_speed_rad_s,
+            self.max_motion_rad,
+            self.commands
+        )
+    }
+}
+
+/// Subscriptions to the arms' joint states and commands.
+struct ArmWatch {
+    states: Option<Receiver<JointState>>,
+    commands: Option<Receiver<ArmCommand>>,
+}
+
+impl ArmWatch {
+    fn open(p: &super::common::Pipeline) -> Result<ArmWatch> {
+        let first = |kind| p.config.services_of(kind).first().map(|s| s.to_string());
+        Ok(ArmWatch {
+            states: match first(TopicKind::JointState) {
+                Some(s) => Some(Receiver::open(&p.node, &p.config, &p.names, &s)?),
+                None => None,
+            },
+            commands: match first(TopicKind::ArmCommand) {
+                Some(s) => Some(Receiver::open(&p.node, &p.config, &p.names, &s)?),
+                None => None,
+            },
+        })
+    }
+
+    /// Takes what arrived since the last look into `out` (or drops it, with `None`).
+    fn drain(
+        &self,
+        mut out: Option<(&mut ArmsDuringOutage, &mut Option<Vec<ArmJointState>>)>,
+    ) -> Result<()> {
+        if let Some(rx) = &self.states {
+            while let Some(s) = rx.receive()? {
+                if let Some((o, first)) = out.as_mut() {
+                    o.add_state(s.user_header().mode(), s.payload(), first);
+                }
+            }
+        }
+        if let Some(rx) = &self.commands {
+            while rx.receive()?.is_some() {
+                if let Some((o, _)) = out.as_mut() {
+                    o.commands += 1;
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -136,19 +235,20 @@ impl FaultReport {
         );
         let _ = writeln!(
             s,
-            "{:<12} {:>8} {:>8} {:>14} {:>12}",
+            "{:<12} {:>8} {:>8} {:>14} {:>12}  arms until it is back",
             "process", "pid", "new pid", "own output", "plans"
         );
         let ms = |v: Option<f64>| v.map_or("not resumed".into(), |v| format!("{v:.0} ms"));
         for r in &self.rows {
             let _ = writeln!(
                 s,
-                "{:<12} {:>8} {:>8} {:>14} {:>12}",
+                "{:<12} {:>8} {:>8} {:>14} {:>12}  {}",
                 r.process,
                 r.killed_pid,
                 r.new_pid.map_or("-".into(), |p| p.to_string()),
                 ms(r.own_output_ms),
-                ms(r.plans_ms)
+                ms(r.plans_ms),
+                r.arms.summary()
             );
         }
         let worst = self
@@ -210,10 +310,18 @@ pub fn run(a: FaultBenchArgs) -> Result<ExitCode> {
         .map(|s| s.to_string())
         .context("no HandoverPlan service in the config")?;
     let plans = probe(&p.node, &p.config, &p.names, &plan_service)?;
+    let arms = ArmWatch::open(&p)?;
 
     let launcher = super::demo::start_launcher(&p.config.file, &prefix)?;
     let replayer = start_replay(&p, &source, &scan, a.rate, &prefix)?;
-    let result = kill_each(&a, &victims, &probes, plans.as_ref(), launcher.pid.as_raw());
+    let result = kill_each(
+        &a,
+        &victims,
+        &probes,
+        plans.as_ref(),
+        &arms,
+        launcher.pid.as_raw(),
+    );
     replayer.signal(launcher::child::Signal::SIGTERM);
     launcher::child::wait(replayer.pid);
     super::demo::stop_launcher(launcher);
@@ -258,10 +366,16 @@ pub(super) fn start_replay(
     Ok(launcher::child::spawn(&exe, &args, false)?)
 }
 
-fn sleep_draining(d: Duration, probes: &[Vec<Box<dyn Probe>>], plans: &dyn Probe) -> Result<u64> {
+fn sleep_draining(
+    d: Duration,
+    probes: &[Vec<Box<dyn Probe>>],
+    plans: &dyn Probe,
+    arms: &ArmWatch,
+) -> Result<u64> {
     let end = Instant::now() + d;
     let mut seen = 0;
     while Instant::now() < end {
+        arms.drain(None)?;
         for ports in probes {
             for port in ports {
                 port.newest_capture()?;
@@ -278,11 +392,12 @@ fn kill_each(
     victims: &[runtime::config::ProcessConfig],
     probes: &[Vec<Box<dyn Probe>>],
     plans: &dyn Probe,
+    arms: &ArmWatch,
     launcher: i32,
 ) -> Result<Vec<FaultRow>> {
     let settle = Duration::from_secs_f64(a.settle_s);
     anyhow::ensure!(
-        sleep_draining(settle, probes, plans)? > 0,
+        sleep_draining(settle, probes, plans, arms)? > 0,
         "no plan came out in the first {:.1} s: the pipeline is not running (see above)",
         a.settle_s
     );
@@ -300,8 +415,15 @@ fn kill_each(
         )
         .with_context(|| format!("killing `{}`", v.name))?;
         let (mut own, mut plan) = (None, None);
+        let (mut outage, mut first) = (ArmsDuringOutage::default(), None);
         let end = Instant::now() + Duration::from_secs_f64(a.timeout_s);
         while (own.is_none() || plan.is_none()) && Instant::now() < end {
+            // the arms until the process (or the plans) are back
+            let watching = own.is_none() && plan.is_none();
+            let commands_before = outage.commands;
+            if watching {
+                arms.drain(Some((&mut outage, &mut first)))?;
+            }
             let now = monotonic_ns();
             let after = |c: Option<u64>| c.is_some_and(|c| c > killed_at);
             for port in ports {
@@ -312,6 +434,11 @@ fn kill_each(
             if plan.is_none() && after(plans.newest_capture()?) {
                 plan = Some(now - killed_at);
             }
+            // a planner publishes its plan, then the plan's commands: commands taken in the
+            // look that first sees the restarted planner's plan are its own
+            if watching && (own.is_some() || plan.is_some()) {
+                outage.commands = commands_before;
+            }
             std::thread::sleep(Duration::from_millis(2));
         }
         rows.push(FaultRow {
@@ -320,8 +447,50 @@ fn kill_each(
             new_pid: child_pid(launcher, &v.name),
             own_output_ms: own.map(|n| n as f64 / 1e6),
             plans_ms: plan.map(|n| n as f64 / 1e6),
+            arms: outage,
         });
-        sleep_draining(settle, probes, plans)?;
+        sleep_draining(settle, probes, plans, arms)?;
     }
     Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arm(q0: f64, qd0: f64) -> ArmJointState {
+        let mut s = ArmJointState::default();
+        s.q[0] = q0;
+        s.qd[0] = qd0;
+        s
+    }
+
+    #[test]
+    fn the_outage_keeps_modes_in_order_and_the_largest_speed_and_motion() {
+        let (mut o, mut first) = (ArmsDuringOutage::default(), None);
+        o.add_state(
+            Ok(ArmMode::Executing),
+            &[arm(0.5, 0.3), arm(0.0, 0.0)],
+            &mut first,
+        );
+        o.add_state(
+            Ok(ArmMode::Holding),
+            &[arm(0.6, -0.4), arm(-0.2, 0.1)],
+            &mut first,
+        );
+        o.add_state(
+            Ok(ArmMode::Executing),
+            &[arm(0.55, 0.0), arm(-0.1, 0.0)],
+            &mut first,
+        );
+        assert_eq!(o.states, 3);
+        assert_eq!(o.modes, ["executing", "holding"]);
+        assert!((o.max_speed_rad_s - 0.4).abs() < 1e-12);
+        assert!((o.max_motion_rad - 0.2).abs() < 1e-12);
+        assert!(o.summary().starts_with("executing/holding"));
+        assert_eq!(
+            ArmsDuringOutage::default().summary(),
+            "no joint state, 0 cmds"
+        );
+    }
 }
