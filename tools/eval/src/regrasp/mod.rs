@@ -39,22 +39,23 @@ pub fn scene_recording(
     object_index: usize,
     direction: Direction,
 ) -> Result<PathBuf> {
+    let params = SceneParams {
+        direction,
+        ..params.clone()
+    };
     let path = set.dir.join(format!(
-        "{}_{}_seed{}_n{}.mcap",
+        "{}_{}_seed{}_n{}_{:016x}.mcap",
         object.name,
         direction.name(),
         set.seed,
-        set.per_object
+        set.per_object,
+        fingerprint(world, &params, object)
     ));
     if path.is_file() {
         return Ok(path);
     }
     std::fs::create_dir_all(&set.dir).with_context(|| format!("creating {}", set.dir.display()))?;
     let lib = ObjectLibrary::from_objects(vec![object.clone()]);
-    let params = SceneParams {
-        direction,
-        ..params.clone()
-    };
     let dir_offset = match direction {
         Direction::RightToLeft => 0,
         Direction::LeftToRight => 1,
@@ -78,6 +79,27 @@ pub fn scene_recording(
     .with_context(|| format!("rendering {}", path.display()))?;
     std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
+}
+
+/// A hash of everything the scenes are rendered from besides the seed and count (the object
+/// with its mesh, materials and grasp regions, the scene parameters, the robot, camera and
+/// table): part of a recording's name, so an edited object file or camera renders new scenes
+/// instead of reusing stale ones. (A change of the renderer's code is not seen: delete the
+/// folder then.)
+fn fingerprint(world: &World, params: &SceneParams, object: &synth::ObjectModel) -> u64 {
+    use std::hash::Hasher as _;
+    struct Hashing(std::collections::hash_map::DefaultHasher);
+    impl std::fmt::Write for Hashing {
+        fn write_str(&mut self, s: &str) -> std::fmt::Result {
+            self.0.write(s.as_bytes());
+            Ok(())
+        }
+    }
+    // `DefaultHasher::new()` has fixed keys: the same inputs give the same name across runs
+    let mut h = Hashing(std::collections::hash_map::DefaultHasher::new());
+    // the Debug forms: plain data (no hash maps), so deterministic
+    let _ = std::fmt::Write::write_fmt(&mut h, format_args!("{world:?}|{params:?}|{object:?}"));
+    h.0.finish()
 }
 
 /// Runs every scene of `recording` (one object's, one direction's) through `runner`;
@@ -124,4 +146,31 @@ pub fn evaluate_scenes(
         progress();
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_recording_name_follows_the_object_and_the_scene_parameters() {
+        let objects = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/objects");
+        let (world, lib) =
+            training::grasps::load_world(&[objects], &synth::shared_data_root(), 1.0).unwrap();
+        let object = &lib.objects[0];
+        let params = SceneParams::default();
+        let f = fingerprint(&world, &params, object);
+        assert_eq!(f, fingerprint(&world, &params, object), "not deterministic");
+        let mut edited = object.clone();
+        edited.vertices[0][0] += 1e-3;
+        assert_ne!(f, fingerprint(&world, &params, &edited));
+        let other = SceneParams {
+            direction: match params.direction {
+                Direction::RightToLeft => Direction::LeftToRight,
+                Direction::LeftToRight => Direction::RightToLeft,
+            },
+            ..params.clone()
+        };
+        assert_ne!(f, fingerprint(&world, &other, object));
+    }
 }
