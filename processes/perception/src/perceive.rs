@@ -213,6 +213,11 @@ impl Perceiver {
         &self.models
     }
 
+    /// The settings it runs with.
+    pub fn settings(&self) -> &PerceptionSettings {
+        &self.settings
+    }
+
     /// C^G of the last frame (empty when isolation failed).
     pub fn object(&self) -> &ObjectCloud {
         &self.object

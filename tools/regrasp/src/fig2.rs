@@ -2,7 +2,10 @@
 //! isolated cloud C^G over the dimmed image (coloured by height above the table), (c) the crop
 //! I^R, (d) Canny edges of the crop in grey with the good grasp points in black, the selected
 //! pair circled and the two hand frames R_Rini, R_Lini (x red, y green, z blue) projected with
-//! the calibration. Without a pair, the status is written on the panels it empties.
+//! the calibration. Without a pair, the status is written on the panels it empties. On request
+//! panel (c) shows the classifier's P over R instead (red above the good-point level, orange
+//! above the alternatives' level, blue to cyan below, the crop dimmed outside R): where the
+//! good region ends, and why a pair is as narrow as it is.
 
 use anyhow::{Context as _, Result};
 use glam::{Mat3, Vec3};
@@ -29,6 +32,10 @@ pub struct Frame<'a> {
     /// Height above the table of a torso point.
     pub table: perception::Plane,
     pub scratch: &'a perception::pixels::PixelScratch,
+    /// Panel (c) shows the classifier's P over R instead of the plain crop.
+    pub probabilities: bool,
+    /// The good-point level and the alternatives' level of P, for that panel's colours.
+    pub levels: (f32, f32),
 }
 
 impl<'a> Frame<'a> {
@@ -55,6 +62,19 @@ impl<'a> Frame<'a> {
             object_points: &o.points,
             table: o.table,
             scratch: perceiver.pixel_scratch(),
+            probabilities: false,
+            levels: {
+                let p = &perceiver.settings().pixels;
+                (p.min_probability, p.alternative_min_probability)
+            },
+        }
+    }
+
+    /// The same figure with panel (c) showing P over R.
+    pub fn with_probabilities(self, on: bool) -> Self {
+        Frame {
+            probabilities: on,
+            ..self
         }
     }
 }
@@ -178,6 +198,15 @@ pub fn render(f: &Frame<'_>) -> Result<RgbImage> {
         let s = (w as f32 / r.width as f32).min(h as f32 / r.height as f32);
         let (pw, ph) = ((r.width as f32 * s) as u32, (r.height as f32 * s) as u32);
         let edges_ok = f.scratch.edges.len() == (r.width * r.height) as usize;
+        // P at each crop pixel of R (NaN elsewhere), for the probability panel
+        let mut p_at = vec![f32::NAN; (r.width * r.height) as usize];
+        if f.probabilities {
+            for (&i, &p) in f.scratch.region.iter().zip(&f.scratch.probabilities) {
+                if let Some(v) = p_at.get_mut(i as usize) {
+                    *v = p;
+                }
+            }
+        }
         for (k, (ox, oy)) in [origin(2), origin(3)].into_iter().enumerate() {
             for y in 0..ph {
                 for x in 0..pw {
@@ -185,7 +214,23 @@ pub fn render(f: &Frame<'_>) -> Result<RgbImage> {
                         ((x as f32 / s) as u32).min(r.width - 1),
                         ((y as f32 / s) as u32).min(r.height - 1),
                     );
-                    let c = if k == 0 {
+                    let c = if k == 0 && f.probabilities {
+                        let p = p_at[(sy * r.width + sx) as usize];
+                        let (good, fallback) = f.levels;
+                        if p > good {
+                            Rgb([230, 0, 0])
+                        } else if p > fallback {
+                            Rgb([255, 170, 0])
+                        } else if p.is_finite() {
+                            // blue (0) to cyan (the fallback level)
+                            let t = (p / fallback.max(1e-3)).clamp(0.0, 1.0);
+                            Rgb([0, (200.0 * t) as u8, 255])
+                        } else {
+                            let Rgb([r_, g, b]) = px(r.x + sx, r.y + sy);
+                            let d = |v: u8| (v as u16 * 3 / 10 + 40) as u8;
+                            Rgb([d(r_), d(g), d(b)])
+                        }
+                    } else if k == 0 {
                         px(r.x + sx, r.y + sy)
                     } else if edges_ok && f.scratch.edges[(sy * r.width + sx) as usize] != 0 {
                         Rgb([150, 150, 150])
@@ -248,6 +293,10 @@ pub fn render(f: &Frame<'_>) -> Result<RgbImage> {
             f.object_points.len()
         ),
         match crop {
+            Some(r) if f.probabilities => format!(
+                "(c) P over R: red > {}, orange > {}, blue-cyan below; {}x{}",
+                f.levels.0, f.levels.1, r.width, r.height
+            ),
             Some(r) => format!("(c) crop I^R, {}x{}", r.width, r.height),
             None => "(c) crop I^R".to_string(),
         },
@@ -327,4 +376,74 @@ pub fn write(path: &Path, f: &Frame<'_>) -> Result<()> {
     let img = render(f)?;
     img.save_with_format(path, image::ImageFormat::Png)
         .with_context(|| format!("writing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use perception::crop::Rect;
+    use perception::pixels::{PixelFailure, PixelScratch, PixelSelection};
+
+    #[test]
+    fn the_probability_panel_colours_r_by_the_two_levels() {
+        let (w, h) = (40usize, 30usize);
+        // a 10x10 crop at (5, 5); R: three pixels of it, one per band of P
+        let rect = Rect {
+            x: 5,
+            y: 5,
+            width: 10,
+            height: 10,
+        };
+        let mut scratch = PixelScratch::default();
+        scratch.region = vec![0, 1, 2];
+        scratch.probabilities = vec![0.95, 0.8, 0.1];
+        let perception = Perception {
+            selection: Some(PixelSelection {
+                rect,
+                space: Default::default(),
+                pair: Err(PixelFailure::EmptyObject),
+                alternatives: Vec::new(),
+            }),
+            ..Perception::default()
+        };
+        let frame = Frame {
+            width: w,
+            height: h,
+            image: vec![200; w * h * 3],
+            calibration: StereoCalibration::default(),
+            camera_to_torso: Pose::default(),
+            perception: &perception,
+            object_pixels: &[],
+            object_points: &[],
+            table: perception::Plane {
+                normal: Vec3::Z,
+                offset: 0.0,
+            },
+            scratch: &scratch,
+            probabilities: true,
+            levels: (0.9, 0.7),
+        };
+        let img = render(&frame).unwrap();
+        // panel (c) starts below (a); the crop is scaled by 3 (30 / 10) to fit it
+        let at = |crop_x: u32| *img.get_pixel(3 * crop_x + 1, h as u32 + 2 * TITLE_H + GAP + 1);
+        assert_eq!(at(0), Rgb([230, 0, 0]), "above the good-point level");
+        assert_eq!(at(1), Rgb([255, 170, 0]), "above the alternatives' level");
+        let low = at(2);
+        assert!(
+            low[2] == 255 && low[0] == 0,
+            "below both: blue to cyan, {low:?}"
+        );
+        // outside R: the crop, dimmed
+        assert_eq!(at(3), Rgb([100, 100, 100]));
+        // and without the option, panel (c) is the crop itself
+        let plain = render(&Frame {
+            probabilities: false,
+            ..frame
+        })
+        .unwrap();
+        assert_eq!(
+            *plain.get_pixel(1, h as u32 + 2 * TITLE_H + GAP + 1),
+            Rgb([200, 200, 200])
+        );
+    }
 }

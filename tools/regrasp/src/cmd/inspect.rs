@@ -19,6 +19,11 @@ pub struct Args {
     /// Output PNG.
     #[arg(short = 'o', long, default_value = "fig2.png")]
     pub output: PathBuf,
+    /// Panel (c) shows the classifier's P at each pixel of R instead of the crop: red above
+    /// the good-point level (`min_probability`), orange above the alternatives' level, blue to
+    /// cyan below.
+    #[arg(long)]
+    pub probabilities: bool,
     /// Pipeline config whose stereo and perception settings are used.
     #[arg(long, default_value = "config/pipeline.toml", env = "REGRASP_CONFIG")]
     pub config: PathBuf,
@@ -53,7 +58,8 @@ pub fn run(a: Args) -> Result<ExitCode> {
     let p = &out.perception;
     crate::fig2::write(
         &a.output,
-        &crate::fig2::Frame::of(&pair, p, pipeline.perceiver(), pipeline.pose_of(&pair)),
+        &crate::fig2::Frame::of(&pair, p, pipeline.perceiver(), pipeline.pose_of(&pair))
+            .with_probabilities(a.probabilities),
     )?;
     let class = p.class.as_ref().map_or("-", |c| c.1.as_str());
     println!(
