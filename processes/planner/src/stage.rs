@@ -98,6 +98,12 @@ pub struct PlannerSettings {
     /// How far (m) a hand may be backed off along its approach so that its palm does not enter
     /// the perceived object box at the grasp (0: grasps as perceived).
     pub max_palm_standoff_m: f64,
+    /// The perceived object box is widened by this much (m) on each side of its two horizontal
+    /// axes (not in height: its bottom is the table): perception sees one side of the object,
+    /// and a box from percentiles of the visible points falls short of its far side and rims.
+    /// The arms then keep their margins from the object where it really is, and hands seated
+    /// on the wider box stand off its surface a little, clear of each other.
+    pub object_box_margin_m: f64,
     /// Publish the regrasp sequence's arm commands with each feasible plan.
     pub execute: bool,
     /// With `execute`, plan only from a joint state at most this old (ms, from its capture
@@ -135,6 +141,7 @@ impl Default for PlannerSettings {
             max_pairs: 8,
             max_optimized_pairs: 3,
             max_palm_standoff_m: 0.03,
+            object_box_margin_m: 0.01,
             execute: false,
             joint_state_max_age_ms: 100.0,
             sequence: SequenceOptions::default(),
@@ -447,12 +454,16 @@ impl PlannerStage {
                 });
             }
         }
-        let standoff = settings.max_palm_standoff_m;
-        if !(standoff.is_finite() && standoff >= 0.0) {
-            return Err(PlannerSetupError::Setting {
-                key: "max_palm_standoff_m",
-                message: format!("expected a finite distance >= 0 m, got {standoff}"),
-            });
+        for (key, value) in [
+            ("max_palm_standoff_m", settings.max_palm_standoff_m),
+            ("object_box_margin_m", settings.object_box_margin_m),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(PlannerSetupError::Setting {
+                    key,
+                    message: format!("expected a finite distance >= 0 m, got {value}"),
+                });
+            }
         }
         let age = settings.joint_state_max_age_ms;
         if !(age.is_finite() && age > 0.0) {
@@ -564,7 +575,7 @@ impl PlannerStage {
             Err(why) => return fail(why),
         };
         let (q_giver_now, q_taker_now) = (now[g.index()], now[t.index()]);
-        let perceived = match perceived_box(meta) {
+        let perceived = match perceived_box(meta, self.settings.object_box_margin_m) {
             Ok(b) => b,
             Err(why) => return fail(why),
         };
@@ -887,9 +898,13 @@ fn grasp_of(h: &HandGrasp, pair: usize, role: FailureRole) -> Result<Grasp, Plan
     })
 }
 
-/// The hypothesis's object box in the torso frame: `None` when perception sent none (all
-/// half extents zero), an error when what it sent is not a box.
-fn perceived_box(meta: &GraspHypothesisMeta) -> Result<Option<OrientedBox>, PlanFailure> {
+/// The hypothesis's object box in the torso frame, widened by `margin` (m) along its two
+/// horizontal axes (see `PlannerSettings::object_box_margin_m`): `None` when perception sent
+/// none (all half extents zero), an error when what it sent is not a box.
+fn perceived_box(
+    meta: &GraspHypothesisMeta,
+    margin: f64,
+) -> Result<Option<OrientedBox>, PlanFailure> {
     let he = meta.object_half_extents;
     if he.iter().all(|v| *v == 0.0) {
         return Ok(None);
@@ -902,10 +917,11 @@ fn perceived_box(meta: &GraspHypothesisMeta) -> Result<Option<OrientedBox>, Plan
     if !(deviation <= WIRE_ROTATION_TOLERANCE && (det - 1.0).abs() <= WIRE_ROTATION_TOLERANCE) {
         return Err(PlanFailure::ObjectNotRotation { deviation, det });
     }
+    // perception's box: x, y horizontal, z up from the table
     Ok(Some(OrientedBox {
         center: Vector3::from(meta.object_pose.translation),
         rotation: nearest_rotation(&r),
-        half_extents: Vector3::from(he),
+        half_extents: Vector3::new(he[0] + margin, he[1] + margin, he[2]),
     }))
 }
 
@@ -1473,6 +1489,32 @@ mod tests {
         let mut g = at_origin;
         seat_palm(col, Side::Right, &mut g, &deep, 0.03);
         assert_eq!(g.position, Vector3::zeros());
+    }
+
+    #[test]
+    fn the_perceived_box_is_widened_across_not_up_and_a_bad_margin_is_named() {
+        let (meta, _) = example_hypothesis(stage(false).model()).unwrap();
+        let he = meta.object_half_extents;
+        let b = perceived_box(&meta, 0.01).unwrap().unwrap();
+        assert!((b.half_extents.x - (he[0] + 0.01)).abs() < 1e-12);
+        assert!((b.half_extents.y - (he[1] + 0.01)).abs() < 1e-12);
+        assert_eq!(b.half_extents.z, he[2]);
+        assert_eq!(b.center, Vector3::from(meta.object_pose.translation));
+        let bad = PlannerStage::new(PlannerSettings {
+            object_box_margin_m: -0.01,
+            ..Default::default()
+        });
+        assert!(
+            matches!(
+                bad,
+                Err(PlannerSetupError::Setting {
+                    key: "object_box_margin_m",
+                    ..
+                })
+            ),
+            "{:?}",
+            bad.err()
+        );
     }
 
     #[test]
