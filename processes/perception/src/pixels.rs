@@ -40,6 +40,11 @@ pub struct PixelParams {
     pub support_radius_px: u32,
     /// The share of R's pixels around a good point that must be good (see `support_radius_px`).
     pub min_support: f32,
+    /// A good point lies on a smooth patch: the surface normals a few pixels to each side
+    /// turn by at most this much (degrees) from its own (0: no test). A hand needs a face to
+    /// close on, not the rim between an end face and the side, which the texture classifier
+    /// takes for the side and the pair score seeks out.
+    pub max_crease_deg: f32,
     /// Pairs offered besides the paper's best one, for the planner to fall back on when both
     /// hands cannot hold that one at once (0: the paper's pair alone).
     pub alternative_pairs: usize,
@@ -66,6 +71,7 @@ impl Default for PixelParams {
             erode_px: 1,
             support_radius_px: 2,
             min_support: 0.7,
+            max_crease_deg: 0.0,
             alternative_pairs: AlternativeParams::default().count,
             alternative_min_separation_m: AlternativeParams::default().min_separation_m,
             alternative_shift_px: AlternativeParams::default().min_shift_px,
@@ -339,6 +345,35 @@ struct GoodPointTests<'a> {
 }
 
 impl GoodPointTests<'_> {
+    /// Pixels either side at which the crease test reads the normals.
+    const CREASE_STEP: usize = 3;
+
+    /// Whether the surface around image pixel `(x, y)` is smooth (see `max_crease_deg`): a
+    /// normal missing on a side (no depth, the image border) does not count against it.
+    fn smooth(&self, x: usize, y: usize) -> bool {
+        let deg = self.params.max_crease_deg;
+        if deg <= 0.0 {
+            return true;
+        }
+        let (w, h) = (self.object.width as usize, self.object.height as usize);
+        let at = |x: usize, y: usize| crate::shape::normal(self.cloud, w, h, x, y);
+        let Some(n) = at(x, y) else {
+            return true;
+        };
+        let cos_max = deg.to_radians().cos();
+        let s = Self::CREASE_STEP;
+        [
+            (x.wrapping_sub(s), y),
+            (x + s, y),
+            (x, y.wrapping_sub(s)),
+            (x, y + s),
+        ]
+        .into_iter()
+        .filter(|&(x, y)| x < w && y < h)
+        .filter_map(|(x, y)| at(x, y))
+        .all(|m| n.dot(m).abs() >= cos_max)
+    }
+
     /// The pixels of R good at P > `level`, in R's order, into `out`.
     fn collect(&self, level: f32, support: &mut SupportCounts, out: &mut Vec<Candidate>) {
         let (cw, p) = (self.crop_width, self.params);
@@ -356,7 +391,10 @@ impl GoodPointTests<'_> {
             }
             let (ix, iy) = (x as u32 + self.rect.x, y as u32 + self.rect.y);
             let point = self.cloud[iy as usize * w + ix as usize];
-            if point.is_finite() && self.object.table.height(point) >= p.min_height_m {
+            if point.is_finite()
+                && self.object.table.height(point) >= p.min_height_m
+                && self.smooth(ix as usize, iy as usize)
+            {
                 out.push(Candidate {
                     pixel: [ix, iy],
                     probability: self.probabilities[k],
@@ -455,6 +493,58 @@ mod tests {
         super::append_new_points(&good, &level, &mut out);
         let pixels: Vec<u32> = out.iter().map(|c| c.pixel[0]).collect();
         assert_eq!(pixels, [2, 5, 1, 3, 6]);
+    }
+
+    #[test]
+    fn the_crease_test_keeps_faces_and_drops_the_fold_between_them() {
+        use crate::object::ObjectCloud;
+        use glam::Vec3;
+        // A roof over a 30x20 image: z rises 5 mm a pixel up to column 15, then falls (a 90°
+        // fold at x = 15), flat along y.
+        let (w, h) = (30usize, 20usize);
+        let cloud: Vec<Vec3> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                Vec3::new(0.005 * x, 0.005 * y, 0.005 * (15.0 - (x - 15.0).abs()))
+            })
+            .collect();
+        let object = ObjectCloud {
+            points: cloud.clone(),
+            pixels: (0..(w * h) as u32).collect(),
+            width: w as u32,
+            height: h as u32,
+            table: crate::object::Plane {
+                normal: Vec3::Z,
+                offset: 1.0,
+            },
+        };
+        let params = |deg: f32| super::PixelParams {
+            max_crease_deg: deg,
+            ..Default::default()
+        };
+        let tests = |p: &super::PixelParams| {
+            let t = super::GoodPointTests {
+                region: &[],
+                probabilities: &[],
+                on_object: &[],
+                cloud: &cloud,
+                object: &object,
+                rect: super::Rect::default(),
+                crop_width: w,
+                crop_height: h,
+                params: p,
+            };
+            [
+                t.smooth(7, 10),
+                t.smooth(22, 10),
+                t.smooth(15, 10),
+                t.smooth(13, 10),
+            ]
+        };
+        // on either face: smooth; on the fold and 2 px from it: not
+        assert_eq!(tests(&params(30.0)), [true, true, false, false]);
+        // no test: every point passes
+        assert_eq!(tests(&params(0.0)), [true; 4]);
     }
 
     #[test]

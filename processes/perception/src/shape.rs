@@ -110,7 +110,13 @@ pub fn features_or_neutral(
 }
 
 /// The unit surface normal at `(x, y)` from central differences of the organised cloud.
-fn normal(cloud: &[Vec3], width: usize, height: usize, x: usize, y: usize) -> Option<Vec3> {
+pub(crate) fn normal(
+    cloud: &[Vec3],
+    width: usize,
+    height: usize,
+    x: usize,
+    y: usize,
+) -> Option<Vec3> {
     let s = NORMAL_STEP;
     if x < s || y < s || x + s >= width || y + s >= height {
         return None;
