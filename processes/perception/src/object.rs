@@ -46,3 +46,21 @@ pub struct ObjectCloud {
     /// The table the object stands on (torso frame).
     pub table: Plane,
 }
+
+#[cfg(test)]
+impl ObjectCloud {
+    /// A whole organised `width` × `height` cloud as the object (tests' fixtures), over the
+    /// table `z = -offset`.
+    pub(crate) fn organised(cloud: &[Vec3], width: usize, height: usize, offset: f32) -> Self {
+        ObjectCloud {
+            points: cloud.to_vec(),
+            pixels: (0..(width * height) as u32).collect(),
+            width: width as u32,
+            height: height as u32,
+            table: Plane {
+                normal: Vec3::Z,
+                offset,
+            },
+        }
+    }
+}

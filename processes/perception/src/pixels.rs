@@ -508,16 +508,7 @@ mod tests {
                 Vec3::new(0.005 * x, 0.005 * y, 0.005 * (15.0 - (x - 15.0).abs()))
             })
             .collect();
-        let object = ObjectCloud {
-            points: cloud.clone(),
-            pixels: (0..(w * h) as u32).collect(),
-            width: w as u32,
-            height: h as u32,
-            table: crate::object::Plane {
-                normal: Vec3::Z,
-                offset: 1.0,
-            },
-        };
+        let object = ObjectCloud::organised(&cloud, w, h, 1.0);
         let params = |deg: f32| super::PixelParams {
             max_crease_deg: deg,
             ..Default::default()

@@ -142,16 +142,7 @@ mod tests {
                 Vec3::new(0.005 * x as f32, 0.0, 0.2 - 0.005 * y as f32)
             })
             .collect();
-        let object = ObjectCloud {
-            points: cloud.clone(),
-            pixels: (0..(w * h) as u32).collect(),
-            width: w as u32,
-            height: h as u32,
-            table: Plane {
-                normal: Vec3::Z,
-                offset: 0.0,
-            },
-        };
+        let object = ObjectCloud::organised(&cloud, w, h, 0.0);
         (cloud, object, w, h)
     }
 

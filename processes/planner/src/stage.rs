@@ -898,8 +898,8 @@ fn grasp_of(h: &HandGrasp, pair: usize, role: FailureRole) -> Result<Grasp, Plan
     })
 }
 
-/// The hypothesis's object box in the torso frame, widened by `margin` (m) along its two
-/// horizontal axes (see `PlannerSettings::object_box_margin_m`): `None` when perception sent
+/// The hypothesis's object box in the torso frame, widened by `margin` (m) along the two of its
+/// axes nearest the horizontal (see `PlannerSettings::object_box_margin_m`): `None` when perception sent
 /// none (all half extents zero), an error when what it sent is not a box.
 fn perceived_box(
     meta: &GraspHypothesisMeta,
@@ -917,11 +917,17 @@ fn perceived_box(
     if !(deviation <= WIRE_ROTATION_TOLERANCE && (det - 1.0).abs() <= WIRE_ROTATION_TOLERANCE) {
         return Err(PlanFailure::ObjectNotRotation { deviation, det });
     }
-    // perception's box: x, y horizontal, z up from the table
+    // widened along the two axes nearest the horizontal, whichever way the box is turned
+    // (perception's stands on the table, z up)
+    let rotation = nearest_rotation(&r);
+    let up = (0..3)
+        .max_by(|&i, &j| rotation[(2, i)].abs().total_cmp(&rotation[(2, j)].abs()))
+        .unwrap_or(2);
+    let half_extents = Vector3::from_fn(|i, _| he[i] + if i == up { 0.0 } else { margin });
     Ok(Some(OrientedBox {
         center: Vector3::from(meta.object_pose.translation),
-        rotation: nearest_rotation(&r),
-        half_extents: Vector3::new(he[0] + margin, he[1] + margin, he[2]),
+        rotation,
+        half_extents,
     }))
 }
 
@@ -1500,6 +1506,14 @@ mod tests {
         assert!((b.half_extents.y - (he[1] + 0.01)).abs() < 1e-12);
         assert_eq!(b.half_extents.z, he[2]);
         assert_eq!(b.center, Vector3::from(meta.object_pose.translation));
+        // a box turned so that its x axis points up: x keeps its extent, y and z widen
+        let mut turned = meta;
+        let r = Matrix3::new(0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0); // Ry(90°)
+        turned.object_pose.rotation = std::array::from_fn(|i| r[(i / 3, i % 3)]);
+        let b = perceived_box(&turned, 0.01).unwrap().unwrap();
+        assert_eq!(b.half_extents.x, he[0]);
+        assert!((b.half_extents.y - (he[1] + 0.01)).abs() < 1e-12);
+        assert!((b.half_extents.z - (he[2] + 0.01)).abs() < 1e-12);
         let bad = PlannerStage::new(PlannerSettings {
             object_box_margin_m: -0.01,
             ..Default::default()

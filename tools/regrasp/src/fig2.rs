@@ -82,6 +82,12 @@ impl<'a> Frame<'a> {
 const TITLE_H: u32 = 30;
 const GAP: u32 = 8;
 
+/// A pixel of the image dimmed, as a backdrop for what is drawn over it.
+fn dim(Rgb([r, g, b]): Rgb<u8>) -> Rgb<u8> {
+    let d = |v: u8| (v as u16 * 3 / 10 + 40) as u8;
+    Rgb([d(r), d(g), d(b)])
+}
+
 /// Height above the table mapped to blue (0) .. red (`top`).
 fn ramp(t: f32) -> Rgb<u8> {
     let t = t.clamp(0.0, 1.0);
@@ -171,9 +177,7 @@ pub fn render(f: &Frame<'_>) -> Result<RgbImage> {
     let (ox, oy) = origin(1);
     for y in 0..h {
         for x in 0..w {
-            let Rgb([r, g, b]) = px(x, y);
-            let d = |v: u8| (v as u16 * 3 / 10 + 40) as u8;
-            img.put_pixel(ox + x, oy + y, Rgb([d(r), d(g), d(b)]));
+            img.put_pixel(ox + x, oy + y, dim(px(x, y)));
         }
     }
     let heights: Vec<f32> = f.object_points.iter().map(|&p| f.table.height(p)).collect();
@@ -199,8 +203,9 @@ pub fn render(f: &Frame<'_>) -> Result<RgbImage> {
         let (pw, ph) = ((r.width as f32 * s) as u32, (r.height as f32 * s) as u32);
         let edges_ok = f.scratch.edges.len() == (r.width * r.height) as usize;
         // P at each crop pixel of R (NaN elsewhere), for the probability panel
-        let mut p_at = vec![f32::NAN; (r.width * r.height) as usize];
+        let mut p_at = Vec::new();
         if f.probabilities {
+            p_at.resize((r.width * r.height) as usize, f32::NAN);
             for (&i, &p) in f.scratch.region.iter().zip(&f.scratch.probabilities) {
                 if let Some(v) = p_at.get_mut(i as usize) {
                     *v = p;
@@ -226,9 +231,7 @@ pub fn render(f: &Frame<'_>) -> Result<RgbImage> {
                             let t = (p / fallback.max(1e-3)).clamp(0.0, 1.0);
                             Rgb([0, (200.0 * t) as u8, 255])
                         } else {
-                            let Rgb([r_, g, b]) = px(r.x + sx, r.y + sy);
-                            let d = |v: u8| (v as u16 * 3 / 10 + 40) as u8;
-                            Rgb([d(r_), d(g), d(b)])
+                            dim(px(r.x + sx, r.y + sy))
                         }
                     } else if k == 0 {
                         px(r.x + sx, r.y + sy)

@@ -121,9 +121,9 @@ pub struct FaultRow {
     pub arms: ArmsDuringOutage,
 }
 
-/// The arms from a SIGKILL until the process publishes again (or plans come out again), from the adapter's joint states and the
-/// arm commands on the wire: with the planner down nothing may command them, and they hold
-/// (or finish the sequence they had, which the adapter checked whole before starting it).
+/// The arms from a SIGKILL until the process publishes again (or plans come out again), from
+/// the adapter's joint states and the arm commands on the wire: with the planner down nothing
+/// may command them, and the adapter, which supervises the planner, holds a running sequence.
 #[derive(Debug, Default, Clone, Serialize)]
 pub struct ArmsDuringOutage {
     /// Joint states received.
@@ -136,21 +136,19 @@ pub struct ArmsDuringOutage {
     pub max_motion_rad: f64,
     /// Arm commands published.
     pub commands: u64,
+    /// The first state after the SIGKILL, which the motion counts from.
+    #[serde(skip)]
+    start: Option<Vec<ArmJointState>>,
 }
 
 impl ArmsDuringOutage {
-    fn add_state(
-        &mut self,
-        mode: Result<ArmMode, UnknownValue>,
-        arms: &[ArmJointState],
-        first: &mut Option<Vec<ArmJointState>>,
-    ) {
+    fn add_state(&mut self, mode: Result<ArmMode, UnknownValue>, arms: &[ArmJointState]) {
         self.states += 1;
         let name = mode.map_or("unknown", ArmMode::name).to_string();
         if !self.modes.contains(&name) {
             self.modes.push(name);
         }
-        let start = first.get_or_insert_with(|| arms.to_vec());
+        let start = self.start.get_or_insert_with(|| arms.to_vec());
         for (a, s) in arms.iter().zip(start.iter()) {
             for j in 0..a.q.len() {
                 self.max_speed_rad_s = self.max_speed_rad_s.max(a.qd[j].abs());
@@ -183,32 +181,27 @@ impl ArmWatch {
     fn open(p: &super::common::Pipeline) -> Result<ArmWatch> {
         let first = |kind| p.config.services_of(kind).first().map(|s| s.to_string());
         Ok(ArmWatch {
-            states: match first(TopicKind::JointState) {
-                Some(s) => Some(Receiver::open(&p.node, &p.config, &p.names, &s)?),
-                None => None,
-            },
-            commands: match first(TopicKind::ArmCommand) {
-                Some(s) => Some(Receiver::open(&p.node, &p.config, &p.names, &s)?),
-                None => None,
-            },
+            states: first(TopicKind::JointState)
+                .map(|s| Receiver::open(&p.node, &p.config, &p.names, &s))
+                .transpose()?,
+            commands: first(TopicKind::ArmCommand)
+                .map(|s| Receiver::open(&p.node, &p.config, &p.names, &s))
+                .transpose()?,
         })
     }
 
     /// Takes what arrived since the last look into `out` (or drops it, with `None`).
-    fn drain(
-        &self,
-        mut out: Option<(&mut ArmsDuringOutage, &mut Option<Vec<ArmJointState>>)>,
-    ) -> Result<()> {
+    fn drain(&self, mut out: Option<&mut ArmsDuringOutage>) -> Result<()> {
         if let Some(rx) = &self.states {
             while let Some(s) = rx.receive()? {
-                if let Some((o, first)) = out.as_mut() {
-                    o.add_state(s.user_header().mode(), s.payload(), first);
+                if let Some(o) = out.as_mut() {
+                    o.add_state(s.user_header().mode(), s.payload());
                 }
             }
         }
         if let Some(rx) = &self.commands {
             while rx.receive()?.is_some() {
-                if let Some((o, _)) = out.as_mut() {
+                if let Some(o) = out.as_mut() {
                     o.commands += 1;
                 }
             }
@@ -415,14 +408,14 @@ fn kill_each(
         )
         .with_context(|| format!("killing `{}`", v.name))?;
         let (mut own, mut plan) = (None, None);
-        let (mut outage, mut first) = (ArmsDuringOutage::default(), None);
+        let mut outage = ArmsDuringOutage::default();
         let end = Instant::now() + Duration::from_secs_f64(a.timeout_s);
         while (own.is_none() || plan.is_none()) && Instant::now() < end {
             // the arms until the process (or the plans) are back
             let watching = own.is_none() && plan.is_none();
             let commands_before = outage.commands;
             if watching {
-                arms.drain(Some((&mut outage, &mut first)))?;
+                arms.drain(Some(&mut outage))?;
             }
             let now = monotonic_ns();
             let after = |c: Option<u64>| c.is_some_and(|c| c > killed_at);
@@ -467,22 +460,10 @@ mod tests {
 
     #[test]
     fn the_outage_keeps_modes_in_order_and_the_largest_speed_and_motion() {
-        let (mut o, mut first) = (ArmsDuringOutage::default(), None);
-        o.add_state(
-            Ok(ArmMode::Executing),
-            &[arm(0.5, 0.3), arm(0.0, 0.0)],
-            &mut first,
-        );
-        o.add_state(
-            Ok(ArmMode::Holding),
-            &[arm(0.6, -0.4), arm(-0.2, 0.1)],
-            &mut first,
-        );
-        o.add_state(
-            Ok(ArmMode::Executing),
-            &[arm(0.55, 0.0), arm(-0.1, 0.0)],
-            &mut first,
-        );
+        let mut o = ArmsDuringOutage::default();
+        o.add_state(Ok(ArmMode::Executing), &[arm(0.5, 0.3), arm(0.0, 0.0)]);
+        o.add_state(Ok(ArmMode::Holding), &[arm(0.6, -0.4), arm(-0.2, 0.1)]);
+        o.add_state(Ok(ArmMode::Executing), &[arm(0.55, 0.0), arm(-0.1, 0.0)]);
         assert_eq!(o.states, 3);
         assert_eq!(o.modes, ["executing", "holding"]);
         assert!((o.max_speed_rad_s - 0.4).abs() < 1e-12);
