@@ -165,7 +165,7 @@ fn default_buffers() -> u32 {
     4
 }
 fn default_threads() -> usize {
-    1
+    2
 }
 
 #[derive(Debug, Deserialize)]
