@@ -221,8 +221,10 @@ impl Adapter {
                     return self.refused(Refusal::new(Rejection::NotReady, meta.sequence));
                 };
                 let measured: [JointVector; 2] = [status.measured[0].q, status.measured[1].q];
+                // timed on the wall clock: `now_ns` is the simulated clock in offline runs
+                let t0 = std::time::Instant::now();
                 let checked = self.checker.build(&commands, &measured);
-                let check_ms = monotonic_ns().saturating_sub(now_ns) as f64 * 1e-6;
+                let check_ms = t0.elapsed().as_secs_f64() * 1e3;
                 match checked {
                     Ok(seq) => {
                         let (id, n, duration) = (seq.id, seq.commands, seq.end());

@@ -63,7 +63,16 @@ fn main() -> ExitCode {
     // The benchmark's child process stays quiet so its logs do not mix into the report.
     let quiet = matches!(cli.command, Command::Bench(cmd::bench::Bench::IpcChild(_)));
     // Zenoh reports its sessions at info (bench ipc --zenoh opens several): warnings only.
-    runtime::logging::init(if quiet { "warn" } else { "info,zenoh=warn" });
+    // Evaluations run the stages in-process, scene after scene: their per-scene logs (the arm
+    // adapter's mode changes, the planner's infeasible plans) are in the report already.
+    let eval = matches!(cli.command, Command::Eval(_));
+    runtime::logging::init(if quiet {
+        "warn"
+    } else if eval {
+        "info,zenoh=warn,arm=warn,planner=warn,perception=warn,stereo=warn"
+    } else {
+        "info,zenoh=warn"
+    });
     let result = match cli.command {
         Command::Launch(a) => cmd::launch::run(a),
         Command::Replay(a) => cmd::replay::run(a),
