@@ -205,10 +205,16 @@ fn shifted(model: &RobotModel, side: Side, q: &JointVector, offset: Vector3<f64>
         .unwrap_or(*q)
 }
 
+/// How much farther than `offset` [`clear_of`] may move a hand, in turn, when it is not clear
+/// at `offset` (measured: backing off up and away by 1.5 or 2 times the offset frees hands
+/// whose fingers were still around a tall object, or whose wrist came too near the table).
+const CLEAR_OF_FACTORS: [f64; 3] = [1.0, 1.5, 2.0];
+
 /// A configuration near `q` whose hand is `offset` away from that of `q` and clear of
-/// everything in `far` (the hand off the object): backed off along the approach axis, else
-/// straight up, else both at once (each at the farthest of 1, 3/4, 1/2 and 1/4 of `offset`
-/// that is reached); `q` itself when none is.
+/// everything in `far` (the hand off the object): backed off along the approach axis, else up
+/// and back at once, else straight up, by `offset`, then by the longer [`CLEAR_OF_FACTORS`]
+/// (each move at the farthest of 1, 3/4, 1/2 and 1/4 of its length that is reached); `q`
+/// itself when none is.
 fn clear_of(
     model: &RobotModel,
     side: Side,
@@ -224,9 +230,10 @@ fn clear_of(
         .column(2)
         .into_owned();
     let up = Vector3::z();
-    [-approach, up, (up - approach).normalize()]
+    CLEAR_OF_FACTORS
         .into_iter()
-        .map(|d| shifted(model, side, q, offset * d))
+        .flat_map(|f| [-approach, (up - approach).normalize(), up].map(|d| f * offset * d))
+        .map(|d| shifted(model, side, q, d))
         .find(|c| c != q && far.valid_one(side, c, other))
         .unwrap_or(*q)
 }
@@ -704,9 +711,10 @@ pub fn regrasp_sequence(
     let t_released = b.hand(t, Step::Release, &placement.q_release, t_placed, 1.0, 0.0);
     let set_down = ObjectAt::Table(placement.object);
     let free = scene(set_down, &[])?;
+    let released = scene(set_down, &[t])?;
     let clear = clear_of(model, t, &placement.q_release, off, &free, &away);
     let back = b.path(
-        &scene(set_down, &[t])?,
+        &released,
         Step::Retreat,
         t,
         &[placement.q_release, clear],
@@ -1068,6 +1076,44 @@ mod tests {
         bad.object_half_extents.y = -1.0;
         let e = regrasp_sequence(&m, &bad, &SequenceOptions::default()).unwrap_err();
         assert!(matches!(e, SequenceError::Object(_)), "{e}");
+    }
+
+    #[test]
+    fn a_hand_backs_off_clear_of_the_object_it_let_go() {
+        // the giver letting go at the handover, the taker holding the object
+        let (m, input, _) = example_sequence();
+        let (g, t) = (Side::Right, Side::Left);
+        let (q, other) = (input.q_giver_handover, input.q_taker_handover);
+        let pose = |s: Side, q: &JointVector| m.arm(s).hand_frame_unchecked(q).to_isometry();
+        let in_taker = pose(t, &other).inverse() * pose(g, &q) * input.object_in_giver_hand;
+        let at = ObjectAt::InHand(t, in_taker);
+        let scene = |margin| Scene::new(&m, &input.object_half_extents, at, &[], margin).unwrap();
+        let off = SequenceOptions::default().approach_offset_m;
+        let moved = |c: &JointVector| {
+            (pose(g, c).translation.vector - pose(g, &q).translation.vector).norm()
+        };
+        // the fingers around the box at the start; backed off, clear of everything
+        let far = scene(0.01);
+        assert!(far.clearance_one(g, &q, &other).unwrap() < 0.0);
+        let c = clear_of(&m, g, &q, off, &far, &other);
+        assert!(far.valid_one(g, &c, &other));
+        assert!(moved(&c) > 0.2 * off, "{}", moved(&c));
+        // a margin just above what every move by the offset alone keeps: farther
+        let approach = pose(g, &q).rotation * Vector3::z();
+        let up = Vector3::z();
+        let by_offset = [-approach, (up - approach).normalize(), up]
+            .map(|d| shifted(&m, g, &q, off * d))
+            .map(|c| {
+                far.clearance_one(g, &c, &other)
+                    .unwrap_or(f64::NEG_INFINITY)
+            })
+            .into_iter()
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(by_offset > 0.01, "{by_offset}");
+        let far = scene(by_offset + 5e-4);
+        let c = clear_of(&m, g, &q, off, &far, &other);
+        assert!(far.valid_one(g, &c, &other));
+        assert!(moved(&c) > off, "{}", moved(&c));
     }
 
     #[test]
