@@ -871,13 +871,23 @@ pub struct HandoverPlanMeta {
     pub direction: u32,
     /// Cost-function evaluations spent.
     pub evaluations: u32,
-    /// Padding, 0.
-    pub _reserved: u32,
+    /// Which of the hypothesis's pairs the plan is for (0: the paper's pair, k: the k-th
+    /// alternative); [`HandoverPlanMeta::NO_PAIR`] when the plan is not feasible. Read it
+    /// with [`HandoverPlanMeta::pair`].
+    pub pair: u32,
     /// Why the plan is infeasible ([`PlanFailureReason::NONE`] when it is feasible).
     pub failure: PlanFailureReason,
 }
 
 impl HandoverPlanMeta {
+    /// `pair` of a plan for none of the pairs.
+    pub const NO_PAIR: u32 = u32::MAX;
+
+    /// The index of the hypothesis's pair the plan is for, if any.
+    pub fn pair(&self) -> Option<usize> {
+        (self.pair != Self::NO_PAIR).then_some(self.pair as usize)
+    }
+
     /// Whether the plan is feasible, or why not.
     pub fn status(&self) -> Result<PlanStatus, UnknownValue> {
         PlanStatus::try_from(self.status)

@@ -970,7 +970,12 @@ pub fn plan_meta(header: Header, planned: &Planned) -> HandoverPlanMeta {
         status: planned.status.into(),
         direction: planned.direction.into(),
         evaluations: planned.evaluations,
-        _reserved: 0,
+        pair: planned
+            .pair
+            .filter(|_| planned.status == PlanStatus::Feasible)
+            .map_or(HandoverPlanMeta::NO_PAIR, |k| {
+                k.min(u32::MAX as usize - 1) as u32
+            }),
         failure: planned.failure,
     }
 }
@@ -1557,6 +1562,9 @@ mod tests {
         let out = tries(2);
         assert_eq!(out.status, PlanStatus::Feasible, "{:?}", out.reason);
         assert_eq!(out.pair, Some(1));
+        // the plan message says which pair it is for; the infeasible one names none
+        assert_eq!(plan_meta(Header::default(), &out).pair(), Some(1));
+        assert_eq!(plan_meta(Header::default(), &alone).pair(), None);
         // the evaluations of both optimisations are counted
         assert!(
             out.evaluations > alone.evaluations,

@@ -68,6 +68,7 @@ pub fn plan(m: &HandoverPlanMeta, bodies: &[HandoverPlanBody]) -> Value {
         "status": m.status,
         "direction": m.direction,
         "evaluations": m.evaluations,
+        "pair": m.pair(),
         "failure": failure(&m.failure),
         "plans": bodies.iter().map(|b| json!({
             "q_giver_initial": b.q_giver_initial, "q_giver_optimal": b.q_giver_optimal,

@@ -111,9 +111,17 @@ pub fn run(a: Args) -> Result<ExitCode> {
     if let Some(child) = launcher_child {
         stop_launcher(child);
     }
-    let scenes = scenes.finish()?;
+    let mut scenes = scenes.finish()?;
     let report = report?;
     let replayed = replayed?;
+    // each scene's regrasp performed in the simulation (see `demo_regrasp`)
+    match super::demo_regrasp::simulate(&source, &a.pipeline.config)? {
+        Some(outcomes) => super::demo_scenes::attach_regrasps(&mut scenes, &outcomes),
+        None => eprintln!(
+            "{}: no ground truth, so no simulated regrasps (plans only)",
+            source.display()
+        ),
+    }
     let figures = write_figures(&source, &scenes, &a.figures, &a.pipeline.config)?;
     for f in &figures {
         eprintln!("wrote {}", f.display());

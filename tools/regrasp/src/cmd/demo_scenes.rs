@@ -27,8 +27,14 @@ pub struct SceneRow {
     pub object: String,
     /// Perception's status (`ok`: a grasp pair was found).
     pub perception: String,
-    /// The pair's pixels (right hand, left hand) in the left image.
+    /// The planned pair's pixels (right hand, left hand) in the left image: the paper's pair
+    /// until a feasible plan says which pair it took.
     pub pixels: Option<[[u32; 2]; 2]>,
+    /// Which of the hypothesis's pairs the plan is for (0: the paper's).
+    pub pair: Option<usize>,
+    /// Every pair's pixels, the paper's first.
+    #[serde(skip)]
+    pub pairs: Vec<[[u32; 2]; 2]>,
     /// The planner's status.
     pub plan: String,
     /// Why the plan is not feasible (empty when it is).
@@ -37,6 +43,28 @@ pub struct SceneRow {
     pub handover_m: Option<[f64; 3]>,
     /// Capture to the plan's arrival here (ms).
     pub latency_ms: Option<f64>,
+    /// The scene's regrasp performed in the simulation (`demo_regrasp`): `done`, or the
+    /// stage that failed; absent without ground truth.
+    pub regrasp: Option<String>,
+    /// Why the simulated regrasp failed (empty when it was done).
+    pub regrasp_reason: String,
+}
+
+/// Attaches to each row the simulated regrasp of its frame (`outcomes` by frame index; seq 1
+/// is frame 0, and a looped replay comes round to frame 0 again).
+pub fn attach_regrasps(rows: &mut [SceneRow], outcomes: &[eval::regrasp::RegraspOutcome]) {
+    if outcomes.is_empty() {
+        return;
+    }
+    for r in rows {
+        let k = (r.seq.saturating_sub(1) % outcomes.len() as u64) as usize;
+        let o = &outcomes[k];
+        r.regrasp = Some(super::demo_regrasp::outcome_text(o));
+        r.regrasp_reason = o
+            .failure
+            .as_ref()
+            .map_or(String::new(), |(_, why)| why.clone());
+    }
 }
 
 /// A short text of a plan's failure.
@@ -116,7 +144,12 @@ impl SceneCollector {
                         .cloned()
                         .unwrap_or_else(|| "unknown".into());
                     r.perception = m.status().map_or("unknown", |s| s.name()).to_string();
-                    r.pixels = s.payload().first().map(|p| [p.right.pixel, p.left.pixel]);
+                    r.pairs = s
+                        .payload()
+                        .iter()
+                        .map(|p| [p.right.pixel, p.left.pixel])
+                        .collect();
+                    r.pixels = r.pair.map_or(r.pairs.first(), |k| r.pairs.get(k)).copied();
                 }
                 while let Some(s) = plans.receive()? {
                     idle = false;
@@ -127,6 +160,10 @@ impl SceneCollector {
                         .status()
                         .map_or_else(|e| format!("{e}"), |st| format!("{st:?}"));
                     r.reason = reason_text(&m.failure);
+                    r.pair = m.pair();
+                    if let Some(px) = r.pair.and_then(|k| r.pairs.get(k)) {
+                        r.pixels = Some(*px);
+                    }
                     r.handover_m = s
                         .payload()
                         .first()
@@ -160,27 +197,40 @@ pub fn render(rows: &[SceneRow]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:>5} {:<14} {:<16} {:<22} {:<13} {:<24} {:>9}  why not",
+        "{:>5} {:<14} {:<16} {:<27} {:<13} {:<24} {:>9}  {:<20} why not",
         "scene",
         "object",
         "perception",
-        "grasp pixels (R, L)",
+        "grasp pixels (R, L) [alt]",
         "plan",
         "handover (m, torso)",
-        "latency"
+        "latency",
+        "regrasp (simulated)"
     );
     for r in rows {
+        // an alternative pair (not the paper's) is marked with its index
+        let alt = r
+            .pair
+            .filter(|k| *k > 0)
+            .map_or(String::new(), |k| format!(" [{k}]"));
         let px = r.pixels.map_or("-".into(), |[a, b]| {
-            format!("({},{}) ({},{})", a[0], a[1], b[0], b[1])
+            format!("({},{}) ({},{}){alt}", a[0], a[1], b[0], b[1])
         });
         let at = r.handover_m.map_or("-".into(), |t| {
             format!("{:+.2} {:+.2} {:+.2}", t[0], t[1], t[2])
         });
         let lat = r.latency_ms.map_or("-".into(), |l| format!("{l:.1}ms"));
+        let done = r.regrasp.as_deref().unwrap_or("-");
+        // the plan's own reason first; a feasible plan that failed later, the regrasp's
+        let why = if r.reason.is_empty() {
+            &r.regrasp_reason
+        } else {
+            &r.reason
+        };
         let _ = writeln!(
             s,
-            "{:>5} {:<14} {:<16} {:<22} {:<13} {:<24} {:>9}  {}",
-            r.seq, r.object, r.perception, px, r.plan, at, lat, r.reason
+            "{:>5} {:<14} {:<16} {:<27} {:<13} {:<24} {:>9}  {:<20} {}",
+            r.seq, r.object, r.perception, px, r.plan, at, lat, done, why
         );
     }
     let feasible = rows.iter().filter(|r| r.plan == "Feasible").count();
@@ -189,5 +239,57 @@ pub fn render(rows: &[SceneRow]) -> String {
         "{feasible} of {} scene(s) have a feasible handover",
         rows.len()
     );
+    let simulated: Vec<&str> = rows.iter().filter_map(|r| r.regrasp.as_deref()).collect();
+    if !simulated.is_empty() {
+        let done = simulated.iter().filter(|d| **d == "done").count();
+        let _ = writeln!(
+            s,
+            "{done} of {} scene(s) regrasped in the simulation (the object handed over and set \
+             down; `regrasp eval regrasp` for the success rate over more scenes)",
+            simulated.len()
+        );
+    }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_row_shows_the_planned_pair_and_marks_an_alternative() {
+        let row = |pair| SceneRow {
+            seq: 4,
+            object: "can".into(),
+            perception: "ok".into(),
+            pixels: Some([[10, 20], [30, 40]]),
+            pair,
+            plan: "Feasible".into(),
+            ..Default::default()
+        };
+        let paper = render(&[row(Some(0))]);
+        assert!(paper.contains("(10,20) (30,40) "), "{paper}");
+        assert!(!paper.contains("[0]"), "{paper}");
+        let alt = render(&[row(Some(3))]);
+        assert!(alt.contains("(10,20) (30,40) [3]"), "{alt}");
+        // a simulated regrasp: its outcome, and why it failed where the plan was feasible
+        let mut failed = row(Some(0));
+        failed.regrasp = Some("failed: execution".into());
+        failed.regrasp_reason = "collision at 9.80 s".into();
+        let t = render(&[
+            failed,
+            SceneRow {
+                regrasp: Some("done".into()),
+                ..row(None)
+            },
+        ]);
+        assert!(
+            t.contains("failed: execution    collision at 9.80 s"),
+            "{t}"
+        );
+        assert!(
+            t.contains("1 of 2 scene(s) regrasped in the simulation"),
+            "{t}"
+        );
+    }
 }

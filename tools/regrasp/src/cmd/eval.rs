@@ -365,25 +365,7 @@ fn regrasp(a: RegraspArgs) -> Result<ExitCode> {
         "--objects {:?}: no object files",
         a.objects
     );
-    let (stereo, perception, models) = super::perceive::load_stages(&a.config)?;
-    let cfg = runtime::PipelineConfig::load(&a.config)?;
-    let base = a.config.parent().unwrap_or(std::path::Path::new("."));
-    let planner_settings = planner::stage::PlannerSettings {
-        execute: true,
-        ..super::perceive::settings::<planner::stage::PlannerSettings>(&cfg, "planner")?
-            .resolve_paths(base)
-    };
-    let planner = planner::stage::PlannerStage::new(planner_settings)
-        .with_context(|| format!("{}: the planner", a.config.display()))?;
-    let mut arm = super::perceive::settings::<arm::settings::ArmSettings>(&cfg, "arm")?;
-    arm.realtime.enabled = false;
-    let mut runner = eval::regrasp::RegraspRunner {
-        pipeline: eval::grasp::FramePipeline::new(stereo, perception, models)?,
-        planner,
-        arm,
-        timeout_s: a.timeout_s,
-        oracle: a.oracle_grasp_points,
-    };
+    let mut runner = regrasp_runner(&a.config, a.timeout_s, a.oracle_grasp_points)?;
     let directions: Vec<Direction> = match a.direction {
         Some(d) => vec![d],
         None => vec![Direction::RightToLeft, Direction::LeftToRight],
@@ -425,6 +407,35 @@ fn regrasp(a: RegraspArgs) -> Result<ExitCode> {
     report.oracle_grasp_points = a.oracle_grasp_points;
     super::common::print_report(&report, a.json)?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// Stereo, perception, the planner (executing) and the arm adapter's offline simulation with
+/// the settings and models of `config`: whole regrasps of `timeout_s` simulated seconds at most.
+pub(super) fn regrasp_runner(
+    config: &std::path::Path,
+    timeout_s: f64,
+    oracle: bool,
+) -> Result<eval::regrasp::RegraspRunner> {
+    let (stereo, perception, models) = super::perceive::load_stages(config)?;
+    let cfg = runtime::PipelineConfig::load(config)?;
+    let base = config.parent().unwrap_or(std::path::Path::new("."));
+    let planner_settings = planner::stage::PlannerSettings {
+        execute: true,
+        ..super::perceive::settings::<planner::stage::PlannerSettings>(&cfg, "planner")?
+            .resolve_paths(base)
+    };
+    let planner = planner::stage::PlannerStage::new(planner_settings)
+        .with_context(|| format!("{}: the planner", config.display()))?;
+    let mut arm = super::perceive::settings::<arm::settings::ArmSettings>(&cfg, "arm")?;
+    // offline: simulated time, no real-time scheduling
+    arm.realtime.enabled = false;
+    Ok(eval::regrasp::RegraspRunner {
+        pipeline: eval::grasp::FramePipeline::new(stereo, perception, models)?,
+        planner,
+        arm,
+        timeout_s,
+        oracle,
+    })
 }
 
 fn ik(a: IkArgs) -> Result<ExitCode> {

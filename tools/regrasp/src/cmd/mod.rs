@@ -7,6 +7,7 @@ pub mod bench_soak;
 pub mod camera;
 pub mod common;
 pub mod demo;
+pub mod demo_regrasp;
 pub mod demo_scenes;
 pub mod eval;
 pub mod inspect;
