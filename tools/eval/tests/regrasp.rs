@@ -26,8 +26,7 @@ fn runner() -> RegraspRunner {
         .resolve_paths(&config_dir()),
     )
     .unwrap();
-    let mut arm = arm::offline::offline_settings();
-    arm.realtime.enabled = false;
+    let arm = arm::offline::offline_settings();
     RegraspRunner {
         pipeline: FramePipeline::new(Default::default(), settings, models).unwrap(),
         planner,

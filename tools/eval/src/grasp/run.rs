@@ -195,6 +195,18 @@ impl<'a> FrameAnnotations<'a> {
     }
 }
 
+/// The ground truth of `frame` that grasps are scored against.
+pub fn truth_of(frame: &GroundTruthFrame) -> SceneTruth<'_> {
+    let m = &frame.meta;
+    SceneTruth {
+        width: m.width as usize,
+        height: m.height as usize,
+        instance: &frame.instance,
+        grasp: &frame.grasp,
+        class: &m.scene.class,
+    }
+}
+
 /// Scores one frame's outcome against its ground truth.
 pub fn score_frame(
     frame: &GroundTruthFrame,
@@ -204,13 +216,7 @@ pub fn score_frame(
     cloud: &[Vec3],
 ) -> SceneScore {
     let m = &frame.meta;
-    let truth = SceneTruth {
-        width: m.width as usize,
-        height: m.height as usize,
-        instance: &frame.instance,
-        grasp: &frame.grasp,
-        class: &m.scene.class,
-    };
+    let truth = truth_of(frame);
     let ann = FrameAnnotations::new(frame, libraries);
     score_scene(
         m.index,

@@ -215,15 +215,8 @@ impl RegraspRunner {
         }
         // The pair the handover was planned for: its two pixels must be graspable.
         if let Some(k) = planned.pair.filter(|&k| k > 0) {
-            let graspable = |px: [u32; 2]| {
-                let (w, h) = (frame.meta.width, frame.meta.height);
-                px[0] < w
-                    && px[1] < h
-                    && frame
-                        .grasp
-                        .get((px[1] * w + px[0]) as usize)
-                        .is_some_and(|&l| l > 0)
-            };
+            let truth = crate::grasp::run::truth_of(frame);
+            let graspable = |px: [u32; 2]| crate::grasp::score::label_at(&truth, px) > 0;
             o.both_in_region = graspable(pairs[k].right.pixel) && graspable(pairs[k].left.pixel);
         }
         o.pair = planned.pair;

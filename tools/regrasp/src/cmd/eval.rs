@@ -426,9 +426,8 @@ pub(super) fn regrasp_runner(
     };
     let planner = planner::stage::PlannerStage::new(planner_settings)
         .with_context(|| format!("{}: the planner", config.display()))?;
-    let mut arm = super::perceive::settings::<arm::settings::ArmSettings>(&cfg, "arm")?;
-    // offline: simulated time, no real-time scheduling
-    arm.realtime.enabled = false;
+    // the config's arm limits and simulation; the offline rig runs no real-time thread
+    let arm = super::perceive::settings::<arm::settings::ArmSettings>(&cfg, "arm")?;
     Ok(eval::regrasp::RegraspRunner {
         pipeline: eval::grasp::FramePipeline::new(stereo, perception, models)?,
         planner,
