@@ -35,8 +35,55 @@ pub struct FaultBenchArgs {
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Run with the planner executing its plans (its `execute` switched on in a copy of the
+    /// config written beside it for the run): the arms move, and the report shows what they do
+    /// while each process is down (with the planner down: holding, no commands).
+    #[arg(long)]
+    pub execute: bool,
     #[command(flatten)]
     pub pipeline: PipelineArgs,
+}
+
+/// A copy of a pipeline config with the planner's `execute` on, beside the original (so its
+/// relative paths resolve the same), removed when dropped.
+struct ExecutingConfig(PathBuf);
+
+impl ExecutingConfig {
+    fn write(config: &std::path::Path) -> Result<ExecutingConfig> {
+        let text = std::fs::read_to_string(config)
+            .with_context(|| format!("reading {}", config.display()))?;
+        let mut doc: toml::Table = text
+            .parse()
+            .with_context(|| format!("{}: not TOML", config.display()))?;
+        let planner = doc
+            .get_mut("process")
+            .and_then(|v| v.as_array_mut())
+            .and_then(|ps| {
+                ps.iter_mut()
+                    .filter_map(|p| p.as_table_mut())
+                    .find(|p| p.get("name").and_then(|n| n.as_str()) == Some("planner"))
+            })
+            .with_context(|| format!("{}: no [[process]] named `planner`", config.display()))?;
+        let settings = planner
+            .entry("settings")
+            .or_insert_with(|| toml::Value::Table(Default::default()))
+            .as_table_mut()
+            .with_context(|| format!("{}: process.settings of `planner`", config.display()))?;
+        settings.insert("execute".into(), toml::Value::Boolean(true));
+        let name = config
+            .file_name()
+            .map_or("pipeline.toml".into(), |n| n.to_string_lossy().into_owned());
+        let path = config.with_file_name(format!(".{name}.execute-{}.toml", std::process::id()));
+        std::fs::write(&path, toml::to_string(&doc)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(ExecutingConfig(path))
+    }
+}
+
+impl Drop for ExecutingConfig {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
 }
 
 /// The newest capture stamp on a service since the last look.
@@ -268,13 +315,22 @@ pub fn run(a: FaultBenchArgs) -> Result<ExitCode> {
         a.settle_s >= 0.5 && a.timeout_s > 0.0,
         "--settle-s must be >= 0.5 and --timeout-s > 0"
     );
+    // kept to the end of the run: the launched stages read it
+    let executing = a
+        .execute
+        .then(|| ExecutingConfig::write(&a.pipeline.config))
+        .transpose()?;
+    let mut pipeline = a.pipeline.clone();
+    if let Some(c) = &executing {
+        pipeline.config = c.0.clone();
+    }
     let super::demo::BenchSetup {
         source,
         scan,
         prefix,
         p,
         ..
-    } = super::demo::bench_setup(a.recording.as_deref(), &a.sample, &a.pipeline, "faults")?;
+    } = super::demo::bench_setup(a.recording.as_deref(), &a.sample, &pipeline, "faults")?;
     let victims: Vec<_> = p
         .config
         .processes
@@ -456,6 +512,36 @@ mod tests {
         s.q[0] = q0;
         s.qd[0] = qd0;
         s
+    }
+
+    #[test]
+    fn the_executing_copy_of_the_config_loads_with_execute_on_and_is_removed() {
+        let shipped =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pipeline.toml");
+        let planner = |cfg: &std::path::Path| {
+            let cfg = runtime::PipelineConfig::load(cfg).unwrap();
+            super::super::perceive::settings::<planner::stage::PlannerSettings>(&cfg, "planner")
+                .unwrap()
+        };
+        assert!(
+            !planner(&shipped).execute,
+            "the shipped config does not execute"
+        );
+        let copy = ExecutingConfig::write(&shipped).unwrap();
+        let path = copy.0.clone();
+        assert_eq!(path.parent(), shipped.parent());
+        let s = planner(&path);
+        assert!(s.execute);
+        // everything else as shipped
+        assert_eq!(s.max_pairs, planner(&shipped).max_pairs);
+        drop(copy);
+        assert!(!path.exists());
+        // a config without a planner is named
+        let dir = tempfile::tempdir().unwrap();
+        let bare = dir.path().join("p.toml");
+        std::fs::write(&bare, "[pipeline]\nprefix = \"x\"\n").unwrap();
+        let e = ExecutingConfig::write(&bare).err().unwrap().to_string();
+        assert!(e.contains("`planner`"), "{e}");
     }
 
     #[test]
