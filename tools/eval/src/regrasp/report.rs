@@ -58,6 +58,8 @@ pub struct RegraspReport {
     pub overall: Tally,
     /// Per object, then direction.
     pub per_object: BTreeMap<String, BTreeMap<&'static str, Tally>>,
+    /// Per object, then how it rested on the table (`upright`, `lying`).
+    pub per_placement: BTreeMap<String, BTreeMap<&'static str, Tally>>,
     /// Failure reasons (first stage and its words, numbers stripped) and how often.
     pub reasons: Vec<(String, usize)>,
     /// Every scene.
@@ -94,6 +96,7 @@ impl RegraspReport {
     ) -> Self {
         let mut overall = Tally::default();
         let mut per_object: BTreeMap<String, BTreeMap<&'static str, Tally>> = BTreeMap::new();
+        let mut per_placement: BTreeMap<String, BTreeMap<&'static str, Tally>> = BTreeMap::new();
         let mut reasons: BTreeMap<String, usize> = BTreeMap::new();
         for o in &scenes {
             overall.add(o);
@@ -101,6 +104,12 @@ impl RegraspReport {
                 .entry(o.object.clone())
                 .or_default()
                 .entry(o.direction)
+                .or_default()
+                .add(o);
+            per_placement
+                .entry(o.object.clone())
+                .or_default()
+                .entry(o.placement)
                 .or_default()
                 .add(o);
             if let Some((stage, why)) = &o.failure {
@@ -114,6 +123,7 @@ impl RegraspReport {
             recordings,
             overall,
             per_object,
+            per_placement,
             reasons,
             scenes,
             oracle_grasp_points: false,
@@ -190,6 +200,18 @@ impl fmt::Display for RegraspReport {
         }
         row(f, "all", "both", &self.overall)?;
         writeln!(f)?;
+        // the same by how the object rested: two hands side by side need room along a part
+        writeln!(
+            f,
+            "{:<14} {:<14} {:>6} {:>8} {:>8} {:>11} {:>6} {:>10}",
+            "object", "placement", "", "", "", "", "", ""
+        )?;
+        for (obj, ps) in &self.per_placement {
+            for (p, t) in ps {
+                row(f, obj, p, t)?;
+            }
+        }
+        writeln!(f)?;
         if !self.reasons.is_empty() {
             writeln!(f, "failures (first stage that failed):")?;
             for (why, n) in &self.reasons {
@@ -230,6 +252,7 @@ mod tests {
         RegraspOutcome {
             index: 0,
             object: object.into(),
+            placement: "upright",
             direction,
             perception: "ok".into(),
             both_in_region: true,
@@ -276,6 +299,8 @@ mod tests {
         assert_eq!(r.overall.failures.get("plan"), Some(&2));
         assert_eq!(r.per_object["can"]["right-to-left"].successes, 1);
         assert_eq!(r.per_object["can"]["right-to-left"].scenes, 2);
+        assert_eq!(r.per_placement["can"]["upright"].scenes, 3);
+        assert_eq!(r.per_placement["drill"]["upright"].successes, 0);
         // the two plan failures differ only in their figures: one reason
         assert_eq!(r.reasons[0], ("plan: pair #: # m apart".to_string(), 2));
         assert!(r.to_string().contains("success 25.0% over 4 scenes"));

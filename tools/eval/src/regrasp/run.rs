@@ -50,6 +50,8 @@ pub struct RegraspOutcome {
     pub index: u32,
     /// Object name.
     pub object: String,
+    /// How the object rested on the table (`upright`, `lying`).
+    pub placement: &'static str,
     /// Who gives.
     pub direction: &'static str,
     /// Perception status.
@@ -145,6 +147,10 @@ impl RegraspRunner {
         let mut o = RegraspOutcome {
             index: frame.meta.index,
             object: object.name.clone(),
+            placement: match frame.meta.scene.placement {
+                synth::objects::Placement::Upright => "upright",
+                synth::objects::Placement::Lying => "lying",
+            },
             direction: direction.name(),
             perception: p.status.name().to_string(),
             both_in_region: score.both_in_region,
