@@ -12,7 +12,8 @@
 //!
 //! A path keeps the margin, or the clearance of its ends where that is smaller (a grasp
 //! chosen by the plan may sit closer than the margin to something, and the path must be able
-//! to leave it), and never less than zero.
+//! to leave it), and never less than zero; kind of pair by kind, so a hand ending against the
+//! object does not let the rest of the arm come as close to the table or the other arm.
 
 use nalgebra::{Isometry3, Vector3};
 use robot::collision::{
@@ -105,6 +106,20 @@ impl<'m> Scene<'m> {
 
     /// The closest pair of bodies with both arms at `q` (see [`Scene::clearance`]).
     pub fn closest(&self, q: &[JointVector; 2]) -> Option<Proximity> {
+        self.closest_by_kind(q)?
+            .into_iter()
+            .flatten()
+            .min_by(|a, b| a.distance.total_cmp(&b.distance))
+            .or(Some(Proximity {
+                a: Body::Object,
+                b: Body::Table,
+                distance: f64::INFINITY,
+            }))
+    }
+
+    /// The closest pair of each of the [`KINDS`] with both arms at `q`; `None` outside the
+    /// limits.
+    fn closest_by_kind(&self, q: &[JointVector; 2]) -> Option<[Option<Proximity>; KINDS]> {
         let col = self.model.collision();
         let state = SceneState {
             right: Some(&q[0]),
@@ -112,14 +127,20 @@ impl<'m> Scene<'m> {
             object: Some(&self.object),
         };
         let report = col.distances(self.model, &state).ok()?;
-        let mut least = report.min().cloned().unwrap_or(Proximity {
-            a: Body::Object,
-            b: Body::Table,
-            distance: f64::INFINITY,
-        });
-        let mut keep = |a: Body, b: Body, distance: f64| {
-            if distance < least.distance {
-                least = Proximity { a, b, distance };
+        let mut out: [Option<Proximity>; KINDS] = [
+            report.arm_arm,
+            report.arm_torso,
+            report.arm_table,
+            report.arm_object,
+            report.object_environment,
+            report.self_collision,
+            None,
+            None,
+        ];
+        let mut keep = |k: usize, a: Body, b: Body, distance: f64| {
+            let slot = &mut out[k];
+            if slot.as_ref().is_none_or(|p| distance < p.distance) {
+                *slot = Some(Proximity { a, b, distance });
             }
         };
         let posed = [
@@ -137,6 +158,7 @@ impl<'m> Scene<'m> {
             && !self.near_table
         {
             keep(
+                OBJECT_TABLE,
                 Body::Object,
                 Body::Table,
                 box_table_distance(&object_box, table),
@@ -151,11 +173,19 @@ impl<'m> Scene<'m> {
                 let d = capsule_box_distance(&c, &object_box);
                 // a touching palm may rest on the box, not enter it
                 if !touching || d < -CONTACT_TOLERANCE {
-                    keep(col.arm_body(p.side, i), Body::Object, d);
+                    keep(HAND_OBJECT, col.arm_body(p.side, i), Body::Object, d);
                 }
             }
         }
-        Some(least)
+        Some(out)
+    }
+
+    /// The closest distance of each kind (infinite where there is no such pair).
+    fn clearance_by_kind(&self, q: &[JointVector; 2]) -> Option<[f64; KINDS]> {
+        let c = self.closest_by_kind(q)?;
+        Some(std::array::from_fn(|k| {
+            c[k].as_ref().map_or(f64::INFINITY, |p| p.distance)
+        }))
     }
 
     /// Whether both arms at `q` (right, left) keep the margin.
@@ -183,6 +213,10 @@ impl<'m> Scene<'m> {
 
     /// A path for arm `side` through `via` in order (the other arm still at `other`): each
     /// leg straight when free, else found by RRT-Connect.
+    ///
+    /// A leg keeps the margin, or less where an end is closer, kind by kind ([`KINDS`]): a
+    /// hand that ends against the object lets the path come that close to the object, not
+    /// to the table or the other arm as well.
     pub fn path(
         &self,
         side: Side,
@@ -194,11 +228,13 @@ impl<'m> Scene<'m> {
         let arm = self.model.arm(side);
         for leg in via.windows(2) {
             let ends = (
-                self.clearance_one(side, &leg[0], other),
-                self.clearance_one(side, &leg[1], other),
+                self.clearance_by_kind(&both(side, &leg[0], other)),
+                self.clearance_by_kind(&both(side, &leg[1], other)),
             );
-            let Some(keep) = self.threshold(ends.0, ends.1) else {
-                let (source, q) = if ends.0.is_none_or(|d| d < 0.0) {
+            let Some(keep) = leg_thresholds(self.margin, ends.0.as_ref(), ends.1.as_ref()) else {
+                let collides =
+                    |e: &Option<[f64; KINDS]>| e.is_none_or(|c| c.iter().any(|d| *d < 0.0));
+                let (source, q) = if collides(&ends.0) {
                     (MotionError::StartInvalid, &leg[0])
                 } else {
                     (MotionError::GoalInvalid, &leg[1])
@@ -209,8 +245,8 @@ impl<'m> Scene<'m> {
                 });
             };
             let mut valid = |q: &JointVector| {
-                self.clearance_one(side, q, other)
-                    .is_some_and(|d| d >= keep)
+                self.clearance_by_kind(&both(side, q, other))
+                    .is_some_and(|c| c.iter().zip(&keep).all(|(d, k)| d >= k))
             };
             let (path, _) =
                 motion::plan_path(arm, &leg[0], &leg[1], opts, &mut valid).map_err(|source| {
@@ -224,6 +260,29 @@ impl<'m> Scene<'m> {
         Ok(out)
     }
 }
+
+/// What a leg between ends of clearances `a` and `b` (by kind) keeps of each kind: `margin`,
+/// or less where an end is closer; `None` when an end collides or is outside the limits.
+fn leg_thresholds(
+    margin: f64,
+    a: Option<&[f64; KINDS]>,
+    b: Option<&[f64; KINDS]>,
+) -> Option<[f64; KINDS]> {
+    let (a, b) = (a?, b?);
+    if a.iter().chain(b).any(|d| *d < 0.0) {
+        return None;
+    }
+    Some(std::array::from_fn(|k| margin.min(a[k]).min(b[k])))
+}
+
+/// The kinds of pairs a path keeps its distance from separately (see [`Scene::path`]), in
+/// this order: the collision report's categories (arm–arm, arm–torso, arm–table, arm–object
+/// envelope, object–environment, self-collision), then the scene's own checks of the box.
+const KINDS: usize = 8;
+/// A held object and the table.
+const OBJECT_TABLE: usize = 6;
+/// A hand and the object's box.
+const HAND_OBJECT: usize = 7;
 
 /// Why a path was not found, with the closest pair at an end that collides.
 #[derive(Debug, Clone, PartialEq)]
@@ -272,6 +331,23 @@ fn box_table_distance(object: &OrientedBox, table: &OrientedBox) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_leg_is_let_closer_only_in_the_kind_an_end_is_close_in() {
+        let far = [0.5; KINDS];
+        let mut tight = far;
+        tight[HAND_OBJECT] = 0.002;
+        let keep = leg_thresholds(0.01, Some(&far), Some(&tight)).unwrap();
+        assert_eq!(keep[HAND_OBJECT], 0.002);
+        for k in (0..KINDS).filter(|&k| k != HAND_OBJECT) {
+            assert_eq!(keep[k], 0.01, "kind {k}");
+        }
+        // an end in collision, or outside the limits, has no leg
+        let mut hit = far;
+        hit[OBJECT_TABLE] = -1e-3;
+        assert_eq!(leg_thresholds(0.01, Some(&hit), Some(&far)), None);
+        assert_eq!(leg_thresholds(0.01, None, Some(&far)), None);
+    }
 
     #[test]
     fn the_arms_at_home_are_clear_of_each_other() {
