@@ -214,7 +214,7 @@ impl<'m> Scene<'m> {
     /// A path for arm `side` through `via` in order (the other arm still at `other`): each
     /// leg straight when free, else found by RRT-Connect.
     ///
-    /// A leg keeps the margin, or less where an end is closer, kind by kind ([`KINDS`]): a
+    /// A leg keeps the margin, or less where an end is closer, kind of pair by kind: a
     /// hand that ends against the object lets the path come that close to the object, not
     /// to the table or the other arm as well.
     pub fn path(
