@@ -32,6 +32,16 @@ pub enum Placement {
     Lying,
 }
 
+impl Placement {
+    /// The lowercase name (as in object files).
+    pub fn name(self) -> &'static str {
+        match self {
+            Placement::Upright => "upright",
+            Placement::Lying => "lying",
+        }
+    }
+}
+
 /// A mesh file reference.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

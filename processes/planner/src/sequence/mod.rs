@@ -229,13 +229,19 @@ fn clear_of(
         .r
         .column(2)
         .into_owned();
-    let up = Vector3::z();
     CLEAR_OF_FACTORS
         .into_iter()
-        .flat_map(|f| [-approach, (up - approach).normalize(), up].map(|d| f * offset * d))
+        .flat_map(|f| back_off_directions(&approach).map(|d| f * offset * d))
         .map(|d| shifted(model, side, q, d))
         .find(|c| c != q && far.valid_one(side, c, other))
         .unwrap_or(*q)
+}
+
+/// The directions [`clear_of`] backs a hand off in, in turn: along its approach, up and back
+/// at once, straight up.
+fn back_off_directions(approach: &Vector3<f64>) -> [Vector3<f64>; 3] {
+    let up = Vector3::z();
+    [-approach, (up - approach).normalize(), up]
 }
 
 /// Appends a timed rest-to-rest move through `qs` from `t0`; returns its end time.
@@ -711,10 +717,9 @@ pub fn regrasp_sequence(
     let t_released = b.hand(t, Step::Release, &placement.q_release, t_placed, 1.0, 0.0);
     let set_down = ObjectAt::Table(placement.object);
     let free = scene(set_down, &[])?;
-    let released = scene(set_down, &[t])?;
     let clear = clear_of(model, t, &placement.q_release, off, &free, &away);
     let back = b.path(
-        &released,
+        &scene(set_down, &[t])?,
         Step::Retreat,
         t,
         &[placement.q_release, clear],
@@ -1100,8 +1105,7 @@ mod tests {
         assert!(moved(&c) > 0.2 * off, "{}", moved(&c));
         // a margin just above what every move by the offset alone keeps: farther
         let approach = pose(g, &q).rotation * Vector3::z();
-        let up = Vector3::z();
-        let by_offset = [-approach, (up - approach).normalize(), up]
+        let by_offset = back_off_directions(&approach)
             .map(|d| shifted(&m, g, &q, off * d))
             .map(|c| {
                 far.clearance_one(g, &c, &other)

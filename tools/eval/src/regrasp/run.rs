@@ -147,10 +147,7 @@ impl RegraspRunner {
         let mut o = RegraspOutcome {
             index: frame.meta.index,
             object: object.name.clone(),
-            placement: match frame.meta.scene.placement {
-                synth::objects::Placement::Upright => "upright",
-                synth::objects::Placement::Lying => "lying",
-            },
+            placement: frame.meta.scene.placement.name(),
             direction: direction.name(),
             perception: p.status.name().to_string(),
             both_in_region: score.both_in_region,

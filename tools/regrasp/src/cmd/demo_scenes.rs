@@ -149,7 +149,6 @@ impl SceneCollector {
                         .iter()
                         .map(|p| [p.right.pixel, p.left.pixel])
                         .collect();
-                    r.pixels = r.pair.map_or(r.pairs.first(), |k| r.pairs.get(k)).copied();
                 }
                 while let Some(s) = plans.receive()? {
                     idle = false;
@@ -161,9 +160,6 @@ impl SceneCollector {
                         .map_or_else(|e| format!("{e}"), |st| format!("{st:?}"));
                     r.reason = reason_text(&m.failure);
                     r.pair = m.pair();
-                    if let Some(px) = r.pair.and_then(|k| r.pairs.get(k)) {
-                        r.pixels = Some(*px);
-                    }
                     r.handover_m = s
                         .payload()
                         .first()
@@ -175,6 +171,11 @@ impl SceneCollector {
                 if idle {
                     std::thread::sleep(Duration::from_millis(5));
                 }
+            }
+            // the planned pair's pixels, once both messages are in (the paper's pair
+            // without a feasible plan)
+            for r in rows.values_mut() {
+                r.pixels = r.pair.map_or(r.pairs.first(), |k| r.pairs.get(k)).copied();
             }
             Ok(rows.into_values().collect())
         });
