@@ -52,6 +52,41 @@ pub struct GraspPointModel {
     pub shape: Option<ShapeTerm>,
     /// Provenance and test figures.
     pub training: TrainingInfo,
+    /// θ fitted on one trained class's scenes alone, over the same features. Perception
+    /// classifies C^G first and scores the pixels with its class's θ; an object of a class
+    /// without one (or a file without any) is scored with the shared θ above.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub classes: Vec<ClassTerm>,
+}
+
+/// θ of one class: the shared model's layout, fitted on that class's pixels only. Where
+/// graspable regions sit on an object is a property of its class (a bottle's body below the
+/// shoulder, a can's side but not its ends), which one θ over all classes can only average.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassTerm {
+    /// The class, as the grasp-synthesis model names it.
+    pub class: String,
+    /// Per-feature mean of the class's training data.
+    pub mean: Vec<f32>,
+    /// Per-feature standard deviation (> 0).
+    pub std: Vec<f32>,
+    /// θ on the standardised features.
+    pub weights: Vec<f32>,
+    /// Intercept.
+    pub intercept: f32,
+    /// The shape features' part of θ; present exactly when the shared model has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shape: Option<ShapeTerm>,
+    /// Labelled pixels of the class used for fitting.
+    pub train_pixels: usize,
+    /// Labelled pixels of the class in the test split.
+    pub test_pixels: usize,
+    /// Accuracy on the class's test pixels at threshold 0.5.
+    pub test_accuracy: f64,
+    /// Precision of `P > 0.9` on the class's test pixels.
+    pub test_precision_at_0_9: f64,
+    /// Recall of `P > 0.9` on the class's test pixels.
+    pub test_recall_at_0_9: f64,
 }
 
 /// θ of the shape features (one value per [`crate::shape::SHAPE_NAMES`]), standardised as the
@@ -144,38 +179,88 @@ impl GraspPointModel {
         if !self.intercept.is_finite() {
             return Err("intercept is not finite".into());
         }
+        for (i, c) in self.classes.iter().enumerate() {
+            let at = format!("classes[{i}].");
+            if c.class.is_empty() {
+                return Err(format!("{at}class is empty"));
+            }
+            if self.classes[..i].iter().any(|d| d.class == c.class) {
+                return Err(format!("{at}class `{}` appears twice", c.class));
+            }
+            check_standardised(&at, "features", n, [&c.mean, &c.std, &c.weights])?;
+            match (&c.shape, &self.shape) {
+                (Some(s), Some(_)) => check_standardised(
+                    &format!("{at}shape."),
+                    "shape features",
+                    SHAPE_FEATURES,
+                    [&s.mean, &s.std, &s.weights],
+                )?,
+                (None, None) => {}
+                _ => {
+                    return Err(format!(
+                        "{at}shape must be present exactly when the shared model's is"
+                    ));
+                }
+            }
+            if !c.intercept.is_finite() {
+                return Err(format!("{at}intercept is not finite"));
+            }
+        }
         Ok(())
     }
 
-    /// The model folded for raw features: `P = σ(w · x + b)`.
+    /// The class's own θ folded for raw features, `None` when the file has none for it.
+    pub fn folded_class(&self, class: &str) -> Option<FoldedModel> {
+        let c = self.classes.iter().find(|c| c.class == class)?;
+        Some(fold(
+            &c.weights,
+            &c.std,
+            &c.mean,
+            c.intercept,
+            c.shape.as_ref(),
+        ))
+    }
+
+    /// The shared θ folded for raw features: `P = σ(w · x + b)`.
     pub fn folded(&self) -> FoldedModel {
-        let weights: Vec<f32> = self
-            .weights
+        fold(
+            &self.weights,
+            &self.std,
+            &self.mean,
+            self.intercept,
+            self.shape.as_ref(),
+        )
+    }
+}
+
+/// A standardised linear term folded for raw features: `θ / σ`, and the means into the bias.
+fn fold(
+    theta: &[f32],
+    std: &[f32],
+    mean: &[f32],
+    intercept: f32,
+    shape: Option<&ShapeTerm>,
+) -> FoldedModel {
+    let weights: Vec<f32> = theta.iter().zip(std).map(|(t, s)| t / s).collect();
+    let bias = intercept
+        - theta
             .iter()
-            .zip(&self.std)
-            .map(|(t, s)| t / s)
-            .collect();
-        let bias = self.intercept
-            - self
-                .weights
-                .iter()
-                .zip(&self.std)
-                .zip(&self.mean)
-                .map(|((t, s), m)| t * m / s)
-                .sum::<f32>();
-        let (shape, shape_bias) = match &self.shape {
-            Some(s) => {
-                let w: Vec<f32> = s.weights.iter().zip(&s.std).map(|(t, d)| t / d).collect();
-                let b: f32 = w.iter().zip(&s.mean).map(|(w, m)| w * m).sum();
-                (w, b)
-            }
-            None => (Vec::new(), 0.0),
-        };
-        FoldedModel {
-            weights,
-            bias: bias - shape_bias,
-            shape,
+            .zip(std)
+            .zip(mean)
+            .map(|((t, s), m)| t * m / s)
+            .sum::<f32>();
+    let (shape, shape_bias) = match shape {
+        Some(s) => {
+            let w: Vec<f32> = s.weights.iter().zip(&s.std).map(|(t, d)| t / d).collect();
+            let b: f32 = w.iter().zip(&s.mean).map(|(w, m)| w * m).sum();
+            (w, b)
         }
+        None => (Vec::new(), 0.0),
+    };
+    FoldedModel {
+        weights,
+        bias: bias - shape_bias,
+        shape,
     }
 }
 
@@ -274,6 +359,7 @@ mod tests {
                 test_recall_at_0_9: 0.0,
                 notes: vec![],
             },
+            classes: vec![],
         }
     }
 
@@ -284,6 +370,60 @@ mod tests {
         let x = 5.0f32;
         let direct = m.weights[0] * (x - m.mean[0]) / m.std[0] + m.intercept;
         assert!((f.weights[0] * x + f.bias - direct).abs() < 1e-5);
+    }
+
+    fn class_term(class: &str, weight: f32) -> ClassTerm {
+        ClassTerm {
+            class: class.into(),
+            mean: vec![2.0],
+            std: vec![4.0],
+            weights: vec![weight],
+            intercept: -1.0,
+            shape: None,
+            train_pixels: 10,
+            test_pixels: 10,
+            test_accuracy: 0.9,
+            test_precision_at_0_9: 0.9,
+            test_recall_at_0_9: 0.5,
+        }
+    }
+
+    #[test]
+    fn a_class_term_folds_on_its_own_and_a_missing_one_is_none() {
+        let mut m = model();
+        m.classes = vec![class_term("can", -8.0)];
+        assert!(m.check().is_ok());
+        let (shared, can) = (m.folded(), m.folded_class("can").unwrap());
+        let x = 5.0f32;
+        let direct = -8.0 * (x - 2.0) / 4.0 - 1.0;
+        assert!((can.weights[0] * x + can.bias - direct).abs() < 1e-5);
+        assert!((shared.weights[0] * x + shared.bias - can.weights[0] * x - can.bias).abs() > 1.0);
+        assert!(m.folded_class("drill").is_none());
+    }
+
+    #[test]
+    fn bad_class_terms_name_the_field() {
+        let check = |classes: Vec<ClassTerm>| {
+            let mut m = model();
+            m.classes = classes;
+            m.check().unwrap_err()
+        };
+        let mut short = class_term("can", 1.0);
+        short.weights.clear();
+        assert!(check(vec![short]).contains("classes[0].weights has 0 values"));
+        let e = check(vec![class_term("can", 1.0), class_term("can", 2.0)]);
+        assert!(e.contains("classes[1].class `can` appears twice"), "{e}");
+        assert!(check(vec![class_term("", 1.0)]).contains("classes[0].class is empty"));
+        let mut nan = class_term("can", 1.0);
+        nan.intercept = f32::NAN;
+        assert!(check(vec![nan]).contains("classes[0].intercept"));
+        let mut shaped = class_term("can", 1.0);
+        shaped.shape = Some(ShapeTerm {
+            mean: vec![0.0; SHAPE_FEATURES],
+            std: vec![1.0; SHAPE_FEATURES],
+            weights: vec![0.0; SHAPE_FEATURES],
+        });
+        assert!(check(vec![shaped]).contains("classes[0].shape must be present exactly"));
     }
 
     #[test]

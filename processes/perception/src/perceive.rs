@@ -1,6 +1,7 @@
-//! The whole of perception for one frame, as one call: isolation (denoising), pixel selection,
-//! then grasp synthesis (classification, orientation, nearest neighbour), each timed on the
-//! monotonic clock so the stage can stamp the paper's components.
+//! The whole of perception for one frame, as one call: isolation (denoising), the object's
+//! frame and class (orientation, classification), pixel selection with the class's grasp-point
+//! θ, then the hand rotations (nearest neighbour), each timed on the monotonic clock so the
+//! stage can stamp the paper's components.
 
 use crate::classifier::{FoldedModel, GraspPointModel, ModelError};
 use crate::crop::Channels;
@@ -100,6 +101,8 @@ pub struct Models {
     /// The grasp-point classifier as trained.
     pub grasp_points: GraspPointModel,
     folded: FoldedModel,
+    /// The class's own θ, by the grasp model's class index (`None`: the shared one).
+    class_folded: Vec<Option<FoldedModel>>,
     /// Classification, object frame, grasp databases.
     pub grasps: GraspSynthesis,
 }
@@ -108,16 +111,48 @@ impl Models {
     /// Loads and checks both files.
     pub fn load(grasp_points: &Path, grasps: &Path) -> Result<Self, LoadError> {
         let gp = GraspPointModel::load(grasp_points)?;
-        let grasps = GraspSynthesis::load(grasps)?;
-        Ok(Models::new(gp, grasps))
+        let synthesis = GraspSynthesis::load(grasps)?;
+        Models::new(gp, synthesis).map_err(|message| {
+            LoadError::GraspPoints(ModelError::Invalid {
+                path: grasp_points.into(),
+                message: format!("{message} (grasp model {})", grasps.display()),
+            })
+        })
     }
 
-    /// From models in memory.
-    pub fn new(grasp_points: GraspPointModel, grasps: GraspSynthesis) -> Self {
-        Models {
+    /// From models in memory; an error when the grasp-point model has θ for a class the grasp
+    /// model does not know (the two files were trained on different objects).
+    pub fn new(grasp_points: GraspPointModel, grasps: GraspSynthesis) -> Result<Self, String> {
+        let classes = grasps.classes();
+        if let Some(c) = grasp_points
+            .classes
+            .iter()
+            .find(|c| !classes.contains(&c.class))
+        {
+            return Err(format!(
+                "has θ for class `{}`, which the grasp model does not know (it has {}); train both on the same objects",
+                c.class,
+                classes.join(", ")
+            ));
+        }
+        let class_folded = classes
+            .iter()
+            .map(|c| grasp_points.folded_class(c))
+            .collect();
+        Ok(Models {
             folded: grasp_points.folded(),
+            class_folded,
             grasp_points,
             grasps,
+        })
+    }
+
+    /// The grasp-point θ the pixels of an object of grasp-model class `class` are scored with:
+    /// its own when the model file has one, else the shared one.
+    pub fn folded_for(&self, class: usize) -> &FoldedModel {
+        match self.class_folded.get(class) {
+            Some(Some(f)) => f,
+            _ => &self.folded,
         }
     }
 }
@@ -281,7 +316,40 @@ impl Perceiver {
         out.isolation = Some(iso.stats);
         self.object = iso.object;
 
+        // Grasp synthesis's first part runs before pixel selection: the object's class picks
+        // the grasp-point θ its pixels are scored with. Class and box come from C^G alone, so
+        // a frame without a pair still reports them. Each paper component keeps its stamp.
+        let g = &self.models.grasps;
         let t1 = monotonic_ns();
+        let prepared = match PreparedCloud::new(&self.object, g.params.max_points) {
+            Ok(p) => p,
+            Err(e) => {
+                fail(&mut out, PerceptionStatus::NoOrientation, e.to_string());
+                return out;
+            }
+        };
+        let frame = orientation::estimate_frame(&prepared, g.viewpoint);
+        let object_box = orientation::object_box(&prepared, &frame);
+        let t2 = monotonic_ns();
+        out.timings.push((Component::Orientation, t1, t2));
+        let d = descriptor::describe(&prepared, &frame, g.viewpoint);
+        let classification = match g.classifier.classify(&d.to_f64()) {
+            Ok(c) => c,
+            Err(e) => {
+                fail(&mut out, PerceptionStatus::NoOrientation, e.to_string());
+                return out;
+            }
+        };
+        let t3 = monotonic_ns();
+        out.timings.push((Component::Classification, t2, t3));
+        let class = classification.class;
+        out.class = Some((
+            class,
+            g.classes()[class].clone(),
+            classification.votes.clone(),
+        ));
+        out.object_box = Some(object_box);
+
         let left_base = Vec3::from_array(self.settings.left_arm_base);
         let mut sel = select_pixels(
             PixelInput {
@@ -293,48 +361,16 @@ impl Perceiver {
                 oracle: f.oracle,
             },
             &self.models.grasp_points.features,
-            &self.models.folded,
+            self.models.folded_for(class),
             &self.settings.pixels,
             &mut self.pix,
         );
-        out.timings
-            .push((Component::PixelSelection, t1, monotonic_ns()));
+        let t4 = monotonic_ns();
+        out.timings.push((Component::PixelSelection, t3, t4));
         let pair = sel.pair;
         let alternatives = std::mem::take(&mut sel.alternatives);
         out.selection = Some(sel);
 
-        // Grasp synthesis, split so each paper component gets its own stamp. The object's class
-        // and box come from C^G alone, so a frame without a pair still reports them.
-        let g = &self.models.grasps;
-        let t2 = monotonic_ns();
-        let prepared = match PreparedCloud::new(&self.object, g.params.max_points) {
-            Ok(p) => p,
-            Err(e) => {
-                fail(&mut out, PerceptionStatus::NoOrientation, e.to_string());
-                return out;
-            }
-        };
-        let frame = orientation::estimate_frame(&prepared, g.viewpoint);
-        let object_box = orientation::object_box(&prepared, &frame);
-        let t3 = monotonic_ns();
-        out.timings.push((Component::Orientation, t2, t3));
-        let d = descriptor::describe(&prepared, &frame, g.viewpoint);
-        let classification = match g.classifier.classify(&d.to_f64()) {
-            Ok(c) => c,
-            Err(e) => {
-                fail(&mut out, PerceptionStatus::NoOrientation, e.to_string());
-                return out;
-            }
-        };
-        let t4 = monotonic_ns();
-        out.timings.push((Component::Classification, t3, t4));
-        let class = classification.class;
-        out.class = Some((
-            class,
-            g.classes()[class].clone(),
-            classification.votes.clone(),
-        ));
-        out.object_box = Some(object_box);
         let (right, left, score) = match pair {
             Ok(p) => p,
             Err(e) => {
@@ -347,6 +383,7 @@ impl Perceiver {
                 return out;
             }
         };
+        let t5 = monotonic_ns();
         let analysis = crate::synthesis::Analysis {
             class_name: g.classes()[class].clone(),
             classification,
@@ -386,7 +423,7 @@ impl Perceiver {
             .filter_map(|p| orient(p).ok())
             .collect();
         out.timings
-            .push((Component::NearestNeighbour, t4, monotonic_ns()));
+            .push((Component::NearestNeighbour, t5, monotonic_ns()));
         match best {
             Ok(b) => out.grasps = Some(b),
             Err(e) => {

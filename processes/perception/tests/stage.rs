@@ -343,5 +343,23 @@ fn a_missing_or_corrupt_model_is_named_at_start_up() {
     };
     let e = PerceptionStage::new(bad).err().unwrap().to_string();
     assert!(e.contains("grasps.json"), "{e}");
+    // A grasp-point model with θ for a class the grasp model was not trained on.
+    let shipped = shipped_settings();
+    let mut gp = perception::classifier::GraspPointModel::load(&shipped.grasp_point_model).unwrap();
+    let mut term = gp
+        .classes
+        .first()
+        .cloned()
+        .expect("the shipped model has class terms");
+    term.class = "teapot".into();
+    gp.classes.push(term);
+    let foreign = dir.join("foreign.json");
+    gp.save(&foreign).unwrap();
+    let mismatched = PerceptionSettings {
+        grasp_point_model: foreign,
+        ..shipped_settings()
+    };
+    let e = PerceptionStage::new(mismatched).err().unwrap().to_string();
+    assert!(e.contains("foreign.json") && e.contains("`teapot`"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

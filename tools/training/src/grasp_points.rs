@@ -17,7 +17,9 @@ use linfa::prelude::*;
 use linfa_logistic::LogisticRegression;
 use ndarray::{Array1, Array2};
 use perception::canny::{CannyParams, CannyScratch, canny};
-use perception::classifier::{GraspPointModel, MODEL_VERSION, ShapeTerm, TrainingInfo};
+use perception::classifier::{
+    ClassTerm, FoldedModel, GraspPointModel, MODEL_VERSION, ShapeTerm, TrainingInfo,
+};
 use perception::crop::{Channels, Crop, cut, object_rect};
 use perception::features::{Energy, FILTER_NAMES, FeatureMaps, FeatureSpec, Neighbourhood};
 use perception::pixels::PixelParams;
@@ -58,6 +60,8 @@ pub struct TrainGraspPointsOptions {
     pub sqrt: bool,
     /// The shape features of C^G (`perception::shape`) beside the image filters.
     pub shape: bool,
+    /// Fit each class's own θ besides the shared one (`GraspPointModel::classes`).
+    pub class_models: bool,
     /// Worker threads (0: one per core).
     pub threads: usize,
     /// Output file.
@@ -67,7 +71,7 @@ pub struct TrainGraspPointsOptions {
 impl Default for TrainGraspPointsOptions {
     fn default() -> Self {
         TrainGraspPointsOptions {
-            train_scenes: 160,
+            train_scenes: 320,
             test_scenes: 40,
             seed: 11,
             pixels_per_scene: 400,
@@ -77,6 +81,7 @@ impl Default for TrainGraspPointsOptions {
             augment: true,
             sqrt: true,
             shape: true,
+            class_models: true,
             threads: 0,
             output: PathBuf::from(DEFAULT_MODEL_PATH),
         }
@@ -118,10 +123,25 @@ pub struct Report {
     pub ranking: Vec<(String, f64)>,
     /// Scenes whose isolation failed (skipped), train and test.
     pub skipped: (usize, usize),
+    /// Per class: its own θ and the shared one on its test pixels (empty without class models).
+    pub classes: Vec<ClassReport>,
+}
+
+/// One class's test figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClassReport {
+    /// The class.
+    pub class: String,
+    /// Its own θ.
+    pub own: Scores,
+    /// The shared θ on the same pixels.
+    pub shared: Scores,
 }
 
 /// One scene's crop and its labelled pixels (crop coordinates).
 struct Labelled {
+    /// The scene object's class (its index in the object library).
+    class: usize,
     crop: Crop,
     pixels: Vec<(u32, u32, bool)>,
     /// The shape features of each pixel (`perception::shape`), in `pixels`' order.
@@ -240,6 +260,7 @@ fn collect(
                         })
                         .collect();
                     out.push(Some(Labelled {
+                        class: view.scene.class_index,
                         crop,
                         pixels,
                         shape,
@@ -264,7 +285,11 @@ fn collect(
 
 /// The feature matrix and labels of `scenes` under `spec`, each row followed by the pixel's
 /// shape features when `shape`.
-fn design(scenes: &[Labelled], spec: &FeatureSpec, shape: bool) -> (Vec<f32>, Vec<bool>) {
+fn design<'a>(
+    scenes: impl IntoIterator<Item = &'a Labelled>,
+    spec: &FeatureSpec,
+    shape: bool,
+) -> (Vec<f32>, Vec<bool>) {
     let mut maps = FeatureMaps::default();
     let mut x = vec![];
     let mut y = vec![];
@@ -354,13 +379,21 @@ fn fit(x: &[f32], y: &[bool], n_features: usize, l2: f64) -> Result<Fitted> {
 }
 
 fn score(model: &GraspPointModel, scenes: &[Labelled]) -> Scores {
-    let folded = model.folded();
+    score_folded(&model.features, &model.folded(), scenes)
+}
+
+/// [`score`] of a folded θ over `spec`'s features.
+fn score_folded<'a>(
+    spec: &FeatureSpec,
+    folded: &FoldedModel,
+    scenes: impl IntoIterator<Item = &'a Labelled>,
+) -> Scores {
     let mut maps = FeatureMaps::default();
     let (mut right, mut total, mut tp, mut fp, mut pos) = (0usize, 0usize, 0usize, 0usize, 0usize);
     let (mut tp5, mut tn5) = (0usize, 0usize);
     for s in scenes {
         let (w, h) = (s.crop.rect.width as usize, s.crop.rect.height as usize);
-        maps.compute(&model.features, w, h, &s.crop.y, &s.crop.cb, &s.crop.cr);
+        maps.compute(spec, w, h, &s.crop.y, &s.crop.cb, &s.crop.cr);
         for (&(x, y, label), f) in s.pixels.iter().zip(&s.shape) {
             let p = folded.probability(&maps, x as usize, y as usize, f);
             total += 1;
@@ -375,7 +408,7 @@ fn score(model: &GraspPointModel, scenes: &[Labelled]) -> Scores {
     }
     let div = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
     Scores {
-        features: model.features.len(),
+        features: spec.len(),
         accuracy: div(right, total),
         precision_at_0_9: div(tp, tp + fp),
         recall_at_0_9: div(tp, pos),
@@ -461,6 +494,7 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
                 intercept,
                 shape,
                 training: info(y.len(), &placeholder, vec![]),
+                classes: vec![],
             },
             y.len(),
         ))
@@ -550,7 +584,35 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
     let prefer_selected = selected_scores.accuracy + opts.max_accuracy_loss >= full_scores.accuracy;
     full.training = info(n_full, &full_scores, notes.clone());
     selected.training = info(n_sel, &selected_scores, notes);
-    let model = if prefer_selected { selected } else { full };
+    let mut model = if prefer_selected { selected } else { full };
+    let mut without = Vec::new();
+    let classes = if opts.class_models {
+        class_terms(
+            &model,
+            &train_set,
+            &test_set,
+            &lib.classes,
+            opts.l2,
+            &mut without,
+        )?
+    } else {
+        Vec::new()
+    };
+    model.training.notes.append(&mut without);
+    for (term, r) in &classes {
+        model.training.notes.push(format!(
+            "class `{}`: its own θ test accuracy {:.4}, precision@0.9 {:.4}, recall@0.9 {:.4}; the shared θ on its pixels {:.4}, {:.4}, {:.4}",
+            term.class,
+            r.own.accuracy,
+            r.own.precision_at_0_9,
+            r.own.recall_at_0_9,
+            r.shared.accuracy,
+            r.shared.precision_at_0_9,
+            r.shared.recall_at_0_9
+        ));
+    }
+    let (terms, class_reports): (Vec<ClassTerm>, Vec<ClassReport>) = classes.into_iter().unzip();
+    model.classes = terms;
     let train_fit = score(&model, &train_set);
     if let Some(dir) = opts.output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -566,5 +628,84 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
         without_shape,
         ranking,
         skipped: (skipped_train, skipped_test),
+        classes: class_reports,
     })
+}
+
+/// Each class's own θ over `model`'s features (and its shape features when it has them),
+/// fitted on that class's training pixels, with its test figures beside the shared θ's on the
+/// same pixels. A class without both labels among its pixels gets none (the shared θ serves);
+/// a note saying so goes to `without`.
+fn class_terms(
+    model: &GraspPointModel,
+    train: &[Labelled],
+    test: &[Labelled],
+    names: &[String],
+    l2: f64,
+    without: &mut Vec<String>,
+) -> Result<Vec<(ClassTerm, ClassReport)>> {
+    let shared = model.folded();
+    let with_shape = model.shape.is_some();
+    let n = model.features.len();
+    let extra = if with_shape { SHAPE_FEATURES } else { 0 };
+    let mut out = Vec::new();
+    for (k, name) in names.iter().enumerate() {
+        let of_class = |s: &&Labelled| s.class == k;
+        let (x, y) = design(train.iter().filter(of_class), &model.features, with_shape);
+        let Ok(Fitted {
+            mut mean,
+            mut std,
+            mut weights,
+            intercept,
+        }) = fit(&x, &y, n + extra, l2)
+        else {
+            without.push(format!(
+                "class `{name}`: no θ of its own ({} labelled pixels, not enough of both kinds); the shared θ serves",
+                y.len()
+            ));
+            continue;
+        };
+        let shape = with_shape.then(|| ShapeTerm {
+            mean: mean.split_off(n),
+            std: std.split_off(n),
+            weights: weights.split_off(n),
+        });
+        let mut term = ClassTerm {
+            class: name.clone(),
+            mean,
+            std,
+            weights,
+            intercept,
+            shape,
+            train_pixels: y.len(),
+            test_pixels: test.iter().filter(of_class).map(|s| s.pixels.len()).sum(),
+            test_accuracy: 0.0,
+            test_precision_at_0_9: 0.0,
+            test_recall_at_0_9: 0.0,
+        };
+        let probe = GraspPointModel {
+            classes: vec![term.clone()],
+            ..model.clone()
+        };
+        let own = score_folded(
+            &model.features,
+            &probe
+                .folded_class(name)
+                .context("the class term just made")?,
+            test.iter().filter(of_class),
+        );
+        let shared_scores = score_folded(&model.features, &shared, test.iter().filter(of_class));
+        term.test_accuracy = own.accuracy;
+        term.test_precision_at_0_9 = own.precision_at_0_9;
+        term.test_recall_at_0_9 = own.recall_at_0_9;
+        out.push((
+            term,
+            ClassReport {
+                class: name.clone(),
+                own,
+                shared: shared_scores,
+            },
+        ));
+    }
+    Ok(out)
 }

@@ -49,6 +49,33 @@ fn a_small_training_run_writes_a_model_that_beats_chance() {
     assert!(shape.weights.iter().any(|w| *w != 0.0));
     assert!(r.without_shape.is_some());
     assert!(info.notes.iter().any(|n| n.starts_with("shape features")));
+    // Per-class θ over the same features, for classes of the library; a class without one
+    // (too few scenes of it here) is named in the notes.
+    assert!(!loaded.classes.is_empty());
+    assert_eq!(r.classes.len(), loaded.classes.len());
+    for c in &lib.classes {
+        let term = loaded.classes.iter().find(|t| &t.class == c);
+        match term {
+            Some(t) => {
+                assert_eq!(t.weights.len(), loaded.weights.len());
+                assert!(t.shape.is_some());
+                assert!(t.train_pixels > 0);
+            }
+            None => assert!(
+                info.notes
+                    .iter()
+                    .any(|n| n.starts_with(&format!("class `{c}`: no θ"))),
+                "{:?}",
+                info.notes
+            ),
+        }
+    }
+    assert!(
+        loaded
+            .classes
+            .iter()
+            .all(|t| lib.classes.contains(&t.class))
+    );
     // A bad option is refused before any rendering.
     let bad = TrainGraspPointsOptions {
         selected_filters: 0,

@@ -29,8 +29,9 @@ pub enum Train {
 /// `regrasp train grasp-points`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct GraspPointsArgs {
-    /// Training scenes (both directions, the four objects of config/objects).
-    #[arg(long, default_value_t = 160)]
+    /// Training scenes (both directions, the objects of --objects at random; each class's own θ
+    /// sees only its share, hence more than one θ alone would need).
+    #[arg(long, default_value_t = 320)]
     pub scenes: u32,
     /// Held-out test scenes (another seed).
     #[arg(long, default_value_t = 40)]
@@ -54,6 +55,10 @@ pub struct GraspPointsArgs {
     /// its principal axis, height, surface normal against the axis and the table).
     #[arg(long)]
     pub no_shape_features: bool,
+    /// One shared θ only: no per-class θ (by default each trained class also gets its own,
+    /// fitted on its scenes, which perception uses once it has classified the object).
+    #[arg(long)]
+    pub no_class_models: bool,
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -76,6 +81,7 @@ impl From<&GraspPointsArgs> for TrainGraspPointsOptions {
             augment: !a.no_augment,
             sqrt: !a.raw_energies,
             shape: !a.no_shape_features,
+            class_models: !a.no_class_models,
             threads: a.threads,
             output: a.output.clone(),
             ..TrainGraspPointsOptions::default()
@@ -98,7 +104,7 @@ fn grasp_points(a: &GraspPointsArgs) -> Result<()> {
     let r = training::grasp_points::train(&opts, &world, &lib)?;
     let row = |name: &str, s: &training::grasp_points::Scores| {
         println!(
-            "  {name:<10} {:>4} features  accuracy {:.3}  balanced {:.3}  precision@0.9 {:.3}  recall@0.9 {:.3}",
+            "  {name:<20} {:>4} features  accuracy {:.3}  balanced {:.3}  precision@0.9 {:.3}  recall@0.9 {:.3}",
             s.features, s.accuracy, s.balanced_accuracy, s.precision_at_0_9, s.recall_at_0_9
         )
     };
@@ -115,6 +121,13 @@ fn grasp_points(a: &GraspPointsArgs) -> Result<()> {
         "  graspable share of the test pixels: {:.3}",
         r.full.positive_share
     );
+    if !r.classes.is_empty() {
+        println!("  per class, its own θ against the shared one on its test pixels:");
+        for c in &r.classes {
+            row(&format!("{} own", c.class), &c.own);
+            row(&format!("{} shared", c.class), &c.shared);
+        }
+    }
     let ranking: Vec<String> = r
         .ranking
         .iter()
