@@ -36,6 +36,25 @@ pub use scene::{Direction, Scene, SceneParams, World};
 
 use std::path::PathBuf;
 
+/// A hash of everything scenes are rendered from, given as the Debug forms of the world, scene
+/// parameters and objects (plain data, no hash maps, so deterministic): part of a cached
+/// recording's name or beside it, so an edited object file, camera or robot renders new scenes
+/// instead of reusing stale ones. (A change of the renderer's code is not seen.)
+pub fn render_fingerprint(inputs: std::fmt::Arguments<'_>) -> u64 {
+    use std::hash::Hasher as _;
+    struct Hashing(std::collections::hash_map::DefaultHasher);
+    impl std::fmt::Write for Hashing {
+        fn write_str(&mut self, s: &str) -> std::fmt::Result {
+            self.0.write(s.as_bytes());
+            Ok(())
+        }
+    }
+    // `DefaultHasher::new()` has fixed keys: the same inputs give the same value across runs
+    let mut h = Hashing(std::collections::hash_map::DefaultHasher::new());
+    let _ = std::fmt::Write::write_fmt(&mut h, inputs);
+    h.0.finish()
+}
+
 /// `../shared/data` of this checkout (the YCB meshes and Middlebury pairs), or
 /// `$REGRASP_SHARED_DATA`. It may not exist: callers check and skip.
 pub fn shared_data_root() -> PathBuf {

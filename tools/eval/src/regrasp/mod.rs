@@ -84,22 +84,10 @@ pub fn scene_recording(
 /// A hash of everything the scenes are rendered from besides the seed and count (the object
 /// with its mesh, materials and grasp regions, the scene parameters, the robot, camera and
 /// table): part of a recording's name, so an edited object file or camera renders new scenes
-/// instead of reusing stale ones. (A change of the renderer's code is not seen: delete the
-/// folder then.)
+/// instead of reusing stale ones ([`synth::render_fingerprint`]; a change of the renderer's
+/// code is not seen: delete the folder then).
 fn fingerprint(world: &World, params: &SceneParams, object: &synth::ObjectModel) -> u64 {
-    use std::hash::Hasher as _;
-    struct Hashing(std::collections::hash_map::DefaultHasher);
-    impl std::fmt::Write for Hashing {
-        fn write_str(&mut self, s: &str) -> std::fmt::Result {
-            self.0.write(s.as_bytes());
-            Ok(())
-        }
-    }
-    // `DefaultHasher::new()` has fixed keys: the same inputs give the same name across runs
-    let mut h = Hashing(std::collections::hash_map::DefaultHasher::new());
-    // the Debug forms: plain data (no hash maps), so deterministic
-    let _ = std::fmt::Write::write_fmt(&mut h, format_args!("{world:?}|{params:?}|{object:?}"));
-    h.0.finish()
+    synth::render_fingerprint(format_args!("{world:?}|{params:?}|{object:?}"))
 }
 
 /// Runs every scene of `recording` (one object's, one direction's) through `runner`;

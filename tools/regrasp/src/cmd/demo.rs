@@ -352,43 +352,93 @@ pub(super) fn scenes_or(
     match recording {
         Some(r) => Ok(r.to_path_buf()),
         None => {
-            if !sample.is_file() {
+            let synth = demo_synth_args(sample)?;
+            let (world, lib, params) = synth::cli::load(&synth.scene)?;
+            let fingerprint = format!(
+                "{:016x}",
+                synth::render_fingerprint(format_args!("{world:?}|{params:?}|{lib:?}"))
+            );
+            let stamp = fingerprint_path(sample);
+            if !is_current(sample, &fingerprint) {
                 eprintln!(
-                    "generating {} (20 scenes of the paper objects, once)",
-                    sample.display()
+                    "generating {} (20 scenes of the paper objects{})",
+                    sample.display(),
+                    if sample.is_file() {
+                        "; the objects, camera or robot changed since the last one"
+                    } else {
+                        ", once"
+                    }
                 );
-                write_scenes(sample)?;
+                write_scenes(sample, synth)?;
+                std::fs::write(&stamp, format!("{fingerprint}\n"))
+                    .with_context(|| format!("writing {}", stamp.display()))?;
             }
             Ok(sample.to_path_buf())
         }
     }
 }
 
-/// The demo's recording: 20 generated scenes of the objects in config/objects, 5 frames/s.
-fn write_scenes(path: &std::path::Path) -> Result<()> {
+/// Beside the demo's recording: the fingerprint of what it was rendered from.
+fn fingerprint_path(sample: &std::path::Path) -> PathBuf {
+    sample.with_extension("mcap.fingerprint")
+}
+
+/// Whether `sample` exists and was rendered from what `fingerprint` names.
+fn is_current(sample: &std::path::Path, fingerprint: &str) -> bool {
+    sample.is_file()
+        && std::fs::read_to_string(fingerprint_path(sample)).is_ok_and(|s| s.trim() == fingerprint)
+}
+
+/// `regrasp synth` options of the demo's recording, written under a temporary name first.
+fn demo_synth_args(path: &std::path::Path) -> Result<synth::cli::SynthArgs> {
     use clap::Parser as _;
     #[derive(clap::Parser)]
     struct Synth {
         #[command(flatten)]
         args: synth::cli::SynthArgs,
     }
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    let tmp = path.with_extension("mcap.tmp");
-    let tmp_arg = tmp.display().to_string();
+    let tmp_arg = path.with_extension("mcap.tmp").display().to_string();
     let argv = [
         "synth", "--scenes", "20", "--seed", "1", "--fps", "5", "-o", &tmp_arg,
     ];
-    let synth = Synth::try_parse_from(argv).context("demo scene options")?;
+    Ok(Synth::try_parse_from(argv)
+        .context("demo scene options")?
+        .args)
+}
+
+/// The demo's recording: 20 generated scenes of the objects in config/objects, 5 frames/s.
+fn write_scenes(path: &std::path::Path, synth: synth::cli::SynthArgs) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
     // Rendered under a temporary name, so an interrupted run never leaves a half recording
     // that the next demo would take for a finished one.
-    let summary = synth::cli::render_recording(&synth.args)?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    let summary = synth::cli::render_recording(&synth)?;
+    std::fs::rename(&synth.output, path).with_context(|| format!("writing {}", path.display()))?;
     eprintln!(
         "wrote {} ({})",
         path.display(),
         synth::cli::describe(&summary)
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recording_is_current_only_beside_its_own_fingerprint() {
+        let dir = tempfile::tempdir().unwrap();
+        let sample = dir.path().join("demo_scenes.mcap");
+        assert!(!is_current(&sample, "00ab"), "no recording");
+        std::fs::write(&sample, b"mcap").unwrap();
+        assert!(
+            !is_current(&sample, "00ab"),
+            "a recording of unknown origin"
+        );
+        std::fs::write(fingerprint_path(&sample), "00ab\n").unwrap();
+        assert!(is_current(&sample, "00ab"));
+        assert!(!is_current(&sample, "00ac"), "rendered from other objects");
+    }
 }
