@@ -39,17 +39,9 @@ pub struct GraspPointModel {
     pub version: u32,
     /// The features, in gather order.
     pub features: FeatureSpec,
-    /// Per-feature mean of the training data.
-    pub mean: Vec<f32>,
-    /// Per-feature standard deviation (> 0).
-    pub std: Vec<f32>,
-    /// θ on the standardised features.
-    pub weights: Vec<f32>,
-    /// Intercept.
-    pub intercept: f32,
-    /// The shape features' part of θ ([`crate::shape`]), when the model uses them.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub shape: Option<ShapeTerm>,
+    /// The shared θ (the file's top-level `mean`, `std`, `weights`, `intercept`, `shape`).
+    #[serde(flatten)]
+    pub theta: Theta,
     /// Provenance and test figures.
     pub training: TrainingInfo,
     /// θ fitted on one trained class's scenes alone, over the same features. Perception
@@ -66,17 +58,9 @@ pub struct GraspPointModel {
 pub struct ClassTerm {
     /// The class, as the grasp-synthesis model names it.
     pub class: String,
-    /// Per-feature mean of the class's training data.
-    pub mean: Vec<f32>,
-    /// Per-feature standard deviation (> 0).
-    pub std: Vec<f32>,
-    /// θ on the standardised features.
-    pub weights: Vec<f32>,
-    /// Intercept.
-    pub intercept: f32,
-    /// The shape features' part of θ; present exactly when the shared model has one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub shape: Option<ShapeTerm>,
+    /// Its θ; `shape` present exactly when the shared θ has one.
+    #[serde(flatten)]
+    pub theta: Theta,
     /// Labelled pixels of the class used for fitting.
     pub train_pixels: usize,
     /// Labelled pixels of the class in the test split.
@@ -87,6 +71,78 @@ pub struct ClassTerm {
     pub test_precision_at_0_9: f64,
     /// Recall of `P > 0.9` on the class's test pixels.
     pub test_recall_at_0_9: f64,
+}
+
+/// A standardised logistic θ: `P = σ(θ · (x − μ) / σ + b)` over the image features, plus the
+/// shape features' part when the model uses them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Theta {
+    /// Per-feature mean of the training data.
+    pub mean: Vec<f32>,
+    /// Per-feature standard deviation (> 0).
+    pub std: Vec<f32>,
+    /// θ on the standardised features.
+    pub weights: Vec<f32>,
+    /// Intercept.
+    pub intercept: f32,
+    /// The shape features' part of θ ([`crate::shape`]), when the model uses them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shape: Option<ShapeTerm>,
+}
+
+impl Theta {
+    /// Checks sizes and values against `n` image features; errors name the field with `prefix`.
+    fn check(&self, prefix: &str, n: usize) -> Result<(), String> {
+        check_standardised(
+            prefix,
+            "features",
+            n,
+            [&self.mean, &self.std, &self.weights],
+        )?;
+        if let Some(s) = &self.shape {
+            check_standardised(
+                &format!("{prefix}shape."),
+                "shape features",
+                SHAPE_FEATURES,
+                [&s.mean, &s.std, &s.weights],
+            )?;
+        }
+        if !self.intercept.is_finite() {
+            return Err(format!("{prefix}intercept is not finite"));
+        }
+        Ok(())
+    }
+
+    /// Folded for raw features: `θ / σ`, and the means into the bias.
+    pub fn folded(&self) -> FoldedModel {
+        let weights: Vec<f32> = self
+            .weights
+            .iter()
+            .zip(&self.std)
+            .map(|(t, s)| t / s)
+            .collect();
+        let bias = self.intercept
+            - self
+                .weights
+                .iter()
+                .zip(&self.std)
+                .zip(&self.mean)
+                .map(|((t, s), m)| t * m / s)
+                .sum::<f32>();
+        let (shape, shape_bias) = match &self.shape {
+            Some(s) => {
+                let w: Vec<f32> = s.weights.iter().zip(&s.std).map(|(t, d)| t / d).collect();
+                let b: f32 = w.iter().zip(&s.mean).map(|(w, m)| w * m).sum();
+                (w, b)
+            }
+            None => (Vec::new(), 0.0),
+        };
+        FoldedModel {
+            weights,
+            bias: bias - shape_bias,
+            shape,
+        }
+    }
 }
 
 /// θ of the shape features (one value per [`crate::shape::SHAPE_NAMES`]), standardised as the
@@ -167,18 +223,7 @@ impl GraspPointModel {
         }
         self.features.validate().map_err(|e| e.to_string())?;
         let n = self.features.len();
-        check_standardised("", "features", n, [&self.mean, &self.std, &self.weights])?;
-        if let Some(s) = &self.shape {
-            check_standardised(
-                "shape.",
-                "shape features",
-                SHAPE_FEATURES,
-                [&s.mean, &s.std, &s.weights],
-            )?;
-        }
-        if !self.intercept.is_finite() {
-            return Err("intercept is not finite".into());
-        }
+        self.theta.check("", n)?;
         for (i, c) in self.classes.iter().enumerate() {
             let at = format!("classes[{i}].");
             if c.class.is_empty() {
@@ -187,23 +232,11 @@ impl GraspPointModel {
             if self.classes[..i].iter().any(|d| d.class == c.class) {
                 return Err(format!("{at}class `{}` appears twice", c.class));
             }
-            check_standardised(&at, "features", n, [&c.mean, &c.std, &c.weights])?;
-            match (&c.shape, &self.shape) {
-                (Some(s), Some(_)) => check_standardised(
-                    &format!("{at}shape."),
-                    "shape features",
-                    SHAPE_FEATURES,
-                    [&s.mean, &s.std, &s.weights],
-                )?,
-                (None, None) => {}
-                _ => {
-                    return Err(format!(
-                        "{at}shape must be present exactly when the shared model's is"
-                    ));
-                }
-            }
-            if !c.intercept.is_finite() {
-                return Err(format!("{at}intercept is not finite"));
+            c.theta.check(&at, n)?;
+            if c.theta.shape.is_some() != self.theta.shape.is_some() {
+                return Err(format!(
+                    "{at}shape must be present exactly when the shared model's is"
+                ));
             }
         }
         Ok(())
@@ -212,55 +245,12 @@ impl GraspPointModel {
     /// The class's own θ folded for raw features, `None` when the file has none for it.
     pub fn folded_class(&self, class: &str) -> Option<FoldedModel> {
         let c = self.classes.iter().find(|c| c.class == class)?;
-        Some(fold(
-            &c.weights,
-            &c.std,
-            &c.mean,
-            c.intercept,
-            c.shape.as_ref(),
-        ))
+        Some(c.theta.folded())
     }
 
     /// The shared θ folded for raw features: `P = σ(w · x + b)`.
     pub fn folded(&self) -> FoldedModel {
-        fold(
-            &self.weights,
-            &self.std,
-            &self.mean,
-            self.intercept,
-            self.shape.as_ref(),
-        )
-    }
-}
-
-/// A standardised linear term folded for raw features: `θ / σ`, and the means into the bias.
-fn fold(
-    theta: &[f32],
-    std: &[f32],
-    mean: &[f32],
-    intercept: f32,
-    shape: Option<&ShapeTerm>,
-) -> FoldedModel {
-    let weights: Vec<f32> = theta.iter().zip(std).map(|(t, s)| t / s).collect();
-    let bias = intercept
-        - theta
-            .iter()
-            .zip(std)
-            .zip(mean)
-            .map(|((t, s), m)| t * m / s)
-            .sum::<f32>();
-    let (shape, shape_bias) = match shape {
-        Some(s) => {
-            let w: Vec<f32> = s.weights.iter().zip(&s.std).map(|(t, d)| t / d).collect();
-            let b: f32 = w.iter().zip(&s.mean).map(|(w, m)| w * m).sum();
-            (w, b)
-        }
-        None => (Vec::new(), 0.0),
-    };
-    FoldedModel {
-        weights,
-        bias: bias - shape_bias,
-        shape,
+        self.theta.folded()
     }
 }
 
@@ -343,11 +333,13 @@ mod tests {
         GraspPointModel {
             version: MODEL_VERSION,
             features,
-            mean: vec![2.0],
-            std: vec![4.0],
-            weights: vec![8.0],
-            intercept: 1.0,
-            shape: None,
+            theta: Theta {
+                mean: vec![2.0],
+                std: vec![4.0],
+                weights: vec![8.0],
+                intercept: 1.0,
+                shape: None,
+            },
             training: TrainingInfo {
                 data_seed: 1,
                 train_scenes: 0,
@@ -368,18 +360,21 @@ mod tests {
         let m = model();
         let f = m.folded();
         let x = 5.0f32;
-        let direct = m.weights[0] * (x - m.mean[0]) / m.std[0] + m.intercept;
+        let t = &m.theta;
+        let direct = t.weights[0] * (x - t.mean[0]) / t.std[0] + t.intercept;
         assert!((f.weights[0] * x + f.bias - direct).abs() < 1e-5);
     }
 
     fn class_term(class: &str, weight: f32) -> ClassTerm {
         ClassTerm {
             class: class.into(),
-            mean: vec![2.0],
-            std: vec![4.0],
-            weights: vec![weight],
-            intercept: -1.0,
-            shape: None,
+            theta: Theta {
+                mean: vec![2.0],
+                std: vec![4.0],
+                weights: vec![weight],
+                intercept: -1.0,
+                shape: None,
+            },
             train_pixels: 10,
             test_pixels: 10,
             test_accuracy: 0.9,
@@ -409,16 +404,16 @@ mod tests {
             m.check().unwrap_err()
         };
         let mut short = class_term("can", 1.0);
-        short.weights.clear();
+        short.theta.weights.clear();
         assert!(check(vec![short]).contains("classes[0].weights has 0 values"));
         let e = check(vec![class_term("can", 1.0), class_term("can", 2.0)]);
         assert!(e.contains("classes[1].class `can` appears twice"), "{e}");
         assert!(check(vec![class_term("", 1.0)]).contains("classes[0].class is empty"));
         let mut nan = class_term("can", 1.0);
-        nan.intercept = f32::NAN;
+        nan.theta.intercept = f32::NAN;
         assert!(check(vec![nan]).contains("classes[0].intercept"));
         let mut shaped = class_term("can", 1.0);
-        shaped.shape = Some(ShapeTerm {
+        shaped.theta.shape = Some(ShapeTerm {
             mean: vec![0.0; SHAPE_FEATURES],
             std: vec![1.0; SHAPE_FEATURES],
             weights: vec![0.0; SHAPE_FEATURES],
@@ -439,7 +434,7 @@ mod tests {
             Err(ModelError::Parse { .. })
         ));
         let mut m = model();
-        m.weights.push(1.0);
+        m.theta.weights.push(1.0);
         let bad = dir.join("bad.json");
         m.save(&bad).unwrap();
         let e = GraspPointModel::load(&bad).unwrap_err().to_string();

@@ -18,7 +18,7 @@ use linfa_logistic::LogisticRegression;
 use ndarray::{Array1, Array2};
 use perception::canny::{CannyParams, CannyScratch, canny};
 use perception::classifier::{
-    ClassTerm, FoldedModel, GraspPointModel, MODEL_VERSION, ShapeTerm, TrainingInfo,
+    ClassTerm, FoldedModel, GraspPointModel, MODEL_VERSION, ShapeTerm, Theta, TrainingInfo,
 };
 use perception::crop::{Channels, Crop, cut, object_rect};
 use perception::features::{Energy, FILTER_NAMES, FeatureMaps, FeatureSpec, Neighbourhood};
@@ -378,6 +378,30 @@ fn fit(x: &[f32], y: &[bool], n_features: usize, l2: f64) -> Result<Fitted> {
     })
 }
 
+/// [`fit`] as a model's θ: the rows' last [`SHAPE_FEATURES`] values are the shape features when
+/// `with_shape`.
+fn fit_theta(x: &[f32], y: &[bool], n: usize, with_shape: bool, l2: f64) -> Result<Theta> {
+    let extra = if with_shape { SHAPE_FEATURES } else { 0 };
+    let Fitted {
+        mut mean,
+        mut std,
+        mut weights,
+        intercept,
+    } = fit(x, y, n + extra, l2)?;
+    let shape = with_shape.then(|| ShapeTerm {
+        mean: mean.split_off(n),
+        std: std.split_off(n),
+        weights: weights.split_off(n),
+    });
+    Ok(Theta {
+        mean,
+        std,
+        weights,
+        intercept,
+        shape,
+    })
+}
+
 fn score(model: &GraspPointModel, scenes: &[Labelled]) -> Scores {
     score_folded(&model.features, &model.folded(), scenes)
 }
@@ -463,19 +487,7 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
     };
     let build = |spec: FeatureSpec, with_shape: bool| -> Result<(GraspPointModel, usize)> {
         let (x, y) = design(&train_set, &spec, with_shape);
-        let n = spec.len();
-        let extra = if with_shape { SHAPE_FEATURES } else { 0 };
-        let Fitted {
-            mut mean,
-            mut std,
-            mut weights,
-            intercept,
-        } = fit(&x, &y, n + extra, opts.l2)?;
-        let shape = with_shape.then(|| ShapeTerm {
-            mean: mean.split_off(n),
-            std: std.split_off(n),
-            weights: weights.split_off(n),
-        });
+        let theta = fit_theta(&x, &y, spec.len(), with_shape, opts.l2)?;
         let placeholder = Scores {
             features: 0,
             accuracy: 0.0,
@@ -488,11 +500,7 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
             GraspPointModel {
                 version: MODEL_VERSION,
                 features: spec,
-                mean,
-                std,
-                weights,
-                intercept,
-                shape,
+                theta,
                 training: info(y.len(), &placeholder, vec![]),
                 classes: vec![],
             },
@@ -512,7 +520,7 @@ pub fn train(opts: &TrainGraspPointsOptions, world: &World, lib: &ObjectLibrary)
     let spec = &full.features;
     let per = spec.channels() / spec.filters.len();
     let mut share = vec![0f64; spec.filters.len()];
-    for (k, w) in full.weights.iter().enumerate() {
+    for (k, w) in full.theta.weights.iter().enumerate() {
         share[(k % spec.channels()) / per] += w.abs() as f64;
     }
     let total: f64 = share.iter().sum::<f64>().max(1e-12);
@@ -645,59 +653,33 @@ fn class_terms(
     without: &mut Vec<String>,
 ) -> Result<Vec<(ClassTerm, ClassReport)>> {
     let shared = model.folded();
-    let with_shape = model.shape.is_some();
-    let n = model.features.len();
-    let extra = if with_shape { SHAPE_FEATURES } else { 0 };
+    let with_shape = model.theta.shape.is_some();
     let mut out = Vec::new();
     for (k, name) in names.iter().enumerate() {
         let of_class = |s: &&Labelled| s.class == k;
         let (x, y) = design(train.iter().filter(of_class), &model.features, with_shape);
-        let Ok(Fitted {
-            mut mean,
-            mut std,
-            mut weights,
-            intercept,
-        }) = fit(&x, &y, n + extra, l2)
-        else {
+        let Ok(theta) = fit_theta(&x, &y, model.features.len(), with_shape, l2) else {
             without.push(format!(
                 "class `{name}`: no θ of its own ({} labelled pixels, not enough of both kinds); the shared θ serves",
                 y.len()
             ));
             continue;
         };
-        let shape = with_shape.then(|| ShapeTerm {
-            mean: mean.split_off(n),
-            std: std.split_off(n),
-            weights: weights.split_off(n),
-        });
-        let mut term = ClassTerm {
-            class: name.clone(),
-            mean,
-            std,
-            weights,
-            intercept,
-            shape,
-            train_pixels: y.len(),
-            test_pixels: test.iter().filter(of_class).map(|s| s.pixels.len()).sum(),
-            test_accuracy: 0.0,
-            test_precision_at_0_9: 0.0,
-            test_recall_at_0_9: 0.0,
-        };
-        let probe = GraspPointModel {
-            classes: vec![term.clone()],
-            ..model.clone()
-        };
         let own = score_folded(
             &model.features,
-            &probe
-                .folded_class(name)
-                .context("the class term just made")?,
+            &theta.folded(),
             test.iter().filter(of_class),
         );
         let shared_scores = score_folded(&model.features, &shared, test.iter().filter(of_class));
-        term.test_accuracy = own.accuracy;
-        term.test_precision_at_0_9 = own.precision_at_0_9;
-        term.test_recall_at_0_9 = own.recall_at_0_9;
+        let term = ClassTerm {
+            class: name.clone(),
+            theta,
+            train_pixels: y.len(),
+            test_pixels: test.iter().filter(of_class).map(|s| s.pixels.len()).sum(),
+            test_accuracy: own.accuracy,
+            test_precision_at_0_9: own.precision_at_0_9,
+            test_recall_at_0_9: own.recall_at_0_9,
+        };
         out.push((
             term,
             ClassReport {

@@ -44,7 +44,11 @@ fn a_small_training_run_writes_a_model_that_beats_chance() {
     assert!(r.train_fit.balanced_accuracy > 0.65, "{:?}", r.train_fit);
     assert_eq!(r.ranking.len(), 17);
     // The shape features are fitted beside the filters, and the filters alone scored too.
-    let shape = loaded.shape.as_ref().expect("shape features in the model");
+    let shape = loaded
+        .theta
+        .shape
+        .as_ref()
+        .expect("shape features in the model");
     assert_eq!(shape.weights.len(), perception::shape::SHAPE_FEATURES);
     assert!(shape.weights.iter().any(|w| *w != 0.0));
     assert!(r.without_shape.is_some());
@@ -57,8 +61,8 @@ fn a_small_training_run_writes_a_model_that_beats_chance() {
         let term = loaded.classes.iter().find(|t| &t.class == c);
         match term {
             Some(t) => {
-                assert_eq!(t.weights.len(), loaded.weights.len());
-                assert!(t.shape.is_some());
+                assert_eq!(t.theta.weights.len(), loaded.theta.weights.len());
+                assert!(t.theta.shape.is_some());
                 assert!(t.train_pixels > 0);
             }
             None => assert!(
