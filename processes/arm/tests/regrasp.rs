@@ -195,8 +195,9 @@ fn each_of_the_four_objects_is_handed_over_in_both_directions_from_generated_sce
     let world = training::phases::default_world(&model).unwrap();
     let lib = training::phases::default_objects().unwrap();
     assert_eq!(lib.objects.len(), 4);
-    // up to eight phases per object and direction, until one is handed over
-    let phases = training::phases::sample_phases(&model, &world, &lib, 16, 2024).unwrap();
+    // up to sixteen phases per object and direction, until one is handed over (a grasp on
+    // the can's lid or base with the other hand on its body is often infeasible)
+    let phases = training::phases::sample_phases(&model, &world, &lib, 32, 2024).unwrap();
     let mut outcomes = std::collections::BTreeMap::<_, Vec<Outcome>>::new();
     for (phase, spec) in &phases {
         let key = (phase.object.clone(), spec.direction.name());

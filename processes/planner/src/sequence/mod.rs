@@ -521,8 +521,10 @@ pub fn regrasp_sequence(
         &input.q_giver_grasp,
         Vector3::new(0.0, 0.0, opts.place.lift_m),
     );
+    let at_grasp = scene::both(g, &input.q_giver_grasp, &input.q_taker_now);
+    let rest = carrying.object_table_distance(&at_grasp).unwrap_or(0.0);
     let lift = b.path(
-        &scene(held, &[])?.setting_down(),
+        &scene(held, &[])?.setting_down(rest),
         Step::Handover,
         g,
         &[input.q_giver_grasp, lifted],
@@ -674,7 +676,8 @@ pub fn regrasp_sequence(
         table_top_z: table.center.z + table.half_extents.z,
     };
     let carried = scene(taken, &[])?;
-    let setting_down = scene(taken, &[])?.setting_down();
+    // set down standing on the table: its box ends touching the top
+    let setting_down = scene(taken, &[])?.setting_down(0.0);
     let placement: Placement = find_placement(
         model,
         &place_input,

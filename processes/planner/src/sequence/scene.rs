@@ -26,6 +26,10 @@ use robot::{JointVector, ModelError, RobotModel, Side};
 /// How far (m) a touching hand's palm may be inside the box: rounding, not contact depth.
 const CONTACT_TOLERANCE: f64 = 1e-3;
 
+/// How far (m) an object being lifted off or set down may dip into the table top: rounding,
+/// half of what the arm adapter's check of an executed run allows (1 mm).
+const SETTLING_TOLERANCE: f64 = 5e-4;
+
 /// Where the object is during one move.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ObjectAt {
@@ -48,8 +52,9 @@ pub struct Scene<'m> {
     /// Hands touching the object (right, left).
     touching: [bool; 2],
     margin: f64,
-    /// The object is being lifted off or set down: not checked against the table.
-    near_table: bool,
+    /// The object is being lifted off or set down: the box–table distance it may come down to
+    /// (it may touch the table, not enter it).
+    near_table: Option<f64>,
 }
 
 impl<'m> Scene<'m> {
@@ -85,17 +90,31 @@ impl<'m> Scene<'m> {
             holder,
             touching: touch,
             margin,
-            near_table: false,
+            near_table: None,
         })
     }
 
     /// The same scene with the held object being lifted off the table or set down on it,
-    /// straight up or down: the object is not checked against the table, and the margin is
+    /// straight up or down, from or to a rest where its box is `rest` (m) from the table: the
+    /// object may touch the table but not go deeper than at rest (by more than
+    /// `SETTLING_TOLERANCE`; a perceived box can sit in the table a little), and the margin is
     /// zero (the fingers of a hand holding an object low work just above the table top).
-    pub fn setting_down(mut self) -> Self {
-        self.near_table = true;
+    pub fn setting_down(mut self, rest: f64) -> Self {
+        self.near_table = Some(rest.min(0.0) - SETTLING_TOLERANCE);
         self.margin = self.margin.min(0.0);
         self
+    }
+
+    /// The held object's box against the table with both arms at `q` (m), as a rest for
+    /// [`Scene::setting_down`]; `None` outside the limits or with nothing held.
+    pub fn object_table_distance(&self, q: &[JointVector; 2]) -> Option<f64> {
+        let plain = Scene {
+            near_table: None,
+            ..self.clone()
+        };
+        plain.closest_by_kind(q)?[OBJECT_TABLE]
+            .as_ref()
+            .map(|p| p.distance)
     }
 
     /// The smallest signed distance (m) with both arms at `q` (right, left), the touching
@@ -151,17 +170,17 @@ impl<'m> Scene<'m> {
             None => self.object_box,
             Some(s) => self.object_box.transformed(&posed[s.index()].hand),
         };
-        // a held object keeps clear of the table unless it is being lifted off or set down;
-        // one standing on it is where it rests
+        // a held object keeps clear of the table; one being lifted off or set down may touch
+        // it, not sink into it (a joint-space lift of an object held at one end tilts it, and
+        // its far end dips in); one standing on it is where it rests
         if let Some(table) = col.table()
             && self.holder.is_some()
-            && !self.near_table
         {
             keep(
                 OBJECT_TABLE,
                 Body::Object,
                 Body::Table,
-                box_table_distance(&object_box, table),
+                box_table_distance(&object_box, table) - self.near_table.unwrap_or(0.0),
             );
         }
         for p in &posed {
