@@ -272,6 +272,11 @@ pub struct HandGrasp {
     pub probability: f64,
     /// The left-image pixel the point came from (column, row).
     pub pixel: [u32; 2],
+    /// `n`: the grasp is as good with the hand turned about its approach by any multiple of
+    /// 2π/n (a can's lid: 12; the annotation decides). 0 and 1: only as given.
+    pub roll_symmetry: u32,
+    /// Padding, 0.
+    pub _reserved: u32,
 }
 // SAFETY: `repr(C)` of `f32`/`f64`/`u32` fields (all Pod) without padding, so every bit
 // pattern is a valid value.
@@ -1358,8 +1363,8 @@ const _: () = {
     assert!(size_of::<StereoFrameMeta>() == 336);
     assert!(size_of::<Point3f>() == 12);
     assert!(size_of::<PointCloudMeta>() == 288);
-    assert!(size_of::<HandGrasp>() == 112);
-    assert!(size_of::<GraspPair>() == 232);
+    assert!(size_of::<HandGrasp>() == 120);
+    assert!(size_of::<GraspPair>() == 248);
     assert!(size_of::<GraspHypothesisMeta>() == 328);
     assert!(size_of::<HandoverPlanBody>() == 336);
     assert!(size_of::<ReachFailure>() == 24);

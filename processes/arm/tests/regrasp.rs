@@ -76,6 +76,7 @@ fn phase_hypothesis(spec: &planner::ProblemSpec) -> (GraspHypothesisMeta, GraspP
         pose: pose(iso),
         probability: 1.0,
         pixel: [0, 0],
+        ..Default::default()
     };
     let (right, left) = match spec.direction {
         Direction::RightToLeft => (hand(&giver), hand(&taker)),

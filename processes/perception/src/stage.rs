@@ -167,6 +167,8 @@ pub fn hypothesis(
         pose: pose_of(o.matrix(), c.point),
         probability: c.probability as f64,
         pixel: c.pixel,
+        roll_symmetry: o.roll_symmetry,
+        _reserved: 0,
     };
     let pairs = p
         .grasps

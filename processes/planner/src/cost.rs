@@ -11,14 +11,14 @@
 
 use nalgebra::Isometry3;
 use robot::collision::{
-    Body, CollisionError, CollisionModel, OrientedBox, PosedHand, Proximity, SceneState,
+    Body, CollisionError, CollisionModel, HeldObject, OrientedBox, PosedHand, Proximity, SceneState,
 };
 use robot::math::Frame;
 use robot::timing::max_displacement;
 use robot::{IkError, IkSolution, JointVector, Side};
 
 use crate::pose::{PoseVector, isometry_of, position_of, rotation_of};
-use crate::problem::{CostMetric, Problem, ReachShell};
+use crate::problem::{CostMetric, Direction, Problem, ReachShell};
 
 /// Cost of a vertex with NaN or infinite components.
 pub const INVALID_VERTEX_COST: f64 = 1e9;
@@ -385,34 +385,58 @@ fn hand_object(
 /// (the clearance), each palm vs. the object's box (0), each wrist vs. the object's envelope
 /// (the clearance).
 pub fn grasp_contact(problem: &Problem<'_>, giver: &Frame, taker: &Frame) -> Option<Contact> {
-    let col = problem.model().collision();
-    let spec = problem.spec();
-    let (g, t) = (
-        Side::from(spec.direction.giver()),
-        Side::from(spec.direction.taker()),
-    );
-    let gi = giver.to_isometry();
-    let hands = [
-        col.pose_hand(g, &gi),
-        col.pose_hand(t, &taker.to_isometry()),
-    ];
-    let object = problem.object_box().transformed(&gi);
-    let clearance = problem.options().clearance;
-    let mut best = col
-        .hand_hand(&hands[0], &hands[1])
-        .map(|p| Contact::of(p, clearance));
-    keep_tightest(&mut best, hand_object(col, &hands, &object));
-    // the wrists (wrist centre, flange) against the object's envelope, as `arm_object` in
-    // `closest_contact` checks them
-    let envelope = problem.object().capsule.transformed(&gi);
-    for h in &hands {
-        keep_tightest(
-            &mut best,
-            col.wrist_object(h, &envelope)
-                .map(|p| Contact::of(p, clearance)),
+    let held = GraspShapes {
+        direction: problem.spec().direction,
+        object: problem.object(),
+        object_box: problem.object_box(),
+        clearance: problem.options().clearance,
+    };
+    held.contact(problem.model().collision(), giver, taker)
+}
+
+/// What [`grasp_contact`] checks two grasps against, without a problem (no IK): the object
+/// in the giver's hand frame ([`crate::ObjectBox::shapes`]) and the clearance.
+#[derive(Debug, Clone, Copy)]
+pub struct GraspShapes<'a> {
+    /// Who gives.
+    pub direction: Direction,
+    /// The object's envelope.
+    pub object: &'a HeldObject,
+    /// The object's box.
+    pub object_box: &'a OrientedBox,
+    /// Clearance between the hands and between wrists and object (m).
+    pub clearance: f64,
+}
+
+impl GraspShapes<'_> {
+    /// The tightest contact of the hands posed at `giver` and `taker` (torso frame).
+    pub fn contact(&self, col: &CollisionModel, giver: &Frame, taker: &Frame) -> Option<Contact> {
+        let (g, t) = (
+            Side::from(self.direction.giver()),
+            Side::from(self.direction.taker()),
         );
+        let gi = giver.to_isometry();
+        let hands = [
+            col.pose_hand(g, &gi),
+            col.pose_hand(t, &taker.to_isometry()),
+        ];
+        let object = self.object_box.transformed(&gi);
+        let mut best = col
+            .hand_hand(&hands[0], &hands[1])
+            .map(|p| Contact::of(p, self.clearance));
+        keep_tightest(&mut best, hand_object(col, &hands, &object));
+        // the wrists (wrist centre, flange) against the object's envelope, as `arm_object` in
+        // `closest_contact` checks them
+        let envelope = self.object.capsule.transformed(&gi);
+        for h in &hands {
+            keep_tightest(
+                &mut best,
+                col.wrist_object(h, &envelope)
+                    .map(|p| Contact::of(p, self.clearance)),
+            );
+        }
+        best
     }
-    best
 }
 
 #[cfg(test)]

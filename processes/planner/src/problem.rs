@@ -42,6 +42,32 @@ pub struct ObjectBox {
     pub pose_in_giver_hand: Isometry3<f64>,
 }
 
+impl ObjectBox {
+    /// The object as the collision checks hold it at the handover, both in the giver's hand
+    /// frame: its envelope, held by both hands (so neither hand is checked against it), and
+    /// its box (what a holding palm may touch but not enter).
+    pub fn shapes(&self, direction: Direction) -> Result<(HeldObject, OrientedBox), ProblemError> {
+        let (g, t) = (Side::from(direction.giver()), Side::from(direction.taker()));
+        let mut object = HeldObject::from_bounding_box(
+            self.half_extents,
+            self.pose_in_giver_hand,
+            ObjectPlacement::InHand(g),
+        )
+        .map_err(ProblemError::Object)?;
+        object.grasped_by = vec![g, t];
+        let object_box = OrientedBox {
+            center: self.pose_in_giver_hand.translation.vector,
+            rotation: *self
+                .pose_in_giver_hand
+                .rotation
+                .to_rotation_matrix()
+                .matrix(),
+            half_extents: self.half_extents,
+        };
+        Ok((object, object_box))
+    }
+}
+
 /// Everything perception and the arms provide (paper notation for the right-to-left case).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProblemSpec {
@@ -270,7 +296,7 @@ impl ReachShell {
 }
 
 /// Height of the example's grasps below (giver) and above (taker) the can's middle (m).
-const EXAMPLE_GRASP_OFFSET: f64 = 0.08;
+pub(crate) const EXAMPLE_GRASP_OFFSET: f64 = 0.08;
 
 /// A validated handover problem, ready for [`crate::cost::evaluate`].
 #[derive(Debug, Clone)]
@@ -375,14 +401,7 @@ impl<'m> Problem<'m> {
         if separation > max {
             return Err(ProblemError::GraspsTooFarApart { separation, max });
         }
-        let mut object = HeldObject::from_bounding_box(
-            spec.object.half_extents,
-            spec.object.pose_in_giver_hand,
-            ObjectPlacement::InHand(g),
-        )
-        .map_err(ProblemError::Object)?;
-        // at the handover both hands touch the object: neither hand is checked against it
-        object.grasped_by = vec![g, t];
+        let (object, object_box) = spec.object.shapes(spec.direction)?;
         let taker_in_giver = spec
             .giver_grasp
             .frame()
@@ -396,16 +415,7 @@ impl<'m> Problem<'m> {
             taker_shell,
             taker_in_giver,
             object,
-            object_box: OrientedBox {
-                center: spec.object.pose_in_giver_hand.translation.vector,
-                rotation: *spec
-                    .object
-                    .pose_in_giver_hand
-                    .rotation
-                    .to_rotation_matrix()
-                    .matrix(),
-                half_extents: spec.object.half_extents,
-            },
+            object_box,
             spec,
             options,
         })

@@ -29,7 +29,7 @@ use shared_types::{
 
 use crate::PlanOptions;
 use crate::cmaes::CmaesOptions;
-use crate::cost::{Contact, Infeasibility};
+use crate::cost::{Contact, GraspShapes, Infeasibility};
 use crate::multi_start::MultiStartOptions;
 use crate::nelder_mead::NelderMeadOptions;
 use crate::plan::{Optimizer, optimize_from};
@@ -95,6 +95,11 @@ pub struct PlannerSettings {
     /// built) before the plan gives up: a pair whose best handover is infeasible or whose
     /// sequence cannot be built hands over to the next. Each costs an optimisation.
     pub max_optimized_pairs: usize,
+    /// Rolls tried per pair when its grasps as perceived fail the checks before the
+    /// optimisation (hands collide, giver unreachable or blocked): each hand is turned about
+    /// its approach by the multiples of 2π/n its annotation allows (`roll_symmetry` n of the
+    /// hypothesis), smallest total turn first. 1: the grasps as perceived only.
+    pub max_roll_variants: usize,
     /// How far (m) a hand may be backed off along its approach so that its palm does not enter
     /// the perceived object box at the grasp (0: grasps as perceived).
     pub max_palm_standoff_m: f64,
@@ -140,6 +145,7 @@ impl Default for PlannerSettings {
             max_evaluations: 5000,
             max_pairs: 8,
             max_optimized_pairs: 3,
+            max_roll_variants: 64,
             max_palm_standoff_m: 0.03,
             object_box_margin_m: 0.01,
             execute: false,
@@ -446,6 +452,7 @@ impl PlannerStage {
             ("max_evaluations", settings.max_evaluations),
             ("max_pairs", settings.max_pairs),
             ("max_optimized_pairs", settings.max_optimized_pairs),
+            ("max_roll_variants", settings.max_roll_variants),
         ] {
             if value == 0 {
                 return Err(PlannerSetupError::Setting {
@@ -592,13 +599,13 @@ impl PlannerStage {
         let mut last_err = PlanFailure::NoPairs;
         let mut last: Option<Planned> = None;
         let (mut evaluations, mut optimized) = (0u32, 0usize);
-        for (i, pair) in pairs.iter().take(self.settings.max_pairs).enumerate() {
-            let (giver, taker) = match direction {
+        'pairs: for (i, pair) in pairs.iter().take(self.settings.max_pairs).enumerate() {
+            let (giver_wire, taker_wire) = match direction {
                 Direction::RightToLeft => (&pair.right, &pair.left),
                 Direction::LeftToRight => (&pair.left, &pair.right),
             };
-            let grasps = grasp_of(giver, i, FailureRole::Giver)
-                .and_then(|g| Ok((g, grasp_of(taker, i, FailureRole::Taker)?)));
+            let grasps = grasp_of(giver_wire, i, FailureRole::Giver)
+                .and_then(|g| Ok((g, grasp_of(taker_wire, i, FailureRole::Taker)?)));
             let (mut giver, mut taker) = match grasps {
                 Ok(g) => g,
                 Err(why) => {
@@ -607,71 +614,132 @@ impl PlannerStage {
                 }
             };
             if let Some(b) = &perceived {
+                // the palm is round about the approach: a seat holds at every roll
                 let col = self.model.collision();
                 let standoff = self.settings.max_palm_standoff_m;
                 seat_palm(col, g, &mut giver, b, standoff);
                 seat_palm(col, t, &mut taker, b, standoff);
             }
-            let q_giver = match self.model.solve_ik(
-                g,
-                &giver.frame().to_isometry(),
-                &q_giver_now,
-                &IkOptions::default(),
-            ) {
-                Ok(s) => s.q,
-                Err(source) => {
-                    last_err = PlanFailure::GiverUnreachable { pair: i, source };
-                    continue;
-                }
-            };
             let object = object_box(perceived.as_ref(), &giver, &taker);
-            let spec = ProblemSpec {
-                direction,
-                giver_grasp: giver,
-                taker_grasp: taker,
-                q_giver,
-                q_taker: q_taker_now,
-                object,
-            };
-            let problem = match Problem::with_options(&self.model, spec, options.clone()) {
-                Ok(p) => p,
-                Err(source) => return fail(PlanFailure::Problem { pair: i, source }),
-            };
-            if let Some(contact) = problem.grasp_contact()
-                && contact.slack() < 0.0
-            {
-                last_err = PlanFailure::GraspsCollide { pair: i, contact };
-                continue;
-            }
-            let s = problem.spec();
-            if let Some(contact) = blocked_grasp(
-                &self.model,
-                g,
-                &q_giver,
-                &q_taker_now,
-                &s.object.half_extents,
-                &s.object.pose_in_giver_hand,
-            ) {
-                last_err = PlanFailure::GraspBlocked { pair: i, contact };
-                continue;
-            }
-            let mut planned =
-                self.optimize_pair(direction, i, q_giver, &problem, q_giver_now, q_taker_now);
-            evaluations = evaluations.saturating_add(planned.evaluations);
-            planned.evaluations = evaluations;
-            if planned.status == PlanStatus::Feasible {
-                return planned;
-            }
-            last = Some(planned);
-            optimized += 1;
-            if optimized >= self.settings.max_optimized_pairs {
-                break;
+            let rolls = roll_pairs(
+                giver_wire.roll_symmetry,
+                taker_wire.roll_symmetry,
+                self.settings.max_roll_variants,
+            );
+            for (k, &(roll_g, roll_t)) in rolls.iter().enumerate() {
+                let (giver, taker) = (rolled(&giver, roll_g), rolled(&taker, roll_t));
+                let prepared = self.prepare_pair(
+                    direction,
+                    i,
+                    (giver, taker),
+                    &object,
+                    &options,
+                    q_giver_now,
+                    q_taker_now,
+                );
+                let (q_giver, problem) = match prepared {
+                    Ok(p) => p,
+                    Err(why) => {
+                        // the reason of the grasps as perceived
+                        if k == 0 {
+                            last_err = why;
+                        }
+                        continue;
+                    }
+                };
+                if k > 0 {
+                    tracing::debug!(
+                        pair = i,
+                        giver_roll_deg = roll_g.to_degrees(),
+                        taker_roll_deg = roll_t.to_degrees(),
+                        "the grasps as perceived fail; planning them turned about their approaches"
+                    );
+                }
+                let mut planned =
+                    self.optimize_pair(direction, i, q_giver, &problem, q_giver_now, q_taker_now);
+                evaluations = evaluations.saturating_add(planned.evaluations);
+                planned.evaluations = evaluations;
+                if planned.status == PlanStatus::Feasible {
+                    return planned;
+                }
+                last = Some(planned);
+                optimized += 1;
+                if optimized >= self.settings.max_optimized_pairs {
+                    break 'pairs;
+                }
+                // one optimisation per pair: the next pair differs more than another roll
+                continue 'pairs;
             }
         }
         match last {
             Some(planned) => planned,
             None => fail(last_err),
         }
+    }
+
+    /// The checks a grasp pair passes before its handover is optimised: the hands clear of
+    /// each other and of the object at the grasps (the same at every handover pose, and no IK
+    /// needed), the giver reaching its grasp, and its arm there clear of the table, the object
+    /// and the other arm. The giver's configuration at its grasp and the problem.
+    #[allow(clippy::too_many_arguments)]
+    fn prepare_pair<'m>(
+        &'m self,
+        direction: Direction,
+        pair: usize,
+        (giver, taker): (Grasp, Grasp),
+        object: &ObjectBox,
+        options: &CostOptions,
+        q_giver_now: JointVector,
+        q_taker_now: JointVector,
+    ) -> Result<([f64; 7], Problem<'m>), PlanFailure> {
+        let g = Side::from(direction.giver());
+        let (held, held_box) = object
+            .shapes(direction)
+            .map_err(|source| PlanFailure::Problem { pair, source })?;
+        let shapes = GraspShapes {
+            direction,
+            object: &held,
+            object_box: &held_box,
+            clearance: options.clearance,
+        };
+        if let Some(contact) =
+            shapes.contact(self.model.collision(), &giver.frame(), &taker.frame())
+            && contact.slack() < 0.0
+        {
+            return Err(PlanFailure::GraspsCollide { pair, contact });
+        }
+        let q_giver = self
+            .model
+            .solve_ik(
+                g,
+                &giver.frame().to_isometry(),
+                &q_giver_now,
+                &IkOptions::default(),
+            )
+            .map_err(|source| PlanFailure::GiverUnreachable { pair, source })?
+            .q;
+        let spec = ProblemSpec {
+            direction,
+            giver_grasp: giver,
+            taker_grasp: taker,
+            q_giver,
+            q_taker: q_taker_now,
+            object: *object,
+        };
+        let problem = Problem::with_options(&self.model, spec, options.clone())
+            .map_err(|source| PlanFailure::Problem { pair, source })?;
+        let s = problem.spec();
+        if let Some(contact) = blocked_grasp(
+            &self.model,
+            g,
+            &q_giver,
+            &q_taker_now,
+            &s.object.half_extents,
+            &s.object.pose_in_giver_hand,
+        ) {
+            return Err(PlanFailure::GraspBlocked { pair, contact });
+        }
+        Ok((q_giver, problem))
     }
 
     /// Optimises the handover of pair `pair` (its giving grasp reached at `q_giver`) and, when
@@ -790,6 +858,44 @@ impl PlannerStage {
             failure: PlanFailureReason::NONE,
             sequence_start_ns,
         }
+    }
+}
+
+/// The rolls (rad) about their approaches at which a giving grasp of roll symmetry `n_giver`
+/// and a taking grasp of `n_taker` are tried (see `HandGrasp::roll_symmetry`): the grasps as
+/// perceived first, then by the total turn, smallest first; at most `max` pairs.
+fn roll_pairs(n_giver: u32, n_taker: u32, max: usize) -> Vec<(f64, f64)> {
+    let rolls = |n: u32| -> Vec<f64> {
+        let n = n.clamp(1, 360);
+        let step = std::f64::consts::TAU / n as f64;
+        // 0, +step, −step, +2 step, ...: each roll once, the half turn at the end
+        (0..n)
+            .map(|k| {
+                let k = k as i64;
+                let m = if k % 2 == 1 { (k + 1) / 2 } else { -(k / 2) };
+                m as f64 * step
+            })
+            .collect()
+    };
+    let mut pairs: Vec<(f64, f64)> = rolls(n_giver)
+        .into_iter()
+        .flat_map(|a| rolls(n_taker).into_iter().map(move |b| (a, b)))
+        .collect();
+    // stable: among equal turns the giver's smaller roll first
+    pairs.sort_by(|x, y| (x.0.abs() + x.1.abs()).total_cmp(&(y.0.abs() + y.1.abs())));
+    pairs.truncate(max.max(1));
+    pairs
+}
+
+/// `grasp` turned by `roll` (rad) about its approach (the hand's z).
+fn rolled(grasp: &Grasp, roll: f64) -> Grasp {
+    if roll == 0.0 {
+        return *grasp;
+    }
+    Grasp {
+        position: grasp.position,
+        rotation: grasp.rotation
+            * *nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), roll).matrix(),
     }
 }
 
@@ -1343,6 +1449,7 @@ pub fn example_hypothesis(
         pose: pose_of(&g.frame().to_isometry()),
         probability: 1.0,
         pixel: [0, 0],
+        ..Default::default()
     };
     let object = s.object.pose_in_giver_hand;
     let in_torso = s.giver_grasp.frame().to_isometry() * object;
@@ -1364,6 +1471,7 @@ mod tests {
     use super::*;
     use crate::problem::ROTATION_TOLERANCE;
     use serde::Deserialize as _;
+    use std::f64::consts::FRAC_PI_2;
 
     fn stage(execute: bool) -> PlannerStage {
         PlannerStage::new(PlannerSettings {
@@ -1572,6 +1680,68 @@ mod tests {
             out.evaluations,
             alone.evaluations
         );
+    }
+
+    #[test]
+    fn rolls_are_tried_from_the_grasps_as_perceived_by_growing_turn() {
+        let deg = |v: Vec<(f64, f64)>| -> Vec<(i64, i64)> {
+            v.into_iter()
+                .map(|(a, b)| (a.to_degrees().round() as i64, b.to_degrees().round() as i64))
+                .collect()
+        };
+        assert_eq!(deg(roll_pairs(1, 1, 64)), [(0, 0)]);
+        assert_eq!(deg(roll_pairs(0, 1, 64)), [(0, 0)]);
+        assert_eq!(deg(roll_pairs(1, 2, 64)), [(0, 0), (0, 180)]);
+        assert_eq!(
+            deg(roll_pairs(4, 1, 64)),
+            [(0, 0), (90, 0), (-90, 0), (180, 0)]
+        );
+        let twelve = roll_pairs(12, 12, 1000);
+        assert_eq!(twelve.len(), 144);
+        assert_eq!(deg(twelve[..3].to_vec()), [(0, 0), (0, 30), (0, -30)]);
+        assert_eq!(roll_pairs(12, 12, 10).len(), 10);
+        assert_eq!(roll_pairs(12, 12, 0).len(), 1);
+    }
+
+    #[test]
+    fn a_pair_whose_hands_collide_as_perceived_is_planned_at_an_allowed_roll() {
+        let s = stage(false);
+        let (meta, mut pair) = example_hypothesis(s.model()).unwrap();
+        // the taker on the can's far side at its middle, 8 cm above the giver, turned a quarter
+        // about its approach: the two finger envelopes meet
+        pair.left.pose.translation[2] -= crate::problem::EXAMPLE_GRASP_OFFSET;
+        let perceived = rotation_of(&pair.left.pose)
+            * *nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), FRAC_PI_2).matrix();
+        pair.left.pose.rotation = std::array::from_fn(|i| perceived[(i / 3, i % 3)]);
+        let fixed = s.plan(&meta, &[pair], None);
+        assert!(
+            matches!(
+                fixed.reason,
+                Some(PlanFailure::GraspsCollide { pair: 0, .. })
+            ),
+            "{:?}",
+            fixed.reason
+        );
+        // an annotation allowing quarter turns (a can's lid, say) lets the planner turn it back
+        pair.left.roll_symmetry = 4;
+        let out = s.plan(&meta, &[pair], None);
+        assert_eq!(out.status, PlanStatus::Feasible, "{:?}", out.reason);
+        let body = out.body.unwrap();
+        let m = s.model();
+        let giver = m
+            .arm(Side::Right)
+            .hand_frame_unchecked(&body.q_giver_optimal);
+        let taker = m
+            .arm(Side::Left)
+            .hand_frame_unchecked(&body.q_taker_optimal);
+        let giver_grasp = rotation_of(&pair.right.pose);
+        // the taker's hand relative to the giver's: the perceived one turned about its approach
+        let planned = giver.r.transpose() * taker.r;
+        let asked = giver_grasp.transpose() * perceived;
+        let turn = asked.transpose() * planned;
+        assert!(turn[(2, 2)] > 1.0 - 1e-4, "turned off its approach: {turn}");
+        let angle = turn[(1, 0)].atan2(turn[(0, 0)]).to_degrees();
+        assert!((angle.abs() - 90.0).abs() < 0.1, "{angle}");
     }
 
     #[test]

@@ -27,7 +27,7 @@ fn pose(p: &Pose) -> Value {
 }
 
 fn hand(g: &HandGrasp) -> Value {
-    json!({"pose": pose(&g.pose), "probability": g.probability, "pixel": g.pixel})
+    json!({"pose": pose(&g.pose), "probability": g.probability, "pixel": g.pixel, "roll_symmetry": g.roll_symmetry})
 }
 
 pub fn grasps(m: &GraspHypothesisMeta, pairs: &[GraspPair]) -> Value {

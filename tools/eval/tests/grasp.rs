@@ -32,6 +32,7 @@ fn orientation(q: Quat) -> GraspOrientation {
         surface_normal: None,
         database_distance: 0.0,
         corrected: false,
+        roll_symmetry: 1,
     }
 }
 

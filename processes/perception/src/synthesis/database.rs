@@ -19,6 +19,14 @@
 //! database's discretisation on curved surfaces); a larger disagreement means the annotation
 //! approaches this part at an angle to the surface (e.g. across a box's narrow face) and the
 //! annotated rotation is kept as it is.
+//!
+//! # Equally good rolls
+//!
+//! An annotation that lists one approach at several rolls says the hand may turn about its
+//! approach (a can's lid takes the hand at any roll). The match reports that as
+//! [`DatabaseMatch::roll_symmetry`] `n`: the winning sample lists the winner turned by every
+//! multiple of 2π/n about its approach, so the planner may choose among those rolls (to keep two
+//! hands on one object clear of each other) without leaving the annotation.
 
 use glam::{Quat, Vec3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -69,6 +77,37 @@ pub struct DatabaseMatch {
     pub approach_angle: Option<f32>,
     /// Whether the rotation was turned onto the suggested approach.
     pub corrected: bool,
+    /// `n` ≥ 1: the sample lists the rotation turned about its approach by every multiple of
+    /// 2π/n (1: only as it is). See the module documentation.
+    pub roll_symmetry: u32,
+}
+
+/// How far (rad) a listed rotation may be from a roll of the winner to count as that roll.
+const ROLL_MATCH_TOLERANCE: f32 = 0.035;
+
+/// Largest `n` such that `rotations` holds `winner` turned about its own z by every multiple
+/// of 2π/n (within [`ROLL_MATCH_TOLERANCE`]); 1 when it holds no such set.
+pub fn roll_symmetry(winner: Quat, rotations: &[Quat]) -> u32 {
+    let listed = |q: Quat| {
+        rotations
+            .iter()
+            .any(|r| super::metric::rotation_angle(*r, q) < ROLL_MATCH_TOLERANCE)
+    };
+    // candidates: the count of listed rotations sharing the winner's approach, downwards
+    let z = winner * Vec3::Z;
+    let same_approach = rotations
+        .iter()
+        .filter(|r| (**r * Vec3::Z).dot(z) > ROLL_MATCH_TOLERANCE.cos())
+        .count() as u32;
+    (2..=same_approach)
+        .rev()
+        .find(|&n| {
+            (1..n).all(|k| {
+                let roll = Quat::from_rotation_z(std::f32::consts::TAU * k as f32 / n as f32);
+                listed(winner * roll)
+            })
+        })
+        .unwrap_or(1)
 }
 
 /// Why a database could not be built.
@@ -201,6 +240,12 @@ impl GraspDatabase {
             }
         }
         let (_, mut rotation, distance, sample) = best?;
+        let listed: Vec<Quat> = self.samples[sample]
+            .rotations
+            .iter()
+            .map(|q| Quat::from_array(*q).normalize())
+            .collect();
+        let roll_symmetry = roll_symmetry(rotation, &listed);
         let mut approach_angle = None;
         let mut corrected = false;
         if let Some(a) = approach {
@@ -218,6 +263,7 @@ impl GraspDatabase {
             sample,
             approach_angle,
             corrected,
+            roll_symmetry,
         })
     }
 }
@@ -232,5 +278,70 @@ impl<'de> Deserialize<'de> for GraspDatabase {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let samples = Vec::<GraspSample>::deserialize(d)?;
         GraspDatabase::new(samples).map_err(serde::de::Error::custom)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f32::consts::{FRAC_PI_2, PI, TAU};
+
+    fn rolls(base: Quat, n: u32) -> Vec<Quat> {
+        (0..n)
+            .map(|k| base * Quat::from_rotation_z(TAU * k as f32 / n as f32))
+            .collect()
+    }
+
+    #[test]
+    fn roll_symmetry_counts_the_evenly_spaced_rolls_listed() {
+        let base = Quat::from_rotation_x(PI); // approach straight down
+        assert_eq!(roll_symmetry(base, &rolls(base, 12)), 12);
+        // any of the listed rolls wins: the symmetry is the same from each
+        assert_eq!(
+            roll_symmetry(base * Quat::from_rotation_z(PI / 6.0), &rolls(base, 12)),
+            12
+        );
+        assert_eq!(roll_symmetry(base, &rolls(base, 2)), 2);
+        assert_eq!(roll_symmetry(base, &[base]), 1);
+        // rolls 0, π/2, π but not 3π/2: only the half turn is a symmetry
+        let three = [0.0, FRAC_PI_2, PI].map(|a| base * Quat::from_rotation_z(a));
+        assert_eq!(roll_symmetry(base, &three), 2);
+        // other approaches do not count
+        let sides = [
+            base,
+            Quat::from_rotation_y(FRAC_PI_2),
+            Quat::from_rotation_y(-FRAC_PI_2),
+        ];
+        assert_eq!(roll_symmetry(base, &sides), 1);
+    }
+
+    #[test]
+    fn a_query_reports_the_roll_symmetry_of_its_sample() {
+        let down = Quat::from_rotation_x(PI);
+        let side = Quat::from_rotation_y(FRAC_PI_2);
+        let q = |v: &[Quat]| v.iter().map(|q| q.to_array()).collect::<Vec<_>>();
+        let db = GraspDatabase::new(vec![
+            GraspSample {
+                point: [0.0, 0.0, 0.1],
+                rotations: q(&rolls(down, 12)),
+            },
+            GraspSample {
+                point: [0.05, 0.0, 0.05],
+                rotations: q(&[side]),
+            },
+        ])
+        .unwrap();
+        let params = QueryParams {
+            neighbours: 1,
+            ..QueryParams::default()
+        };
+        let lid = db
+            .query(Vec3::new(0.0, 0.0, 0.1), Some(-Vec3::Z), &params)
+            .unwrap();
+        assert_eq!((lid.sample, lid.roll_symmetry), (0, 12));
+        let body = db
+            .query(Vec3::new(0.05, 0.0, 0.05), Some(-Vec3::X), &params)
+            .unwrap();
+        assert_eq!((body.sample, body.roll_symmetry), (1, 1));
     }
 }

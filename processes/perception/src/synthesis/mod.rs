@@ -244,6 +244,9 @@ pub struct GraspOrientation {
     pub database_distance: f32,
     /// Whether the rotation was turned onto the surface's approach.
     pub corrected: bool,
+    /// `n` ≥ 1: the annotation holds the hand turned about its approach by every multiple of
+    /// 2π/n as well ([`database::DatabaseMatch::roll_symmetry`]).
+    pub roll_symmetry: u32,
 }
 
 impl GraspOrientation {
@@ -555,6 +558,7 @@ impl GraspSynthesis {
             surface_normal: plane.map(|p| p.normal),
             database_distance: m.distance,
             corrected: m.corrected,
+            roll_symmetry: m.roll_symmetry,
         })
     }
 

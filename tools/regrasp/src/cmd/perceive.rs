@@ -137,7 +137,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
         .collect();
     let class = p.class.as_ref().map(|c| c.1.clone());
     if a.json {
-        let hand = |g: &shared_types::HandGrasp| json!({"pixel": g.pixel, "probability": g.probability, "pose_torso": pose_json(&g.pose)});
+        let hand = |g: &shared_types::HandGrasp| json!({"pixel": g.pixel, "probability": g.probability, "roll_symmetry": g.roll_symmetry, "pose_torso": pose_json(&g.pose)});
         let out = json!({
             "status": p.status.name(),
             "reason": p.reason,
@@ -178,8 +178,12 @@ pub fn run(a: Args) -> Result<ExitCode> {
         for (name, g) in [("right hand", &pair.right), ("left hand", &pair.left)] {
             let t = g.pose.translation;
             let z = [g.pose.rotation[2], g.pose.rotation[5], g.pose.rotation[8]];
+            let rolls = match g.roll_symmetry {
+                0 | 1 => String::new(),
+                n => format!("  any of {n} rolls"),
+            };
             println!(
-                "{name:<15} pixel ({}, {})  P {:.3}  point ({:.3}, {:.3}, {:.3}) m  approach ({:.2}, {:.2}, {:.2})",
+                "{name:<15} pixel ({}, {})  P {:.3}  point ({:.3}, {:.3}, {:.3}) m  approach ({:.2}, {:.2}, {:.2}){rolls}",
                 g.pixel[0], g.pixel[1], g.probability, t[0], t[1], t[2], z[0], z[1], z[2]
             );
         }
