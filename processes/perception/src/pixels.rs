@@ -69,7 +69,7 @@ impl Default for PixelParams {
             min_height_m: 0.05,
             on_object_only: true,
             erode_px: 1,
-            support_radius_px: 2,
+            support_radius_px: 3,
             min_support: 0.7,
             max_crease_deg: 0.0,
             alternative_pairs: AlternativeParams::default().count,
