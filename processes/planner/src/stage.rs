@@ -100,6 +100,10 @@ pub struct PlannerSettings {
     /// its approach by the multiples of 2π/n its annotation allows (`roll_symmetry` n of the
     /// hypothesis), smallest total turn first. 1: the grasps as perceived only.
     pub max_roll_variants: usize,
+    /// When no roll of a pair passes, each hand may also lean by this much (deg) about its
+    /// closing line (the approach tilts along the object, the fingers still close across it):
+    /// two hands on a short object splay their wrists apart. 0: off.
+    pub max_tilt_deg: f64,
     /// How far (m) a hand may be backed off along its approach so that its palm does not enter
     /// the perceived object box at the grasp (0: grasps as perceived).
     pub max_palm_standoff_m: f64,
@@ -146,6 +150,7 @@ impl Default for PlannerSettings {
             max_pairs: 8,
             max_optimized_pairs: 3,
             max_roll_variants: 64,
+            max_tilt_deg: 15.0,
             max_palm_standoff_m: 0.03,
             object_box_margin_m: 0.01,
             execute: false,
@@ -472,6 +477,13 @@ impl PlannerStage {
                 });
             }
         }
+        let tilt = settings.max_tilt_deg;
+        if !(tilt.is_finite() && (0.0..=45.0).contains(&tilt)) {
+            return Err(PlannerSetupError::Setting {
+                key: "max_tilt_deg",
+                message: format!("expected an angle in 0..=45 deg, got {tilt}"),
+            });
+        }
         let age = settings.joint_state_max_age_ms;
         if !(age.is_finite() && age > 0.0) {
             return Err(PlannerSetupError::Setting {
@@ -620,14 +632,18 @@ impl PlannerStage {
                 seat_palm(col, g, &mut giver, b, standoff);
                 seat_palm(col, t, &mut taker, b, standoff);
             }
-            let object = object_box(perceived.as_ref(), &giver, &taker);
-            let rolls = roll_pairs(
-                giver_wire.roll_symmetry,
-                taker_wire.roll_symmetry,
+            let variants = grasp_variants(
+                [giver_wire.roll_symmetry, taker_wire.roll_symmetry],
+                self.settings.max_tilt_deg.to_radians(),
                 self.settings.max_roll_variants,
             );
-            for (k, &(roll_g, roll_t)) in rolls.iter().enumerate() {
-                let (giver, taker) = (rolled(&giver, roll_g), rolled(&taker, roll_t));
+            for (k, &[turn_g, turn_t]) in variants.iter().enumerate() {
+                let (giver, taker, object) = self.turned_pair(
+                    direction,
+                    (&giver, &taker),
+                    [turn_g, turn_t],
+                    perceived.as_ref(),
+                );
                 let prepared = self.prepare_pair(
                     direction,
                     i,
@@ -650,9 +666,11 @@ impl PlannerStage {
                 if k > 0 {
                     tracing::debug!(
                         pair = i,
-                        giver_roll_deg = roll_g.to_degrees(),
-                        taker_roll_deg = roll_t.to_degrees(),
-                        "the grasps as perceived fail; planning them turned about their approaches"
+                        giver_roll_deg = turn_g.roll.to_degrees(),
+                        giver_tilt_deg = turn_g.tilt.to_degrees(),
+                        taker_roll_deg = turn_t.roll.to_degrees(),
+                        taker_tilt_deg = turn_t.tilt.to_degrees(),
+                        "the grasps as perceived fail; planning them turned"
                     );
                 }
                 let mut planned =
@@ -675,6 +693,33 @@ impl PlannerStage {
             Some(planned) => planned,
             None => fail(last_err),
         }
+    }
+
+    /// The pair's grasps turned by `turns` (giver, taker), each palm seated again where a tilt
+    /// moved it, and the object's box in the turned giving hand's frame (every turn of that
+    /// hand moves it there; the object stays where perception saw it).
+    fn turned_pair(
+        &self,
+        direction: Direction,
+        (giver, taker): (&Grasp, &Grasp),
+        turns: [HandTurn; 2],
+        perceived: Option<&OrientedBox>,
+    ) -> (Grasp, Grasp, ObjectBox) {
+        let (g, t) = (Side::from(direction.giver()), Side::from(direction.taker()));
+        let (mut giver, mut taker) = (turns[0].apply(giver), turns[1].apply(taker));
+        if let Some(b) = perceived {
+            // a tilted palm may dip into the box where the upright one did not
+            let col = self.model.collision();
+            let standoff = self.settings.max_palm_standoff_m;
+            if turns[0].tilt != 0.0 {
+                seat_palm(col, g, &mut giver, b, standoff);
+            }
+            if turns[1].tilt != 0.0 {
+                seat_palm(col, t, &mut taker, b, standoff);
+            }
+        }
+        let object = object_box(perceived, &giver, &taker);
+        (giver, taker, object)
     }
 
     /// The checks a grasp pair passes before its handover is optimised: the hands clear of
@@ -861,10 +906,37 @@ impl PlannerStage {
     }
 }
 
-/// The rolls (rad) about their approaches at which a giving grasp of roll symmetry `n_giver`
-/// and a taking grasp of `n_taker` are tried (see `HandGrasp::roll_symmetry`): the grasps as
-/// perceived first, then by the total turn, smallest first; at most `max` pairs.
-fn roll_pairs(n_giver: u32, n_taker: u32, max: usize) -> Vec<(f64, f64)> {
+/// How the planner turns one hand from its grasp as perceived, about the grasp centre.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct HandTurn {
+    /// About the approach (the hand's z; rad): one of the rolls the annotation allows.
+    roll: f64,
+    /// Then about the closing line (the hand's y, the fingers' axis of closure; rad): the
+    /// approach leans along the object, the fingers still close across it.
+    tilt: f64,
+}
+
+impl HandTurn {
+    /// `grasp` turned.
+    fn apply(&self, grasp: &Grasp) -> Grasp {
+        if *self == HandTurn::default() {
+            return *grasp;
+        }
+        let roll = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), self.roll);
+        let tilt = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), self.tilt);
+        Grasp {
+            position: grasp.position,
+            rotation: grasp.rotation * *(roll * tilt).matrix(),
+        }
+    }
+}
+
+/// The turns of the giving and the taking hand a pair is tried at: the grasps as perceived
+/// first; then the rolls about their approaches that grasps of roll symmetry `n` allow (see
+/// `HandGrasp::roll_symmetry`), smallest total turn first; then, with `max_tilt` > 0 (rad),
+/// each of those with one hand, then both, tilted by ±`max_tilt` about its closing line. At
+/// most `max`.
+fn grasp_variants(n: [u32; 2], max_tilt: f64, max: usize) -> Vec<[HandTurn; 2]> {
     let rolls = |n: u32| -> Vec<f64> {
         let n = n.clamp(1, 360);
         let step = std::f64::consts::TAU / n as f64;
@@ -877,26 +949,33 @@ fn roll_pairs(n_giver: u32, n_taker: u32, max: usize) -> Vec<(f64, f64)> {
             })
             .collect()
     };
-    let mut pairs: Vec<(f64, f64)> = rolls(n_giver)
-        .into_iter()
-        .flat_map(|a| rolls(n_taker).into_iter().map(move |b| (a, b)))
+    let tilts: Vec<f64> = if max_tilt > 0.0 {
+        vec![0.0, max_tilt, -max_tilt]
+    } else {
+        vec![0.0]
+    };
+    let hand = |n: u32| -> Vec<HandTurn> {
+        rolls(n)
+            .into_iter()
+            .flat_map(|roll| tilts.iter().map(move |&tilt| HandTurn { roll, tilt }))
+            .collect()
+    };
+    let (giver, taker) = (hand(n[0]), hand(n[1]));
+    let mut variants: Vec<[HandTurn; 2]> = giver
+        .iter()
+        .flat_map(|&a| taker.iter().map(move |&b| [a, b]))
         .collect();
-    // stable: among equal turns the giver's smaller roll first
-    pairs.sort_by(|x, y| (x.0.abs() + x.1.abs()).total_cmp(&(y.0.abs() + y.1.abs())));
-    pairs.truncate(max.max(1));
-    pairs
-}
-
-/// `grasp` turned by `roll` (rad) about its approach (the hand's z).
-fn rolled(grasp: &Grasp, roll: f64) -> Grasp {
-    if roll == 0.0 {
-        return *grasp;
-    }
-    Grasp {
-        position: grasp.position,
-        rotation: grasp.rotation
-            * *nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), roll).matrix(),
-    }
+    let key = |v: &[HandTurn; 2]| {
+        let tilted = v.iter().filter(|t| t.tilt != 0.0).count();
+        (tilted, v[0].roll.abs() + v[1].roll.abs())
+    };
+    // stable: among equal keys the giver's smaller roll first
+    variants.sort_by(|x, y| {
+        let (a, b) = (key(x), key(y));
+        a.0.cmp(&b.0).then(a.1.total_cmp(&b.1))
+    });
+    variants.truncate(max.max(1));
+    variants
 }
 
 /// Backs the hand of `side` off along its approach until its palm no longer enters the
@@ -1683,24 +1762,90 @@ mod tests {
     }
 
     #[test]
-    fn rolls_are_tried_from_the_grasps_as_perceived_by_growing_turn() {
-        let deg = |v: Vec<(f64, f64)>| -> Vec<(i64, i64)> {
+    fn turns_are_tried_from_the_grasps_as_perceived_rolls_before_tilts() {
+        let deg = |v: Vec<[HandTurn; 2]>| -> Vec<[(i64, i64); 2]> {
             v.into_iter()
-                .map(|(a, b)| (a.to_degrees().round() as i64, b.to_degrees().round() as i64))
+                .map(|t| {
+                    t.map(|h| {
+                        (
+                            h.roll.to_degrees().round() as i64,
+                            h.tilt.to_degrees().round() as i64,
+                        )
+                    })
+                })
                 .collect()
         };
-        assert_eq!(deg(roll_pairs(1, 1, 64)), [(0, 0)]);
-        assert_eq!(deg(roll_pairs(0, 1, 64)), [(0, 0)]);
-        assert_eq!(deg(roll_pairs(1, 2, 64)), [(0, 0), (0, 180)]);
+        let rolls = |v: Vec<[HandTurn; 2]>| -> Vec<(i64, i64)> {
+            deg(v).into_iter().map(|[a, b]| (a.0, b.0)).collect()
+        };
+        assert_eq!(rolls(grasp_variants([1, 1], 0.0, 64)), [(0, 0)]);
+        assert_eq!(rolls(grasp_variants([0, 1], 0.0, 64)), [(0, 0)]);
+        assert_eq!(rolls(grasp_variants([1, 2], 0.0, 64)), [(0, 0), (0, 180)]);
         assert_eq!(
-            deg(roll_pairs(4, 1, 64)),
+            rolls(grasp_variants([4, 1], 0.0, 64)),
             [(0, 0), (90, 0), (-90, 0), (180, 0)]
         );
-        let twelve = roll_pairs(12, 12, 1000);
+        let twelve = grasp_variants([12, 12], 0.0, 1000);
         assert_eq!(twelve.len(), 144);
-        assert_eq!(deg(twelve[..3].to_vec()), [(0, 0), (0, 30), (0, -30)]);
-        assert_eq!(roll_pairs(12, 12, 10).len(), 10);
-        assert_eq!(roll_pairs(12, 12, 0).len(), 1);
+        assert_eq!(rolls(twelve[..3].to_vec()), [(0, 0), (0, 30), (0, -30)]);
+        assert_eq!(grasp_variants([12, 12], 0.0, 10).len(), 10);
+        assert_eq!(grasp_variants([12, 12], 0.0, 0).len(), 1);
+        // tilts: every roll untilted first, then one hand tilted, then both
+        let t = deg(grasp_variants([2, 1], 10f64.to_radians(), 100));
+        assert_eq!(t.len(), 2 * 3 * 3);
+        assert_eq!(t[..2], [[(0, 0), (0, 0)], [(180, 0), (0, 0)]]);
+        assert_eq!(t[2], [(0, 0), (0, 10)]);
+        let tilted = |v: &[(i64, i64); 2]| v.iter().filter(|h| h.1 != 0).count();
+        assert!(t.windows(2).all(|w| tilted(&w[0]) <= tilted(&w[1])));
+        assert_eq!(tilted(t.last().unwrap()), 2);
+        // a turn keeps the grasp centre; the tilt keeps the closing line
+        let g = Grasp {
+            position: Vector3::new(0.5, -0.2, 0.9),
+            rotation: Matrix3::identity(),
+        };
+        let turned = HandTurn {
+            roll: 0.3,
+            tilt: 0.2,
+        }
+        .apply(&g);
+        assert_eq!(turned.position, g.position);
+        let y = turned.rotation.column(1);
+        let rolled_y = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3) * Vector3::y();
+        assert!((y - rolled_y).norm() < 1e-12);
+        assert!((turned.rotation.column(2).z - 0.2f64.cos()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_turned_giving_hand_holds_the_object_where_perception_saw_it() {
+        let s = stage(false);
+        let (meta, pair) = example_hypothesis(s.model()).unwrap();
+        let perceived = perceived_box(&meta, 0.0).unwrap().unwrap();
+        let (giver, taker) = (
+            grasp_of(&pair.right, 0, FailureRole::Giver).unwrap(),
+            grasp_of(&pair.left, 0, FailureRole::Taker).unwrap(),
+        );
+        let turns = [
+            HandTurn {
+                roll: 0.5,
+                tilt: 0.2,
+            },
+            HandTurn {
+                roll: -1.0,
+                tilt: 0.0,
+            },
+        ];
+        let (g, t, object) = s.turned_pair(
+            Direction::RightToLeft,
+            (&giver, &taker),
+            turns,
+            Some(&perceived),
+        );
+        assert!((g.rotation - giver.rotation).norm() > 0.1);
+        assert!((t.rotation - taker.rotation).norm() > 0.1);
+        let in_torso = g.frame().to_isometry() * object.pose_in_giver_hand;
+        assert!((in_torso.translation.vector - perceived.center).norm() < 1e-9);
+        let r = in_torso.rotation.to_rotation_matrix();
+        assert!((r.matrix() - perceived.rotation).norm() < 1e-9);
     }
 
     #[test]
