@@ -125,6 +125,40 @@ pub fn select_pair(c: &[Candidate], order: &mut Vec<(f32, u32)>) -> Option<Pair>
 }
 
 /// How [`alternatives`] picks pairs beyond the paper's.
+/// The candidate to grasp at in place of `c[i]`, an end of a selected pair: `inset_px` in
+/// from it, towards the mean of the candidates within `2 · inset_px + 2` px (the nearest
+/// candidate to that spot). The pair score pulls both points onto the very rim of the good
+/// region, and the classifier's rim is a few pixels uncertain (`regrasp eval regrasp` found
+/// most points outside the graspable regions 1-3 px from one): a few pixels in keeps the
+/// hand on the part for a few millimetres of the pair's separation. `i` itself when no
+/// candidate is near or `inset_px` is 0.
+pub fn inset(c: &[Candidate], i: usize, inset_px: f32) -> usize {
+    if !(inset_px > 0.0) {
+        return i;
+    }
+    let at = |k: usize| glam::Vec2::new(c[k].pixel[0] as f32, c[k].pixel[1] as f32);
+    let p = at(i);
+    let r2 = (2.0 * inset_px + 2.0).powi(2);
+    let near: Vec<usize> = (0..c.len())
+        .filter(|&k| at(k).distance_squared(p) <= r2)
+        .collect();
+    let mean = near.iter().map(|&k| at(k)).sum::<glam::Vec2>() / near.len().max(1) as f32;
+    let d = mean - p;
+    let len = d.length();
+    if len < 1e-3 {
+        return i;
+    }
+    let target = p + d * (inset_px.min(len) / len);
+    near.into_iter()
+        .min_by(|&a, &b| {
+            at(a)
+                .distance_squared(target)
+                .total_cmp(&at(b).distance_squared(target))
+                .then(a.cmp(&b))
+        })
+        .unwrap_or(i)
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AlternativeParams {
     /// Pairs wanted besides the best one.
@@ -275,6 +309,36 @@ pub fn assign_hands(a: Candidate, b: Candidate, left_base: Vec3) -> (Candidate, 
 mod tests {
     use super::*;
     use crate::geometry::SplitMix;
+
+    #[test]
+    fn an_inset_point_moves_into_the_good_region() {
+        // a 21 x 11 px block of good points, and a lone one far off
+        let mut c: Vec<Candidate> = (0..11u32)
+            .flat_map(|y| (0..21u32).map(move |x| [x + 10, y + 10]))
+            .map(|pixel| Candidate {
+                pixel,
+                probability: 0.95,
+                point: Vec3::ZERO,
+            })
+            .collect();
+        c.push(Candidate {
+            pixel: [100, 100],
+            probability: 0.95,
+            point: Vec3::ZERO,
+        });
+        let at = |px: [u32; 2]| c.iter().position(|x| x.pixel == px).unwrap();
+        // the middle of the left edge moves 3 px right, the corner 3 px along the diagonal
+        assert_eq!(c[inset(&c, at([10, 15]), 3.0)].pixel, [13, 15]);
+        let corner = c[inset(&c, at([10, 10]), 3.0)].pixel;
+        assert!(corner[0] > 10 && corner[1] > 10, "{corner:?}");
+        let moved = (corner[0] - 10) as f32 * (corner[0] - 10) as f32
+            + (corner[1] - 10) as f32 * (corner[1] - 10) as f32;
+        assert!((moved.sqrt() - 3.0).abs() < 1.0, "{corner:?}");
+        // a point inside stays put (its neighbours all around), as does a lone one, and 0 is off
+        assert_eq!(inset(&c, at([20, 15]), 3.0), at([20, 15]));
+        assert_eq!(inset(&c, c.len() - 1, 3.0), c.len() - 1);
+        assert_eq!(inset(&c, at([10, 15]), 0.0), at([10, 15]));
+    }
 
     fn random(n: usize, seed: u64) -> Vec<Candidate> {
         let mut rng = SplitMix::new(seed);

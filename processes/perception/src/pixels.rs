@@ -7,7 +7,7 @@ use crate::classifier::FoldedModel;
 use crate::crop::{Channels, Crop, Rect, cut, object_rect};
 use crate::features::{FeatureMaps, FeatureSpec};
 use crate::object::ObjectCloud;
-use crate::pair::{AlternativeParams, Candidate, alternatives, assign_hands, select_pair};
+use crate::pair::{AlternativeParams, Candidate, alternatives, assign_hands, inset, select_pair};
 use crate::region::edge_windows;
 use crate::shape::{ObjectShape, features_or_neutral};
 use glam::Vec3;
@@ -57,6 +57,9 @@ pub struct PixelParams {
     /// narrower than the part, too narrow for two hands side by side. The paper's pair
     /// always takes `min_probability`; at or above it, alternatives do too.
     pub alternative_min_probability: f32,
+    /// Each point of a selected pair (the paper's and the alternatives) moves this many
+    /// pixels into the good region ([`crate::pair::inset`]; 0: the pair as selected).
+    pub pair_inset_px: f32,
 }
 
 impl Default for PixelParams {
@@ -76,6 +79,7 @@ impl Default for PixelParams {
             alternative_min_separation_m: AlternativeParams::default().min_separation_m,
             alternative_shift_px: AlternativeParams::default().min_shift_px,
             alternative_min_probability: 0.7,
+            pair_inset_px: 0.0,
         }
     }
 }
@@ -286,8 +290,13 @@ pub fn select_pixels(
         );
         append_new_points(&s.candidates, &s.level, &mut s.fallback);
     }
-    let hands = |p: crate::pair::Pair| {
-        let (r, l) = assign_hands(s.fallback[p.a], s.fallback[p.b], input.left_base);
+    // the paper's pair moves in among the good points, an alternative among its own level's
+    let hands = |points: &[Candidate], p: crate::pair::Pair| {
+        let (a, b) = (
+            inset(points, p.a, params.pair_inset_px),
+            inset(points, p.b, params.pair_inset_px),
+        );
+        let (r, l) = assign_hands(points[a], points[b], input.left_base);
         (r, l, p.score)
     };
     let alternatives = alternatives(
@@ -301,12 +310,14 @@ pub fn select_pixels(
         },
     )
     .into_iter()
-    .map(hands)
+    .map(|p| hands(&s.fallback, p))
     .collect();
-    let pair = best.map(hands).ok_or(PixelFailure::TooFewGoodPoints {
-        good: s.candidates.len(),
-        region: s.region.len(),
-    });
+    let pair = best
+        .map(|p| hands(&s.candidates, p))
+        .ok_or(PixelFailure::TooFewGoodPoints {
+            good: s.candidates.len(),
+            region: s.region.len(),
+        });
     PixelSelection {
         rect,
         space,

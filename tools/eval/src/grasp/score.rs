@@ -135,6 +135,28 @@ pub fn label_at(truth: &SceneTruth<'_>, pixel: [u32; 2]) -> u8 {
     truth.grasp.get(y * truth.width + x).copied().unwrap_or(0)
 }
 
+/// Where a grasp pixel fell, for the reason of a failure: `graspable`, `on the object, N px
+/// from a graspable region` (or `more than max_px`), `off the object`.
+pub fn describe_pixel(truth: &SceneTruth<'_>, pixel: [u32; 2], max_px: u32) -> String {
+    if label_at(truth, pixel) > 0 {
+        return "graspable".into();
+    }
+    let (x, y) = (pixel[0] as usize, pixel[1] as usize);
+    let on_object = x < truth.width
+        && y < truth.height
+        && truth.instance.get(y * truth.width + x) == Some(&OBJECT_INSTANCE);
+    let near = (1..=max_px).find(|&r| near_region(truth, pixel, r));
+    let place = if on_object {
+        "on the object"
+    } else {
+        "off the object"
+    };
+    match near {
+        Some(r) => format!("{place}, {r} px from a graspable region"),
+        None => format!("{place}, more than {max_px} px from a graspable region"),
+    }
+}
+
 /// Whether some pixel within `radius` (Euclidean, px) of `pixel` has a grasp label > 0.
 pub fn near_region(truth: &SceneTruth<'_>, pixel: [u32; 2], radius: u32) -> bool {
     let r = radius as i64;
@@ -266,5 +288,48 @@ pub fn score_scene(
             .as_ref()
             .map(|s| [s.space.image, s.space.crop, s.space.region, s.space.good]),
         times_ms: ComponentTimes::from_timings(&p.timings),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pixel_is_described_by_where_it_fell() {
+        // 10 x 4 px: object in columns 2..8, graspable in columns 2..4
+        let (w, h) = (10usize, 4usize);
+        let instance: Vec<u8> = (0..w * h)
+            .map(|k| {
+                if (2..8).contains(&(k % w)) {
+                    OBJECT_INSTANCE
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let grasp: Vec<u8> = (0..w * h)
+            .map(|k| u8::from((2..4).contains(&(k % w))))
+            .collect();
+        let truth = SceneTruth {
+            width: w,
+            height: h,
+            instance: &instance,
+            grasp: &grasp,
+            class: "can",
+        };
+        assert_eq!(describe_pixel(&truth, [3, 1], 5), "graspable");
+        assert_eq!(
+            describe_pixel(&truth, [5, 1], 5),
+            "on the object, 2 px from a graspable region"
+        );
+        assert_eq!(
+            describe_pixel(&truth, [9, 1], 5),
+            "off the object, more than 5 px from a graspable region"
+        );
+        assert_eq!(
+            describe_pixel(&truth, [40, 1], 5),
+            "off the object, more than 5 px from a graspable region"
+        );
     }
 }

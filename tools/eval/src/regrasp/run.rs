@@ -163,14 +163,37 @@ impl RegraspRunner {
             perception_ms,
             plan_ms: 0.0,
         };
+        let n = self.pipeline.perceiver().object().points.len() as u32;
+        let (mut meta, pairs) = perception::stage::hypothesis(p, n, usize::MAX);
+        // where the pair's points fell: a rim missed by a pixel or two, or another part
         let not_graspable = |pair: Option<usize>| {
-            let which = match pair {
-                Some(k) if k > 0 => format!(" (alternative pair {k})"),
-                _ => String::new(),
+            let k = pair.unwrap_or(0);
+            let which = if k > 0 {
+                format!(" (alternative pair {k})")
+            } else {
+                String::new()
+            };
+            let truth = crate::grasp::run::truth_of(frame);
+            let wrong: Vec<String> = pairs
+                .get(k)
+                .into_iter()
+                .flat_map(|g| [("right", g.right.pixel), ("left", g.left.pixel)])
+                .filter(|(_, px)| crate::grasp::score::label_at(&truth, *px) == 0)
+                .map(|(hand, px)| {
+                    format!(
+                        "{hand} {}",
+                        crate::grasp::score::describe_pixel(&truth, px, 20)
+                    )
+                })
+                .collect();
+            let wrong = if wrong.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", wrong.join("; "))
             };
             (
                 Stage::Perception,
-                format!("a grasp point outside the graspable regions{which}"),
+                format!("a grasp point outside the graspable regions{which}{wrong}"),
             )
         };
         if p.status != PerceptionStatus::Ok {
@@ -184,8 +207,6 @@ impl RegraspRunner {
             ));
             return Ok(o);
         }
-        let n = self.pipeline.perceiver().object().points.len() as u32;
-        let (mut meta, pairs) = perception::stage::hypothesis(p, n, usize::MAX);
         meta.direction = direction.into();
         o.pairs = pairs.len();
         o.separation_m = pairs.first().map(|p| {
