@@ -133,7 +133,7 @@ pub fn select_pair(c: &[Candidate], order: &mut Vec<(f32, u32)>) -> Option<Pair>
 /// hand on the part for a few millimetres of the pair's separation. `i` itself when no
 /// candidate is near or `inset_px` is 0.
 pub fn inset(c: &[Candidate], i: usize, inset_px: f32) -> usize {
-    if !(inset_px > 0.0) {
+    if inset_px.is_nan() || inset_px <= 0.0 {
         return i;
     }
     let at = |k: usize| glam::Vec2::new(c[k].pixel[0] as f32, c[k].pixel[1] as f32);
