@@ -273,7 +273,8 @@ pub struct HandGrasp {
     /// The left-image pixel the point came from (column, row).
     pub pixel: [u32; 2],
     /// `n`: the grasp is as good with the hand turned about its approach by any multiple of
-    /// 2π/n (a can's lid: 12; the annotation decides). 0 and 1: only as given.
+    /// 2π/n (a can's lid: 12; the annotation decides). 0 and 1: only as given; the planner
+    /// tries at most 36.
     pub roll_symmetry: u32,
     /// Padding, 0.
     pub _reserved: u32,

@@ -906,6 +906,9 @@ impl PlannerStage {
     }
 }
 
+/// The most rolls of one hand tried (every 10°).
+const MAX_ROLL_SYMMETRY: u32 = 36;
+
 /// How the planner turns one hand from its grasp as perceived, about the grasp centre.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct HandTurn {
@@ -938,7 +941,8 @@ impl HandTurn {
 /// most `max`.
 fn grasp_variants(n: [u32; 2], max_tilt: f64, max: usize) -> Vec<[HandTurn; 2]> {
     let rolls = |n: u32| -> Vec<f64> {
-        let n = n.clamp(1, 360);
+        // more than MAX_ROLL_SYMMETRY (from a bad hypothesis) is read as that many
+        let n = n.clamp(1, MAX_ROLL_SYMMETRY);
         let step = std::f64::consts::TAU / n as f64;
         // 0, +step, −step, +2 step, ...: each roll once, the half turn at the end
         (0..n)
@@ -1790,6 +1794,11 @@ mod tests {
         assert_eq!(rolls(twelve[..3].to_vec()), [(0, 0), (0, 30), (0, -30)]);
         assert_eq!(grasp_variants([12, 12], 0.0, 10).len(), 10);
         assert_eq!(grasp_variants([12, 12], 0.0, 0).len(), 1);
+        // a nonsense symmetry from the wire is capped, not enumerated
+        assert_eq!(
+            grasp_variants([u32::MAX, u32::MAX], 0.0, 100_000).len(),
+            36 * 36
+        );
         // tilts: every roll untilted first, then one hand tilted, then both
         let t = deg(grasp_variants([2, 1], 10f64.to_radians(), 100));
         assert_eq!(t.len(), 2 * 3 * 3);
