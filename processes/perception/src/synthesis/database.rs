@@ -83,7 +83,7 @@ pub struct DatabaseMatch {
 }
 
 /// How far (rad) a listed rotation may be from a roll of the winner to count as that roll.
-const ROLL_MATCH_TOLERANCE: f32 = 0.035;
+pub const ROLL_MATCH_TOLERANCE: f32 = 0.035;
 
 /// Largest `n` such that `rotations` holds `winner` turned about its own z by every multiple
 /// of 2π/n (within [`ROLL_MATCH_TOLERANCE`]); 1 when it holds no such set.
