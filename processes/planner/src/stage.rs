@@ -95,10 +95,11 @@ pub struct PlannerSettings {
     /// built) before the plan gives up: a pair whose best handover is infeasible or whose
     /// sequence cannot be built hands over to the next. Each costs an optimisation.
     pub max_optimized_pairs: usize,
-    /// Rolls tried per pair when its grasps as perceived fail the checks before the
-    /// optimisation (hands collide, giver unreachable or blocked): each hand is turned about
-    /// its approach by the multiples of 2π/n its annotation allows (`roll_symmetry` n of the
-    /// hypothesis), smallest total turn first. 1: the grasps as perceived only.
+    /// Turns tried per pair when its grasps as perceived fail the checks before the
+    /// optimisation (hands collide, giver unreachable or blocked), the grasps as perceived
+    /// included: first each hand turned about its approach by the multiples of 2π/n its
+    /// annotation allows (`roll_symmetry` n of the hypothesis), smallest total turn first,
+    /// then those leaning by `max_tilt_deg`. 1: the grasps as perceived only.
     pub max_roll_variants: usize,
     /// When no roll of a pair passes, each hand may also lean by this much (deg) about its
     /// closing line (the approach tilts along the object, the fingers still close across it):
