@@ -619,20 +619,13 @@ impl PlannerStage {
             };
             let grasps = grasp_of(giver_wire, i, FailureRole::Giver)
                 .and_then(|g| Ok((g, grasp_of(taker_wire, i, FailureRole::Taker)?)));
-            let (mut giver, mut taker) = match grasps {
+            let (giver, taker) = match grasps {
                 Ok(g) => g,
                 Err(why) => {
                     last_err = why;
                     continue;
                 }
             };
-            if let Some(b) = &perceived {
-                // the palm is round about the approach: a seat holds at every roll
-                let col = self.model.collision();
-                let standoff = self.settings.max_palm_standoff_m;
-                seat_palm(col, g, &mut giver, b, standoff);
-                seat_palm(col, t, &mut taker, b, standoff);
-            }
             let variants = grasp_variants(
                 [giver_wire.roll_symmetry, taker_wire.roll_symmetry],
                 self.settings.max_tilt_deg.to_radians(),
@@ -696,8 +689,8 @@ impl PlannerStage {
         }
     }
 
-    /// The pair's grasps turned by `turns` (giver, taker), each palm seated again where a tilt
-    /// moved it, and the object's box in the turned giving hand's frame (every turn of that
+    /// The pair's grasps as perceived turned by `turns` (giver, taker), each palm then seated
+    /// on the box, and the object's box in the turned giving hand's frame (every turn of that
     /// hand moves it there; the object stays where perception saw it).
     fn turned_pair(
         &self,
@@ -709,15 +702,12 @@ impl PlannerStage {
         let (g, t) = (Side::from(direction.giver()), Side::from(direction.taker()));
         let (mut giver, mut taker) = (turns[0].apply(giver), turns[1].apply(taker));
         if let Some(b) = perceived {
-            // a tilted palm may dip into the box where the upright one did not
+            // seated after the turn, from the point as perceived: a tilted palm may dip into
+            // the box where the upright one did not, and the standoff is bounded once
             let col = self.model.collision();
             let standoff = self.settings.max_palm_standoff_m;
-            if turns[0].tilt != 0.0 {
-                seat_palm(col, g, &mut giver, b, standoff);
-            }
-            if turns[1].tilt != 0.0 {
-                seat_palm(col, t, &mut taker, b, standoff);
-            }
+            seat_palm(col, g, &mut giver, b, standoff);
+            seat_palm(col, t, &mut taker, b, standoff);
         }
         let object = object_box(perceived, &giver, &taker);
         (giver, taker, object)
